@@ -177,7 +177,8 @@ class HandModel:
                 link_parent[j + 1] = joint_parent[j]
                 limits[j] = np.deg2rad(fd["limits_deg"][k])
             offset[j0] = fd["base"]
-            rot[j0] = Rotation.from_euler("ZXY", fd["base_rotation_zxy_deg"], degrees=True).as_matrix()
+            zxy = fd["base_rotation_zxy_deg"]
+            rot[j0] = Rotation.from_euler("ZXY", zxy, degrees=True).as_matrix()
             axis[j0] = fd["abduction_axis"]
             axis[j0 + 1 : j0 + 4] = flex_axis
             for k in range(3):  # phalanges on links j0+2 .. j0+4
