@@ -1,0 +1,42 @@
+"""Evaluation metrics against ground truth."""
+
+import numpy as np
+import pytest
+
+from handtrack.metrics import evaluate, jitter, pck_auc
+
+
+def test_pck_auc_limits_and_a_known_value():
+    assert pck_auc(np.zeros(10)) == pytest.approx(1.0)  # every joint within 20 mm
+    assert pck_auc(np.full(10, 60.0)) == pytest.approx(0.0)  # none within 50 mm
+    # errors uniform on the threshold range: PCK rises linearly, area one half
+    assert pck_auc(np.linspace(20, 50, 3001)) == pytest.approx(0.5, abs=0.01)
+
+
+def test_jitter_of_uniform_motion_is_zero_and_of_noise_is_positive():
+    t = np.arange(20)[:, None, None]
+    x = np.zeros((20, 21, 3)) + t * [1.0, 2.0, 0.5]
+    assert jitter(x) == pytest.approx(0.0, abs=1e-12)
+    rng = np.random.default_rng(0)
+    noisy = x + rng.normal(0, 1.0, x.shape)
+    # second difference of iid N(0, s^2) noise has std sqrt(6) s per axis
+    assert 3.0 < jitter(noisy) < 4.5
+
+
+def test_evaluate_absolute_vs_root_relative():
+    rng = np.random.default_rng(1)
+    gt = rng.normal(0, 50, (10, 21, 3)) + [0, 0, 400]
+    shifted = gt + [0, 0, 30.0]  # a pure depth error of 30 mm
+    ev = evaluate(shifted, gt)
+    assert ev.mpjpe_mm == pytest.approx(30.0)
+    assert ev.mpjpe_rr_mm == pytest.approx(0.0, abs=1e-9)
+    assert ev.lost_frames == 0
+    far = gt + [0, 0, 80.0]
+    assert evaluate(far, gt).lost_frames == 10
+    assert set(ev.per_joint_mm) >= {"wrist", "index_tip"}
+    assert "MPJPE" in ev.table()
+
+
+def test_evaluate_rejects_mismatched_shapes():
+    with pytest.raises(ValueError, match="21, 3"):
+        evaluate(np.zeros((5, 21, 3)), np.zeros((4, 21, 3)))
