@@ -20,6 +20,7 @@ __all__ = ["main"]
 COMMANDS = {
     "synth": ("handtrack.synth.cli", "render a synthetic sequence with ground truth"),
     "demo": ("handtrack.demo", "the main job on the embedded synthetic default"),
+    "eval": ("handtrack.evaluate", "compare tracked poses with ground truth"),
 }
 
 
