@@ -1,0 +1,78 @@
+"""Small image helpers shared by the cues (private)."""
+
+from __future__ import annotations
+
+import time
+from contextlib import contextmanager
+
+import cv2
+import numpy as np
+
+__all__ = ["as_float", "as_u8", "bbox", "sample_bilinear", "smoothed", "stopwatch"]
+
+
+def as_u8(gray: np.ndarray) -> np.ndarray:
+    """A gray frame as uint8: uint8 is kept, floats in [0, 1] are scaled by 255."""
+    gray = np.asarray(gray)
+    if gray.ndim != 2:
+        raise ValueError(f"a gray frame must be 2-D, got shape {gray.shape}")
+    if gray.dtype == np.uint8:
+        return gray
+    return np.clip(np.rint(gray * 255.0), 0, 255).astype(np.uint8)
+
+
+def as_float(gray: np.ndarray) -> np.ndarray:
+    """A gray frame as float32 intensities in [0, 1] (uint8 is divided by 255)."""
+    gray = np.asarray(gray)
+    if gray.ndim != 2:
+        raise ValueError(f"a gray frame must be 2-D, got shape {gray.shape}")
+    if gray.dtype == np.uint8:
+        return gray.astype(np.float32) * np.float32(1.0 / 255.0)
+    return gray.astype(np.float32, copy=False)
+
+
+def smoothed(gray: np.ndarray, sigma: float) -> np.ndarray:
+    """Gaussian smoothing (float32); ``sigma <= 0`` returns the float frame."""
+    g = as_float(gray)
+    if sigma <= 0:
+        return g
+    return cv2.GaussianBlur(g, (0, 0), sigma)
+
+
+def bbox(uv: np.ndarray, pad: float, shape: tuple[int, int]) -> tuple[int, int, int, int]:
+    """Integer box ``(x0, y0, x1, y1)`` (exclusive ends) around pixels ``uv`` (N, 2)."""
+    h, w = shape
+    if len(uv) == 0:
+        return 0, 0, 0, 0
+    lo = np.floor(uv.min(0) - pad).astype(int)
+    hi = np.ceil(uv.max(0) + pad).astype(int) + 1
+    return max(lo[0], 0), max(lo[1], 0), min(hi[0], w), min(hi[1], h)
+
+
+def sample_bilinear(img: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """Bilinear samples of ``img`` (H, W) at pixels ``uv`` (N, 2); edges are clamped."""
+    h, w = img.shape
+    u = np.clip(uv[:, 0], 0, w - 1.000001)
+    v = np.clip(uv[:, 1], 0, h - 1.000001)
+    x0 = u.astype(np.intp)
+    y0 = v.astype(np.intp)
+    ax = u - x0
+    ay = v - y0
+    i00 = img[y0, x0]
+    i01 = img[y0, x0 + 1]
+    i10 = img[y0 + 1, x0]
+    i11 = img[y0 + 1, x0 + 1]
+    return (i00 * (1 - ax) + i01 * ax) * (1 - ay) + (i10 * (1 - ax) + i11 * ax) * ay
+
+
+@contextmanager
+def stopwatch(record, name: str):
+    """Add the elapsed wall time (ms) of the block to ``record.<name>`` if a record is given."""
+    if record is None:
+        yield
+        return
+    t0 = time.perf_counter()
+    try:
+        yield
+    finally:
+        setattr(record, name, getattr(record, name) + (time.perf_counter() - t0) * 1e3)

@@ -1,0 +1,140 @@
+"""Configuration and timing records of the image cues (Lu et al. 2003, Sec. 3.2-4)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+__all__ = ["CueConfig", "CueStage"]
+
+
+@dataclass(frozen=True)
+class CueConfig:
+    """Every tunable of the edge, optical-flow and shading cues.
+
+    Intensities are in the unit range ``[0, 1]`` (uint8 images are divided by 255);
+    distances are in pixels.
+
+    Attributes
+    ----------
+    canny_low, canny_high : float
+        Hysteresis thresholds of ``cv2.Canny`` on the 3x3 Sobel gradient of the uint8
+        frame (L2 norm), gray levels per pixel.
+    edge_window : int, px
+        Half length of the search along the projected contour normal (Sec. 3.2).
+    edge_min_cos : float
+        An image edge is a candidate only if ``|cos|`` of the angle between its
+        gradient and the contour normal is at least this (orientation agreement).
+    edge_roi_pad : int, px
+        Extra margin of the region of interest around the contour points in which
+        Canny runs (the search window is always included).
+    flow_window : int, px
+        Side of the Lucas-Kanade integration window (odd).
+    flow_levels : int
+        Pyramid levels above the base image (``maxLevel`` of ``calcOpticalFlowPyrLK``).
+    flow_fb_max : float, px
+        Forward-backward consistency: a flow vector is kept only if tracking its end
+        back lands within this distance of its start.
+    flow_margin : float, px
+        Flow points lie at least this far from the projected silhouette and from any
+        depth discontinuity of the model's projection (Sec. 3.2: flow near edges is
+        unreliable).
+    flow_grad_min : float, intensity per px
+        "Significant gradient magnitude" of Sec. 3.2, on the smoothed frame.
+    flow_step : int, px
+        Grid step of the candidate flow points.
+    flow_max_points : int
+        At most this many flow points (those of largest gradient are kept).
+    depth_jump_mm : float, mm
+        A jump of the model's depth between neighbouring pixels larger than this is a
+        depth discontinuity (self-occlusion edge).
+    shading_step : int, px
+        Grid step of the shading sample points (interior, same margin as the flow).
+    shading_max_points : int
+    shading_min_ndotl : float
+        Shading points must face the light by at least this (``n . l``); in attached
+        shadow ``dL/dq = 0`` and the rows carry no shading information.
+    smooth_sigma : float, px
+        Gaussian pre-smoothing of the frames for the gradients of Eq. (7) and (9).
+    alpha : float, 1/frame
+        Baumgarte gain, alpha in Eq. (5) and (9).
+    w_edge, w_flow, w_shading : float
+        Cue weights: inverse variances, ``1 / sigma^2`` of each cue's residual
+        (px^-2 for edges and flow, intensity^-2 for shading). The defaults are the
+        measured residual spreads on rendered frames (``benchmarks/bench_cues.py
+        --weights``): edge normal error ~1 px, flow error ~0.3 px, Eq. (9) residual
+        ~0.02 of the intensity range.
+    damping : float
+        Levenberg-Marquardt damping of :func:`~handtrack.cues.forces.solve_qdot`,
+        relative to the diagonal of the normal matrix.
+    monitor_threshold : float, intensity per frame
+        The shading term is switched on when the median absolute per-frame change of
+        the monitored patch means exceeds this (Sec. 1).
+    monitor_patches : int
+        Number of small smooth hand areas watched by the intensity monitor.
+    monitor_radius : int, px
+        Half side of each monitored patch.
+    """
+
+    canny_low: float = 20.0
+    canny_high: float = 60.0
+    edge_window: int = 12
+    edge_min_cos: float = 0.8
+    edge_roi_pad: int = 4
+    flow_window: int = 15
+    flow_levels: int = 2
+    flow_fb_max: float = 0.5
+    flow_margin: float = 3.0
+    flow_grad_min: float = 0.01
+    flow_step: int = 4
+    flow_max_points: int = 400
+    depth_jump_mm: float = 4.0
+    shading_step: int = 5
+    shading_max_points: int = 600
+    shading_min_ndotl: float = 0.05
+    smooth_sigma: float = 1.0
+    alpha: float = 0.5
+    w_edge: float = 1.0
+    w_flow: float = 10.0
+    w_shading: float = 2500.0
+    damping: float = 1e-3
+    monitor_threshold: float = 0.004
+    monitor_patches: int = 6
+    monitor_radius: int = 2
+
+    def __post_init__(self):
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if v < 0:
+                raise ValueError(f"CueConfig.{f.name} must be >= 0, got {v}")
+        if self.flow_window % 2 != 1:
+            raise ValueError(f"CueConfig.flow_window must be odd, got {self.flow_window}")
+        if self.edge_window < 1 or self.flow_step < 1 or self.shading_step < 1:
+            raise ValueError("edge_window, flow_step and shading_step must be >= 1")
+
+
+@dataclass
+class CueStage:
+    """Wall time of each stage of one cue iteration, milliseconds.
+
+    Attributes
+    ----------
+    canny, edge_search, flow_select, flow_lk, shading_rows, forces : float, ms
+    """
+
+    canny: float = 0.0
+    edge_search: float = 0.0
+    flow_select: float = 0.0
+    flow_lk: float = 0.0
+    shading_rows: float = 0.0
+    forces: float = 0.0
+
+    @property
+    def total(self) -> float:
+        """Sum of all stages, ms."""
+        return sum(getattr(self, f.name) for f in fields(self))
+
+    def as_dict(self) -> dict[str, float]:
+        """The stages and the total as a plain dict, ms."""
+        out = {f.name: getattr(self, f.name) for f in fields(self)}
+        out["total"] = self.total
+        return out

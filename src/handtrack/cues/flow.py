@@ -1,0 +1,251 @@
+"""The optical-flow cue (Lu et al. 2003, Sec. 3.2, Eq. 2).
+
+Pyramidal Lucas-Kanade flow (``cv2.calcOpticalFlowPyrLK``) from frame ``k`` to
+frame ``k + 1`` at model points inside the projection of each segment, a margin
+away from the silhouette and from depth discontinuities (Sec. 3.2: flow near the
+finger edges is unreliable), at pixels of significant gradient magnitude. A
+forward-backward check rejects inconsistent vectors. Each kept vector
+``e = (u, v)`` is a force at its model point.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from ..model import HandModel
+from ._image import as_u8, bbox
+from .config import CueConfig
+from .forces import FlowForces
+
+__all__ = ["InteriorPoints", "interior_mask", "interior_points", "flow_forces", "lk_flow"]
+
+
+@dataclass(frozen=True)
+class InteriorPoints:
+    """Model points sampled inside the projected segments.
+
+    Attributes
+    ----------
+    link : ndarray, shape (N,), int
+    local : ndarray, shape (N, 3)
+        Unit local coordinates (the renderer's hit point at the pixel).
+    part : ndarray, shape (N,), int
+    uv : ndarray, shape (N, 2), px
+        Pixel centres.
+    normal : ndarray, shape (N, 3)
+        Camera-frame surface normals at the points.
+    """
+
+    link: np.ndarray
+    local: np.ndarray
+    part: np.ndarray
+    uv: np.ndarray
+    normal: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.link)
+
+    def subset(self, keep: np.ndarray) -> InteriorPoints:
+        """The points selected by a boolean mask or an index array."""
+        return InteriorPoints(
+            self.link[keep], self.local[keep], self.part[keep], self.uv[keep], self.normal[keep]
+        )
+
+
+def interior_mask(part: np.ndarray, depth: np.ndarray, margin: float, depth_jump_mm: float):
+    """Pixels at least ``margin`` px from the silhouette and from depth jumps.
+
+    Parameters
+    ----------
+    part : ndarray, shape (h, w), int
+        Part index per pixel, -1 for the background.
+    depth : ndarray, shape (h, w), mm
+    margin : float, px
+    depth_jump_mm : float, mm
+        Neighbours whose depths differ by more than this are on a discontinuity.
+
+    Returns
+    -------
+    mask : ndarray, shape (h, w), bool
+    """
+    fg = part >= 0
+    d = np.where(fg, depth, 0.0)
+    edge = np.zeros(fg.shape, bool)
+    # 4-neighbour discontinuities: foreground/background or a depth jump.
+    for a, b in (
+        ((slice(None), slice(1, None)), (slice(None), slice(None, -1))),
+        ((slice(1, None), slice(None)), (slice(None, -1), slice(None))),
+    ):
+        jump = (fg[a] != fg[b]) | (fg[a] & fg[b] & (np.abs(d[a] - d[b]) > depth_jump_mm))
+        edge[a] |= jump
+        edge[b] |= jump
+    if margin <= 0:
+        return fg & ~edge
+    free = np.ascontiguousarray((~edge).astype(np.uint8))
+    dist = cv2.distanceTransform(free, cv2.DIST_L2, cv2.DIST_MASK_5)
+    return fg & (dist >= margin)
+
+
+def interior_points(
+    render,
+    model: HandModel,
+    *,
+    step: int,
+    margin: float,
+    depth_jump_mm: float,
+    gray: np.ndarray | None = None,
+    grad_min: float = 0.0,
+    max_points: int | None = None,
+) -> InteriorPoints:
+    """Model points on a pixel grid inside the projected segments (Sec. 3.2).
+
+    Parameters
+    ----------
+    render
+        The model's projection at its current pose: an object with ``part``
+        (H, W) int (-1 background), ``depth`` (H, W) mm, ``local`` (H, W, 3) unit
+        local hit coordinates and ``normal`` (H, W, 3) camera-frame normals, such as
+        ``handtrack.render.RenderResult``.
+    model : HandModel
+    step : int, px
+        Grid step (the grid is aligned to multiples of ``step`` in the frame).
+    margin, depth_jump_mm : float
+        See :func:`interior_mask`.
+    gray : ndarray, shape (H, W), float, optional
+        A (smoothed) frame: with ``grad_min > 0`` only points whose central-difference
+        gradient magnitude is at least ``grad_min`` (intensity per px) are kept.
+    max_points : int, optional
+        Keep at most this many (the largest gradients first if ``gray`` is given,
+        otherwise an even subsample).
+
+    Returns
+    -------
+    InteriorPoints
+    """
+    part = np.asarray(render.part)
+    H, W = part.shape
+    ys, xs = np.nonzero(part[::step, ::step] >= 0)
+    if len(xs) == 0:
+        return _empty_points()
+    ys, xs = ys * step, xs * step
+    # Work in the bounding box of the silhouette (plus one pixel for the differences).
+    x0, y0, x1, y1 = bbox(np.stack([xs, ys], -1).astype(float), step + 1, (H, W))
+    mask = interior_mask(part[y0:y1, x0:x1], np.asarray(render.depth)[y0:y1, x0:x1],
+                         margin, depth_jump_mm)
+    keep = mask[ys - y0, xs - x0]
+    xs, ys = xs[keep], ys[keep]
+    order = None
+    if gray is not None and grad_min > 0 and len(xs):
+        g = np.asarray(gray, np.float32)
+        xm, xp = np.clip(xs - 1, 0, W - 1), np.clip(xs + 1, 0, W - 1)
+        ym, yp = np.clip(ys - 1, 0, H - 1), np.clip(ys + 1, 0, H - 1)
+        gm = np.hypot(0.5 * (g[ys, xp] - g[ys, xm]), 0.5 * (g[yp, xs] - g[ym, xs]))
+        sig = gm >= grad_min
+        xs, ys, gm = xs[sig], ys[sig], gm[sig]
+        order = np.argsort(-gm, kind="stable")
+    if max_points is not None and len(xs) > max_points:
+        if order is not None:
+            sel = np.sort(order[:max_points])
+        else:
+            sel = np.linspace(0, len(xs) - 1, max_points).round().astype(int)
+        xs, ys = xs[sel], ys[sel]
+    p = part[ys, xs].astype(int)
+    return InteriorPoints(
+        link=np.asarray(model.part_link)[p],
+        local=np.asarray(render.local, float)[ys, xs],
+        part=p,
+        uv=np.stack([xs, ys], -1).astype(float),
+        normal=np.asarray(render.normal, float)[ys, xs],
+    )
+
+
+def _empty_points() -> InteriorPoints:
+    return InteriorPoints(
+        np.zeros(0, int), np.zeros((0, 3)), np.zeros(0, int), np.zeros((0, 2)), np.zeros((0, 3))
+    )
+
+
+def lk_flow(
+    prev_gray: np.ndarray,
+    gray: np.ndarray,
+    uv: np.ndarray,
+    config: CueConfig | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Pyramidal Lucas-Kanade flow with a forward-backward check (Sec. 3.2, Eq. 2).
+
+    Both frames are cropped to the points' bounding box grown by the pyramid's
+    reach before the pyramids are built.
+
+    Parameters
+    ----------
+    prev_gray, gray : ndarray, shape (H, W), uint8 or float in [0, 1]
+        Frames ``k`` and ``k + 1``.
+    uv : ndarray, shape (N, 2), px
+        Points in frame ``k``.
+    config : CueConfig, optional
+        ``flow_window``, ``flow_levels``, ``flow_fb_max``.
+
+    Returns
+    -------
+    flow : ndarray, shape (N, 2), px
+        Displacement from frame ``k`` to ``k + 1``.
+    ok : ndarray, shape (N,), bool
+        Tracked both ways with a forward-backward error within ``flow_fb_max``.
+    fb_error : ndarray, shape (N,), px
+    """
+    config = config or CueConfig()
+    uv = np.asarray(uv, float).reshape(-1, 2)
+    n = len(uv)
+    if n == 0:
+        return np.zeros((0, 2)), np.zeros(0, bool), np.zeros(0)
+    a, b = as_u8(prev_gray), as_u8(gray)
+    win = (config.flow_window, config.flow_window)
+    reach = (config.flow_window // 2 + 4) * 2**config.flow_levels
+    x0, y0, x1, y1 = bbox(uv, reach, a.shape)
+    a, b = a[y0:y1, x0:x1], b[y0:y1, x0:x1]
+    p0 = (uv - [x0, y0]).astype(np.float32).reshape(-1, 1, 2)
+    crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 20, 0.01)
+    lvl = config.flow_levels
+    p1, st1, _ = cv2.calcOpticalFlowPyrLK(a, b, p0, None, winSize=win, maxLevel=lvl, criteria=crit)
+    p0b, st2, _ = cv2.calcOpticalFlowPyrLK(b, a, p1, None, winSize=win, maxLevel=lvl,
+                                           criteria=crit)
+    fb = np.linalg.norm((p0b - p0).reshape(-1, 2), axis=1).astype(float)
+    ok = (st1.ravel() == 1) & (st2.ravel() == 1) & (fb <= config.flow_fb_max)
+    flow = (p1 - p0).reshape(-1, 2).astype(float)
+    return flow, ok, fb
+
+
+def flow_forces(
+    prev_gray: np.ndarray,
+    gray: np.ndarray,
+    points: InteriorPoints,
+    config: CueConfig | None = None,
+) -> FlowForces:
+    """Optical-flow forces of Eq. (2) at interior model points.
+
+    Parameters
+    ----------
+    prev_gray, gray : ndarray, shape (H, W)
+        Frame ``k`` (which the model's current pose fits) and frame ``k + 1``.
+    points : InteriorPoints
+        Flow points in frame ``k``, from :func:`interior_points` with
+        ``grad_min = config.flow_grad_min``.
+    config : CueConfig, optional
+
+    Returns
+    -------
+    FlowForces
+        The vectors that pass the forward-backward check; ``weight`` is 1.
+    """
+    flow, ok, fb = lk_flow(prev_gray, gray, points.uv, config)
+    return FlowForces(
+        link=points.link[ok],
+        local=points.local[ok],
+        uv=points.uv[ok],
+        f2d=flow[ok],  # Eq. (2): the flow e = (u, v) is the force
+        weight=np.ones(int(ok.sum())),
+        fb_error=fb[ok],
+    )

@@ -1,0 +1,397 @@
+"""From 2-D image forces to the model (Lu et al. 2003, Sec. 3.3 and 5).
+
+An image force is a 2-D vector ``f_2d`` (pixels) applied at a model point
+``(link, u)`` (unit local coordinates, see :mod:`handtrack.kinematics`). With ``J`` the
+Jacobian of the point (:func:`~handtrack.kinematics.point_jacobian`) and ``J_p``
+the projection Jacobian (:meth:`~handtrack.camera.Camera.J_p`, Eq. 4),
+
+* the generalized force is ``f_q = (J_p J)^T f_2d`` (Sec. 3.3),
+* the 3-D force at the point is ``f_3d = J_p^T f_2d`` (so that ``f_q = J^T f_3d``),
+  and per segment the recursive dynamics takes ``F = sum f_i``,
+  ``tau = sum r_i x f_i`` (Sec. 3.3), here in the camera frame with ``r_i`` taken
+  from the link frame's origin (the joint that starts the link).
+
+:func:`solve_qdot` solves ``qdot`` from the edge and flow forces together with the
+rows of the generalized optical-flow constraint, Eq. (9) (Sec. 5, Eq. 10-11).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..camera import Camera
+from ..kinematics import LinkFrames, point_jacobian, points_world
+from ..model import N_DOF, N_LINKS, HandModel
+from .config import CueConfig
+
+__all__ = [
+    "EdgeForces",
+    "FlowForces",
+    "PointForces",
+    "QdotSolution",
+    "Rows",
+    "SegmentWrenches",
+    "generalized_forces",
+    "projected_jacobian",
+    "rows_force",
+    "segment_wrenches",
+    "solve_qdot",
+]
+
+
+@dataclass(frozen=True)
+class PointForces:
+    """2-D forces applied at model points (one cue).
+
+    Attributes
+    ----------
+    link : ndarray, shape (N,), int
+        Link of each model point.
+    local : ndarray, shape (N, 3)
+        Unit local coordinates of each model point.
+    uv : ndarray, shape (N, 2), px
+        Projection of the model point: where the force applies.
+    f2d : ndarray, shape (N, 2), px
+        Image-plane force (a displacement, Eq. 1 or 2).
+    weight : ndarray, shape (N,)
+        Per-point confidence in [0, 1] (the cue weight of :class:`CueConfig` is
+        applied on top).
+    """
+
+    link: np.ndarray
+    local: np.ndarray
+    uv: np.ndarray
+    f2d: np.ndarray
+    weight: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.link)
+
+    @property
+    def cue(self) -> str:
+        """Name of the cue; selects its weight in :class:`CueConfig`."""
+        return "point"
+
+    def cue_weight(self, config: CueConfig) -> float:
+        """The cue weight of this kind of force in ``config``."""
+        return {"edge": config.w_edge, "flow": config.w_flow}.get(self.cue, 1.0)
+
+
+@dataclass(frozen=True)
+class EdgeForces(PointForces):
+    """Edge forces ``f_edge = p_{k+1} - p_k`` of Eq. (1), along the contour normal.
+
+    Attributes
+    ----------
+    normal : ndarray, shape (N, 2)
+        Unit projected contour normal; ``f2d`` is parallel to it, so only the
+        normal component constrains the model (aperture).
+    cos : ndarray, shape (N,)
+        ``|cos|`` of the angle between the image gradient at the matched edge and the
+        contour normal (orientation agreement).
+    """
+
+    normal: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    cos: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    @property
+    def cue(self) -> str:  # noqa: D102
+        return "edge"
+
+
+@dataclass(frozen=True)
+class FlowForces(PointForces):
+    """Optical-flow forces of Eq. (2): the Lucas-Kanade flow at interior model points.
+
+    Attributes
+    ----------
+    fb_error : ndarray, shape (N,), px
+        Forward-backward error of each kept vector.
+    """
+
+    fb_error: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    @property
+    def cue(self) -> str:  # noqa: D102
+        return "flow"
+
+
+@dataclass(frozen=True)
+class Rows:
+    """Linear rows ``A qdot = b`` on the pose velocity, with per-row weights.
+
+    Attributes
+    ----------
+    A : ndarray, shape (m, 26)
+    b : ndarray, shape (m,)
+    weight : ndarray, shape (m,)
+        Inverse variances of the rows (the cue weight already applied).
+    """
+
+    A: np.ndarray
+    b: np.ndarray
+    weight: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.b)
+
+
+@dataclass(frozen=True)
+class SegmentWrenches:
+    """Total force and torque per link (Sec. 3.3), camera frame.
+
+    Attributes
+    ----------
+    F : ndarray, shape (21, 3)
+        ``sum f_3d`` over the link's points, ``f_3d = J_p^T f_2d`` (px^2 / mm per px
+        of image force; the dynamics scales it by its own gain).
+    tau : ndarray, shape (21, 3)
+        ``sum r_i x f_3d`` with ``r_i = x_i - origin``, mm times force.
+    origin : ndarray, shape (21, 3), mm
+        Reference point of the torque: the link frame's origin in the camera frame.
+    count : ndarray, shape (21,), int
+        Number of forces on each link.
+    """
+
+    F: np.ndarray
+    tau: np.ndarray
+    origin: np.ndarray
+    count: np.ndarray
+
+
+@dataclass(frozen=True)
+class QdotSolution:
+    """The pose velocity solved from the cues (Eq. 10-11).
+
+    Attributes
+    ----------
+    qdot : ndarray, shape (26,), per frame
+    cost : dict
+        Weighted squared residual per cue at the solution.
+    n_rows : dict
+        Number of scalar rows per cue.
+    """
+
+    qdot: np.ndarray
+    cost: dict
+    n_rows: dict
+
+
+def projected_jacobian(
+    model: HandModel,
+    frames: LinkFrames,
+    camera: Camera,
+    link: np.ndarray,
+    local: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """World points and their projected Jacobians ``J_p J`` (Sec. 3.3).
+
+    Returns
+    -------
+    x : ndarray, shape (N, 3), mm
+        World positions of the points.
+    JpJ : ndarray, shape (N, 2, 26), px per unit of each DOF
+    """
+    link = np.asarray(link, int)
+    local = np.asarray(local, float)
+    if len(link) == 0:
+        return np.zeros((0, 3)), np.zeros((0, 2, N_DOF))
+    x = points_world(frames, link, local)
+    J = point_jacobian(model, frames, link, local)
+    Jp = camera.J_p(x)
+    return x, Jp @ J
+
+
+def _weights(forces: PointForces, config: CueConfig) -> np.ndarray:
+    return forces.cue_weight(config) * np.asarray(forces.weight, float)
+
+
+def generalized_forces(
+    model: HandModel,
+    frames: LinkFrames,
+    camera: Camera,
+    *forces: PointForces,
+    config: CueConfig | None = None,
+) -> np.ndarray:
+    """Generalized force of image forces, ``f_q = sum_i w_i (J_p J)_i^T f_2d,i`` (Sec. 3.3).
+
+    Parameters
+    ----------
+    model, frames, camera
+        The model at its current pose (``frames``) and the camera.
+    *forces : PointForces
+        Any number of cue force sets; each is scaled by its cue weight and per-point
+        weights.
+    config : CueConfig, optional
+
+    Returns
+    -------
+    f_q : ndarray, shape (26,)
+    """
+    config = config or CueConfig()
+    f_q = np.zeros(N_DOF)
+    for fs in forces:
+        if len(fs) == 0:
+            continue
+        _, JpJ = projected_jacobian(model, frames, camera, fs.link, fs.local)
+        w = _weights(fs, config)
+        f_q += np.einsum("nij,ni->j", JpJ, fs.f2d * w[:, None])  # f_q = (J_p J)^T f_2d
+    return f_q
+
+
+def rows_force(rows: Rows) -> np.ndarray:
+    """Generalized force of linear rows at ``qdot = 0``: ``A^T W b``, shape (26,).
+
+    It is minus the gradient of ``0.5 sum w (A qdot - b)^2`` at zero velocity, so it
+    points where the rows pull the model.
+    """
+    return rows.A.T @ (rows.weight * rows.b)
+
+
+def segment_wrenches(
+    model: HandModel,
+    frames: LinkFrames,
+    camera: Camera,
+    *forces: PointForces,
+    config: CueConfig | None = None,
+) -> SegmentWrenches:
+    """Total force and torque of the image forces on each segment (Sec. 3.3).
+
+    Each 2-D force becomes the camera-frame 3-D force ``f_3d = H^T f_2d`` (Eq. 4;
+    the world-frame one is ``J_p^T f_2d = R_c H^T f_2d``), so that for a revolute
+    joint with camera-frame axis ``a`` at ``o``, the generalized force is
+    ``a . sum_l (tau_l + (origin_l - o) x F_l)`` over the links it moves.
+
+    Returns
+    -------
+    SegmentWrenches
+        Per link, camera frame, torques about the link frame's origin.
+    """
+    config = config or CueConfig()
+    F = np.zeros((N_LINKS, 3))
+    tau = np.zeros((N_LINKS, 3))
+    count = np.zeros(N_LINKS, int)
+    origin = camera.world_to_camera(frames.p)
+    for fs in forces:
+        if len(fs) == 0:
+            continue
+        link = np.asarray(fs.link, int)
+        xc = camera.world_to_camera(points_world(frames, link, fs.local))
+        w = _weights(fs, config)
+        f3 = np.einsum("nij,ni->nj", camera.H(xc), fs.f2d * w[:, None])  # H^T f_2d
+        r = xc - origin[link]
+        np.add.at(F, link, f3)  # F = sum f_i
+        np.add.at(tau, link, np.cross(r, f3))  # tau = sum r_i x f_i
+        np.add.at(count, link, 1)
+    return SegmentWrenches(F=F, tau=tau, origin=origin, count=count)
+
+
+def _force_rows(model, frames, camera, fs: PointForces, config: CueConfig):
+    """Rows ``J_p J qdot = f`` of one force set: one normal row per edge point, two per flow."""
+    _, JpJ = projected_jacobian(model, frames, camera, fs.link, fs.local)
+    w = _weights(fs, config)
+    if isinstance(fs, EdgeForces):
+        n = fs.normal
+        A = np.einsum("ni,nij->nj", n, JpJ)  # n^T J_p J qdot = n^T f_edge
+        b = np.einsum("ni,ni->n", n, fs.f2d)
+        return A, b, w
+    return JpJ.reshape(-1, N_DOF), fs.f2d.reshape(-1), np.repeat(w, 2)
+
+
+def solve_qdot(
+    model: HandModel,
+    frames: LinkFrames,
+    camera: Camera,
+    forces: tuple[PointForces, ...] | list[PointForces] = (),
+    rows: Rows | None = None,
+    *,
+    config: CueConfig | None = None,
+    method: str = "lstsq",
+    free: np.ndarray | None = None,
+) -> QdotSolution:
+    """Pose velocity from image forces and the rows of Eq. (9) (Sec. 5, Eq. 10-11).
+
+    Every force becomes rows ``J_p J qdot = f_2d`` (an edge force only its normal
+    component ``n^T J_p J qdot = n^T f_edge``); their normal equations' right side is
+    the generalized force ``f_q = (J_p J)^T f_2d`` of Sec. 3.3.
+
+    Parameters
+    ----------
+    model, frames, camera
+    forces : sequence of PointForces
+        Edge and flow forces.
+    rows : Rows, optional
+        Constraint rows of Eq. (9) from :func:`~handtrack.cues.shading.shading_rows`.
+    config : CueConfig, optional
+        Cue weights and ``damping`` (relative to the normal matrix's diagonal).
+    method : {"lstsq", "lagrange"}
+        ``"lstsq"``: one weighted, damped least-squares problem of all rows.
+        ``"lagrange"``: Eq. (9) as a constraint (Sec. 5): ``qdot`` is restricted to
+        the least-squares solutions of the weighted Eq. (9) rows (``qdot = A^+ b + N z``
+        with ``N`` the null space of ``A``, the Lagrange-multiplier solution of the
+        consistent part of the constraint) and the forces choose ``z``.
+    free : ndarray, shape (26,), bool, optional
+        DOF allowed to move (e.g. not locked at a joint limit); default all.
+
+    Returns
+    -------
+    QdotSolution
+    """
+    config = config or CueConfig()
+    if method not in ("lstsq", "lagrange"):
+        raise ValueError(f"method must be 'lstsq' or 'lagrange', not {method!r}")
+    free = np.ones(N_DOF, bool) if free is None else np.asarray(free, bool)
+    blocks = {}
+    for fs in forces:
+        if len(fs):
+            A, b, w = _force_rows(model, frames, camera, fs, config)
+            if fs.cue in blocks:
+                A0, b0, w0 = blocks[fs.cue]
+                A, b, w = np.vstack([A0, A]), np.concatenate([b0, b]), np.concatenate([w0, w])
+            blocks[fs.cue] = (A, b, w)
+    if rows is not None and len(rows):
+        blocks["shading"] = (rows.A, rows.b, rows.weight)
+
+    idx = np.flatnonzero(free)
+    qdot = np.zeros(N_DOF)
+    if method == "lagrange" and "shading" in blocks:
+        A, b, w = blocks["shading"]
+        sw = np.sqrt(w)
+        As, bs = A[:, idx] * sw[:, None], b * sw
+        U, s, Vt = np.linalg.svd(As, full_matrices=True)
+        tol = max(As.shape) * np.finfo(float).eps * (s[0] if len(s) else 0.0) * 1e6
+        r = int(np.sum(s > tol))
+        x0 = Vt[:r].T @ ((U[:, :r].T @ bs) / s[:r])  # A^+ b: least squares of Eq. (9)
+        N = Vt[r:].T  # null space of A: the forces act only there
+        others = [v for k, v in blocks.items() if k != "shading"]
+        if others and N.shape[1]:
+            Ao = np.vstack([a[:, idx] for a, _, _ in others])
+            bo = np.concatenate([bb for _, bb, _ in others])
+            wo = np.concatenate([ww for _, _, ww in others])
+            M = Ao @ N
+            H = M.T @ (wo[:, None] * M)
+            g = M.T @ (wo * (bo - Ao @ x0))
+            z = _damped_solve(H, g, config.damping)
+            x0 = x0 + N @ z
+        qdot[idx] = x0
+    elif blocks:
+        H = np.zeros((len(idx), len(idx)))
+        g = np.zeros(len(idx))
+        for A, b, w in blocks.values():
+            Af = A[:, idx]
+            H += Af.T @ (w[:, None] * Af)
+            g += Af.T @ (w * b)
+        qdot[idx] = _damped_solve(H, g, config.damping)
+    cost = {k: float(np.sum(w * (A @ qdot - b) ** 2)) for k, (A, b, w) in blocks.items()}
+    n_rows = {k: len(b) for k, (_, b, _) in blocks.items()}
+    return QdotSolution(qdot=qdot, cost=cost, n_rows=n_rows)
+
+
+def _damped_solve(H: np.ndarray, g: np.ndarray, damping: float) -> np.ndarray:
+    """Solve ``(H + damping diag(H) + eps) x = g``; unobserved DOF get zero."""
+    d = np.diag(H).copy()
+    scale = d.max() if d.size and d.max() > 0 else 1.0
+    Hd = H + np.diag(damping * d + 1e-12 * scale)
+    return np.linalg.solve(Hd, g)
