@@ -1,0 +1,168 @@
+"""The intensity monitor of Lu et al. (2003), Sec. 1 and Fig. 2(c, d).
+
+"To avoid unnecessary calculations of the shading constraint we monitor the
+intensity changes in several hand areas during tracking and use it only if these
+changes are significant." A few small smooth areas of the hand are chosen once
+(model points, so they move with the hand); each frame their mean intensities are
+read at the projected positions, and the shading term of Eq. (9) is switched on
+while the median absolute per-frame change exceeds ``CueConfig.monitor_threshold``.
+Every switch is logged on the ``handtrack.cues`` logger (INFO).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from ..camera import Camera
+from ..kinematics import LinkFrames, points_world
+from ..model import HandModel
+from ._image import as_float
+from .config import CueConfig
+from .flow import interior_points
+
+__all__ = ["IntensityMonitor", "MonitorReading", "choose_patches", "patch_means"]
+
+log = logging.getLogger("handtrack.cues")
+
+
+def patch_means(gray: np.ndarray, uv: np.ndarray, radius: int) -> np.ndarray:
+    """Mean intensity of square patches of side ``2 radius + 1`` centred at ``uv``.
+
+    Parameters
+    ----------
+    gray : ndarray, shape (H, W), uint8 or float in [0, 1]
+    uv : ndarray, shape (n, 2), px
+    radius : int, px
+
+    Returns
+    -------
+    means : ndarray, shape (n,), intensity in [0, 1]; NaN for a patch off the frame.
+    """
+    g = as_float(gray)
+    h, w = g.shape
+    out = np.full(len(uv), np.nan)
+    c = np.rint(np.asarray(uv, float)).astype(int)
+    for i, (x, y) in enumerate(c):
+        if radius <= x < w - radius and radius <= y < h - radius:
+            out[i] = float(g[y - radius : y + radius + 1, x - radius : x + radius + 1].mean())
+    return out
+
+
+def choose_patches(render, model: HandModel, gray: np.ndarray, config: CueConfig | None = None):
+    """Choose the monitored areas: the smoothest spot of each of the largest segments.
+
+    Parameters
+    ----------
+    render
+        The model's projection fitted to ``gray`` (see
+        :func:`~handtrack.cues.flow.interior_points`).
+    model : HandModel
+    gray : ndarray, shape (H, W)
+        The frame the model is fitted to.
+    config : CueConfig, optional
+        ``monitor_patches``, ``monitor_radius``.
+
+    Returns
+    -------
+    link : ndarray, shape (n,), int
+    local : ndarray, shape (n, 3)
+        Model points at the patch centres (``n <= monitor_patches``).
+    """
+    config = config or CueConfig()
+    r = config.monitor_radius
+    pts = interior_points(render, model, step=2, margin=r + 3.0, depth_jump_mm=config.depth_jump_mm)
+    if len(pts) == 0:
+        return np.zeros(0, int), np.zeros((0, 3))
+    g = as_float(gray)
+    k = 2 * r + 1
+    mean = cv2.blur(g, (k, k))
+    var = cv2.blur(g * g, (k, k)) - mean * mean  # local variance: small = smooth
+    xs, ys = pts.uv[:, 0].astype(int), pts.uv[:, 1].astype(int)
+    v = var[ys, xs]
+    parts, counts = np.unique(pts.part, return_counts=True)
+    chosen = []
+    for p in parts[np.argsort(-counts, kind="stable")][: config.monitor_patches]:
+        idx = np.flatnonzero(pts.part == p)
+        chosen.append(idx[np.argmin(v[idx])])
+    chosen = np.asarray(chosen, int)
+    return pts.link[chosen], pts.local[chosen]
+
+
+@dataclass(frozen=True)
+class MonitorReading:
+    """One frame of the intensity monitor.
+
+    Attributes
+    ----------
+    means : ndarray, shape (n,)
+        Patch means, intensity in [0, 1].
+    change : float
+        Median absolute change of the means since the previous frame (0 on the first).
+    use_shading : bool
+        Whether the shading term of Eq. (9) should be used for this frame.
+    """
+
+    means: np.ndarray
+    change: float
+    use_shading: bool
+
+
+class IntensityMonitor:
+    """Watch the mean intensity of a few small smooth hand areas (Sec. 1, Fig. 2d).
+
+    Parameters
+    ----------
+    link, local : ndarray
+        The patch centres as model points (:func:`choose_patches`).
+    config : CueConfig, optional
+        ``monitor_threshold`` (intensity per frame) and ``monitor_radius``.
+    """
+
+    def __init__(self, link: np.ndarray, local: np.ndarray, config: CueConfig | None = None):
+        self.link = np.asarray(link, int)
+        self.local = np.asarray(local, float).reshape(-1, 3)
+        self.config = config or CueConfig()
+        self.prev: np.ndarray | None = None
+        self.active = False
+        self.frame = -1
+        self.history: list[MonitorReading] = []
+
+    def update(self, gray: np.ndarray, frames: LinkFrames, camera: Camera) -> MonitorReading:
+        """Read the patches in a new frame at the model's current pose.
+
+        Parameters
+        ----------
+        gray : ndarray, shape (H, W)
+        frames : LinkFrames
+            The model's pose for this frame (the patch centres are projected with it).
+        camera : Camera
+
+        Returns
+        -------
+        MonitorReading
+        """
+        self.frame += 1
+        uv = camera.project(points_world(frames, self.link, self.local))
+        means = patch_means(gray, uv, self.config.monitor_radius)
+        if self.prev is None:
+            change = 0.0
+        else:
+            d = np.abs(means - self.prev)
+            d = d[np.isfinite(d)]
+            change = float(np.median(d)) if d.size else 0.0
+        self.prev = means
+        use = change > self.config.monitor_threshold
+        if use != self.active:
+            log.info(
+                "frame %d: intensity change %.4f/frame %s threshold %.4f: shading term %s",
+                self.frame, change, ">" if use else "<=", self.config.monitor_threshold,
+                "on" if use else "off",
+            )
+            self.active = use
+        reading = MonitorReading(means=means, change=change, use_shading=use)
+        self.history.append(reading)
+        return reading

@@ -1,0 +1,60 @@
+"""The intensity monitor of Sec. 1 / Fig. 2(d)."""
+
+import logging
+from types import SimpleNamespace
+
+import numpy as np
+
+from handtrack.camera import Camera
+from handtrack.cues import CueConfig, IntensityMonitor, choose_patches, patch_means
+from handtrack.kinematics import forward_kinematics
+from handtrack.model import HandModel
+
+
+def test_patch_means_average_a_square_and_ignore_patches_off_the_frame():
+    img = np.zeros((50, 60), np.float32)
+    img[20:25, 30:35] = 1.0
+    m = patch_means(img, np.array([[32.0, 22.0], [32.0, 25.0], [1.0, 1.0]]), radius=2)
+    assert m[0] == 1.0
+    assert abs(m[1] - 0.4) < 1e-6  # rows 23..27, two of them bright
+    assert np.isnan(m[2])
+
+
+def test_monitor_switches_the_shading_term_on_significant_changes(caplog):
+    model = HandModel.default()
+    camera = Camera.from_fov(640, 480, 60)
+    frames = forward_kinematics(model, model.rest_pose((0, 0, 450), (np.pi, 0, 0)))
+    link = model.part_link[[0, 0, 2, 5]]
+    local = np.array([[0.0, 0.5, -0.5], [0.2, 0.3, -0.5], [0.0, 0.5, 0.0], [0.0, 0.5, 0.0]])
+    mon = IntensityMonitor(link, local, CueConfig(monitor_threshold=0.005))
+    levels = [0.5, 0.5, 0.502, 0.52, 0.54, 0.54]
+    with caplog.at_level(logging.INFO, logger="handtrack.cues"):
+        use = [mon.update(np.full((480, 640), v), frames, camera).use_shading for v in levels]
+    assert use == [False, False, False, True, True, False]
+    changes = [r.change for r in mon.history]
+    np.testing.assert_allclose(changes, [0, 0, 0.002, 0.018, 0.02, 0], atol=1e-6)
+    msgs = [r.getMessage() for r in caplog.records]
+    assert len(msgs) == 2 and "frame 3" in msgs[0] and "on" in msgs[0]
+    assert "frame 5" in msgs[1] and msgs[1].endswith("off")
+
+
+def test_patches_are_chosen_in_smooth_areas_one_per_large_segment():
+    rng = np.random.default_rng(0)
+    model = HandModel.default()
+    part = np.full((200, 300), -1, np.int16)
+    part[20:180, 20:150] = 0
+    part[20:180, 160:280] = 4
+    depth = np.where(part >= 0, 400.0, np.inf)
+    local = np.zeros((200, 300, 3))
+    local[..., 0], local[..., 1] = np.meshgrid(np.arange(300), np.arange(200))
+    render = SimpleNamespace(part=part, depth=depth, local=local, normal=np.zeros((200, 300, 3)))
+    gray = rng.uniform(0, 1, (200, 300)).astype(np.float32)  # rough everywhere ...
+    gray[100:120, 60:80] = 0.5  # ... but one smooth spot on part 0
+    gray[40:60, 200:220] = 0.3  # ... and one on part 4
+    link, loc = choose_patches(render, model, gray, CueConfig(monitor_patches=6, monitor_radius=2))
+    assert sorted(link) == sorted(model.part_link[[0, 4]])
+    for lk, (x, y) in zip(link, loc[:, :2], strict=True):
+        if lk == model.part_link[0]:
+            assert 62 <= x <= 77 and 102 <= y <= 117
+        else:
+            assert 202 <= x <= 217 and 42 <= y <= 57
