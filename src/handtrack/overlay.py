@@ -1,0 +1,318 @@
+"""The projected wire frame of the hand model over video frames (as in Fig. 3-4).
+
+:func:`wireframe` computes, for one pose, the image polylines of every model part (the
+palm box's 12 edges; each phalanx cylinder's two end ellipses and its two silhouette
+lines) and the 21 keypoints with their bones; :func:`draw_wireframe` draws them, one
+colour per finger; :func:`write_overlay_video` writes a whole sequence as an mp4
+(OpenCV ``VideoWriter``, ``mp4v``) and optionally PNG frames.
+
+Projection uses the camera's lens distortion (the overlay goes on the original frames,
+docs/conventions.md). Lines of parts behind the camera are left out.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from .camera import Camera
+from .errors import InputError
+from .io import PoseSequence
+from .kinematics import LinkFrames, forward_kinematics, points_world
+from .model import FINGER_NAMES, HandModel
+
+__all__ = [
+    "BONES",
+    "COLORS",
+    "Polyline",
+    "Wireframe",
+    "draw_wireframe",
+    "wireframe",
+    "write_overlay_video",
+]
+
+#: BGR colour of the palm and of each finger.
+COLORS = {
+    "palm": (235, 235, 235),
+    "thumb": (60, 60, 255),
+    "index": (0, 215, 255),
+    "middle": (70, 215, 70),
+    "ring": (255, 190, 40),
+    "little": (255, 90, 230),
+}
+#: The 21-keypoint skeleton (MediaPipe connections).
+BONES = (
+    (0, 1), (1, 2), (2, 3), (3, 4),
+    (0, 5), (5, 6), (6, 7), (7, 8),
+    (5, 9), (9, 10), (10, 11), (11, 12),
+    (9, 13), (13, 14), (14, 15), (15, 16),
+    (13, 17), (0, 17), (17, 18), (18, 19), (19, 20),
+)  # fmt: skip
+_BOX_EDGES = (
+    (0, 1), (2, 3), (4, 5), (6, 7),  # along z
+    (0, 2), (1, 3), (4, 6), (5, 7),  # along y
+    (0, 4), (1, 5), (2, 6), (3, 7),  # along x
+)  # fmt: skip
+_NEAR_MM = 1.0
+_SHIFT = 4  # sub-pixel drawing: coordinates in 1/16 px
+
+
+def _finger_of_keypoint(k: int) -> str:
+    return "palm" if k == 0 else FINGER_NAMES[(k - 1) // 4]
+
+
+def _finger_of_part(part: int) -> str:
+    return "palm" if part == 0 else FINGER_NAMES[(part - 1) // 3]
+
+
+@dataclass(frozen=True)
+class Polyline:
+    """One line of the wire frame.
+
+    Attributes
+    ----------
+    uv : ndarray, shape (N, 2), px
+    closed : bool
+    part : int
+        Model part (0 palm, 1..15 phalanges; -1 for a bone of the skeleton).
+    finger : str
+        ``"palm"`` or a finger name (picks the colour).
+    """
+
+    uv: np.ndarray
+    closed: bool
+    part: int
+    finger: str
+
+
+@dataclass(frozen=True)
+class Wireframe:
+    """The projected wire frame of one pose.
+
+    Attributes
+    ----------
+    outlines : list of Polyline
+        Part outlines.
+    bones : list of Polyline
+        The skeleton, one two-point polyline per bone in :data:`BONES`.
+    keypoints2d : ndarray, shape (21, 2), px
+    keypoint_visible : ndarray, shape (21,), bool
+        In front of the camera.
+    """
+
+    outlines: list
+    bones: list
+    keypoints2d: np.ndarray
+    keypoint_visible: np.ndarray
+
+
+def _project(camera: Camera, x: np.ndarray) -> tuple[np.ndarray, bool]:
+    """Pixels of world points (N, 3) and whether all of them are in front of the camera."""
+    xc = camera.world_to_camera(x)
+    if np.any(xc[:, 2] <= _NEAR_MM):
+        return np.zeros((len(x), 2)), False
+    return camera.project_camera(xc, distort=True), True
+
+
+def _cylinder_lines(frames: LinkFrames, link: int, camera: Camera, n: int):
+    """End ellipses and the two silhouette lines of a phalanx, in unit-local coordinates."""
+    th = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
+    ring = np.stack([0.5 * np.cos(th), np.zeros(n), 0.5 * np.sin(th)], 1)
+    lines = [(ring, True), (ring + [0.0, 1.0, 0.0], True)]
+    # Silhouette generators: (o_x/a) cos th + (o_z/b) sin th = 1, with o the camera
+    # centre in the link frame and (a, b) the semi-axes (render.contour_points uses the
+    # same tangency condition).
+    a, b = frames.dims[link, 0] / 2, frames.dims[link, 2] / 2
+    o = frames.R[link].T @ (camera.T_c - frames.p[link])
+    A, B = o[0] / a, o[2] / b
+    rho = np.hypot(A, B)
+    if rho > 1.0:
+        phi = np.arctan2(B, A)
+        for t in (phi + np.arccos(1 / rho), phi - np.arccos(1 / rho)):
+            c, s = 0.5 * np.cos(t), 0.5 * np.sin(t)
+            lines.append((np.array([[c, 0.0, s], [c, 1.0, s]]), False))
+    return lines
+
+
+def wireframe(
+    model: HandModel,
+    q: np.ndarray,
+    camera: Camera,
+    shape: np.ndarray | None = None,
+    n_ellipse: int = 20,
+) -> Wireframe:
+    """The projected wire frame of the model at one pose.
+
+    Parameters
+    ----------
+    model : HandModel
+    q : ndarray, shape (26,)
+        Pose, world frame.
+    camera : Camera
+    shape : ndarray, shape (16, 3), optional
+        Part scales; default all ones.
+    n_ellipse : int
+        Points per end ellipse of a cylinder.
+    """
+    frames = forward_kinematics(model, q, shape)
+    outlines = []
+    # palm box: corners in unit-local coordinates
+    corners = np.array([[x, y, z] for x in (-0.5, 0.5) for y in (0.0, 1.0) for z in (-0.5, 0.5)])
+    uv, ok = _project(camera, points_world(frames, np.zeros(8, int), corners))
+    if ok:
+        for i, j in _BOX_EDGES:
+            outlines.append(Polyline(uv[[i, j]], False, 0, "palm"))
+    for part in range(1, len(model.part_link)):
+        link = int(model.part_link[part])
+        for u, closed in _cylinder_lines(frames, link, camera, n_ellipse):
+            uv, ok = _project(camera, points_world(frames, np.full(len(u), link), u))
+            if ok:
+                outlines.append(Polyline(uv, closed, part, _finger_of_part(part)))
+    kp3 = points_world(frames, model.keypoint_link, model.keypoint_local)
+    kpc = camera.world_to_camera(kp3)
+    vis = kpc[:, 2] > _NEAR_MM
+    kp2 = np.full((21, 2), np.nan)
+    kp2[vis] = camera.project_camera(kpc[vis], distort=True)
+    bones = [
+        Polyline(kp2[[i, j]], False, -1, _finger_of_keypoint(j))
+        for i, j in BONES
+        if vis[i] and vis[j]
+    ]
+    return Wireframe(outlines, bones, kp2, vis)
+
+
+def _pts(uv: np.ndarray) -> np.ndarray:
+    return np.rint(uv * (1 << _SHIFT)).astype(np.int32).reshape(-1, 1, 2)
+
+
+def draw_wireframe(
+    image: np.ndarray,
+    model: HandModel,
+    q: np.ndarray,
+    camera: Camera,
+    shape: np.ndarray | None = None,
+    thickness: int = 1,
+    keypoints: bool = True,
+    text: str | None = None,
+) -> np.ndarray:
+    """Draw the projected wire frame of a pose over an image.
+
+    Parameters
+    ----------
+    image : ndarray, shape (H, W, 3) or (H, W), uint8
+        BGR or grey; not modified.
+    model, q, camera, shape
+        As :func:`wireframe`.
+    thickness : int
+        Line width, px.
+    keypoints : bool
+        Also draw the 21 keypoints and the skeleton.
+    text : str, optional
+        A caption in the top-left corner.
+
+    Returns
+    -------
+    out : ndarray, shape (H, W, 3), uint8
+    """
+    out = cv2.cvtColor(image, cv2.COLOR_GRAY2BGR) if image.ndim == 2 else image.copy()
+    wf = wireframe(model, q, camera, shape)
+    for line in wf.outlines:
+        cv2.polylines(out, [_pts(line.uv)], line.closed, COLORS[line.finger], thickness,
+                      cv2.LINE_AA, _SHIFT)  # fmt: skip
+    if keypoints:
+        for line in wf.bones:
+            cv2.polylines(out, [_pts(line.uv)], False, (255, 255, 255), 1, cv2.LINE_AA, _SHIFT)
+        for k in np.flatnonzero(wf.keypoint_visible):
+            centre = tuple(int(c) for c in _pts(wf.keypoints2d[k]).ravel())
+            color = COLORS[_finger_of_keypoint(int(k))]
+            cv2.circle(out, centre, 3 << _SHIFT, color, -1, cv2.LINE_AA, _SHIFT)
+            cv2.circle(out, centre, 3 << _SHIFT, (0, 0, 0), 1, cv2.LINE_AA, _SHIFT)
+    if text:
+        scale = max(out.shape[0] / 960, 0.35)
+        org = (6, int(6 + 22 * scale))
+        cv2.putText(out, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 3, cv2.LINE_AA)
+        cv2.putText(out, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, (255, 255, 255), 1,
+                    cv2.LINE_AA)  # fmt: skip
+    return out
+
+
+def write_overlay_video(
+    frames: Iterable,
+    poses: PoseSequence | np.ndarray,
+    model: HandModel,
+    camera: Camera,
+    path: str | Path,
+    fps: float = 30.0,
+    png_dir: str | Path | None = None,
+    shape: np.ndarray | None = None,
+    caption: str | None = "frame {index}",
+) -> Path:
+    """Write the wire frame of every pose over its frame as an mp4.
+
+    Parameters
+    ----------
+    frames : iterable
+        Images (H, W, 3) uint8 BGR in order, or ``(index, image)`` pairs (what
+        :class:`handtrack.io.FrameSource` yields).
+    poses : PoseSequence or ndarray, shape (F, 26)
+        A frame gets the pose whose index equals its own (for an array: the pose at
+        that position); a frame without a pose is written as it is.
+    model : HandModel
+    camera : Camera
+    path : str or Path
+        The ``.mp4`` to write; written to a temporary file and renamed at the end.
+    fps : float
+    png_dir : str or Path, optional
+        Also write each overlay frame as ``png_dir/000000.png ...``.
+    shape : ndarray, shape (16, 3), optional
+        Part scales for an array of poses (a PoseSequence carries its own).
+    caption : str or None
+        Format string of the caption (``{index}``: frame index); None for none.
+
+    Returns
+    -------
+    path : Path
+    """
+    path = Path(path)
+    if isinstance(poses, PoseSequence):
+        by_index = {int(i): q for i, q in zip(poses.index, poses.q, strict=True)}
+        shape = poses.shape
+    else:
+        by_index = dict(enumerate(np.atleast_2d(np.asarray(poses, float))))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if png_dir is not None:
+        png_dir = Path(png_dir)
+        png_dir.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}{path.suffix or '.mp4'}")
+    writer = None
+    try:
+        for n, item in enumerate(frames):
+            index, image = item if isinstance(item, tuple) else (n, item)
+            if index in by_index:
+                text = caption.format(index=index) if caption else None
+                image = draw_wireframe(image, model, by_index[index], camera, shape, text=text)
+            elif image.ndim == 2:
+                image = cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)
+            if writer is None:
+                size = (image.shape[1], image.shape[0])
+                writer = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*"mp4v"), fps, size)
+                if not writer.isOpened():
+                    raise InputError(path, "cannot open an mp4 video writer (OpenCV, mp4v)")
+            writer.write(image)
+            if png_dir is not None:
+                cv2.imwrite(str(png_dir / f"{index:06d}.png"), image)
+        if writer is None:
+            raise InputError(path, "no frames to write")
+        writer.release()
+        writer = None
+        tmp.replace(path)
+    finally:
+        if writer is not None:
+            writer.release()
+        tmp.unlink(missing_ok=True)
+    return path
