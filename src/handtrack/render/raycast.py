@@ -1,0 +1,424 @@
+"""Analytic ray casting of convex primitives with a z-buffer, and depth-buffer visibility.
+
+For each primitive only the pixels of its projected bounding box are cast: the rays
+``d = K^-1 [u, v, 1]`` (z component 1, so the ray parameter *is* the camera z) are moved
+into the primitive frame and intersected in closed form; a z-buffer keeps the nearest
+hit. Normals and unit-local coordinates are computed afterwards for the winning pixels
+only, from the depth buffer, all primitives of a kind at once.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..camera import Camera
+from ..kinematics import forward_kinematics
+from ..model import HandModel
+from .primitives import Primitive, model_primitives
+
+__all__ = ["RenderResult", "render", "render_model", "visible"]
+
+
+@dataclass(frozen=True)
+class RenderResult:
+    """Buffers of one rendering.
+
+    Attributes
+    ----------
+    depth : ndarray, shape (H, W), float32, mm
+        Camera-frame z of the nearest surface; ``inf`` on the background.
+    prim : ndarray, shape (H, W), int16
+        Index into :attr:`primitives` of the surface seen, -1 on the background.
+    part : ndarray, shape (H, W), int16
+        Part id of the surface seen, -1 on the background.
+    normal : ndarray, shape (H, W, 3), float32, or None
+        Unit outward surface normal, camera frame; zero on the background.
+    local : ndarray, shape (H, W, 3), float32, or None
+        Unit-local coordinates of the hit point on its link (:attr:`link`): with
+        ``kinematics.points_world`` they give back the 3D point; zero on the background.
+    primitives : tuple of Primitive
+        What was rendered.
+    bboxes : ndarray, shape (P, 4), int
+        Pixel window ``(v0, v1, u0, u1)`` cast for each primitive (empty if ``v1 <= v0``).
+    """
+
+    depth: np.ndarray
+    prim: np.ndarray
+    part: np.ndarray
+    normal: np.ndarray | None
+    local: np.ndarray | None
+    primitives: tuple
+    bboxes: np.ndarray
+
+    @property
+    def silhouette(self) -> np.ndarray:
+        """Foreground mask, shape (H, W), bool."""
+        return self.prim >= 0
+
+    @property
+    def link(self) -> np.ndarray:
+        """Link of the surface seen, shape (H, W), int16, -1 on the background."""
+        lut = np.array([pr.link for pr in self.primitives] + [-1], np.int16)
+        return lut[self.prim]
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """Image size ``(H, W)``."""
+        return self.depth.shape
+
+    def points(self, camera: Camera) -> tuple[np.ndarray, np.ndarray]:
+        """Foreground pixels and their camera-frame 3D points.
+
+        Returns
+        -------
+        uv : ndarray, shape (N, 2), px
+        xc : ndarray, shape (N, 3), mm, camera frame (``camera.unproject`` of the depth)
+        """
+        v, u = np.nonzero(self.silhouette)
+        uv = np.stack([u, v], 1).astype(float)
+        return uv, camera.unproject(uv, self.depth[v, u])
+
+
+# ---------------------------------------------------------------------- geometry helpers
+def pixel_rays(camera: Camera) -> tuple[np.ndarray, np.ndarray, float]:
+    """Separable ray coordinates ``x_n = xu[u] + k * yv[v]``, ``y_n = yv[v]`` (z = 1).
+
+    Returns
+    -------
+    xu : ndarray, shape (W,)
+    yv : ndarray, shape (H,)
+    k : float
+        ``-s / fx`` for the skew ``s = K[0, 1]``.
+    """
+    K = camera.K
+    yv = (np.arange(camera.height) - K[1, 2]) / K[1, 1]
+    xu = (np.arange(camera.width) - K[0, 2]) / K[0, 0]
+    return xu, yv, -K[0, 1] / K[0, 0]
+
+
+def camera_poses(primitives, camera: Camera) -> tuple[np.ndarray, np.ndarray]:
+    """Poses of the primitive frames in the camera frame.
+
+    Returns
+    -------
+    Rc : ndarray, shape (P, 3, 3)
+    pc : ndarray, shape (P, 3), mm
+        ``x_cam = Rc x_prim + pc``.
+    """
+    R = np.array([pr.R for pr in primitives]).reshape(-1, 3, 3)
+    p = np.array([pr.p for pr in primitives]).reshape(-1, 3)
+    Rl = np.array([pr.R_local for pr in primitives]).reshape(-1, 3, 3)
+    pl = np.array([pr.p_local for pr in primitives]).reshape(-1, 3)
+    Rw = R @ Rl
+    pw = p + np.einsum("pij,pj->pi", R, pl)
+    return camera.R @ Rw, pw @ camera.R.T + camera.t
+
+
+def _bboxes(primitives, Rc, pc, camera: Camera, near: float) -> np.ndarray:
+    """Pixel windows ``(v0, v1, u0, u1)`` (P, 4) holding each primitive's projection."""
+    P = len(primitives)
+    lo = np.array([pr.local_bounds()[0] for pr in primitives]).reshape(P, 3)
+    hi = np.array([pr.local_bounds()[1] for pr in primitives]).reshape(P, 3)
+    sel = np.array([[a, b, c] for a in (0, 1) for b in (0, 1) for c in (0, 1)], bool)
+    corners = np.where(sel[None], hi[:, None], lo[:, None])  # (P, 8, 3)
+    X = np.einsum("pij,pkj->pki", Rc, corners) + pc[:, None]
+    z = X[..., 2]
+    H, W = camera.height, camera.width
+    with np.errstate(divide="ignore", invalid="ignore"):
+        uv = camera.project_camera(X.reshape(-1, 3)).reshape(P, 8, 2)
+    out = np.zeros((P, 4), int)
+    ok = np.all(z > near, 1)
+    if ok.any():
+        mn = np.floor(uv[ok].min(1))
+        mx = np.ceil(uv[ok].max(1)) + 1
+        out[ok, 0] = np.clip(mn[:, 1], 0, H)
+        out[ok, 1] = np.clip(mx[:, 1], 0, H)
+        out[ok, 2] = np.clip(mn[:, 0], 0, W)
+        out[ok, 3] = np.clip(mx[:, 0], 0, W)
+    straddle = np.any(z > near, 1) & ~ok  # crosses the near plane: cast the whole image
+    out[straddle] = [0, H, 0, W]
+    empty = np.array([pr.is_empty for pr in primitives], bool).reshape(P)
+    out[empty] = 0
+    return out
+
+
+# ---------------------------------------------------------------------- intersections
+# Each takes the primitive, the camera centre o (3,) and the ray directions d (3 arrays
+# of one shape) in the primitive frame, and returns the entry parameter t (= camera z)
+# and a hit mask. Quadratics use the Lagrange form |d|^2 - |o x d|^2 of the
+# discriminant, which does not cancel when the camera is far compared with the solid.
+def _slab(o, d, lo, hi):
+    inv = 1.0 / d
+    t1 = (lo - o) * inv
+    t2 = (hi - o) * inv
+    return np.minimum(t1, t2), np.maximum(t1, t2)
+
+
+def _hit_box(prim, o, d):
+    lo, hi = prim.local_bounds()
+    tn, tf = _slab(o[0], d[0], lo[0], hi[0])
+    for k in (1, 2):
+        a, b = _slab(o[k], d[k], lo[k], hi[k])
+        np.maximum(tn, a, out=tn)
+        np.minimum(tf, b, out=tf)
+    return tn, tn <= tf
+
+
+def _hit_cylinder(prim, o, d):
+    a, length, b = prim.size[0] / 2, prim.size[1], prim.size[2] / 2
+    dx, dz = d[0] * (1 / a), d[2] * (1 / b)
+    X, Z = o[0] / a, o[2] / b
+    A = dx * dx + dz * dz
+    B = X * dx + Z * dz
+    cr = X * dz - Z * dx
+    disc = A - cr * cr  # = B^2 - A (X^2 + Z^2 - 1)
+    sq = np.sqrt(np.maximum(disc, 0.0))
+    t0 = (-B - sq) / A
+    t1 = (-B + sq) / A
+    s0, s1 = _slab(o[1], d[1], 0.0, length)
+    tn = np.maximum(t0, s0)
+    tf = np.minimum(t1, s1)
+    return tn, (disc >= 0) & (tn <= tf)
+
+
+def _sphere_hit(o, d, r):
+    """Near root of ``|o + t d| = r`` for a centre at the origin: (t, disc)."""
+    A = d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
+    B = o[0] * d[0] + o[1] * d[1] + o[2] * d[2]
+    c0 = o[1] * d[2] - o[2] * d[1]
+    c1 = o[2] * d[0] - o[0] * d[2]
+    c2 = o[0] * d[1] - o[1] * d[0]
+    disc = r * r * A - (c0 * c0 + c1 * c1 + c2 * c2)
+    return (-B - np.sqrt(np.maximum(disc, 0.0))) / A, disc
+
+
+def _hit_ellipsoid(prim, o, d):
+    e = prim.size / 2
+    t, disc = _sphere_hit(o / e, [d[k] * (1 / e[k]) for k in range(3)], 1.0)
+    return t, disc >= 0
+
+
+def _hit_capsule(prim, o, d):
+    # In the round space z' = z / z_ratio the solid is a round cone: the convex hull of
+    # two spheres (r0 at the origin, r1 at (0, length, 0)). Its entry point is on the
+    # conical body when that root lies between the tangency circles, else on a sphere.
+    r0, r1, length, zr, s = prim.capsule_params()
+    o = np.array([o[0], o[1], o[2] / zr])
+    d = [d[0], d[1], d[2] * (1 / zr)]
+    c2 = 1.0 - s * s
+    m4 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
+    m3 = o[0] * d[0] + o[1] * d[1] + o[2] * d[2]
+    m5 = float(o @ o)
+    oy, dy = o[1], d[1]
+    # Body: c^2 |w|^2 - y^2 + 2 r0 s y - r0^2 = 0, w = o + t d, y = w_y.
+    k2 = c2 * m4 - dy * dy
+    k1 = c2 * m3 - oy * dy + r0 * s * dy
+    k0 = c2 * m5 - oy * oy + 2 * r0 * s * oy - r0 * r0
+    h = k1 * k1 - k0 * k2
+    tb = (-k1 - np.sqrt(np.maximum(h, 0.0))) / k2
+    yb = oy + tb * dy
+    body = (h >= 0) & (yb > r0 * s) & (yb < length + r1 * s)
+    ta, da = _sphere_hit(o, d, r0)
+    tc, dc = _sphere_hit(o - [0.0, length, 0.0], d, r1)
+    ts = np.minimum(np.where(da >= 0, ta, np.inf), np.where(dc >= 0, tc, np.inf))
+    return np.where(body, tb, ts), body | (da >= 0) | (dc >= 0)
+
+
+_HIT = {"box": _hit_box, "cylinder": _hit_cylinder, "capsule": _hit_capsule,
+        "ellipsoid": _hit_ellipsoid}
+
+
+# ---------------------------------------------------------------------- normals
+def _normals_local(prim: Primitive, X: np.ndarray) -> np.ndarray:
+    """Outward unit normals (N, 3) at surface points ``X`` (N, 3) in the primitive frame.
+
+    The face of a box or a cylinder is the one the point is closest to.
+    """
+    x, y, z = X[:, 0], X[:, 1], X[:, 2]
+    w, length, t = prim.size
+    n = np.zeros_like(X)
+    if prim.kind == "box":
+        dist = np.abs(np.stack([x + w / 2, w / 2 - x, y, length - y, z + t / 2, t / 2 - z]))
+        face = np.argmin(dist, axis=0)  # (6, N) layout: argmin along the long axis is fast
+        n[np.arange(len(X)), face // 2] = np.where(face % 2, 1.0, -1.0)
+        return n
+    if prim.kind == "cylinder":
+        a, b = w / 2, t / 2
+        side = np.abs(np.hypot(x / a, z / b) - 1.0) * min(a, b) <= np.minimum(
+            np.abs(y), np.abs(length - y))
+        n[:, 0] = np.where(side, x / a**2, 0.0)
+        n[:, 2] = np.where(side, z / b**2, 0.0)
+        n[:, 1] = np.where(side, 0.0, np.where(y > length / 2, 1.0, -1.0))
+    elif prim.kind == "ellipsoid":
+        n = X / (prim.size / 2) ** 2
+    else:
+        r0, r1, length, zr, s = prim.capsule_params()
+        zp = z / zr  # round space
+        ca = np.sqrt(1 - s * s)
+        rad = np.hypot(x, zp)
+        rad = np.where(rad > 0, rad, 1.0)
+        body = np.stack([ca * x / rad, np.full_like(x, s), ca * zp / rad], 1)
+        sph_a = np.stack([x, y, zp], 1) / r0
+        sph_b = np.stack([x, y - length, zp], 1) / r1
+        n = np.where((y < r0 * s)[:, None], sph_a,
+                     np.where((y > length + r1 * s)[:, None], sph_b, body))
+        n[:, 2] /= zr  # normals map with the inverse transpose of z = z_ratio z'
+    return n / np.linalg.norm(n, axis=1, keepdims=True)
+
+
+# ---------------------------------------------------------------------- render
+def render(
+    primitives, camera: Camera, *, need_normals: bool = True, need_local: bool = True,
+    near_mm: float = 1.0,
+) -> RenderResult:
+    """Render convex primitives by analytic ray casting with a z-buffer.
+
+    Parameters
+    ----------
+    primitives : sequence of Primitive
+        Posed in the world frame.
+    camera : Camera
+        Intrinsics and extrinsics; the image is the ideal pinhole image of ``K``.
+    need_normals, need_local : bool
+        Also fill :attr:`RenderResult.normal` / :attr:`RenderResult.local`.
+    near_mm : float
+        Near clipping distance (camera z), mm.
+
+    Returns
+    -------
+    RenderResult
+        Buffers of shape (H, W) = ``(camera.height, camera.width)``.
+    """
+    primitives = tuple(primitives)
+    for pr in primitives:
+        if not isinstance(pr, Primitive):
+            raise TypeError(f"render expects Primitive objects, got {type(pr).__name__}")
+    H, W = camera.height, camera.width
+    P = len(primitives)
+    zbuf = np.full((H, W), np.inf)
+    pbuf = np.full((H, W), -1, np.int16)
+    qbuf = np.full((H, W), -1, np.int16)
+    if P == 0:
+        return RenderResult(zbuf.astype(np.float32), pbuf, qbuf, None, None, (),
+                            np.zeros((0, 4), int))
+    xu, yv, kskew = pixel_rays(camera)
+    Rc, pc = camera_poses(primitives, camera)
+    bboxes = _bboxes(primitives, Rc, pc, camera, near_mm)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        for i, prim in enumerate(primitives):
+            v0, v1, u0, u1 = bboxes[i]
+            if v1 <= v0 or u1 <= u0:
+                continue
+            M = Rc[i].T  # camera -> primitive frame
+            o = -M @ pc[i]  # the camera centre in the primitive frame
+            xs = xu[None, u0:u1]
+            ys = yv[v0:v1, None]
+            d = [(M[k, 0] * xs + M[k, 2]) + (M[k, 1] + M[k, 0] * kskew) * ys for k in range(3)]
+            t, hit = _HIT[prim.kind](prim, o, d)
+            reg = zbuf[v0:v1, u0:u1]
+            win = hit & (t > near_mm) & (t < reg)
+            np.putmask(reg, win, t)
+            np.putmask(pbuf[v0:v1, u0:u1], win, np.int16(i))
+            np.putmask(qbuf[v0:v1, u0:u1], win, np.int16(prim.part))
+    depth = zbuf.astype(np.float32)
+    normal = np.zeros((H, W, 3), np.float32) if need_normals else None
+    local = np.zeros((H, W, 3), np.float32) if need_local else None
+    if need_normals or need_local:
+        _fill_surface(primitives, pbuf, zbuf, Rc, pc, xu, yv, kskew, normal, local)
+    return RenderResult(depth, pbuf, qbuf, normal, local, primitives, bboxes)
+
+
+def _fill_surface(primitives, pbuf, zbuf, Rc, pc, xu, yv, kskew, normal, local):
+    """Write normals and unit-local coordinates of every foreground pixel."""
+    W = pbuf.shape[1]
+    flat = np.flatnonzero(pbuf >= 0)
+    pid = pbuf.ravel()[flat]
+    order = np.argsort(pid, kind="stable")  # group the pixels by primitive
+    flat, pid = flat[order], pid[order]
+    bounds = np.searchsorted(pid, np.arange(len(primitives) + 1))
+    rows, cols = np.divmod(flat, W)
+    z = zbuf.ravel()[flat]
+    Xc = np.stack([(xu[cols] + kskew * yv[rows]) * z, yv[rows] * z, z], 1)
+    nout = np.empty_like(Xc) if normal is not None else None
+    lout = np.empty_like(Xc) if local is not None else None
+    for i, prim in enumerate(primitives):
+        sl = slice(bounds[i], bounds[i + 1])
+        if sl.start == sl.stop:
+            continue
+        Xp = (Xc[sl] - pc[i]) @ Rc[i]  # primitive frame
+        if nout is not None:
+            nout[sl] = _normals_local(prim, Xp) @ Rc[i].T
+        if lout is not None:
+            lout[sl] = (Xp @ prim.R_local.T + prim.p_local) / prim.unit
+    if normal is not None:
+        normal.reshape(-1, 3)[flat] = nout
+    if local is not None:
+        local.reshape(-1, 3)[flat] = lout
+
+
+def render_model(
+    model: HandModel, q: np.ndarray, shape: np.ndarray | None, camera: Camera, **kw
+) -> RenderResult:
+    """Render the tracking model at pose ``q`` (26,) and shape ``shape`` (16, 3) or None.
+
+    Forward kinematics, :func:`~handtrack.render.model_primitives`, :func:`render`
+    (keyword arguments go to :func:`render`). ``result.prim == result.part`` here.
+    """
+    frames = forward_kinematics(model, q, shape)
+    return render(model_primitives(model, frames), camera, **kw)
+
+
+# ---------------------------------------------------------------------- visibility
+def nearest_pixels(uv: np.ndarray, shape) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Nearest pixel of image points.
+
+    Parameters
+    ----------
+    uv : ndarray, shape (N, 2), px
+    shape : tuple (H, W)
+
+    Returns
+    -------
+    rows, cols : ndarray, shape (N,), int
+        Zero where outside.
+    inside : ndarray, shape (N,), bool
+    """
+    H, W = shape
+    c = np.rint(uv[:, 0])
+    r = np.rint(uv[:, 1])
+    with np.errstate(invalid="ignore"):
+        inside = (c >= 0) & (c < W) & (r >= 0) & (r < H)
+    c = np.where(inside, c, 0).astype(np.intp)
+    r = np.where(inside, r, 0).astype(np.intp)
+    return r, c, inside
+
+
+def visible(
+    points_cam: np.ndarray, camera: Camera, result: RenderResult, tol_mm: float = 3.0
+) -> np.ndarray:
+    """Depth-buffer visibility of camera-frame points (Sec. 3.1, "visibility checking").
+
+    Parameters
+    ----------
+    points_cam : ndarray, shape (N, 3), mm, camera frame
+    camera : Camera
+        The camera ``result`` was rendered with.
+    result : RenderResult
+    tol_mm : float
+        A point is visible when it is in front of the camera, projects inside the image
+        and its z is at most the depth buffer at its nearest pixel plus ``tol_mm``. Points
+        on a surface seen at a grazing angle differ from the depth at the pixel centre by
+        a few mm; points occluded by another part are ~10 mm or more behind.
+
+    Returns
+    -------
+    vis : ndarray, shape (N,), bool
+    """
+    X = np.asarray(points_cam, float).reshape(-1, 3)
+    front = X[:, 2] > 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        uv = camera.project_camera(np.where(front[:, None], X, 1.0))
+    r, c, inside = nearest_pixels(uv, result.shape)
+    return front & inside & (X[:, 2] <= result.depth[r, c] + tol_mm)
