@@ -21,6 +21,7 @@ COMMANDS = {
     "synth": ("handtrack.synth.cli", "render a synthetic sequence with ground truth"),
     "demo": ("handtrack.demo", "the main job on the embedded synthetic default"),
     "eval": ("handtrack.evaluate", "compare tracked poses with ground truth"),
+    "overlay": ("handtrack.overlay", "draw the model wire frame of poses over frames (mp4)"),
 }
 
 

@@ -23,8 +23,9 @@ __all__ = ["configure", "run"]
 
 def configure(parser: argparse.ArgumentParser) -> None:
     """Add the options of ``handtrack demo``."""
-    parser.add_argument("--out", default="out/demo", metavar="DIR",
-                        help="output folder (default out/demo)")  # fmt: skip
+    parser.add_argument(
+        "--out", default="out/demo", metavar="DIR", help="output folder (default out/demo)"
+    )
     parser.add_argument("--frames", type=int, default=None, help="frames (default 60)")
     parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     parser.add_argument("--png", action="store_true", help="also write DIR/overlay/*.png")

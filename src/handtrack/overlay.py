@@ -4,7 +4,9 @@
 palm box's 12 edges; each phalanx cylinder's two end ellipses and its two silhouette
 lines) and the 21 keypoints with their bones; :func:`draw_wireframe` draws them, one
 colour per finger; :func:`write_overlay_video` writes a whole sequence as an mp4
-(OpenCV ``VideoWriter``, ``mp4v``) and optionally PNG frames.
+(OpenCV ``VideoWriter``, ``mp4v``) and optionally PNG frames. ``handtrack overlay``
+(:func:`configure`, :func:`run`) does that for a frames folder or video, a poses file and
+a camera file.
 
 Projection uses the camera's lens distortion (the overlay goes on the original frames,
 docs/conventions.md). Lines of parts behind the camera are left out.
@@ -12,8 +14,9 @@ docs/conventions.md). Lines of parts behind the camera are left out.
 
 from __future__ import annotations
 
+import argparse
 import os
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -22,7 +25,7 @@ import numpy as np
 
 from .camera import Camera
 from .errors import InputError
-from .io import PoseSequence
+from .io import PoseSequence, open_frames, read_camera, read_init, read_poses
 from .kinematics import LinkFrames, forward_kinematics, points_world
 from .model import FINGER_NAMES, HandModel
 
@@ -31,7 +34,10 @@ __all__ = [
     "COLORS",
     "Polyline",
     "Wireframe",
+    "configure",
+    "draw_clicks",
     "draw_wireframe",
+    "run",
     "wireframe",
     "write_overlay_video",
 ]
@@ -222,8 +228,9 @@ def draw_wireframe(
     out = cv2.cvtColor(image, cv2.COLOR_GRAY2BGR) if image.ndim == 2 else image.copy()
     wf = wireframe(model, q, camera, shape)
     for line in wf.outlines:
-        cv2.polylines(out, [_pts(line.uv)], line.closed, COLORS[line.finger], thickness,
-                      cv2.LINE_AA, _SHIFT)  # fmt: skip
+        cv2.polylines(
+            out, [_pts(line.uv)], line.closed, COLORS[line.finger], thickness, cv2.LINE_AA, _SHIFT
+        )
     if keypoints:
         for line in wf.bones:
             cv2.polylines(out, [_pts(line.uv)], False, (255, 255, 255), 1, cv2.LINE_AA, _SHIFT)
@@ -236,8 +243,9 @@ def draw_wireframe(
         scale = max(out.shape[0] / 960, 0.35)
         org = (6, int(6 + 22 * scale))
         cv2.putText(out, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 3, cv2.LINE_AA)
-        cv2.putText(out, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, (255, 255, 255), 1,
-                    cv2.LINE_AA)  # fmt: skip
+        cv2.putText(
+            out, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, (255, 255, 255), 1, cv2.LINE_AA
+        )
     return out
 
 
@@ -251,6 +259,7 @@ def write_overlay_video(
     png_dir: str | Path | None = None,
     shape: np.ndarray | None = None,
     caption: str | None = "frame {index}",
+    extra: Callable[[int, np.ndarray], np.ndarray] | None = None,
 ) -> Path:
     """Write the wire frame of every pose over its frame as an mp4.
 
@@ -273,6 +282,8 @@ def write_overlay_video(
         Part scales for an array of poses (a PoseSequence carries its own).
     caption : str or None
         Format string of the caption (``{index}``: frame index); None for none.
+    extra : callable, optional
+        ``extra(index, image) -> image`` draws more on each frame (after the wire frame).
 
     Returns
     -------
@@ -298,6 +309,8 @@ def write_overlay_video(
                 image = draw_wireframe(image, model, by_index[index], camera, shape, text=text)
             elif image.ndim == 2:
                 image = cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)
+            if extra is not None:
+                image = extra(index, image)
             if writer is None:
                 size = (image.shape[1], image.shape[0])
                 writer = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*"mp4v"), fps, size)
@@ -316,3 +329,64 @@ def write_overlay_video(
             writer.release()
         tmp.unlink(missing_ok=True)
     return path
+
+
+def draw_clicks(image: np.ndarray, keypoints2d: np.ndarray, size: int = 5) -> np.ndarray:
+    """Draw 2D keypoints (21, 2) px, such as the clicks of an ``init.json``, as crosses."""
+    out = image.copy()
+    for k, (u, v) in enumerate(np.asarray(keypoints2d, float)):
+        if not np.all(np.isfinite([u, v])):
+            continue
+        c = (int(round(u)), int(round(v)))
+        color = COLORS[_finger_of_keypoint(k)]
+        cv2.drawMarker(out, c, (0, 0, 0), cv2.MARKER_CROSS, size * 2 + 2, 3, cv2.LINE_AA)
+        cv2.drawMarker(out, c, color, cv2.MARKER_CROSS, size * 2, 1, cv2.LINE_AA)
+    return out
+
+
+# ---------------------------------------------------------------------- command line
+def configure(parser: argparse.ArgumentParser) -> None:
+    """Add the arguments of ``handtrack overlay``."""
+    parser.add_argument("frames", metavar="FRAMES", help="folder of images or a video file")
+    parser.add_argument("poses", metavar="POSES", help="poses.json or groundtruth.json")
+    parser.add_argument(
+        "--camera", metavar="CAMERA", help="camera.json (default: camera.json beside FRAMES)"
+    )
+    parser.add_argument("--out", required=True, metavar="OUT.mp4", help="the video to write")
+    parser.add_argument("--png", metavar="DIR", help="also write the frames as PNG into DIR")
+    parser.add_argument("--init", metavar="INIT", help="init.json: draw its clicks as crosses")
+    parser.add_argument("--fps", type=float, default=30.0, help="frame rate (default 30)")
+    parser.add_argument("--force", action="store_true", help="overwrite OUT")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Check every input, then write the overlay video."""
+    frames_path = Path(args.frames)
+    camera_path = Path(args.camera) if args.camera else frames_path.parent / "camera.json"
+    out = Path(args.out)
+    if out.exists() and not args.force:
+        raise InputError(out, "exists (use --force to overwrite)")
+    if out.is_dir():
+        raise InputError(out, "is a folder, expected a video file name")
+    if not args.fps > 0:
+        raise InputError("--fps", f"must be positive, got {args.fps}")
+    camera = read_camera(camera_path)
+    poses = read_poses(args.poses)
+    init = read_init(args.init) if args.init else None
+    source = open_frames(frames_path)
+    if (source.width, source.height) != (camera.width, camera.height):
+        raise InputError(
+            frames_path,
+            f"frames are {source.width}x{source.height}, {camera_path} says "
+            f"{camera.width}x{camera.height}",
+        )
+    model = HandModel.default(poses.handedness)
+    extra = None
+    if init is not None:
+
+        def extra(index: int, image: np.ndarray) -> np.ndarray:
+            return draw_clicks(image, init.keypoints2d) if index == init.frame else image
+
+    write_overlay_video(source, poses, model, camera, out, args.fps, args.png, extra=extra)
+    print(f"wrote {out}" + (f" and {args.png}/*.png" if args.png else ""))
+    return 0

@@ -109,7 +109,7 @@ def _rotate_flex(s: np.ndarray, model: HandModel, rng) -> np.ndarray:
     """Fig. 3: rotate, bend the fingers toward the thumb in turn, rotate back."""
     q = np.zeros((len(s), N_DOF))
     turn = _ramp(s, 0.0, 0.25) - _ramp(s, 0.78, 1.0)
-    motion = Rotation.from_rotvec(turn[:, None] * _deg([12.0, 35.0, -12.0]))
+    motion = Rotation.from_rotvec(turn[:, None] * _deg([-12.0, 35.0, -12.0]))
     _global_pose(q, _PALM_TO_CAMERA, motion)
     # Each finger bends (flexion toward the palm, mild abduction toward the thumb for the
     # index, which has room on that side) and straightens, in a wave from index to little.

@@ -1,0 +1,301 @@
+"""File formats (docs/formats.md): round trips, files without "format", every bad input."""
+
+import dataclasses
+import json
+
+import cv2
+import numpy as np
+import pytest
+
+from handtrack.camera import Camera
+from handtrack.errors import InputError
+from handtrack.io import (
+    InitKeypoints,
+    PoseSequence,
+    format_tag,
+    open_frames,
+    read_camera,
+    read_init,
+    read_poses,
+    write_camera,
+    write_init,
+    write_json,
+    write_poses,
+)
+from handtrack.kinematics import rotvec_to_matrix
+from handtrack.model import HandModel
+
+
+def posed_camera():
+    cam = Camera.from_fov(320, 240, 55)
+    R = rotvec_to_matrix(np.array([0.1, -0.2, 0.05]))
+    dist = np.array([-0.1, 0.01, 0.001, -0.002, 0.0005])
+    return Camera(cam.width, cam.height, cam.K, dist, R, np.array([10.0, -5.0, 20.0]))
+
+
+def pose_sequence(kind="groundtruth", n=4, handedness="right"):
+    rng = np.random.default_rng(0)
+    model = HandModel.default(handedness)
+    q = np.stack([model.rest_pose(rotvec=(np.pi, 0, 0)) for _ in range(n)])
+    q[:, 6:] += rng.uniform(0, 0.3, (n, 20))
+    q = model.clip(q)
+    shape = rng.uniform(0.9, 1.1, (16, 3))
+    return PoseSequence.from_poses(model, posed_camera(), q, shape, kind=kind)
+
+
+def assert_camera_equal(a, b):
+    assert (a.width, a.height) == (b.width, b.height)
+    for name in ("K", "dist", "R", "t"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+
+
+def assert_poses_equal(a, b):
+    for f in dataclasses.fields(PoseSequence):
+        x, y = getattr(a, f.name), getattr(b, f.name)
+        if isinstance(x, np.ndarray):
+            np.testing.assert_array_equal(x, y)
+        else:
+            assert x == y, f.name
+
+
+def strip_format(path):
+    data = json.loads(path.read_text())
+    del data["format"]
+    path.write_text(json.dumps(data))
+
+
+def expect_error(fn, path, fragment):
+    with pytest.raises(InputError) as info:
+        fn(path)
+    assert str(path) in str(info.value)  # the message names the file
+    assert fragment in str(info.value)
+    assert "\n" not in str(info.value)  # one line
+
+
+# ---------------------------------------------------------------------- camera.json
+@pytest.mark.parametrize("cam", [Camera.from_fov(640, 480, 60), posed_camera()])
+def test_camera_round_trip(tmp_path, cam):
+    path = write_camera(tmp_path / "camera.json", cam)
+    assert json.loads(path.read_text())["format"] == "handtrack/camera/1"
+    assert_camera_equal(read_camera(path), cam)
+    strip_format(path)
+    assert_camera_equal(read_camera(path), cam)
+
+
+def test_camera_minimal_file_defaults(tmp_path):
+    path = tmp_path / "c.json"
+    path.write_text(json.dumps({"width": 64, "height": 48, "K": np.eye(3).tolist()}))
+    cam = read_camera(path)
+    np.testing.assert_array_equal(cam.R, np.eye(3))
+    np.testing.assert_array_equal(cam.t, np.zeros(3))
+    np.testing.assert_array_equal(cam.dist, np.zeros(5))
+
+
+GOOD_CAMERA = {"width": 64, "height": 48, "K": [[50, 0, 32], [0, 50, 24], [0, 0, 1]]}
+
+
+@pytest.mark.parametrize(
+    "change, fragment",
+    [
+        ({"width": None}, "missing 'width'"),
+        ({"width": -3}, "width must be >= 1"),
+        ({"height": 4.5}, "height must be an integer"),
+        ({"K": [[1, 0, 0], [0, 1, 0]]}, "K must be a 3x3 matrix"),
+        ({"K": [[0, 0, 0], [0, 1, 0], [0, 0, 1]]}, "positive focal lengths"),
+        ({"K": [[1, 0, 0], [0, 1, 0], [0, 0, 2]]}, "K must be [[fx"),
+        ({"K": "abc"}, "K must be"),
+        ({"dist": [0.1, 0.2, 0.3]}, "dist must have 4, 5, 8, 12 or 14"),
+        ({"R": np.diag([1.0, 1.0, -1.0]).tolist()}, "not a rotation"),
+        ({"R": (2 * np.eye(3)).tolist()}, "not a rotation"),
+        ({"t": [1, 2]}, "t must be 3 numbers"),
+        ({"format": "handtrack/init/1"}, "format is 'handtrack/init/1'"),
+        ({"K": [[50, 0, 32], [0, float("nan"), 24], [0, 0, 1]]}, "non-finite"),
+    ],
+)
+def test_camera_bad_content(tmp_path, change, fragment):
+    data = {**GOOD_CAMERA, **change}
+    data = {k: v for k, v in data.items() if v is not None}
+    path = tmp_path / "camera.json"
+    path.write_text(json.dumps(data))
+    expect_error(read_camera, path, fragment)
+
+
+def test_missing_and_malformed_json(tmp_path):
+    expect_error(read_camera, tmp_path / "nope.json", "no such file")
+    expect_error(read_camera, tmp_path, "is a folder")
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"width": 64,\n "height": }')
+    expect_error(read_camera, bad, "not valid JSON (line 2")
+    arr = tmp_path / "list.json"
+    arr.write_text("[1, 2, 3]")
+    expect_error(read_camera, arr, "expected a JSON object")
+    binary = tmp_path / "bin.json"
+    binary.write_bytes(b"\xff\xfe\x00garbage")
+    expect_error(read_camera, binary, "cannot read")
+
+
+# ---------------------------------------------------------------------- init.json
+def test_init_round_trip(tmp_path):
+    rng = np.random.default_rng(1)
+    init = InitKeypoints(rng.uniform(0, 640, (21, 2)), "left", 7)
+    path = write_init(tmp_path / "init.json", init)
+    back = read_init(path)
+    np.testing.assert_array_equal(back.keypoints2d, init.keypoints2d)
+    assert (back.handedness, back.frame) == ("left", 7)
+    strip_format(path)
+    assert read_init(path).handedness == "left"
+
+
+def test_init_frame_defaults_to_zero(tmp_path):
+    path = tmp_path / "init.json"
+    path.write_text(json.dumps({"handedness": "right", "keypoints2d": [[1, 2]] * 21}))
+    assert read_init(path).frame == 0
+
+
+@pytest.mark.parametrize(
+    "data, fragment",
+    [
+        ({"handedness": "right", "keypoints2d": [[1, 2]] * 20}, "keypoints2d must be 21 x [u, v]"),
+        ({"handedness": "right", "keypoints2d": [[1, 2, 3]] * 21}, "keypoints2d must be 21"),
+        ({"handedness": "right", "keypoints2d": [[1, "a"]] * 21}, "keypoints2d must be"),
+        ({"handedness": "right"}, "missing 'keypoints2d'"),
+        ({"handedness": "both", "keypoints2d": [[1, 2]] * 21}, "handedness must be"),
+        ({"keypoints2d": [[1, 2]] * 21}, "missing 'handedness'"),
+        ({"handedness": "right", "keypoints2d": [[1, 2]] * 21, "frame": -1}, "frame must be >= 0"),
+        ({"format": "handtrack/init/2", "handedness": "right"}, "format is"),
+    ],
+)
+def test_init_bad_content(tmp_path, data, fragment):
+    path = tmp_path / "init.json"
+    path.write_text(json.dumps(data))
+    expect_error(read_init, path, fragment)
+
+
+# ---------------------------------------------------------------------- poses.json
+@pytest.mark.parametrize("kind", ["poses", "groundtruth"])
+def test_poses_round_trip_is_exact(tmp_path, kind):
+    seq = pose_sequence(kind)
+    path = write_poses(tmp_path / f"{kind}.json", seq)
+    data = json.loads(path.read_text())
+    assert data["format"] == format_tag(kind)
+    assert data["model"]["dof_limits"][:6] == [None] * 6  # the global DOF have no limits
+    assert len(data["frames"][0]["joints3d"]) == 21
+    assert_poses_equal(read_poses(path), seq)
+
+
+def test_poses_without_format_read_as_poses(tmp_path):
+    seq = pose_sequence("poses")
+    path = write_poses(tmp_path / "p.json", seq)
+    strip_format(path)
+    assert_poses_equal(read_poses(path), seq)
+
+
+def test_from_poses_projects_the_camera_frame_joints():
+    seq = pose_sequence(n=2)
+    cam = posed_camera()
+    np.testing.assert_allclose(seq.joints2d[1], cam.project_camera(seq.joints3d[1], True))
+    assert np.all(seq.joints3d[..., 2] > 0)  # camera frame: in front of the camera
+
+
+def _mutate(data, where, value):
+    keys = where.split(".")
+    target = data
+    for k in keys[:-1]:
+        target = target[int(k)] if k.isdigit() else target[k]
+    last = keys[-1]
+    if value is KeyError:
+        del target[last]
+    else:
+        target[int(last) if last.isdigit() else last] = value
+
+
+@pytest.mark.parametrize(
+    "where, value, fragment",
+    [
+        ("joint_names", ["wrist"] * 21, "joint_names must be"),
+        ("joint_names", KeyError, "missing 'joint_names'"),
+        ("model.dof_names", ["x"] * 26, "dof_names must be"),
+        ("model.dof_limits", [None] * 26, "dof_limits[6] must be [lo, hi]"),
+        ("model.dof_limits", [None] * 20, "dof_limits must be 26"),
+        ("model.handedness", "up", "handedness must be"),
+        ("model.shape", [[1, 1, 1]] * 15, "model.shape must be 16 x 3"),
+        ("model.shape", [[1, 1, -1]] * 16, "positive"),
+        ("model", KeyError, "missing 'model'"),
+        ("frames", [], "frames must be a non-empty list"),
+        ("frames.0.q", [0.0] * 25, "frames[0].q must be 26"),
+        ("frames.1.joints3d", [[0, 0, 0]] * 20, "frames[1].joints3d must be 21 x [x, y, z]"),
+        ("frames.2.joints2d", [[0, 0]] * 22, "frames[2].joints2d must be 21 x [u, v]"),
+        ("frames.0.joints2d", KeyError, "missing 'joints2d'"),
+        ("frames.1.index", 0, "strictly increasing"),
+        ("frames.1.index", "one", "frames[1].index must be an integer"),
+        ("format", "handtrack/camera/1", "format is 'handtrack/camera/1'"),
+    ],
+)
+def test_poses_bad_content(tmp_path, where, value, fragment):
+    path = write_poses(tmp_path / "groundtruth.json", pose_sequence())
+    data = json.loads(path.read_text())
+    _mutate(data, where, value)
+    path.write_text(json.dumps(data))
+    expect_error(read_poses, path, fragment)
+
+
+def test_write_json_is_atomic_and_refuses_nan(tmp_path):
+    path = tmp_path / "x.json"
+    write_json(path, {"a": 1})
+    with pytest.raises(ValueError):
+        write_json(path, {"a": float("nan")})
+    assert json.loads(path.read_text()) == {"a": 1}  # the old file is intact
+    assert [p.name for p in tmp_path.iterdir()] == ["x.json"]
+
+
+# ---------------------------------------------------------------------- frames
+def write_pngs(folder, n, size=(32, 24)):
+    folder.mkdir(parents=True, exist_ok=True)
+    for i in range(n):
+        img = np.full((size[1], size[0], 3), 20 * i, np.uint8)
+        cv2.imwrite(str(folder / f"f{i}.png"), img)
+
+
+def test_frame_folder_sorted_naturally(tmp_path):
+    write_pngs(tmp_path / "frames", 12)
+    (tmp_path / "frames" / "notes.txt").write_text("not a frame")
+    src = open_frames(tmp_path / "frames")
+    assert (src.kind, len(src), src.width, src.height) == ("folder", 12, 32, 24)
+    values = [int(img[0, 0, 0]) for _, img in src]
+    assert values == [20 * i for i in range(12)]  # f2 before f10
+
+
+def test_frame_video(tmp_path):
+    path = tmp_path / "clip.mp4"
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), 25.0, (64, 48))
+    for i in range(5):
+        writer.write(np.full((48, 64, 3), 40 * i, np.uint8))
+    writer.release()
+    src = open_frames(path)
+    assert (src.kind, src.width, src.height) == ("video", 64, 48)
+    assert src.fps == pytest.approx(25.0)
+    frames = list(src)
+    assert len(frames) == 5 and len(src) == 5
+    assert abs(float(frames[3][1].mean()) - 120) < 6  # lossy codec
+
+
+def test_frame_errors(tmp_path, capfd):
+    expect_error(open_frames, tmp_path / "missing", "no such file or folder")
+    (tmp_path / "empty").mkdir()
+    expect_error(open_frames, tmp_path / "empty", "no image frames")
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    (bad / "000000.png").write_bytes(b"not a png")
+    with pytest.raises(InputError, match=r"000000\.png: cannot read image"):
+        open_frames(bad)
+    video = tmp_path / "bad.mp4"
+    video.write_bytes(b"\x00garbage" * 100)
+    expect_error(open_frames, video, "cannot open as a video")
+    mixed = tmp_path / "mixed"
+    write_pngs(mixed, 2)
+    cv2.imwrite(str(mixed / "f2.png"), np.zeros((10, 10, 3), np.uint8))
+    with pytest.raises(InputError, match=r"f2\.png: frame is 10x10, the first frame is 32x24"):
+        list(open_frames(mixed))
+    # OpenCV and FFmpeg stay silent: our one-line error is all the user sees
+    captured = capfd.readouterr()
+    assert captured.err == ""
