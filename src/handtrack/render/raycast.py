@@ -20,6 +20,8 @@ from .primitives import Primitive, model_primitives
 
 __all__ = ["RenderResult", "render", "render_model", "visible"]
 
+_I3 = np.eye(3)
+
 
 @dataclass(frozen=True)
 class RenderResult:
@@ -240,9 +242,14 @@ def _normals_local(prim: Primitive, X: np.ndarray) -> np.ndarray:
     w, length, t = prim.size
     n = np.zeros_like(X)
     if prim.kind == "box":
-        dist = np.abs(np.stack([x + w / 2, w / 2 - x, y, length - y, z + t / 2, t / 2 - z]))
-        face = np.argmin(dist, axis=0)  # (6, N) layout: argmin along the long axis is fast
-        n[np.arange(len(X)), face // 2] = np.where(face % 2, 1.0, -1.0)
+        # distance to the nearer face of each slab, and the side of that face
+        dx, dy, dz = w / 2 - np.abs(x), length / 2 - np.abs(y - length / 2), t / 2 - np.abs(z)
+        kx = (dx <= dy) & (dx <= dz)
+        ky = ~kx & (dy <= dz)
+        kz = ~kx & ~ky
+        n[:, 0] = np.where(kx, np.sign(x), 0.0)
+        n[:, 1] = np.where(ky, np.sign(y - length / 2), 0.0)
+        n[:, 2] = np.where(kz, np.sign(z), 0.0)
         return n
     if prim.kind == "cylinder":
         a, b = w / 2, t / 2
@@ -265,7 +272,7 @@ def _normals_local(prim: Primitive, X: np.ndarray) -> np.ndarray:
         n = np.where((y < r0 * s)[:, None], sph_a,
                      np.where((y > length + r1 * s)[:, None], sph_b, body))
         n[:, 2] /= zr  # normals map with the inverse transpose of z = z_ratio z'
-    return n / np.linalg.norm(n, axis=1, keepdims=True)
+    return n / np.sqrt(np.einsum("ij,ij->i", n, n))[:, None]
 
 
 # ---------------------------------------------------------------------- render
@@ -351,7 +358,9 @@ def _fill_surface(primitives, pbuf, zbuf, Rc, pc, xu, yv, kskew, normal, local):
         if nout is not None:
             nout[sl] = _normals_local(prim, Xp) @ Rc[i].T
         if lout is not None:
-            lout[sl] = (Xp @ prim.R_local.T + prim.p_local) / prim.unit
+            if np.any(prim.p_local) or np.any(prim.R_local != _I3):
+                Xp = Xp @ prim.R_local.T + prim.p_local  # link frame
+            lout[sl] = Xp / prim.unit
     if normal is not None:
         normal.reshape(-1, 3)[flat] = nout
     if local is not None:
