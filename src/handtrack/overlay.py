@@ -290,6 +290,8 @@ def write_overlay_video(
     path : Path
     """
     path = Path(path)
+    if path.is_dir():
+        raise InputError(path, "is a folder, expected a video file name")
     if isinstance(poses, PoseSequence):
         by_index = {int(i): q for i, q in zip(poses.index, poses.q, strict=True)}
         shape = poses.shape

@@ -1,0 +1,243 @@
+"""``handtrack synth``, ``handtrack overlay`` and ``handtrack demo``: outputs and bad input.
+
+Every bad input ends with one line on stderr naming the file or option and exit status 2.
+"""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from handtrack.cli import main
+from handtrack.io import open_frames, read_camera, read_init, read_poses
+
+SMALL = ["--frames", "3", "--size", "160x120"]
+
+
+def run_cli(argv):
+    """``main(argv)``'s exit status, argparse's SystemExit included."""
+    try:
+        return main([str(a) for a in argv])
+    except SystemExit as exc:
+        return exc.code
+
+
+def expect_one_line_error(capsys, argv, *fragments):
+    capsys.readouterr()
+    assert run_cli(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.endswith("\n"), err
+    assert "Traceback" not in err
+    for fragment in fragments:
+        assert str(fragment) in err, err
+    return err
+
+
+@pytest.fixture(scope="module")
+def sequence(tmp_path_factory):
+    out = tmp_path_factory.mktemp("synth") / "seq"
+    assert main(["synth", "rotate-flex", str(out), "--seed", "5", *SMALL, "--quiet"]) == 0
+    return out
+
+
+# ---------------------------------------------------------------------- synth
+def test_synth_writes_a_consistent_sequence(sequence):
+    names = sorted(p.name for p in sequence.iterdir())
+    assert names == ["camera.json", "frames", "groundtruth.json", "init.json"]
+    frames = sorted((sequence / "frames").iterdir())
+    assert [p.name for p in frames] == ["000000.png", "000001.png", "000002.png"]
+    cam = read_camera(sequence / "camera.json")
+    gt = read_poses(sequence / "groundtruth.json")
+    init = read_init(sequence / "init.json")
+    assert (cam.width, cam.height) == (160, 120)
+    assert cv2.imread(str(frames[0])).shape == (120, 160, 3)
+    assert gt.kind == "groundtruth" and list(gt.index) == [0, 1, 2]
+    assert init.frame == 0 and init.keypoints2d.shape == (21, 2)
+    assert json.loads((sequence / "init.json").read_text())["format"] == "handtrack/init/1"
+    assert np.abs(gt.shape - 1).max() > 0.04  # the default 10 % shape error
+
+
+def test_synth_prints_a_summary(tmp_path, capsys):
+    assert main(["synth", "count", str(tmp_path / "s"), "--frames", "2", "--size", "64x48"]) == 0
+    out = capsys.readouterr().out
+    assert "wrote 2 frames of count (64x48" in out and "ms/frame" in out
+
+
+@pytest.mark.parametrize(
+    "args, fragments",
+    [
+        (["wave", "OUT"], ["invalid choice: 'wave'"]),
+        (["grasp", "OUT", "--size", "640x"], ["--size", "640x"]),
+        (["grasp", "OUT", "--size", "x480"], ["--size"]),
+        (["grasp", "OUT", "--size", "big"], ["--size"]),
+        (["grasp", "OUT", "--size", "0x0"], ["--size", "between 16 and"]),
+        (["grasp", "OUT", "--frames", "-3"], ["--frames", "-3"]),
+        (["grasp", "OUT", "--frames", "0"], ["--frames"]),
+        (["grasp", "OUT", "--frames", "two"], ["--frames", "'two'"]),
+        (["grasp", "OUT", "--shape-error", "0.7"], ["--shape-error", "[0, 0.5]"]),
+        (["grasp", "OUT", "--shape-error", "-0.1"], ["--shape-error"]),
+        (["grasp", "OUT", "--init-noise", "-1"], ["--init-noise"]),
+        (["grasp", "OUT", "--noise", "-2"], ["--noise"]),
+        (["grasp", "OUT", "--seed", "-1"], ["--seed"]),
+        (["grasp", "OUT", "--light", "front"], ["--light", "'front'"]),
+        (["grasp", "OUT", "--background", "sky"], ["--background"]),
+        (["grasp"], ["OUT"]),
+    ],
+)
+def test_synth_bad_options(tmp_path, capsys, args, fragments):
+    out = tmp_path / "out"
+    args = [str(out) if a == "OUT" else a for a in args]
+    expect_one_line_error(capsys, ["synth", *args], *fragments)
+    assert not out.exists()  # nothing written
+
+
+def test_synth_refuses_a_non_empty_out(tmp_path, capsys):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "keep.txt").write_text("mine")
+    expect_one_line_error(capsys, ["synth", "grasp", out, *SMALL], out, "not empty", "--force")
+    assert [p.name for p in out.iterdir()] == ["keep.txt"]
+    afile = tmp_path / "afile"
+    afile.write_text("x")
+    expect_one_line_error(capsys, ["synth", "grasp", afile, *SMALL], afile, "not a folder")
+    assert afile.read_text() == "x"
+
+
+def test_synth_force_replaces_the_sequence_only(tmp_path):
+    out = tmp_path / "out"
+    assert run_cli(["synth", "grasp", out, *SMALL, "--quiet"]) == 0
+    (out / "notes.txt").write_text("mine")
+    first = (out / "frames" / "000000.png").read_bytes()
+    argv = ["synth", "grasp", out, "--frames", "2", "--size", "160x120", "--seed", "9"]
+    assert run_cli([*argv, "--force", "--quiet"]) == 0
+    assert sorted(p.name for p in (out / "frames").iterdir()) == ["000000.png", "000001.png"]
+    assert (out / "frames" / "000000.png").read_bytes() != first
+    assert len(read_poses(out / "groundtruth.json")) == 2
+    assert (out / "notes.txt").read_text() == "mine"
+    assert [p.name for p in tmp_path.iterdir()] == ["out"]  # no temporary folder left
+
+
+# ---------------------------------------------------------------------- overlay
+def overlay_args(sequence, out, **change):
+    args = {
+        "frames": sequence / "frames",
+        "poses": sequence / "groundtruth.json",
+        "--camera": sequence / "camera.json",
+        "--init": sequence / "init.json",
+        "--out": out,
+    }
+    args.update(change)
+    argv = ["overlay", args.pop("frames"), args.pop("poses")]
+    for k, v in args.items():
+        if v is not None:
+            argv += [k, v]
+    return argv
+
+
+def test_overlay_writes_the_video(sequence, tmp_path, capsys):
+    out = tmp_path / "o.mp4"
+    assert run_cli(overlay_args(sequence, out, **{"--png": tmp_path / "png"})) == 0
+    assert len(list(open_frames(out))) == 3
+    assert len(list((tmp_path / "png").iterdir())) == 3
+    assert "wrote" in capsys.readouterr().out
+    before = out.stat().st_mtime_ns
+    # camera.json beside FRAMES is the default camera; --force replaces the video
+    assert run_cli([*overlay_args(sequence, out, **{"--camera": None}), "--force"]) == 0
+    assert out.stat().st_mtime_ns != before and len(list(open_frames(out))) == 3
+
+
+def write(path, text):
+    path.write_text(text)
+    return path
+
+
+def test_overlay_bad_files(sequence, tmp_path, capsys):
+    out = tmp_path / "o.mp4"
+    gt = json.loads((sequence / "groundtruth.json").read_text())
+    gt["frames"][1]["joints2d"] = gt["frames"][1]["joints2d"][:20]
+    bad_gt = write(tmp_path / "gt.json", json.dumps(gt))
+    init = json.loads((sequence / "init.json").read_text())
+    init["keypoints2d"] = init["keypoints2d"][:19]
+    bad_init = write(tmp_path / "init.json", json.dumps(init))
+    bad_cam = write(tmp_path / "camera.json", '{"width": 160, "height": 120, "K": [1, 2]}')
+    big_cam = json.loads((sequence / "camera.json").read_text())
+    big_cam["width"] = 320
+    big_cam = write(tmp_path / "big.json", json.dumps(big_cam))
+    (tmp_path / "empty").mkdir()
+    video = write(tmp_path / "broken.mp4", "not a video")
+    cases = [
+        ({"--camera": tmp_path / "none.json"}, [tmp_path / "none.json", "no such file"]),
+        ({"--camera": bad_cam}, [bad_cam, "K must be a 3x3 matrix"]),
+        ({"--camera": write(tmp_path / "c2.json", "{")}, ["not valid JSON"]),
+        ({"poses": bad_gt}, [bad_gt, "frames[1].joints2d must be 21 x [u, v], got 20 entries"]),
+        ({"poses": tmp_path / "none.json"}, ["no such file"]),
+        ({"--init": bad_init}, [bad_init, "keypoints2d must be 21 x [u, v], got 19 entries"]),
+        ({"frames": tmp_path / "nothing"}, [tmp_path / "nothing", "no such file or folder"]),
+        ({"frames": tmp_path / "empty"}, [tmp_path / "empty", "no image frames"]),
+        ({"frames": video}, [video, "cannot open as a video"]),
+        ({"--camera": big_cam}, ["frames are 160x120", "320x120"]),
+        ({"--fps": "0"}, ["--fps"]),
+    ]
+    for change, fragments in cases:
+        expect_one_line_error(capsys, overlay_args(sequence, out, **change), *fragments)
+        assert not out.exists()
+    out.write_text("old")
+    expect_one_line_error(capsys, overlay_args(sequence, out), out, "exists", "--force")
+    assert out.read_text() == "old"
+
+
+def test_eval_names_a_malformed_groundtruth(sequence, tmp_path, capsys):
+    bad = write(tmp_path / "groundtruth.json", '{"format": "handtrack/groundtruth/1"}')
+    poses = sequence / "groundtruth.json"
+    expect_one_line_error(capsys, ["eval", poses, bad], bad, "missing 'joint_names'")
+
+
+# ---------------------------------------------------------------------- demo
+def test_demo_writes_poses_and_overlay(tmp_path, capsys):
+    out = tmp_path / "demo"
+    for _ in range(2):  # re-running rewrites its own outputs
+        assert run_cli(["demo", "--out", out, "--frames", "3"]) == 0
+    printed = capsys.readouterr().out
+    assert "overlay.mp4" in printed and "poses.json" in printed
+    poses = read_poses(out / "poses.json")
+    gt = read_poses(out / "sequence" / "groundtruth.json")
+    assert poses.kind == "poses" and gt.kind == "groundtruth"
+    np.testing.assert_array_equal(poses.joints3d, gt.joints3d)
+    src = open_frames(out / "overlay.mp4")
+    assert (src.width, src.height, len(list(src))) == (640, 480, 3)
+
+
+def test_demo_out_is_a_file(tmp_path, capsys):
+    afile = write(tmp_path / "demo", "x")
+    expect_one_line_error(capsys, ["demo", "--out", afile], afile, "not a folder")
+
+
+# ---------------------------------------------------------------------- console script
+def console_script():
+    path = Path(sys.executable).with_name("handtrack")
+    if not path.exists():
+        pytest.skip("the handtrack console script is not installed beside this python")
+    return path
+
+
+@pytest.mark.parametrize(
+    "argv, fragment",
+    [
+        (["synth", "wave", "OUT"], "invalid choice"),
+        (["synth", "grasp", "OUT", "--size", "640x"], "--size"),
+        (["overlay", "MISSING", "MISSING.json", "--out", "OUT/o.mp4"], "no such file"),
+    ],
+)
+def test_console_script_errors_without_traceback(tmp_path, argv, fragment):
+    argv = [
+        a.replace("OUT", str(tmp_path / "out")).replace("MISSING", str(tmp_path / "m"))
+        for a in argv
+    ]
+    proc = subprocess.run([console_script(), *argv], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr
+    assert proc.stderr.count("\n") == 1 and fragment in proc.stderr
