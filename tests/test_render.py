@@ -406,3 +406,29 @@ def test_primitive_behind_or_through_camera(cam):
     through = Primitive.box(0, 0, I3, [-10.0, 30.0, -50.0], (20.0, 10.0, 300.0))
     res = render([through], cam)
     assert res.silhouette.any() and np.all(res.depth[res.silhouette] > 1.0)
+
+
+def test_local_coordinates_with_a_primitive_frame_and_a_skewed_camera():
+    rng = np.random.default_rng(6)
+    K = np.array([[300.0, 2.5, 150.0], [0.0, 310.0, 118.0], [0.0, 0.0, 1.0]])
+    cam = Camera(320, 240, K)
+    R, p = rand_rot(rng), np.array([5.0, -8.0, 260.0])
+    unit = np.array([20.0, 50.0, 10.0])
+    prims = [
+        Primitive.capsule(3, 1, R, p, 30.0, 8.0, 6.0, z_ratio=0.7, R_local=rand_rot(rng),
+                          p_local=[4.0, 10.0, -2.0], unit=unit),
+        Primitive.ellipsoid(3, 1, R, p, (15.0, 9.0, 6.0), centre=[-10.0, 30.0, 3.0],
+                            R_local=rand_rot(rng), unit=unit),
+        Primitive.box(3, 2, R, p, (30.0, 40.0, 12.0), R_local=rand_rot(rng),
+                      p_local=[0.0, -20.0, 0.0], unit=unit),
+    ]
+    res = render(prims, cam)
+    fg = res.silhouette
+    assert set(np.unique(res.prim[fg])) == {0, 1, 2}
+    uv, xc = res.points(cam)  # camera.unproject handles the skew
+    back = p + (res.local[fg].astype(float) * unit) @ R.T
+    assert np.abs(back - xc).max() < 0.05  # mm
+    cp = contour_points(prims, cam, res, spacing_px=2.0)
+    np.testing.assert_allclose(p + (cp.local * unit) @ R.T, cp.points, atol=1e-9)
+    np.testing.assert_allclose(cam.project_camera(cp.points), cp.uv, atol=1e-9)
+    _check_contours(res, cp)
