@@ -22,6 +22,7 @@ import json
 import math
 import os
 import re
+import sys
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -432,14 +433,25 @@ def _natural_key(path: Path):
 
 @contextlib.contextmanager
 def _quiet_opencv():
-    """Silence OpenCV's and FFmpeg's own stderr logging; our errors say what went wrong."""
-    os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")  # read when FFmpeg is first used
+    """Silence OpenCV's and FFmpeg's own stderr logging; our errors say what went wrong.
+
+    FFmpeg writes to the C-level stderr and reads its log level only once, so file
+    descriptor 2 is pointed at ``os.devnull`` for the duration (Python's ``sys.stderr``
+    is flushed first and restored after).
+    """
     logging = cv2.utils.logging
     level = logging.getLogLevel()
     logging.setLogLevel(logging.LOG_LEVEL_SILENT)
+    sys.stderr.flush()
+    saved = os.dup(2)
+    devnull = os.open(os.devnull, os.O_WRONLY)
     try:
+        os.dup2(devnull, 2)
         yield
     finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+        os.close(devnull)
         logging.setLogLevel(level)
 
 
@@ -506,7 +518,8 @@ class FrameSource:
         try:
             i = 0
             while True:
-                ok, image = cap.read()
+                with _quiet_opencv():
+                    ok, image = cap.read()
                 if not ok:
                     break
                 yield i, self._check(image, self.path)
