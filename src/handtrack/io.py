@@ -111,11 +111,34 @@ def write_json(path: str | Path, data: dict) -> Path:
     Floats are written with ``repr`` precision, so reading gives back the same numbers.
     """
     path = Path(path)
+    text = _dumps(data) + "\n"  # before touching the disk: a bad value changes nothing
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    tmp.write_text(json.dumps(data, indent=1, allow_nan=False) + "\n", encoding="utf-8")
+    tmp.write_text(text, encoding="utf-8")
     tmp.replace(path)
     return path
+
+
+def _is_scalar(x) -> bool:
+    return x is None or isinstance(x, (bool, int, float, str))
+
+
+def _dumps(obj, level: int = 0) -> str:
+    """JSON with objects indented and numeric vectors on one line (matrices: a row a line)."""
+    pad, inner = " " * level, " " * (level + 1)
+    if isinstance(obj, dict):
+        if not obj:
+            return "{}"
+        items = [f"{inner}{json.dumps(str(k))}: {_dumps(v, level + 1)}" for k, v in obj.items()]
+        return "{\n" + ",\n".join(items) + "\n" + pad + "}"
+    if isinstance(obj, (list, tuple)):
+        if all(_is_scalar(x) for x in obj):
+            return json.dumps(list(obj), allow_nan=False)
+        rows = all(isinstance(x, (list, tuple)) and all(map(_is_scalar, x)) for x in obj)
+        if rows and len(obj) <= 3:  # small matrices (K, R) on one line
+            return "[" + ", ".join(json.dumps(list(x), allow_nan=False) for x in obj) + "]"
+        return "[\n" + ",\n".join(inner + _dumps(x, level + 1) for x in obj) + "\n" + pad + "]"
+    return json.dumps(obj, allow_nan=False)
 
 
 def _require(data: dict, key: str, source) -> object:
