@@ -78,7 +78,7 @@ class SkinTexture:
         -------
         rho : ndarray, shape (N, 3)
         """
-        arg = x_link @ self.freq.T + self.phase[link]  # (N, K)
+        arg = (x_link @ self.freq.T + self.phase[link]).astype(np.float32)  # (N, K)
         return _SKIN_BGR * (1.0 + np.cos(arg) @ self.weight)
 
 
@@ -212,5 +212,5 @@ def finish(image: np.ndarray, rng: np.random.Generator, noise: float, blur: floa
     if blur > 0:
         img = cv2.GaussianBlur(img, (0, 0), blur)
     if noise > 0:
-        img += rng.normal(0.0, noise, img.shape).astype(np.float32)
+        img += np.float32(noise) * rng.standard_normal(img.shape, dtype=np.float32)
     return np.clip(np.rint(img), 0, 255).astype(np.uint8)
