@@ -12,6 +12,7 @@ from handtrack.cues import (
     Rows,
     generalized_forces,
     projected_jacobian,
+    projected_rows,
     rows_force,
     segment_wrenches,
     solve_qdot,
@@ -41,6 +42,9 @@ def _points(model, rng, n):
     u = rng.uniform(-0.5, 0.5, (n, 3))
     u[:, 1] = rng.uniform(0, 1, n)
     return links, u
+
+
+NO_PRIOR = dict(prior_sigma_t=np.inf, prior_sigma_r=np.inf, prior_sigma_joint=np.inf)
 
 
 def _forces(cls, model, frames, camera, rng, n=60, **kw):
@@ -109,7 +113,7 @@ def test_solve_recovers_a_known_velocity_from_consistent_forces():
     _, JpJ = projected_jacobian(model, frames, camera, links, u)
     uv = camera.project(points_world(frames, links, u))
     flow = FlowForces(link=links, local=u, uv=uv, f2d=JpJ @ dq, weight=np.ones(800))
-    cfg = CueConfig(damping=1e-9)
+    cfg = CueConfig(damping=1e-9, **NO_PRIOR)
     sol = solve_qdot(model, frames, camera, [flow], config=cfg)
     np.testing.assert_allclose(sol.qdot, dq, rtol=1e-4, atol=1e-6)
     # Edge forces constrain only their normal component.
@@ -144,8 +148,8 @@ def test_lagrange_enforces_the_constraint_rows_and_the_forces_fill_the_null_spac
     dq_forces[:10] += 0.3  # forces that disagree on the constrained DOF
     uv = camera.project(points_world(frames, links, u))
     flow = FlowForces(link=links, local=u, uv=uv, f2d=JpJ @ dq_forces, weight=np.ones(500))
-    sol = solve_qdot(model, frames, camera, [flow], rows, config=CueConfig(damping=1e-10),
-                     method="lagrange")
+    cfg = CueConfig(damping=1e-10, **NO_PRIOR)
+    sol = solve_qdot(model, frames, camera, [flow], rows, config=cfg, method="lagrange")
     np.testing.assert_allclose(A @ sol.qdot, rows.b, atol=1e-8)  # the constraint holds
     # The rest is the least-squares fit of the forces with the first 10 DOF fixed.
     M = JpJ.reshape(-1, N_DOF)
@@ -154,6 +158,20 @@ def test_lagrange_enforces_the_constraint_rows_and_the_forces_fill_the_null_spac
     np.testing.assert_allclose(sol.qdot[10:], rest, rtol=1e-4, atol=1e-6)
     with pytest.raises(ValueError):
         solve_qdot(model, frames, camera, [flow], rows, method="newton")
+
+
+def test_the_prior_holds_unseen_dof_at_zero_velocity():
+    rng = np.random.default_rng(5)
+    model, camera = HandModel.default(), Camera.from_fov(640, 480, 60)
+    frames = forward_kinematics(model, _pose(model, rng))
+    links = np.zeros(200, int)  # forces on the palm only: the fingers are unseen
+    u = rng.uniform(-0.5, 0.5, (200, 3))
+    uv = camera.project(points_world(frames, links, u))
+    flow = FlowForces(link=links, local=u, uv=uv, f2d=rng.normal(0, 1, (200, 2)),
+                      weight=np.ones(200))
+    sol = solve_qdot(model, frames, camera, [flow])
+    assert np.all(np.isfinite(sol.qdot))
+    assert np.all(sol.qdot[6:] == 0)
 
 
 def test_rows_force_is_minus_the_gradient_at_rest():
@@ -176,3 +194,19 @@ def test_config_is_validated_and_stages_add_up():
     st = CueStage(canny=1.0, flow_lk=2.0)
     assert st.total == 3.0
     assert st.as_dict()["total"] == 3.0
+
+
+def test_projected_jacobian_is_J_p_times_the_point_jacobian():
+    from handtrack.kinematics import point_jacobian
+
+    rng = np.random.default_rng(6)
+    for hand in ("right", "left"):
+        model, camera = HandModel.default(hand), _camera()
+        frames = forward_kinematics(model, _pose(model, rng))
+        links, u = _points(model, rng, 300)
+        x, JpJ = projected_jacobian(model, frames, camera, links, u)
+        ref = camera.J_p(x) @ point_jacobian(model, frames, links, u)
+        np.testing.assert_allclose(JpJ, ref, rtol=1e-12, atol=1e-12)
+        v = rng.normal(size=(300, 2))
+        rows = projected_rows(model, frames, camera, links, u, v)
+        np.testing.assert_allclose(rows, np.einsum("ni,nij->nj", v, ref), rtol=1e-10, atol=1e-10)

@@ -35,7 +35,14 @@ frame. A model point is ``(link, unit local coordinates)``.
 
 from ._image import smoothed
 from .config import CueConfig, CueStage
-from .edges import EdgeMap, edge_forces, edge_map
+from .edges import (
+    EdgeMap,
+    contour_edge_forces,
+    contour_polarity,
+    edge_forces,
+    edge_map,
+    occluding_mask,
+)
 from .flow import InteriorPoints, flow_forces, interior_mask, interior_points, lk_flow
 from .forces import (
     EdgeForces,
@@ -44,12 +51,15 @@ from .forces import (
     QdotSolution,
     Rows,
     SegmentWrenches,
+    ancestor_table,
     generalized_forces,
     projected_jacobian,
+    projected_rows,
     rows_force,
     segment_wrenches,
     solve_qdot,
 )
+from .iteration import CueResult, cue_iteration, hand_roi
 from .monitor import IntensityMonitor, MonitorReading, choose_patches, patch_means
 from .segmentation import (
     FingerSegmentation,
@@ -61,9 +71,20 @@ from .segmentation import (
     outline_forces,
     segment_fingers,
 )
+from .shading import (
+    LightEstimate,
+    ShadingRows,
+    estimate_light,
+    image_gradient,
+    normal_jacobian,
+    reflectance_jacobian,
+    shading_points,
+    shading_rows,
+)
 
 __all__ = [
     "CueConfig",
+    "CueResult",
     "CueStage",
     "EdgeForces",
     "EdgeMap",
@@ -71,30 +92,45 @@ __all__ = [
     "FlowForces",
     "IntensityMonitor",
     "InteriorPoints",
+    "LightEstimate",
     "MonitorReading",
     "OutlineForces",
     "PointForces",
     "QdotSolution",
     "Rows",
     "SegmentWrenches",
+    "ShadingRows",
+    "ancestor_table",
     "choose_patches",
+    "contour_edge_forces",
+    "contour_polarity",
+    "cue_iteration",
     "edge_forces",
     "edge_map",
+    "estimate_light",
     "flow_forces",
     "generalized_forces",
     "hand_mask",
     "hand_outline",
+    "hand_roi",
+    "image_gradient",
     "interior_mask",
     "interior_points",
     "k_curvature",
     "lk_flow",
     "match_fingers",
+    "normal_jacobian",
+    "occluding_mask",
     "outline_forces",
     "patch_means",
     "projected_jacobian",
+    "projected_rows",
+    "reflectance_jacobian",
     "rows_force",
     "segment_fingers",
     "segment_wrenches",
+    "shading_points",
+    "shading_rows",
     "smoothed",
     "solve_qdot",
 ]

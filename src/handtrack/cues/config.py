@@ -24,6 +24,11 @@ class CueConfig:
     edge_min_cos : float
         An image edge is a candidate only if ``|cos|`` of the angle between its
         gradient and the contour normal is at least this (orientation agreement).
+    edge_probe_px : float, px
+        Distance along the normal of the probes that read a contour's polarity and
+        what lies outside it.
+    edge_polarity_min : float, intensity
+        Contrast across a contour below which its polarity is not trusted.
     edge_roi_pad : int, px
         Extra margin of the region of interest around the contour points in which
         Canny runs (the search window is always included).
@@ -31,6 +36,10 @@ class CueConfig:
         Side of the Lucas-Kanade integration window (odd).
     flow_levels : int
         Pyramid levels above the base image (``maxLevel`` of ``calcOpticalFlowPyrLK``).
+    flow_iters : int
+        Lucas-Kanade iterations per pyramid level at most.
+    flow_eps : float, px
+        Lucas-Kanade stops when the update is below this.
     flow_fb_max : float, px
         Forward-backward consistency: a flow vector is kept only if tracking its end
         back lands within this distance of its start.
@@ -66,6 +75,10 @@ class CueConfig:
     damping : float
         Levenberg-Marquardt damping of :func:`~handtrack.cues.forces.solve_qdot`,
         relative to the diagonal of the normal matrix.
+    prior_sigma_t, prior_sigma_r, prior_sigma_joint : float
+        Zero-mean prior on the per-frame velocity of the solve (mm, rad, rad per
+        frame): it keeps the DOF the cues barely see (depth, hidden fingers) from
+        running away. ``inf`` switches it off.
     monitor_threshold : float, intensity per frame
         The shading term is switched on when the median absolute per-frame change of
         the monitored patch means exceeds this (Sec. 1).
@@ -79,14 +92,18 @@ class CueConfig:
     canny_high: float = 60.0
     edge_window: int = 12
     edge_min_cos: float = 0.8
+    edge_probe_px: float = 2.0
+    edge_polarity_min: float = 0.03
     edge_roi_pad: int = 4
-    flow_window: int = 15
+    flow_window: int = 11
     flow_levels: int = 2
+    flow_iters: int = 10
+    flow_eps: float = 0.03
     flow_fb_max: float = 0.5
     flow_margin: float = 3.0
     flow_grad_min: float = 0.01
     flow_step: int = 4
-    flow_max_points: int = 400
+    flow_max_points: int = 200
     depth_jump_mm: float = 4.0
     shading_step: int = 5
     shading_max_points: int = 600
@@ -97,6 +114,9 @@ class CueConfig:
     w_flow: float = 10.0
     w_shading: float = 2500.0
     damping: float = 1e-3
+    prior_sigma_t: float = 20.0
+    prior_sigma_r: float = 0.2
+    prior_sigma_joint: float = 0.3
     monitor_threshold: float = 0.004
     monitor_patches: int = 6
     monitor_radius: int = 2

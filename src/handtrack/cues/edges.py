@@ -3,7 +3,10 @@
 Canny edges of the new frame (OpenCV), and for each visible model contour point
 its corresponding image edge point: the nearest edge along the projected contour
 normal, within ``CueConfig.edge_window`` pixels, whose gradient direction agrees
-with the normal (``|cos| >= CueConfig.edge_min_cos``). The force is
+with the normal (``|cos| >= CueConfig.edge_min_cos``) and, optionally, whose
+polarity (dark-to-bright or bright-to-dark across the contour) is the one the
+contour has in the frame the model fits. Contour samples with no image edge
+behind them (between two phalanges of one finger) are left out first. The force is
 ``f_edge = p_{k+1} - p_k`` (Eq. 1): from the model's contour point ``p_k`` to the
 edge point ``p_{k+1}``, along the normal.
 """
@@ -15,11 +18,18 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from ._image import as_u8, bbox
+from ._image import as_u8, bbox, sample_bilinear, smoothed
 from .config import CueConfig
 from .forces import EdgeForces
 
-__all__ = ["EdgeMap", "edge_forces", "edge_map"]
+__all__ = [
+    "EdgeMap",
+    "contour_edge_forces",
+    "contour_polarity",
+    "edge_forces",
+    "edge_map",
+    "occluding_mask",
+]
 
 
 @dataclass(frozen=True)
@@ -93,7 +103,82 @@ def edge_map(
     return EdgeMap(edges, dx, dy, x0, y0, (h, w))
 
 
-def edge_forces(emap: EdgeMap, contours, config: CueConfig | None = None) -> EdgeForces:
+def contour_polarity(
+    prev_gray: np.ndarray,
+    uv: np.ndarray,
+    normal: np.ndarray,
+    config: CueConfig | None = None,
+    *,
+    presmoothed: bool = False,
+) -> np.ndarray:
+    """Edge polarity of the model's contour points in the frame the model fits.
+
+    Parameters
+    ----------
+    prev_gray : ndarray, shape (H, W)
+        Frame ``k`` (the model's pose fits it).
+    uv : ndarray, shape (N, 2), px
+    normal : ndarray, shape (N, 2)
+        Outward unit image normals.
+    config : CueConfig, optional
+        ``edge_probe_px`` (distance of the two probes), ``edge_polarity_min`` and
+        ``smooth_sigma``.
+    presmoothed : bool
+        ``prev_gray`` is already the float frame smoothed with ``smooth_sigma``.
+
+    Returns
+    -------
+    polarity : ndarray, shape (N,)
+        +1 where the outside is brighter than the inside, -1 where darker, 0 where the
+        contrast is below ``edge_polarity_min`` (either polarity is then accepted).
+    """
+    config = config or CueConfig()
+    g = prev_gray if presmoothed else smoothed(prev_gray, config.smooth_sigma)
+    d = config.edge_probe_px * np.asarray(normal, float)
+    diff = sample_bilinear(g, uv + d) - sample_bilinear(g, uv - d)
+    return np.where(np.abs(diff) >= config.edge_polarity_min, np.sign(diff), 0.0)
+
+
+def occluding_mask(contours, render, config: CueConfig | None = None) -> np.ndarray:
+    """Contour points that are true image edges: background or a depth jump outside.
+
+    A contour sample of one segment whose outside neighbour (``edge_probe_px``
+    along the outward normal) is the adjacent segment at nearly the same depth (a
+    joint between phalanges) has no image edge to match and is left out.
+
+    Parameters
+    ----------
+    contours
+        Contour points (``uv``, ``normal2d``, ``points`` camera-frame mm).
+    render
+        The model's projection they came from (``part``, ``depth``).
+    config : CueConfig, optional
+        ``edge_probe_px``, ``depth_jump_mm``.
+
+    Returns
+    -------
+    keep : ndarray, shape (N,), bool
+    """
+    config = config or CueConfig()
+    uv = np.asarray(contours.uv, float).reshape(-1, 2)
+    out = uv + config.edge_probe_px * np.asarray(contours.normal2d, float).reshape(-1, 2)
+    depth = np.asarray(render.depth)
+    h, w = depth.shape
+    x = np.clip(np.floor(out[:, 0] + 0.5).astype(int), 0, w - 1)
+    y = np.clip(np.floor(out[:, 1] + 0.5).astype(int), 0, h - 1)
+    z_out = depth[y, x]
+    z_in = np.asarray(contours.points, float).reshape(-1, 3)[:, 2]
+    bg = np.asarray(render.part)[y, x] < 0
+    return bg | (z_out - z_in > config.depth_jump_mm)
+
+
+def edge_forces(
+    emap: EdgeMap,
+    contours,
+    config: CueConfig | None = None,
+    *,
+    polarity: np.ndarray | None = None,
+) -> EdgeForces:
     """Edge forces of Eq. (1) at the model's contour points.
 
     Parameters
@@ -103,9 +188,13 @@ def edge_forces(emap: EdgeMap, contours, config: CueConfig | None = None) -> Edg
     contours
         Visible contour points of the model at its current pose: any object with
         ``link`` (N,), ``local`` (N, 3), ``uv`` (N, 2) px and ``normal2d`` (N, 2) unit
-        image normal, such as ``handtrack.render.ContourPoints``.
+        outward image normal, such as ``handtrack.render.ContourPoints`` (select the
+        true image edges first with :func:`occluding_mask`).
     config : CueConfig, optional
         ``edge_window`` (half length of the search) and ``edge_min_cos``.
+    polarity : ndarray, shape (N,), optional
+        Expected sign of ``grad I . n`` (:func:`contour_polarity`); edges of the
+        other sign are rejected, 0 accepts both.
 
     Returns
     -------
@@ -139,8 +228,12 @@ def edge_forces(emap: EdgeMap, contours, config: CueConfig | None = None) -> Edg
         gx = emap.dx[yi, xi].astype(float)
         gy = emap.dy[yi, xi].astype(float)
         gn = np.hypot(gx, gy)
-        cos = np.abs(gx * nrm[:, None, 0] + gy * nrm[:, None, 1]) / np.maximum(gn, 1e-9)
+        signed = (gx * nrm[:, None, 0] + gy * nrm[:, None, 1]) / np.maximum(gn, 1e-9)
+        cos = np.abs(signed)
         hit &= cos >= config.edge_min_cos
+        if polarity is not None:
+            pol = np.asarray(polarity, float).reshape(-1, 1)
+            hit &= (pol == 0) | (np.sign(signed) == pol)
     found = hit.any(axis=1)
     first = np.argmax(hit, axis=1)
     sel = np.flatnonzero(found)
@@ -159,3 +252,54 @@ def edge_forces(emap: EdgeMap, contours, config: CueConfig | None = None) -> Edg
         normal=nrm[sel],
         cos=c,
     )
+
+
+@dataclass(frozen=True)
+class _Contours:
+    link: np.ndarray
+    local: np.ndarray
+    uv: np.ndarray
+    normal2d: np.ndarray
+
+
+def contour_edge_forces(
+    gray: np.ndarray,
+    contours,
+    render,
+    config: CueConfig | None = None,
+    *,
+    prev_gray: np.ndarray | None = None,
+    emap: EdgeMap | None = None,
+) -> EdgeForces:
+    """The whole edge cue: true-edge contour samples, Canny near them, Eq. (1) forces.
+
+    Parameters
+    ----------
+    gray : ndarray, shape (H, W)
+        Frame ``k + 1``.
+    contours
+        The model's visible occluding contours (``handtrack.render.ContourPoints``).
+    render
+        The model's projection the contours came from.
+    config : CueConfig, optional
+    prev_gray : ndarray, shape (H, W), optional
+        Frame ``k``: if given, matched edges must have the contour's polarity in it.
+    emap : EdgeMap, optional
+        Precomputed edges of ``gray`` (otherwise computed around the contours).
+
+    Returns
+    -------
+    EdgeForces
+    """
+    config = config or CueConfig()
+    keep = occluding_mask(contours, render, config)
+    c = _Contours(
+        link=np.asarray(contours.link)[keep],
+        local=np.asarray(contours.local)[keep],
+        uv=np.asarray(contours.uv, float)[keep],
+        normal2d=np.asarray(contours.normal2d, float)[keep],
+    )
+    pol = None if prev_gray is None else contour_polarity(prev_gray, c.uv, c.normal2d, config)
+    if emap is None:
+        emap = edge_map(gray, config, around=c.uv)
+    return edge_forces(emap, c, config, polarity=pol)

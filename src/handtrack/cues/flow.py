@@ -99,6 +99,7 @@ def interior_points(
     gray: np.ndarray | None = None,
     grad_min: float = 0.0,
     max_points: int | None = None,
+    mask: np.ndarray | None = None,
 ) -> InteriorPoints:
     """Model points on a pixel grid inside the projected segments (Sec. 3.2).
 
@@ -120,6 +121,9 @@ def interior_points(
     max_points : int, optional
         Keep at most this many (the largest gradients first if ``gray`` is given,
         otherwise an even subsample).
+    mask : ndarray, shape (H, W), bool, optional
+        A precomputed :func:`interior_mask` of ``render`` (then ``margin`` and
+        ``depth_jump_mm`` are not used).
 
     Returns
     -------
@@ -131,11 +135,14 @@ def interior_points(
     if len(xs) == 0:
         return _empty_points()
     ys, xs = ys * step, xs * step
-    # Work in the bounding box of the silhouette (plus one pixel for the differences).
-    x0, y0, x1, y1 = bbox(np.stack([xs, ys], -1).astype(float), step + 1, (H, W))
-    mask = interior_mask(part[y0:y1, x0:x1], np.asarray(render.depth)[y0:y1, x0:x1],
-                         margin, depth_jump_mm)
-    keep = mask[ys - y0, xs - x0]
+    if mask is None:
+        # Work in the bounding box of the silhouette (plus one pixel for the differences).
+        x0, y0, x1, y1 = bbox(np.stack([xs, ys], -1).astype(float), step + 1, (H, W))
+        mask = interior_mask(part[y0:y1, x0:x1], np.asarray(render.depth)[y0:y1, x0:x1],
+                             margin, depth_jump_mm)
+        keep = mask[ys - y0, xs - x0]
+    else:
+        keep = np.asarray(mask, bool)[ys, xs]
     xs, ys = xs[keep], ys[keep]
     order = None
     if gray is not None and grad_min > 0 and len(xs):
@@ -155,10 +162,10 @@ def interior_points(
     p = part[ys, xs].astype(int)
     return InteriorPoints(
         link=np.asarray(model.part_link)[p],
-        local=np.asarray(render.local, float)[ys, xs],
+        local=np.asarray(render.local)[ys, xs].astype(float),
         part=p,
         uv=np.stack([xs, ys], -1).astype(float),
-        normal=np.asarray(render.normal, float)[ys, xs],
+        normal=np.asarray(render.normal)[ys, xs].astype(float),
     )
 
 
@@ -186,7 +193,7 @@ def lk_flow(
     uv : ndarray, shape (N, 2), px
         Points in frame ``k``.
     config : CueConfig, optional
-        ``flow_window``, ``flow_levels``, ``flow_fb_max``.
+        ``flow_window``, ``flow_levels``, ``flow_iters``, ``flow_eps``, ``flow_fb_max``.
 
     Returns
     -------
@@ -207,7 +214,7 @@ def lk_flow(
     x0, y0, x1, y1 = bbox(uv, reach, a.shape)
     a, b = a[y0:y1, x0:x1], b[y0:y1, x0:x1]
     p0 = (uv - [x0, y0]).astype(np.float32).reshape(-1, 1, 2)
-    crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 20, 0.01)
+    crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, config.flow_iters, config.flow_eps)
     lvl = config.flow_levels
     p1, st1, _ = cv2.calcOpticalFlowPyrLK(a, b, p0, None, winSize=win, maxLevel=lvl, criteria=crit)
     p0b, st2, _ = cv2.calcOpticalFlowPyrLK(b, a, p1, None, winSize=win, maxLevel=lvl,

@@ -22,11 +22,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..camera import Camera
-from ..kinematics import LinkFrames, point_jacobian, points_world
-from ..model import N_DOF, N_LINKS, HandModel
+from ..kinematics import LinkFrames, left_jacobian_so3, points_world
+from ..model import N_DOF, N_GLOBAL, N_LINKS, HandModel
 from .config import CueConfig
 
 __all__ = [
+    "ancestor_table",
     "EdgeForces",
     "FlowForces",
     "PointForces",
@@ -35,6 +36,7 @@ __all__ = [
     "SegmentWrenches",
     "generalized_forces",
     "projected_jacobian",
+    "projected_rows",
     "rows_force",
     "segment_wrenches",
     "solve_qdot",
@@ -179,6 +181,36 @@ class QdotSolution:
     n_rows: dict
 
 
+_TABLES: dict[int, tuple[HandModel, np.ndarray]] = {}
+
+
+def ancestor_table(model: HandModel) -> np.ndarray:
+    """The revolute joints that move each link, padded: shape (21, 4), int, -1 = none.
+
+    A link of the hand model has at most four ancestor joints (its finger's chain),
+    so Jacobian columns are built for those only instead of all twenty. Cached per
+    model object.
+    """
+    hit = _TABLES.get(id(model))
+    if hit is not None and hit[0] is model:
+        return hit[1]
+    anc = model.ancestors
+    width = max(1, int(anc.sum(1).max()))
+    table = np.full((N_LINKS, width), -1, int)
+    for link in range(N_LINKS):
+        js = np.flatnonzero(anc[link])
+        table[link, : len(js)] = js
+    _TABLES[id(model)] = (model, table)
+    return table
+
+
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a x b`` over the last axis (broadcasting), faster than ``np.cross`` for small stacks."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], -1)
+
+
 def projected_jacobian(
     model: HandModel,
     frames: LinkFrames,
@@ -188,6 +220,12 @@ def projected_jacobian(
 ) -> tuple[np.ndarray, np.ndarray]:
     """World points and their projected Jacobians ``J_p J`` (Sec. 3.3).
 
+    Equal to ``camera.J_p(x) @ kinematics.point_jacobian(...)`` (tested), built
+    directly in image space and only for the joints that move each point:
+    ``J_p`` for the translation, the rows ``(x - t) x r_i`` times ``J_l(r)`` for the
+    rotation vector (``r_i`` the rows of ``J_p``), and ``r_i . (a_j x (x - o_j))``
+    for the ancestor joints ``j``.
+
     Returns
     -------
     x : ndarray, shape (N, 3), mm
@@ -196,12 +234,75 @@ def projected_jacobian(
     """
     link = np.asarray(link, int)
     local = np.asarray(local, float)
-    if len(link) == 0:
+    n = len(link)
+    if n == 0:
         return np.zeros((0, 3)), np.zeros((0, 2, N_DOF))
     x = points_world(frames, link, local)
-    J = point_jacobian(model, frames, link, local)
-    Jp = camera.J_p(x)
-    return x, Jp @ J
+    Jp = camera.J_p(x)  # (N, 2, 3), Eq. (4) with R_c^-1
+    out = np.zeros((n, 2, N_DOF + 1))  # a spare last column absorbs the padding
+    out[:, :, :3] = Jp
+    v = x - frames.translation
+    out[:, :, 3:6] = cross(v[:, None, :], Jp) @ left_jacobian_so3(frames.rotvec)
+    table = ancestor_table(model)[link]  # (N, 4)
+    valid = table >= 0
+    ti = np.where(valid, table, 0)
+    cols = cross(frames.joint_axis[ti], x[:, None, :] - frames.joint_origin[ti])  # a x (x - o)
+    val = Jp @ cols.transpose(0, 2, 1)  # (N, 2, 4)
+    dest = np.where(valid, N_GLOBAL + ti, N_DOF)
+    rows = np.arange(n)
+    for k in range(table.shape[1]):
+        out[rows, :, dest[:, k]] = val[:, :, k]
+    return x, out[:, :, :N_DOF]
+
+
+def projected_rows(
+    model: HandModel,
+    frames: LinkFrames,
+    camera: Camera,
+    link: np.ndarray,
+    local: np.ndarray,
+    vec2: np.ndarray,
+) -> np.ndarray:
+    """Rows ``v_i^T (J_p J)_i`` for one image-plane vector per point, shape (N, 26).
+
+    The same numbers as ``einsum("ni,nij->nj", vec2, projected_jacobian(...)[1])``
+    without forming the (N, 2, 26) stack: with the world vector ``r = J_p^T v``,
+    the row is ``[r, ((x - t) x r)^T J_l(r), a_j . ((x - o_j) x r)]``. Used for
+    the generalized force (``v = f_2d``, Sec. 3.3), edge rows (``v = n``) and
+    ``dI/dq = grad I . J_p J`` (``v = grad I``, Eq. 7).
+
+    Parameters
+    ----------
+    model, frames, camera
+    link : ndarray, shape (N,), int
+    local : ndarray, shape (N, 3)
+    vec2 : ndarray, shape (N, 2)
+
+    Returns
+    -------
+    rows : ndarray, shape (N, 26)
+    """
+    link = np.asarray(link, int)
+    n = len(link)
+    if n == 0:
+        return np.zeros((0, N_DOF))
+    x = points_world(frames, link, np.asarray(local, float))
+    vec2 = np.asarray(vec2, float)
+    Hm = camera.H(camera.world_to_camera(x))  # (N, 2, 3), Eq. (4)
+    r = (vec2[:, 0, None] * Hm[:, 0] + vec2[:, 1, None] * Hm[:, 1]) @ camera.R  # J_p^T v
+    out = np.zeros((n, N_DOF + 1))  # a spare last column absorbs the padding
+    out[:, :3] = r
+    out[:, 3:6] = cross(x - frames.translation, r) @ left_jacobian_so3(frames.rotvec)
+    table = ancestor_table(model)[link]
+    valid = table >= 0
+    ti = np.where(valid, table, 0)
+    m = cross(x[:, None, :] - frames.joint_origin[ti], r[:, None, :])  # (x - o) x r
+    val = np.sum(frames.joint_axis[ti] * m, axis=-1)  # a . ((x - o) x r)
+    dest = np.where(valid, N_GLOBAL + ti, N_DOF)
+    rows = np.arange(n)
+    for k in range(table.shape[1]):
+        out[rows, dest[:, k]] = val[:, k]
+    return out[:, :N_DOF]
 
 
 def _weights(forces: PointForces, config: CueConfig) -> np.ndarray:
@@ -235,9 +336,9 @@ def generalized_forces(
     for fs in forces:
         if len(fs) == 0:
             continue
-        _, JpJ = projected_jacobian(model, frames, camera, fs.link, fs.local)
         w = _weights(fs, config)
-        f_q += np.einsum("nij,ni->j", JpJ, fs.f2d * w[:, None])  # f_q = (J_p J)^T f_2d
+        f_q += projected_rows(model, frames, camera, fs.link, fs.local, fs.f2d * w[:, None]).sum(0)
+        # f_q = (J_p J)^T f_2d, Sec. 3.3
     return f_q
 
 
@@ -290,13 +391,13 @@ def segment_wrenches(
 
 def _force_rows(model, frames, camera, fs: PointForces, config: CueConfig):
     """Rows ``J_p J qdot = f`` of one force set: one normal row per edge point, two per flow."""
-    _, JpJ = projected_jacobian(model, frames, camera, fs.link, fs.local)
     w = _weights(fs, config)
     if isinstance(fs, EdgeForces):
         n = fs.normal
-        A = np.einsum("ni,nij->nj", n, JpJ)  # n^T J_p J qdot = n^T f_edge
-        b = np.einsum("ni,ni->n", n, fs.f2d)
+        A = projected_rows(model, frames, camera, fs.link, fs.local, n)  # n^T J_p J qdot
+        b = np.einsum("ni,ni->n", n, fs.f2d)  # = n^T f_edge
         return A, b, w
+    _, JpJ = projected_jacobian(model, frames, camera, fs.link, fs.local)
     return JpJ.reshape(-1, N_DOF), fs.f2d.reshape(-1), np.repeat(w, 2)
 
 
@@ -325,7 +426,8 @@ def solve_qdot(
     rows : Rows, optional
         Constraint rows of Eq. (9) from :func:`~handtrack.cues.shading.shading_rows`.
     config : CueConfig, optional
-        Cue weights and ``damping`` (relative to the normal matrix's diagonal).
+        Cue weights, ``damping`` (relative to the normal matrix's diagonal) and the
+        zero-velocity prior ``prior_sigma_*``.
     method : {"lstsq", "lagrange"}
         ``"lstsq"``: one weighted, damped least-squares problem of all rows.
         ``"lagrange"``: Eq. (9) as a constraint (Sec. 5): ``qdot`` is restricted to
@@ -371,13 +473,13 @@ def solve_qdot(
             bo = np.concatenate([bb for _, bb, _ in others])
             wo = np.concatenate([ww for _, _, ww in others])
             M = Ao @ N
-            H = M.T @ (wo[:, None] * M)
+            H = M.T @ (wo[:, None] * M) + N.T @ (_prior_precision(config)[idx, None] * N)
             g = M.T @ (wo * (bo - Ao @ x0))
             z = _damped_solve(H, g, config.damping)
             x0 = x0 + N @ z
         qdot[idx] = x0
     elif blocks:
-        H = np.zeros((len(idx), len(idx)))
+        H = np.diag(_prior_precision(config)[idx])
         g = np.zeros(len(idx))
         for A, b, w in blocks.values():
             Af = A[:, idx]
@@ -387,6 +489,13 @@ def solve_qdot(
     cost = {k: float(np.sum(w * (A @ qdot - b) ** 2)) for k, (A, b, w) in blocks.items()}
     n_rows = {k: len(b) for k, (_, b, _) in blocks.items()}
     return QdotSolution(qdot=qdot, cost=cost, n_rows=n_rows)
+
+
+def _prior_precision(config: CueConfig) -> np.ndarray:
+    """Diagonal precision ``1 / sigma^2`` of the zero-velocity prior, shape (26,)."""
+    sig = np.r_[np.full(3, config.prior_sigma_t), np.full(3, config.prior_sigma_r),
+                np.full(N_DOF - 6, config.prior_sigma_joint)]
+    return 1.0 / sig**2
 
 
 def _damped_solve(H: np.ndarray, g: np.ndarray, damping: float) -> np.ndarray:

@@ -1,0 +1,190 @@
+"""One cue iteration: edges, flow and the rows of Eq. (9), reduced to generalized forces.
+
+This is the unit the tracker calls once per frame pair (and the benchmark times):
+from frame ``k`` (which the model's current pose fits) to frame ``k + 1``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..camera import Camera
+from ..kinematics import LinkFrames
+from ..model import HandModel
+from ._image import as_u8, bbox, smoothed, stopwatch
+from .config import CueConfig, CueStage
+from .edges import _Contours, contour_polarity, edge_forces, edge_map, occluding_mask
+from .flow import flow_forces, interior_mask, interior_points
+from .forces import (
+    EdgeForces,
+    FlowForces,
+    SegmentWrenches,
+    generalized_forces,
+    rows_force,
+    segment_wrenches,
+)
+from .shading import ShadingRows, shading_rows
+
+__all__ = ["CueResult", "cue_iteration", "hand_roi"]
+
+
+@dataclass(frozen=True)
+class CueResult:
+    """Everything one cue iteration produced.
+
+    Attributes
+    ----------
+    edge : EdgeForces
+        Eq. (1).
+    flow : FlowForces
+        Eq. (2).
+    rows : ShadingRows or None
+        Eq. (9) (or Eq. 7 without the shading term); None if not requested.
+    f_q : ndarray, shape (26,)
+        Total generalized force: edge and flow forces (Sec. 3.3) plus ``A^T W b`` of
+        the rows.
+    wrenches : SegmentWrenches
+        Per-link force and torque of the edge and flow forces (Sec. 3.3).
+    stage : CueStage
+        Wall time of each stage, ms.
+    """
+
+    edge: EdgeForces
+    flow: FlowForces
+    rows: ShadingRows | None
+    f_q: np.ndarray
+    wrenches: SegmentWrenches
+    stage: CueStage
+
+
+@dataclass(frozen=True)
+class _RenderView:
+    """The buffers of a rendering the cues read, cropped to a region."""
+
+    part: np.ndarray
+    depth: np.ndarray
+    local: np.ndarray
+    normal: np.ndarray
+
+
+def hand_roi(render, contours, config: CueConfig) -> tuple[int, int, int, int]:
+    """Pixel box ``(x0, y0, x1, y1)`` holding every pixel a cue iteration reads.
+
+    The silhouette's bounding box (from the renderer's per-primitive windows when
+    available) and the contour points, grown by the edge search window and the reach
+    of the LK pyramid.
+    """
+    part = np.asarray(render.part)
+    h, w = part.shape
+    boxes = getattr(render, "bboxes", None)
+    if boxes is not None and len(boxes):
+        b = np.asarray(boxes)
+        ok = (b[:, 1] > b[:, 0]) & (b[:, 3] > b[:, 2])
+        b = b[ok]
+        lo = np.array([b[:, 2].min(), b[:, 0].min()], float) if len(b) else np.zeros(2)
+        hi = np.array([b[:, 3].max() - 1, b[:, 1].max() - 1], float) if len(b) else np.zeros(2)
+    else:
+        ys, xs = np.nonzero(part >= 0)
+        lo = np.array([xs.min(), ys.min()], float) if len(xs) else np.zeros(2)
+        hi = np.array([xs.max(), ys.max()], float) if len(xs) else np.zeros(2)
+    uv = np.asarray(contours.uv, float).reshape(-1, 2)
+    pts = np.vstack([lo, hi, uv]) if len(uv) else np.vstack([lo, hi])
+    reach = (config.flow_window // 2 + 4) * 2**config.flow_levels
+    pad = max(config.edge_window + config.edge_roi_pad + 2, reach) + 2
+    return bbox(pts, pad, (h, w))
+
+
+def cue_iteration(
+    model: HandModel,
+    frames: LinkFrames,
+    camera: Camera,
+    render,
+    contours,
+    prev_gray: np.ndarray,
+    gray: np.ndarray,
+    *,
+    config: CueConfig | None = None,
+    light=None,
+    albedo=1.0,
+    use_shading: bool = True,
+    with_rows: bool = True,
+) -> CueResult:
+    """Run the edge, flow and shading cues once and reduce them to forces.
+
+    All image work happens in :func:`hand_roi` (the frames are cropped once); the
+    returned pixel positions are in the full frame.
+
+    Parameters
+    ----------
+    model, frames, camera
+        The model at its current pose (fitted to ``prev_gray``).
+    render
+        ``handtrack.render.RenderResult`` of the model at that pose.
+    contours
+        ``handtrack.render.ContourPoints`` of that rendering.
+    prev_gray, gray : ndarray, shape (H, W), uint8 or float in [0, 1]
+        Frames ``k`` and ``k + 1``.
+    config : CueConfig, optional
+    light : handtrack.render.Light, optional
+        The fixed lighting ``l_p``; required if ``with_rows`` and ``use_shading``.
+    albedo : float or ndarray, shape (16,)
+    use_shading : bool
+        Include ``dL/dq`` and the Baumgarte term (Eq. 9) or not (Eq. 7); the intensity
+        monitor decides (Sec. 1).
+    with_rows : bool
+        Build the intensity rows at all.
+
+    Returns
+    -------
+    CueResult
+    """
+    config = config or CueConfig()
+    st = CueStage()
+    with stopwatch(st, "canny"):
+        x0, y0, x1, y1 = hand_roi(render, contours, config)
+        off = np.array([x0, y0], float)
+        win = (slice(y0, y1), slice(x0, x1))
+        prev_u8, gray_u8 = as_u8(prev_gray)[win], as_u8(gray)[win]
+        view = _RenderView(part=np.asarray(render.part)[win], depth=np.asarray(render.depth)[win],
+                           local=np.asarray(render.local)[win],
+                           normal=np.asarray(render.normal)[win])
+        keep = occluding_mask(contours, render, config)
+        c = _Contours(
+            link=np.asarray(contours.link)[keep],
+            local=np.asarray(contours.local)[keep],
+            uv=np.asarray(contours.uv, float)[keep] - off,
+            normal2d=np.asarray(contours.normal2d, float)[keep],
+        )
+        emap = edge_map(gray_u8, config)
+    with stopwatch(st, "edge_search"):
+        g0 = smoothed(prev_u8, config.smooth_sigma)
+        pol = contour_polarity(g0, c.uv, c.normal2d, config, presmoothed=True)
+        fe = edge_forces(emap, c, config, polarity=pol)
+        fe.uv[:] += off  # a fresh array: back to full-frame pixels
+    with stopwatch(st, "flow_select"):
+        mask = interior_mask(view.part, view.depth, config.flow_margin, config.depth_jump_mm)
+        pts = interior_points(view, model, step=config.flow_step, margin=config.flow_margin,
+                              depth_jump_mm=config.depth_jump_mm, gray=g0,
+                              grad_min=config.flow_grad_min, max_points=config.flow_max_points,
+                              mask=mask)
+    with stopwatch(st, "flow_lk"):
+        ff = flow_forces(prev_u8, gray_u8, pts, config)
+        ff.uv[:] += off
+    rows = None
+    if with_rows:
+        with stopwatch(st, "shading_rows"):
+            sp = interior_points(view, model, step=config.shading_step,
+                                 margin=config.flow_margin, depth_jump_mm=config.depth_jump_mm,
+                                 max_points=config.shading_max_points, mask=mask)
+            g1 = smoothed(gray_u8, config.smooth_sigma)
+            rows = shading_rows(g0, g1, sp, model, frames, camera, light, albedo, config,
+                                use_shading=use_shading, presmoothed=True)
+            rows.uv[:] += off
+    with stopwatch(st, "forces"):
+        f_q = generalized_forces(model, frames, camera, fe, ff, config=config)
+        if rows is not None:
+            f_q = f_q + rows_force(rows)
+        wr = segment_wrenches(model, frames, camera, fe, ff, config=config)
+    return CueResult(edge=fe, flow=ff, rows=rows, f_q=f_q, wrenches=wr, stage=st)

@@ -1,0 +1,354 @@
+"""Shading and the generalized optical-flow constraint (Lu et al. 2003, Sec. 4, Eq. 5-9).
+
+The reflectance is Lambertian (:func:`handtrack.render.lambertian_intensity`):
+``L(l_p, q) = rho (ambient + intensity max(0, n(q) . l))`` with the camera-frame
+normal ``n(q)`` of a model point, ``l_p = (l, ambient, intensity)`` and the albedo
+``rho``. The lighting is estimated once, on the initial frame with the fitted model
+(:func:`estimate_light`), and kept fixed (Sec. 4: "the illumination parameters do
+not change with time").
+
+For each interior model point ``i`` the constraint ``C = I_L - L`` gives, with
+Baumgarte stabilisation (Eq. 5), one linear row on the pose velocity (Eq. 9)::
+
+    (grad I . J_p J  -  dL/dq) qdot  =  -dI/dt + alpha (L - I)
+
+where ``grad I . J_p J`` is ``dI/dq`` of Eq. (7), ``dL/dq = dL/dn . dn/dq`` with
+``dn/dq_j = a_j x n`` for the revolute joints that move the point's link and
+``-[n]x J_l(r)`` for the global rotation (zero for the translation), and
+``dI/dt`` the frame difference at the point. With a constant ``L`` and ``alpha = 0``
+the row is the model-based optical-flow constraint of Eq. (7); without motion
+(``dI/dt = 0``) it is the shading constraint of static fitting.
+Velocities are per frame; intensities in [0, 1].
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..camera import Camera
+from ..kinematics import LinkFrames, left_jacobian_so3, skew
+from ..model import N_DOF, N_GLOBAL, HandModel
+from ..render import Light, lambertian_intensity, lambertian_jacobian
+from ._image import as_float, sample_bilinear, smoothed
+from .config import CueConfig
+from .flow import InteriorPoints, interior_points
+from .forces import Rows, ancestor_table, cross, projected_rows
+
+__all__ = [
+    "LightEstimate",
+    "ShadingRows",
+    "estimate_light",
+    "image_gradient",
+    "normal_jacobian",
+    "reflectance_jacobian",
+    "shading_points",
+    "shading_rows",
+]
+
+
+@dataclass(frozen=True)
+class ShadingRows(Rows):
+    """Rows of Eq. (9) with the quantities they were built from.
+
+    Attributes
+    ----------
+    uv : ndarray, shape (m, 2), px
+    I : ndarray, shape (m,)
+        Intensity of frame ``k`` at the point.
+    It : ndarray, shape (m,)
+        ``dI/dt``: frame ``k + 1`` minus frame ``k`` at the point, per frame.
+    L : ndarray, shape (m,)
+        Model reflectance ``L(l_p, q)``.
+    dIdq : ndarray, shape (m, 26)
+        ``grad I . J_p J`` (Eq. 7).
+    dLdq : ndarray, shape (m, 26)
+    """
+
+    uv: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    I: np.ndarray = field(default_factory=lambda: np.zeros(0))  # noqa: E741
+    It: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    L: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    dIdq: np.ndarray = field(default_factory=lambda: np.zeros((0, N_DOF)))
+    dLdq: np.ndarray = field(default_factory=lambda: np.zeros((0, N_DOF)))
+
+    def subset(self, keep: np.ndarray) -> ShadingRows:
+        """The rows selected by a boolean mask or an index array."""
+        return ShadingRows(
+            A=self.A[keep], b=self.b[keep], weight=self.weight[keep], uv=self.uv[keep],
+            I=self.I[keep], It=self.It[keep], L=self.L[keep], dIdq=self.dIdq[keep],
+            dLdq=self.dLdq[keep],
+        )
+
+
+@dataclass(frozen=True)
+class LightEstimate:
+    """The lighting ``l_p`` fitted to one frame (Sec. 4).
+
+    Attributes
+    ----------
+    light : handtrack.render.Light
+        Direction toward the light (camera frame), ambient and directional terms for
+        the given albedo.
+    albedo : float
+        The albedo the terms are expressed for (the product is what is observable).
+    rms : float
+        Root-mean-square residual of the fit, intensity.
+    n_points : int
+    """
+
+    light: Light
+    albedo: float
+    rms: float
+    n_points: int
+
+
+def normal_jacobian(
+    model: HandModel, frames: LinkFrames, camera: Camera, link: np.ndarray, normal: np.ndarray
+) -> np.ndarray:
+    """Derivative of camera-frame surface normals with respect to the pose.
+
+    Parameters
+    ----------
+    model, frames, camera
+    link : ndarray, shape (m,), int
+        Link carrying each normal.
+    normal : ndarray, shape (m, 3)
+        Unit normals in the camera frame (rigidly attached to their links).
+
+    Returns
+    -------
+    dn_dq : ndarray, shape (m, 3, 26)
+        Zero for the translation, ``-[n]x J_l(r)`` for the rotation vector and
+        ``a_j x n`` for the joints that move the link (world frame, rotated into
+        the camera frame).
+    """
+    link = np.asarray(link, int)
+    n_w = np.asarray(normal, float) @ camera.R  # camera -> world: R^T n
+    m = len(link)
+    D = np.zeros((m, 3, N_DOF + 1))  # a spare last column absorbs the padding
+    D[:, :, 3:6] = -skew(n_w) @ left_jacobian_so3(frames.rotvec)
+    table = ancestor_table(model)[link]  # (m, 4)
+    valid = table >= 0
+    ti = np.where(valid, table, 0)
+    cols = cross(frames.joint_axis[ti], n_w[:, None, :])  # a_j x n, (m, 4, 3)
+    dest = np.where(valid, N_GLOBAL + ti, N_DOF)
+    rows = np.arange(m)
+    for k in range(table.shape[1]):
+        D[rows, :, dest[:, k]] = cols[:, k, :]
+    return camera.R @ D[:, :, :N_DOF]
+
+
+def reflectance_jacobian(
+    model: HandModel,
+    frames: LinkFrames,
+    camera: Camera,
+    link: np.ndarray,
+    normal: np.ndarray,
+    dL_dn: np.ndarray,
+) -> np.ndarray:
+    """``dL/dq = dL/dn . dn/dq`` without forming ``dn/dq`` (tested against it).
+
+    With ``c = n x g`` (world frame, ``g = dL/dn``): zero for the translation,
+    ``c^T J_l(r)`` for the rotation vector and ``a_j . c`` for the ancestor joints.
+
+    Parameters
+    ----------
+    model, frames, camera
+    link : ndarray, shape (m,), int
+    normal : ndarray, shape (m, 3)
+        Camera-frame unit normals.
+    dL_dn : ndarray, shape (m, 3)
+        Camera-frame derivative of the reflectance with respect to the normal
+        (``handtrack.render.lambertian_jacobian``).
+
+    Returns
+    -------
+    dL_dq : ndarray, shape (m, 26)
+    """
+    link = np.asarray(link, int)
+    m = len(link)
+    n_w = np.asarray(normal, float) @ camera.R
+    g_w = np.asarray(dL_dn, float) @ camera.R
+    c = cross(n_w, g_w)  # g . (w x n) = w . (n x g)
+    out = np.zeros((m, N_DOF + 1))
+    out[:, 3:6] = c @ left_jacobian_so3(frames.rotvec)
+    table = ancestor_table(model)[link]
+    valid = table >= 0
+    ti = np.where(valid, table, 0)
+    val = np.einsum("mkj,mj->mk", frames.joint_axis[ti], c)
+    dest = np.where(valid, N_GLOBAL + ti, N_DOF)
+    rows = np.arange(m)
+    for k in range(table.shape[1]):
+        out[rows, dest[:, k]] = val[:, k]
+    return out[:, :N_DOF]
+
+
+def image_gradient(img: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """Central-difference gradient of a float image at sub-pixel points, shape (m, 2), per px."""
+    ex = np.array([1.0, 0.0])
+    ey = np.array([0.0, 1.0])
+    gx = 0.5 * (sample_bilinear(img, uv + ex) - sample_bilinear(img, uv - ex))
+    gy = 0.5 * (sample_bilinear(img, uv + ey) - sample_bilinear(img, uv - ey))
+    return np.stack([gx, gy], -1)
+
+
+def _albedo_at(albedo, part: np.ndarray) -> np.ndarray:
+    a = np.asarray(albedo, float)
+    return a[part] if a.ndim == 1 else np.broadcast_to(a, part.shape).astype(float)
+
+
+def shading_points(render, model: HandModel, config: CueConfig | None = None) -> InteriorPoints:
+    """Interior model points for the rows of Eq. (9): a grid, a margin from the edges."""
+    config = config or CueConfig()
+    return interior_points(
+        render, model, step=config.shading_step, margin=config.flow_margin,
+        depth_jump_mm=config.depth_jump_mm, max_points=config.shading_max_points,
+    )
+
+
+def shading_rows(
+    prev_gray: np.ndarray,
+    gray: np.ndarray,
+    points: InteriorPoints,
+    model: HandModel,
+    frames: LinkFrames,
+    camera: Camera,
+    light: Light,
+    albedo=1.0,
+    config: CueConfig | None = None,
+    *,
+    alpha: float | None = None,
+    use_shading: bool = True,
+    presmoothed: bool = False,
+) -> ShadingRows:
+    """Rows of the generalized optical-flow constraint, Eq. (9), on ``qdot``.
+
+    Parameters
+    ----------
+    prev_gray, gray : ndarray, shape (H, W)
+        Frames ``k`` and ``k + 1`` (uint8 or float in [0, 1]); pass the same frame
+        twice for the static shading constraint.
+    points : InteriorPoints
+        Model points of the current pose in frame ``k`` (:func:`shading_points`).
+    model, frames, camera
+        The model at its current pose.
+    light : handtrack.render.Light
+        ``l_p``, fixed (:func:`estimate_light`).
+    albedo : float or ndarray, shape (16,)
+        ``rho``, one value or one per part.
+    config : CueConfig, optional
+        ``smooth_sigma``, ``alpha``, ``w_shading``, ``shading_min_ndotl``.
+    alpha : float, optional
+        Baumgarte gain, alpha of Eq. (5) and (9), per frame; default ``config.alpha``.
+    use_shading : bool
+        False drops ``dL/dq`` and the ``alpha`` term: the plain model-based optical
+        flow rows of Eq. (7) (what the intensity monitor selects when the shading
+        changes are insignificant); ``light`` may then be None.
+    presmoothed : bool
+        The frames are already float images smoothed with ``config.smooth_sigma``.
+
+    Returns
+    -------
+    ShadingRows
+        ``A qdot = b`` with ``weight = config.w_shading``; points whose normal is
+        within ``shading_min_ndotl`` of the terminator (the kink of ``max(0, n.l)``)
+        are left out.
+    """
+    config = config or CueConfig()
+    alpha = config.alpha if alpha is None else float(alpha)
+    if presmoothed:
+        I0, I1 = prev_gray, gray
+    else:
+        I0 = smoothed(prev_gray, config.smooth_sigma)
+        I1 = I0 if gray is prev_gray else smoothed(gray, config.smooth_sigma)
+    n = np.asarray(points.normal, float)
+    pts = points
+    if use_shading:
+        keep = np.abs(n @ light.direction) >= config.shading_min_ndotl
+        pts = points.subset(keep)
+        n = n[keep]
+    uv = pts.uv
+    I = sample_bilinear(I0, uv).astype(float)  # noqa: E741
+    It = sample_bilinear(I1, uv) - I  # dI/dt, per frame
+    grad = 0.5 * (image_gradient(I0, uv) + image_gradient(I1, uv))
+    dIdq = projected_rows(model, frames, camera, pts.link, pts.local, grad)  # Eq. (7): grad I J_p J
+    if use_shading:
+        rho = _albedo_at(albedo, pts.part)
+        L = lambertian_intensity(n, rho, light)
+        dLdn = lambertian_jacobian(n, rho, light)
+        dLdq = reflectance_jacobian(model, frames, camera, pts.link, n, dLdn)  # dL/dn . dn/dq
+        A = dIdq - dLdq  # Eq. (9): (dI/dq - dL/dq) qdot
+        b = -It + alpha * (L - I)  # Eq. (9): + dI/dt - alpha (L - I) = 0
+    else:
+        L = I.copy()  # not modelled: C = 0
+        dLdq = np.zeros_like(dIdq)
+        A = dIdq  # Eq. (7): grad I J_p J qdot + dI/dt = 0
+        b = -It
+    return ShadingRows(
+        A=A, b=b, weight=np.full(len(b), config.w_shading), uv=uv, I=I, It=It, L=L,
+        dIdq=dIdq, dLdq=dLdq,
+    )
+
+
+def estimate_light(
+    gray: np.ndarray,
+    render,
+    model: HandModel,
+    albedo: float = 1.0,
+    config: CueConfig | None = None,
+    *,
+    n_iter: int = 4,
+) -> LightEstimate:
+    """Fit the Lambertian lighting to a frame with the fitted model (Sec. 4).
+
+    Least squares over visible interior points of ``I = c0 + c . n`` on the lit
+    points (those with ``n . l > 0`` for the current estimate, re-selected
+    ``n_iter`` times), then ``l = c / |c|``, ``ambient = c0 / rho``,
+    ``intensity = |c| / rho``. Saturated and black pixels are left out.
+
+    Parameters
+    ----------
+    gray : ndarray, shape (H, W)
+        The initial frame.
+    render
+        The model's projection at the fitted pose (normals, part, depth, local).
+    model : HandModel
+    albedo : float
+        ``rho`` the terms are expressed for.
+    config : CueConfig, optional
+        ``smooth_sigma``, ``flow_margin``, ``depth_jump_mm``.
+    n_iter : int
+
+    Returns
+    -------
+    LightEstimate
+
+    Raises
+    ------
+    ValueError
+        With fewer than 10 usable points.
+    """
+    config = config or CueConfig()
+    pts = interior_points(render, model, step=2, margin=config.flow_margin,
+                          depth_jump_mm=config.depth_jump_mm)
+    val = sample_bilinear(as_float(gray), pts.uv).astype(float)
+    ok = (val > 0.01) & (val < 0.99)
+    n, val = pts.normal[ok], val[ok]
+    if len(val) < 10:
+        raise ValueError(f"estimate_light: only {len(val)} usable interior points")
+    X = np.hstack([np.ones((len(val), 1)), n])
+    lit = np.ones(len(val), bool)
+    for _ in range(max(1, n_iter)):
+        c, *_ = np.linalg.lstsq(X[lit], val[lit], rcond=None)
+        new = n @ c[1:] > 0
+        if new.sum() < 10 or np.array_equal(new, lit):
+            break
+        lit = new
+    norm = float(np.linalg.norm(c[1:]))
+    direction = c[1:] / norm if norm > 0 else np.array([0.0, 0.0, -1.0])
+    light = Light(direction=direction, ambient=float(c[0]) / albedo, intensity=norm / albedo)
+    res = val - lambertian_intensity(n, albedo, light)
+    return LightEstimate(light=light, albedo=float(albedo), rms=float(np.sqrt(np.mean(res**2))),
+                         n_points=int(len(val)))

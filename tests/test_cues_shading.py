@@ -1,0 +1,203 @@
+"""Shading and the generalized optical-flow constraint, Eq. (5)-(9) (Sec. 4)."""
+
+import numpy as np
+import pytest
+
+from handtrack.camera import Camera
+from handtrack.cues import (
+    CueConfig,
+    interior_points,
+    projected_jacobian,
+    rows_force,
+    smoothed,
+    solve_qdot,
+)
+from handtrack.cues._scene import LIGHTS, SCENE_CAMERA, base_pose, textured_frame
+from handtrack.cues.shading import (
+    estimate_light,
+    image_gradient,
+    normal_jacobian,
+    reflectance_jacobian,
+    shading_points,
+    shading_rows,
+)
+from handtrack.kinematics import forward_kinematics, left_jacobian_so3, rotvec_to_matrix
+from handtrack.model import N_DOF, HandModel
+from handtrack.render import Light, lambertian_intensity, lambertian_jacobian
+
+
+@pytest.fixture(scope="module")
+def model():
+    return HandModel.default()
+
+
+def _normals_cam(model, q, camera, link, n_local):
+    fr = forward_kinematics(model, q)
+    return np.einsum("ij,njk,nk->ni", camera.R, fr.R[link], n_local)
+
+
+def test_normal_and_reflectance_jacobians_match_finite_differences(model):
+    rng = np.random.default_rng(0)
+    R = rotvec_to_matrix(np.array([0.1, -0.2, 0.05]))
+    camera = Camera(640, 480, SCENE_CAMERA().K, R=R, t=np.array([3.0, 1.0, 20.0]))
+    q = base_pose(model)
+    q[3:6] += rng.normal(0, 0.3, 3)
+    q[6:] = rng.uniform(*(model.dof_limits.T * 0.5))
+    link = model.part_link[rng.integers(0, 16, 50)]
+    n_local = rng.normal(size=(50, 3))
+    n_local /= np.linalg.norm(n_local, axis=1, keepdims=True)
+    fr = forward_kinematics(model, q)
+    n = _normals_cam(model, q, camera, link, n_local)
+    D = normal_jacobian(model, fr, camera, link, n)
+    light = Light(direction=(0.5, -0.3, -0.8), ambient=0.2, intensity=0.8)
+    dL = np.einsum("ni,nij->nj", lambertian_jacobian(n, 0.7, light), D)  # dL/dq of Eq. (9)
+    fast = reflectance_jacobian(model, fr, camera, link, n, lambertian_jacobian(n, 0.7, light))
+    np.testing.assert_allclose(fast, dL, rtol=1e-10, atol=1e-12)
+    eps = 1e-6
+    for j in range(N_DOF):
+        e = np.zeros(N_DOF)
+        e[j] = eps
+        up = _normals_cam(model, q + e, camera, link, n_local)
+        dn = _normals_cam(model, q - e, camera, link, n_local)
+        np.testing.assert_allclose(D[:, :, j], (up - dn) / (2 * eps), atol=1e-7)
+        fd = (lambertian_intensity(up, 0.7, light) - lambertian_intensity(dn, 0.7, light)) / (
+            2 * eps
+        )
+        lit = np.abs(n @ light.direction) > 1e-4  # away from the kink of max(0, n.l)
+        np.testing.assert_allclose(dL[lit, j], fd[lit], atol=1e-7)
+    assert np.all(D[:, :, :3] == 0)  # translation does not turn normals
+
+
+def test_light_is_recovered_from_the_fitted_model(model):
+    camera = SCENE_CAMERA()
+    q = base_pose(model)
+    for name, light in LIGHTS.items():
+        img, rr = textured_frame(model, q, camera, light, texture=0.0, noise=0.005,
+                                 rng=np.random.default_rng(1))
+        est = estimate_light(img, rr, model, albedo=0.75)
+        ang = np.degrees(np.arccos(np.clip(est.light.direction @ light.direction, -1, 1)))
+        assert ang < 2.0, name  # degrees
+        assert est.light.ambient == pytest.approx(light.ambient, abs=0.02)
+        assert est.light.intensity == pytest.approx(light.intensity, rel=0.03)
+        assert est.rms < 0.01  # the noise level, plus uint8-free rendering
+
+
+def _frames_pair(model, q0, dq, light, texture, seed):
+    camera = SCENE_CAMERA()
+    rng = np.random.default_rng(seed)
+    I0, rr = textured_frame(model, q0, camera, light, texture=texture, noise=0.005, rng=rng)
+    I1, _ = textured_frame(model, q0 + dq, camera, light, texture=texture, noise=0.005, rng=rng)
+    return camera, I0, I1, rr
+
+
+def test_constant_reflectance_gives_the_model_based_optical_flow_constraint(model):
+    # Ambient light only: L is constant, dL/dq = 0 and (alpha = 0) Eq. (9) is Eq. (7).
+    light = Light(direction=(0, 0, -1), ambient=1.0, intensity=0.0)
+    q0 = base_pose(model)
+    dq = np.zeros(N_DOF)
+    dq[:3] = [1.2, -0.8, 0.0]
+    camera, I0, I1, rr = _frames_pair(model, q0, dq, light, texture=0.3, seed=2)
+    fr = forward_kinematics(model, q0)
+    cfg = CueConfig()
+    pts = shading_points(rr, model, cfg)
+    rows = shading_rows(I0, I1, pts, model, fr, camera, light, 0.75, cfg, alpha=0.0)
+    assert np.all(rows.dLdq == 0)
+    # Eq. (7) built independently: grad I . J_p J qdot + dI/dt = 0
+    g0, g1 = smoothed(I0, cfg.smooth_sigma), smoothed(I1, cfg.smooth_sigma)
+    _, JpJ = projected_jacobian(model, fr, camera, pts.link, pts.local)
+    grad = 0.5 * (image_gradient(g0, rows.uv) + image_gradient(g1, rows.uv))
+    np.testing.assert_allclose(rows.A, np.einsum("mi,mij->mj", grad, JpJ), atol=1e-9)
+    np.testing.assert_allclose(rows.b, -rows.It, atol=1e-12)
+    # ... and is the same as the plain flow rows the monitor selects
+    plain = shading_rows(I0, I1, pts, model, fr, camera, light, 0.75, cfg, use_shading=False)
+    np.testing.assert_allclose(plain.A, rows.A)
+    # With constant brightness it recovers the translation (model-based optical flow).
+    sol = solve_qdot(model, fr, camera, [], rows, config=cfg)
+    assert np.linalg.norm(sol.qdot[:2] - dq[:2]) < 0.15 * np.linalg.norm(dq[:2])
+
+
+def test_without_motion_it_is_the_shading_constraint(model):
+    # A static frame (I_t = 0): (dI/dq - dL/dq) qdot = alpha (L - I), the shading
+    # constraint of static fitting. (Shading alone barely sees the depth, so the step is
+    # taken in the displaced DOF; the direction test of all DOF is test_cues_direction.)
+    light = LIGHTS["side"]
+    cfg = CueConfig()
+    camera = SCENE_CAMERA()
+    for seed, (j, step) in enumerate([(4, 0.04), (3, -0.04), (6 + 5, 0.12), (6 + 9, -0.12)]):
+        q_true = base_pose(model)
+        img, _ = textured_frame(model, q_true, camera, light, texture=0.0, noise=0.005,
+                                rng=np.random.default_rng(seed))
+        dq = np.zeros(N_DOF)
+        dq[j] = step
+        q = q_true - dq
+        fr = forward_kinematics(model, q)
+        _, rr = textured_frame(model, q, camera, light, texture=0.0)
+        pts = shading_points(rr, model, cfg)
+        rows = shading_rows(img, img, pts, model, fr, camera, light, 0.75, cfg, alpha=1.0)
+        assert np.all(rows.It == 0)
+        np.testing.assert_allclose(rows.b, rows.L - rows.I)
+        assert rows_force(rows) @ dq > 0  # the generalized force points to the truth
+        free = np.zeros(N_DOF, bool)
+        free[j] = True
+        sol = solve_qdot(model, fr, camera, [], rows, config=cfg, free=free)
+        assert abs(sol.qdot[j] - step) < 0.35 * abs(step)  # one step gets close to the truth
+
+
+# Measured with this test's set-up (side light from +x, 10 % albedo texture, noise 0.005;
+# the model fits frame k; the hand turns 0.02-0.04 rad per frame about the camera's y axis,
+# toward or away from the light; 6 seeds; l_p estimated on frame k), solving the 6
+# global DOF: relative error of the rotation rate | gain qdot.dq/|dq|^2 (1 = unbiased)
+#   plain model-based flow, Eq. (7):     0.144 | 1.113
+#   Lucas-Kanade flow forces, Eq. (2):   0.108 |   -
+#   generalized constraint, Eq. (9):     0.051 | 0.998
+# and with all 26 DOF free (the fingers absorb part of the motion): Eq. (7) 0.329,
+# Eq. (9) 0.209. (12 seeds: 0.178, 0.139, 0.048; gains 1.147, 1.107, 1.012.)
+FIGURES = {"eq7": 0.144, "lk": 0.108, "eq9": 0.051, "eq7_all": 0.329, "eq9_all": 0.209}
+
+
+def test_side_light_shading_aware_constraint_reduces_the_flow_bias(model):
+    from handtrack.cues import flow_forces
+
+    light = LIGHTS["side"]
+    cfg = CueConfig()
+    glob = np.zeros(N_DOF, bool)
+    glob[:6] = True
+    err = {"eq7": [], "lk": [], "eq9": [], "eq7_all": [], "eq9_all": []}
+    gain = {"eq7": [], "eq9": []}
+    for seed in range(6):
+        rng = np.random.default_rng(100 + seed)
+        q0 = base_pose(model)
+        q0[3:6] += rng.normal(0, 0.05, 3)
+        w = np.array([0.0, 1.0, 0.0]) * rng.choice([-1, 1]) * rng.uniform(0.02, 0.04)
+        dq = np.zeros(N_DOF)
+        dq[3:6] = np.linalg.solve(left_jacobian_so3(q0[3:6]), w)  # camera-frame rotation w
+        camera, I0, I1, rr = _frames_pair(model, q0, dq, light, texture=0.1, seed=seed)
+        fr = forward_kinematics(model, q0)
+        est = estimate_light(I0, rr, model, albedo=0.75, config=cfg).light  # fixed l_p
+        pts = shading_points(rr, model, cfg)
+        eq7 = shading_rows(I0, I1, pts, model, fr, camera, est, 0.75, cfg, use_shading=False)
+        eq9 = shading_rows(I0, I1, pts, model, fr, camera, est, 0.75, cfg, alpha=0.0)
+        fp = interior_points(rr, model, step=cfg.flow_step, margin=cfg.flow_margin,
+                             depth_jump_mm=cfg.depth_jump_mm, gray=smoothed(I0, cfg.smooth_sigma),
+                             grad_min=cfg.flow_grad_min, max_points=cfg.flow_max_points)
+        lk = flow_forces(I0, I1, fp, cfg)
+        sols = {
+            "eq7": solve_qdot(model, fr, camera, [], eq7, config=cfg, free=glob).qdot,
+            "eq9": solve_qdot(model, fr, camera, [], eq9, config=cfg, free=glob).qdot,
+            "lk": solve_qdot(model, fr, camera, [lk], config=cfg, free=glob).qdot,
+            "eq7_all": solve_qdot(model, fr, camera, [], eq7, config=cfg).qdot,
+            "eq9_all": solve_qdot(model, fr, camera, [], eq9, config=cfg).qdot,
+        }
+        d = dq[3:6]
+        for k, qd in sols.items():
+            err[k].append(np.linalg.norm(qd[3:6] - d) / np.linalg.norm(d))
+            if k in gain:
+                gain[k].append(qd[3:6] @ d / (d @ d))
+    e = {k: round(float(np.mean(v)), 3) for k, v in err.items()}
+    g = {k: round(float(np.mean(v)), 3) for k, v in gain.items()}
+    print("side light, rotation-rate relative error:", e, "gain:", g)
+    assert e["eq9"] < 0.5 * e["eq7"] and e["eq9"] < 0.5 * e["lk"]
+    assert abs(g["eq9"] - 1) < 0.5 * abs(g["eq7"] - 1)  # Eq. (7) over-reads the rotation
+    assert e["eq9_all"] < 0.8 * e["eq7_all"]
+    for k, v in FIGURES.items():  # the figures stated above, loosely (OpenCV versions)
+        assert e[k] == pytest.approx(v, abs=0.03)
