@@ -74,6 +74,22 @@ def test_generalized_force_is_the_virtual_work_of_the_image_forces():
     np.testing.assert_allclose(f_q, fd, rtol=1e-5, atol=1e-6 * np.abs(fd).max())
 
 
+def test_generalized_force_through_wrenches_equals_the_per_point_sum():
+    rng = np.random.default_rng(7)
+    model, camera = HandModel.default("left"), _camera()
+    frames = forward_kinematics(model, _pose(model, rng))
+    fe = _forces(EdgeForces, model, frames, camera, rng, n=80)
+    ff = _forces(FlowForces, model, frames, camera, rng, n=80)
+    cfg = CueConfig(w_edge=2.0, w_flow=0.5)
+    f_q = generalized_forces(model, frames, camera, fe, ff, config=cfg)
+    ref = sum(
+        projected_rows(model, frames, camera, fs.link, fs.local,
+                       fs.f2d * (w * fs.weight)[:, None]).sum(0)
+        for fs, w in ((fe, 2.0), (ff, 0.5))
+    )
+    np.testing.assert_allclose(f_q, ref, rtol=1e-9, atol=1e-9)
+
+
 def test_segment_wrenches_reproduce_the_generalized_force():
     rng = np.random.default_rng(1)
     model, camera = HandModel.default(), _camera()

@@ -58,6 +58,8 @@ def sample_bilinear(img: np.ndarray, uv: np.ndarray) -> np.ndarray:
     y0 = v.astype(np.intp)
     ax = u - x0
     ay = v - y0
+    if not (ax.any() or ay.any()):  # pixel centres (the cues' grid points): no blending
+        return img[y0, x0]
     i00 = img[y0, x0]
     i01 = img[y0, x0 + 1]
     i10 = img[y0 + 1, x0]

@@ -215,25 +215,26 @@ def edge_forces(
     pts = uv[:, None, :] + s[None, :, None] * nrm[:, None, :]  # (N, S, 2)
     px = np.floor(pts + 0.5).astype(np.intp)  # round half up: never skip a pixel
     h, w = emap.edges.shape
-    xi = px[..., 0] - emap.x0
-    yi = px[..., 1] - emap.y0
-    inside = (xi >= 0) & (xi < w) & (yi >= 0) & (yi < h)
-    xi = np.where(inside, xi, 0)
-    yi = np.where(inside, yi, 0)
-    if h == 0 or w == 0:
-        hit = np.zeros(inside.shape, bool)
-        cos = np.zeros(inside.shape)
-    else:
-        hit = inside & (emap.edges[yi, xi] > 0)
-        gx = emap.dx[yi, xi].astype(float)
-        gy = emap.dy[yi, xi].astype(float)
-        gn = np.hypot(gx, gy)
-        signed = (gx * nrm[:, None, 0] + gy * nrm[:, None, 1]) / np.maximum(gn, 1e-9)
-        cos = np.abs(signed)
-        hit &= cos >= config.edge_min_cos
+    hit = np.zeros(px.shape[:2], bool)
+    cos = np.zeros(px.shape[:2])
+    if h and w and len(uv):
+        xi = px[..., 0] - emap.x0
+        yi = px[..., 1] - emap.y0
+        inside = (xi >= 0) & (xi < w) & (yi >= 0) & (yi < h)
+        lin = np.where(inside, yi * w + xi, 0).ravel()
+        cand = np.flatnonzero(inside.ravel() & (emap.edges.ravel()[lin] > 0))
+        # Orientation (and polarity) only at the edge pixels met.
+        li = lin[cand]
+        gx = emap.dx.ravel()[li].astype(float)
+        gy = emap.dy.ravel()[li].astype(float)
+        ni = nrm[cand // px.shape[1]]
+        signed = (gx * ni[:, 0] + gy * ni[:, 1]) / np.maximum(np.hypot(gx, gy), 1e-9)
+        ok = np.abs(signed) >= config.edge_min_cos
         if polarity is not None:
-            pol = np.asarray(polarity, float).reshape(-1, 1)
-            hit &= (pol == 0) | (np.sign(signed) == pol)
+            pol = np.asarray(polarity, float).reshape(-1)[cand // px.shape[1]]
+            ok &= (pol == 0) | (np.sign(signed) == pol)
+        hit.ravel()[cand[ok]] = True
+        cos.ravel()[cand] = np.abs(signed)
     found = hit.any(axis=1)
     first = np.argmax(hit, axis=1)
     sel = np.flatnonzero(found)

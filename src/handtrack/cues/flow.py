@@ -71,22 +71,20 @@ def interior_mask(part: np.ndarray, depth: np.ndarray, margin: float, depth_jump
     -------
     mask : ndarray, shape (h, w), bool
     """
-    fg = part >= 0
-    d = np.where(fg, depth, 0.0)
-    edge = np.zeros(fg.shape, bool)
-    # 4-neighbour discontinuities: foreground/background or a depth jump.
-    for a, b in (
-        ((slice(None), slice(1, None)), (slice(None), slice(None, -1))),
-        ((slice(1, None), slice(None)), (slice(None, -1), slice(None))),
-    ):
-        jump = (fg[a] != fg[b]) | (fg[a] & fg[b] & (np.abs(d[a] - d[b]) > depth_jump_mm))
-        edge[a] |= jump
-        edge[b] |= jump
+    fg = np.asarray(part) >= 0
+    # Depth with the background far away: a fg/bg boundary is then a depth jump too.
+    d = np.where(fg, np.asarray(depth, np.float32), np.float32(1e6)).astype(np.float32)
+    cross3 = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
+    # A pixel is on a discontinuity if a 4-neighbour's depth differs by more than the jump.
+    edge = (cv2.dilate(d, cross3) - d > depth_jump_mm) | (d - cv2.erode(d, cross3) > depth_jump_mm)
+    free = (fg & ~edge).astype(np.uint8)
     if margin <= 0:
-        return fg & ~edge
-    free = np.ascontiguousarray((~edge).astype(np.uint8))
-    dist = cv2.distanceTransform(free, cv2.DIST_L2, cv2.DIST_MASK_5)
-    return fg & (dist >= margin)
+        return free.astype(bool)
+    # Keep the pixels with no discontinuity closer than ``margin`` (a disk erosion).
+    r = int(np.ceil(margin))
+    yy, xx = np.mgrid[-r : r + 1, -r : r + 1]
+    disk = ((xx * xx + yy * yy) < margin * margin).astype(np.uint8)
+    return cv2.erode(free, disk, borderType=cv2.BORDER_CONSTANT, borderValue=0).astype(bool)
 
 
 def interior_points(
@@ -119,8 +117,9 @@ def interior_points(
         A (smoothed) frame: with ``grad_min > 0`` only points whose central-difference
         gradient magnitude is at least ``grad_min`` (intensity per px) are kept.
     max_points : int, optional
-        Keep at most this many (the largest gradients first if ``gray`` is given,
-        otherwise an even subsample).
+        Keep at most this many, shared out over the segments round-robin (within a
+        segment the largest gradients first if ``gray`` is given, otherwise spread
+        over the segment).
     mask : ndarray, shape (H, W), bool, optional
         A precomputed :func:`interior_mask` of ``render`` (then ``margin`` and
         ``depth_jump_mm`` are not used).
@@ -144,20 +143,16 @@ def interior_points(
     else:
         keep = np.asarray(mask, bool)[ys, xs]
     xs, ys = xs[keep], ys[keep]
-    order = None
+    score = None
     if gray is not None and grad_min > 0 and len(xs):
         g = np.asarray(gray, np.float32)
         xm, xp = np.clip(xs - 1, 0, W - 1), np.clip(xs + 1, 0, W - 1)
         ym, yp = np.clip(ys - 1, 0, H - 1), np.clip(ys + 1, 0, H - 1)
         gm = np.hypot(0.5 * (g[ys, xp] - g[ys, xm]), 0.5 * (g[yp, xs] - g[ym, xs]))
         sig = gm >= grad_min
-        xs, ys, gm = xs[sig], ys[sig], gm[sig]
-        order = np.argsort(-gm, kind="stable")
+        xs, ys, score = xs[sig], ys[sig], gm[sig]
     if max_points is not None and len(xs) > max_points:
-        if order is not None:
-            sel = np.sort(order[:max_points])
-        else:
-            sel = np.linspace(0, len(xs) - 1, max_points).round().astype(int)
+        sel = _spread(part[ys, xs], score, max_points)
         xs, ys = xs[sel], ys[sel]
     p = part[ys, xs].astype(int)
     return InteriorPoints(
@@ -167,6 +162,41 @@ def interior_points(
         uv=np.stack([xs, ys], -1).astype(float),
         normal=np.asarray(render.normal)[ys, xs].astype(float),
     )
+
+
+def _spread(part: np.ndarray, score: np.ndarray | None, n: int) -> np.ndarray:
+    """Indices of ``n`` points shared out over the parts, round-robin.
+
+    Within each part the points are ranked (by ``score`` descending, else in grid
+    order, which interleaves them spatially when strided); then all parts' first
+    points are taken, then their second ones, ... so that small segments (distal
+    phalanges) keep their share instead of losing it to the textured palm.
+    """
+    m = len(part)
+    if score is None:
+        # Evenly strided within each part: a bit-reversal-like rank by position.
+        key = np.zeros(m)
+    else:
+        key = -np.asarray(score, float)
+    order = np.lexsort((key, part))  # by part, then best first
+    sp = part[order]
+    start = np.r_[0, np.flatnonzero(np.diff(sp)) + 1]
+    counts = np.diff(np.r_[start, m])
+    rank = np.arange(m) - np.repeat(start, counts)
+    if score is None:
+        # spread within a part: rank by position in the part's stride
+        rank = _stride_rank(rank, np.repeat(counts, counts))
+    pick = order[np.lexsort((key[order], rank))[:n]]
+    return np.sort(pick)
+
+
+def _stride_rank(i: np.ndarray, count: np.ndarray) -> np.ndarray:
+    """A rank that visits ``0..count-1`` coarse-to-fine (by the bit-reversed index)."""
+    bits = np.maximum(1, np.ceil(np.log2(np.maximum(count, 2)))).astype(int)
+    out = np.zeros_like(i)
+    for b in range(int(bits.max())):
+        out |= ((i >> b) & 1) << np.maximum(bits - 1 - b, 0)
+    return out
 
 
 def _empty_points() -> InteriorPoints:

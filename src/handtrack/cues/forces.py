@@ -40,6 +40,7 @@ __all__ = [
     "rows_force",
     "segment_wrenches",
     "solve_qdot",
+    "wrench_generalized_forces",
 ]
 
 
@@ -318,6 +319,10 @@ def generalized_forces(
 ) -> np.ndarray:
     """Generalized force of image forces, ``f_q = sum_i w_i (J_p J)_i^T f_2d,i`` (Sec. 3.3).
 
+    Computed through the per-segment wrenches (:func:`segment_wrenches`,
+    :func:`wrench_generalized_forces`): the same sum, tested against the per-point
+    rows of :func:`projected_rows` and against finite differences of the projection.
+
     Parameters
     ----------
     model, frames, camera
@@ -331,14 +336,37 @@ def generalized_forces(
     -------
     f_q : ndarray, shape (26,)
     """
-    config = config or CueConfig()
+    wr = segment_wrenches(model, frames, camera, *forces, config=config)
+    return wrench_generalized_forces(model, frames, camera, wr)
+
+
+def wrench_generalized_forces(
+    model: HandModel, frames: LinkFrames, camera: Camera, wrenches: SegmentWrenches
+) -> np.ndarray:
+    """Generalized force of per-segment forces and torques (Sec. 3.3).
+
+    Translation: ``R^T sum_l F_l`` (world frame). Rotation vector:
+    ``J_l(r)^T R^T sum_l (tau_l + (origin_l - wrist) x F_l)``. Revolute joint ``j``
+    with camera-frame axis ``a_j`` at ``o_j``: ``a_j . sum_l (tau_l + (origin_l - o_j)
+    x F_l)`` over the links ``l`` it moves.
+
+    Returns
+    -------
+    f_q : ndarray, shape (26,)
+    """
+    F, tau, org = wrenches.F, wrenches.tau, wrenches.origin
     f_q = np.zeros(N_DOF)
-    for fs in forces:
-        if len(fs) == 0:
-            continue
-        w = _weights(fs, config)
-        f_q += projected_rows(model, frames, camera, fs.link, fs.local, fs.f2d * w[:, None]).sum(0)
-        # f_q = (J_p J)^T f_2d, Sec. 3.3
+    f_q[:3] = camera.R.T @ F.sum(0)
+    wrist = camera.world_to_camera(frames.translation[None])[0]
+    moment = tau.sum(0) + cross(org - wrist, F).sum(0)
+    f_q[3:6] = left_jacobian_so3(frames.rotvec).T @ (camera.R.T @ moment)
+    # Moments about each joint of the links it moves: M_j = sum_l tau_l + org_l x F_l - o_j x F_l.
+    anc = model.ancestors.astype(float)  # (21 links, 20 joints)
+    m0 = anc.T @ (tau + cross(org, F))  # (20, 3)
+    Fj = anc.T @ F  # (20, 3)
+    o = camera.world_to_camera(frames.joint_origin)
+    a = frames.joint_axis @ camera.R.T
+    f_q[N_GLOBAL:] = np.sum(a * (m0 - cross(o, Fj)), axis=1)
     return f_q
 
 
@@ -381,11 +409,15 @@ def segment_wrenches(
         link = np.asarray(fs.link, int)
         xc = camera.world_to_camera(points_world(frames, link, fs.local))
         w = _weights(fs, config)
-        f3 = np.einsum("nij,ni->nj", camera.H(xc), fs.f2d * w[:, None])  # H^T f_2d
+        fw = fs.f2d * w[:, None]
+        Hm = camera.H(xc)
+        f3 = fw[:, 0, None] * Hm[:, 0] + fw[:, 1, None] * Hm[:, 1]  # H^T f_2d
         r = xc - origin[link]
-        np.add.at(F, link, f3)  # F = sum f_i
-        np.add.at(tau, link, np.cross(r, f3))  # tau = sum r_i x f_i
-        np.add.at(count, link, 1)
+        tq = cross(r, f3)
+        for k in range(3):
+            F[:, k] += np.bincount(link, f3[:, k], N_LINKS)  # F = sum f_i
+            tau[:, k] += np.bincount(link, tq[:, k], N_LINKS)  # tau = sum r_i x f_i
+        count += np.bincount(link, minlength=N_LINKS)
     return SegmentWrenches(F=F, tau=tau, origin=origin, count=count)
 
 
