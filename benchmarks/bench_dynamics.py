@@ -1,0 +1,115 @@
+"""Benchmark one dynamics step of the full hand (Sec. 5), on one core.
+
+Run: ``python benchmarks/bench_dynamics.py [--repeat N]``. Prints the median time of
+one integration step (``substeps=1``) with the joint-limit procedure, in a few
+situations, and a breakdown of where the time of the plain step goes.
+"""
+
+import os
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS"):
+    os.environ[_var] = "1"
+
+import argparse  # noqa: E402
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
+import pinocchio as pin  # noqa: E402
+
+from handtrack.dynamics import DynamicsConfig, DynState, HandDynamics  # noqa: E402
+from handtrack.model import HandModel  # noqa: E402
+
+
+def median_us(fn, repeat: int) -> float:
+    for _ in range(min(200, repeat)):  # warm up
+        fn()
+    t = np.empty(repeat)
+    for i in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        t[i] = time.perf_counter() - t0
+    return float(np.median(t) * 1e6)
+
+
+def scenarios(model: HandModel):
+    """(name, config, state, f_q) of the benchmarked situations."""
+    rng = np.random.default_rng(0)
+    lo, hi = model.dof_limits.T
+    q_mid = model.rest_pose()
+    q_mid[6:] = lo + 0.3 * (hi - lo)  # no joint near a limit, fingers apart
+    q_mid[[10, 14, 18, 22]] = [0.1, 0.0, -0.1, -0.2]  # spread the fingers
+    f_small = np.zeros(26)
+    f_small[6:] = rng.normal(0, 1.0, 20)
+    mid = DynState(q_mid, np.zeros(26))
+
+    # some joints at their limits, pushed outwards: the procedure fixes them
+    q_lim = q_mid.copy()
+    q_lim[6 + np.array([5, 9, 13, 17])] = lo[[5, 9, 13, 17]]  # the MCP flexions
+    q_lim[6 + np.array([7, 11])] = hi[[7, 11]]  # two DIPs
+    f_lim = f_small.copy()
+    f_lim[6 + np.array([5, 9, 13, 17])] = -500.0
+    f_lim[6 + np.array([7, 11])] = 200.0
+    lim = DynState(q_lim, np.zeros(26))
+
+    # index and middle pressed together: contacts active
+    q_touch = q_mid.copy()
+    q_touch[[10, 14]] = [-0.10, 0.06]
+    f_touch = np.zeros(26)
+    f_touch[[10, 14]] = [-3000.0, 3000.0]
+
+    cfg = DynamicsConfig(substeps=1)
+    rest = DynState.at_rest(model.rest_pose())
+    return [
+        ("free, no contact check", DynamicsConfig(contacts=False), mid, f_small),
+        ("free, limits + contact check", cfg, mid, f_small),
+        ("6 joints pushed onto limits", cfg, lim, f_lim),
+        ("rest pose (4 PIPs at limit)", cfg, rest, f_small),
+        ("fingers in contact", cfg, q_touch, f_touch),
+        ("first-order mode, 6 at limits", DynamicsConfig(mode="first"), lim, f_lim),
+    ]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=3000)
+    args = ap.parse_args()
+    model = HandModel.default()
+    print(f"pinocchio {pin.__version__}, numpy {np.__version__}, one thread")
+    print(f"{'situation':44s} {'solves':>6s} {'locked':>6s} {'contacts':>8s} {'median us':>10s}")
+    for name, cfg, state, f_q in scenarios(model):
+        dyn = HandDynamics(model, config=cfg)
+        if not isinstance(state, DynState):  # settle into contact first
+            s = DynState(state, np.zeros(26))
+            for _ in range(30):
+                s = dyn.step(s, f_q=f_q)
+            state = s
+        out = dyn.step(state, f_q=f_q)
+        # a fresh state each call (no cached conversion): the worst case
+        fresh = DynState(state.q.copy(), state.qd.copy())
+        us = median_us(lambda: dyn.step(fresh, f_q=f_q), args.repeat)  # noqa: B023
+        print(
+            f"{name:44s} {out.n_solves:6d} {int(out.locked.sum()):6d} "
+            f"{len(out.contacts):8d} {us:10.1f}"
+        )
+
+    # where the time of a step goes: the pinocchio calls alone
+    dyn = HandDynamics(model)
+    b = dyn._b
+    qp = pin.neutral(b.hand.model)
+    v = np.zeros(26)
+    rows = [
+        ("computeJointJacobians", lambda: pin.computeJointJacobians(b.hand.model, b.data, qp)),
+        ("nonLinearEffects (RNEA)", lambda: pin.nonLinearEffects(b.hand.model, b.data, qp, v)),
+        ("computeMinverse (ABA-type)", lambda: pin.computeMinverse(b.arm_model, b.arm_data, qp)),
+        ("aba", lambda: pin.aba(b.hand.model, b.data, qp, v, v)),
+        ("np.array(data.oMi)", lambda: np.array(b.data.oMi)),
+        ("integrate", lambda: pin.integrate(b.hand.model, qp, v)),
+    ]
+    print()
+    print(f"{'pinocchio call':44s} {'median us':>10s}")
+    for name, fn in rows:
+        print(f"{name:44s} {median_us(fn, args.repeat):10.1f}")
+
+
+if __name__ == "__main__":
+    main()

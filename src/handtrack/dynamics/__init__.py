@@ -1,0 +1,88 @@
+"""Recursive dynamics of the hand (Lu et al. 2003, Sec. 5).
+
+The hand is a tree of rigid bodies (Sec. 2) on a free-floating palm: a box palm and
+15 solid elliptic-cylinder phalanges of tissue density ``HandModel.density``
+(1.1 g/cm^3, Dempster 1955), the five dummy links massless. Its dynamics are computed
+by pinocchio (Featherstone's spatial algebra; the O(n) articulated-body algorithm
+for ``(M + h D)^-1``, RNEA for ``b(q, v)``), built from the model and the current shape
+(:func:`rigid.build_pin_hand`, rebuilt by :meth:`HandDynamics.set_shape`, Sec. 6).
+Units: mm, kg, s (forces mN, torques mN mm).
+
+Two modes (:class:`DynamicsConfig`):
+
+* ``"second"``: ``M(q) v_dot + b(q, v) + D v = tau``, integrated by semi-implicit
+  (symplectic) Euler with the damping implicit, ``(M + h D)(v+ - v) = h (tau - b - D v)``,
+  ``q+ = q (+) h v+`` (pinocchio's Lie-group integrate; exact SE(3) exponential for the
+  palm). The velocity carries the model into the next frame (:meth:`HandDynamics.predict`).
+* ``"first"``: Eq. (10), ``W q_dot = f_q``, ``q+ = q (+) h q_dot``: no inertia, the pose
+  moves with the generalized force (``W`` diagonal damping, the mass matrix, or the
+  identity on our coordinates: the paper's literal ``q_dot = f_q``).
+
+Joint limits follow Sec. 5 steps 1-6 in each integration step: solve with all joints
+free; for each finger, from the palm outwards, mark the first joint that keeps at (or
+would pass) its limit; fix the marked joints, which merges the two links each joins
+(done as the Lagrange-multiplier constraint ``v_j = (limit - q_j)/h`` on the full
+system, equal to the reduced model's dynamics; tested against pinocchio's
+``buildReducedModel``); solve again; repeat until no joint is marked. Then a fixed
+joint whose constraint impulse would have to pull it onto its limit is released and
+the procedure resumes (``release``). Neighbouring fingers' capsules do not
+interpenetrate (:mod:`.contacts`): a predicted penetration becomes a contact
+constraint in the same loop, released when its impulse would pull.
+
+API::
+
+    dyn = HandDynamics(model, shape=None, config=DynamicsConfig(mode="second"))
+    s = DynState.at_rest(q)                    # q (26,)
+    s = dyn.predict(s)                         # next frame before any cue is read
+    s = dyn.step(s, f_q=f_q)                   # f_q (26,) = (J_p J)^T f_2d, Sec. 3.3
+    s = dyn.step(s, wrench=LinkWrench(F, tau, origin))   # per-segment F, tau (21, 3)
+    s.q, s.qd, s.locked, s.contacts            # (26,), (26,), (20,) bool, tuple
+    dyn.set_shape(shape)                       # (16, 3), Sec. 6
+
+Coordinates: ``s.q`` and ``s.qd`` are ours (rotation vector, world = camera frame);
+the maps to pinocchio's configuration, velocity and forces are in :mod:`.rigid`.
+"""
+
+from .contacts import capsule_radii, contact_pairs, pair_geometry
+from .rigid import (
+    PinHand,
+    build_pin_hand,
+    force_from_pin,
+    force_to_pin,
+    part_inertia,
+    pose_from_pin,
+    pose_to_pin,
+    velocity_from_pin,
+    velocity_map,
+    velocity_to_pin,
+)
+from .solver import (
+    Contact,
+    DynamicsConfig,
+    DynState,
+    HandDynamics,
+    LinkWrench,
+    solve_constrained,
+)
+
+__all__ = [
+    "Contact",
+    "DynState",
+    "DynamicsConfig",
+    "HandDynamics",
+    "LinkWrench",
+    "PinHand",
+    "build_pin_hand",
+    "capsule_radii",
+    "contact_pairs",
+    "force_from_pin",
+    "force_to_pin",
+    "pair_geometry",
+    "part_inertia",
+    "pose_from_pin",
+    "pose_to_pin",
+    "solve_constrained",
+    "velocity_from_pin",
+    "velocity_map",
+    "velocity_to_pin",
+]

@@ -1,0 +1,362 @@
+"""Compiled inner loops of a dynamics step: finger-pair geometry and Sec. 5's procedure.
+
+A step is a handful of O(n) pinocchio calls (~10 us) and this glue; written as
+array code it costs ~10-20 numpy calls of ~1.5 us each per solve, so the glue is
+written here as plain loops compiled by numba when it is installed (``cache=True``:
+compiled once per machine, ~5 s). Without numba the same functions run as Python,
+correct but ~100x slower.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+try:  # numba is optional: the kernels are plain Python that numba can compile
+    from numba import njit
+
+    HAVE_NUMBA = True
+except ImportError:  # pragma: no cover - exercised only where numba is missing
+    HAVE_NUMBA = False
+
+    def njit(*args, **kwargs):
+        """Stand-in for :func:`numba.njit`: return the function unchanged."""
+        if args and callable(args[0]):
+            return args[0]
+        return lambda f: f
+
+
+__all__ = ["HAVE_NUMBA", "limit_procedure", "pair_geometry"]
+
+_NG = 6  # global DOF
+
+
+@njit(cache=True)
+def pair_geometry(frames, length, radius, J, support, ia, ib):
+    """Capsule gaps and gap-rate rows of the finger pairs (see :mod:`.contacts`).
+
+    Parameters
+    ----------
+    frames : ndarray, shape (L, 4, 4)
+        World poses of the capsule links (axis from the origin along local ``+y``).
+    length, radius : ndarray, shape (L,), mm
+    J : ndarray, shape (6, nv)
+        World-frame joint Jacobian ``[v_O; omega]`` per velocity (pinocchio ``data.J``).
+    support : ndarray, shape (L, nv), bool
+    ia, ib : ndarray, shape (P,), int
+        The two links (indices into ``frames``) of each pair.
+
+    Returns
+    -------
+    gap : ndarray, shape (P,), mm
+    rows : ndarray, shape (P, nv)
+        ``d gap / dt = rows @ v``.
+    normal, ca, cb : ndarray, shape (P, 3)
+        Unit normal from ``cb`` to ``ca``, and the closest axis points.
+    """
+    P = ia.shape[0]
+    nv = J.shape[1]
+    gap = np.empty(P)
+    rows = np.zeros((P, nv))
+    normal = np.empty((P, 3))
+    ca = np.empty((P, 3))
+    cb = np.empty((P, 3))
+    for k in range(P):
+        i, j = ia[k], ib[k]
+        p1 = frames[i, :3, 3]
+        d1 = frames[i, :3, 1] * length[i]
+        p2 = frames[j, :3, 3]
+        d2 = frames[j, :3, 1] * length[j]
+        r = p1 - p2
+        # Ericson, Real-Time Collision Detection (2005), Sec. 5.1.9
+        a = d1[0] * d1[0] + d1[1] * d1[1] + d1[2] * d1[2]
+        e = d2[0] * d2[0] + d2[1] * d2[1] + d2[2] * d2[2]
+        f = d2[0] * r[0] + d2[1] * r[1] + d2[2] * r[2]
+        c = d1[0] * r[0] + d1[1] * r[1] + d1[2] * r[2]
+        b = d1[0] * d2[0] + d1[1] * d2[1] + d1[2] * d2[2]
+        denom = a * e - b * b
+        s = 0.0
+        if denom > 1e-12 * a * e:  # not parallel
+            s = min(max((b * f - c * e) / denom, 0.0), 1.0)
+        t = (b * s + f) / e
+        if t < 0.0:
+            t = 0.0
+            s = min(max(-c / a, 0.0), 1.0)
+        elif t > 1.0:
+            t = 1.0
+            s = min(max((b - c) / a, 0.0), 1.0)
+        c1 = p1 + s * d1
+        c2 = p2 + t * d2
+        diff = c1 - c2
+        dist = math.sqrt(diff[0] ** 2 + diff[1] ** 2 + diff[2] ** 2)
+        n = diff.copy()
+        if dist < 1e-9:  # crossing axes: the common normal of the two axes
+            n[0] = d1[1] * d2[2] - d1[2] * d2[1]
+            n[1] = d1[2] * d2[0] - d1[0] * d2[2]
+            n[2] = d1[0] * d2[1] - d1[1] * d2[0]
+        nn = math.sqrt(n[0] ** 2 + n[1] ** 2 + n[2] ** 2)
+        if nn < 1e-300:
+            n[0], n[1], n[2], nn = 1.0, 0.0, 0.0, 1.0
+        n /= nn
+        gap[k] = dist - radius[i] - radius[j]
+        normal[k] = n
+        ca[k] = c1
+        cb[k] = c2
+        # n . x_dot(x) = n . v_O + (x x n) . omega per velocity column
+        xa0 = c1[1] * n[2] - c1[2] * n[1]
+        xa1 = c1[2] * n[0] - c1[0] * n[2]
+        xa2 = c1[0] * n[1] - c1[1] * n[0]
+        xb0 = c2[1] * n[2] - c2[2] * n[1]
+        xb1 = c2[2] * n[0] - c2[0] * n[2]
+        xb2 = c2[0] * n[1] - c2[1] * n[0]
+        for col in range(nv):
+            lin = n[0] * J[0, col] + n[1] * J[1, col] + n[2] * J[2, col]
+            val = 0.0
+            if support[i, col]:
+                val += lin + xa0 * J[3, col] + xa1 * J[4, col] + xa2 * J[5, col]
+            if support[j, col]:
+                val -= lin + xb0 * J[3, col] + xb1 * J[4, col] + xb2 * J[5, col]
+            rows[k, col] = val
+    return gap, rows, normal, ca, cb
+
+
+@njit(cache=True)
+def _cholesky_solve(S, rhs):
+    """Solve ``S x = rhs`` for symmetric positive definite ``S`` (m, m), in place."""
+    m = S.shape[0]
+    L = np.zeros((m, m))
+    for j in range(m):
+        d = S[j, j]
+        for k in range(j):
+            d -= L[j, k] * L[j, k]
+        d = math.sqrt(max(d, 1e-300))
+        L[j, j] = d
+        for i in range(j + 1, m):
+            x = S[i, j]
+            for k in range(j):
+                x -= L[i, k] * L[j, k]
+            L[i, j] = x / d
+    y = rhs.copy()
+    for i in range(m):
+        for k in range(i):
+            y[i] -= L[i, k] * y[k]
+        y[i] /= L[i, i]
+    for i in range(m - 1, -1, -1):
+        for k in range(i + 1, m):
+            y[i] -= L[k, i] * y[k]
+        y[i] /= L[i, i]
+    return y
+
+
+@njit(cache=True)
+def _solve_set(locked, active, lim, qj, v_free, Ainv, AiR, rows, gap_free, h, v):
+    """Velocity with the fixed joints and active contacts as equalities.
+
+    Writes ``v`` (nv,) and returns ``(ids, lam, S)``: constraint ids (joint ``j`` -> ``j``,
+    contact ``k`` -> ``n_joints + k``), their impulses and the Delassus matrix
+    ``S = C Ainv C^T``.
+    """
+    nv = v_free.shape[0]
+    nj_all = qj.shape[0]
+    P = gap_free.shape[0]
+    m = 0
+    for j in range(nj_all):
+        if locked[j]:
+            m += 1
+    nc = 0
+    for k in range(P):
+        if active[k]:
+            nc += 1
+    m += nc
+    ids = np.empty(m, np.int64)
+    K = np.empty((nv, m))  # Ainv C^T
+    c = 0
+    for j in range(nj_all):
+        if locked[j]:
+            ids[c] = j
+            K[:, c] = Ainv[:, _NG + j]
+            c += 1
+    for k in range(P):
+        if active[k]:
+            ids[c] = nj_all + k
+            K[:, c] = AiR[:, k]
+            c += 1
+    S = np.empty((m, m))
+    rhs = np.empty(m)
+    for a in range(m):
+        ia = ids[a]
+        if ia < nj_all:
+            rhs[a] = (lim[ia] - qj[ia]) / h - v_free[_NG + ia]  # lands on the limit
+            for b in range(m):
+                S[a, b] = K[_NG + ia, b]
+        else:
+            k = ia - nj_all
+            rhs[a] = -gap_free[k] / h  # lands in contact
+            for b in range(m):
+                acc = 0.0
+                for col in range(nv):
+                    acc += rows[k, col] * K[col, b]
+                S[a, b] = acc
+    if nc > 0:  # contact rows may be nearly redundant (two fully fixed fingers)
+        tr = 0.0
+        for a in range(m):
+            tr += S[a, a]
+        for a in range(m):
+            S[a, a] += 1e-12 * tr / m
+    lam = _cholesky_solve(S, rhs) if m > 0 else np.zeros(0)
+    for a in range(nv):
+        acc = v_free[a]
+        for b in range(m):
+            acc += K[a, b] * lam[b]
+        v[a] = acc
+    return ids, lam, S
+
+
+@njit(cache=True)
+def limit_procedure(
+    qj, v_free, Ainv, h, lo, hi, gap, rows, limit_tol, contact_tol,
+    use_limits, release, max_solves,
+):  # fmt: skip
+    """Sec. 5 steps 2-5 for one integration step, with finger contacts.
+
+    Constraints: a fixed joint ``j`` has ``v_j = (limit_j - q_j) / h`` (it lands on its
+    limit and stays: the two links it joins move as one link); an active contact ``k``
+    has ``rows_k v = -gap_k / h`` (its capsules land in contact). The velocity is
+    ``v = v_free + Ainv C^T lam`` with ``C v = target`` (Lagrange multipliers).
+
+    Step 2 ("solve the dynamics") includes the non-penetration of the fingers, a linear
+    complementarity problem (predicted gap >= 0, impulse >= 0, one of them zero),
+    solved exactly by Murty's least-index principal pivoting (finite for the positive
+    definite ``S`` here; K. G. Murty, *Linear Complementarity, Linear and Nonlinear
+    Programming*, 1988, Sec. 4.2), warm-started from the previous solve's contacts.
+
+    Parameters
+    ----------
+    qj : ndarray, shape (20,), rad
+        Joint angles at time t.
+    v_free : ndarray, shape (26,)
+        Velocity of the unconstrained step.
+    Ainv : ndarray, shape (26, 26)
+        Inverse of the step's metric.
+    h : float, s
+    lo, hi : ndarray, shape (20,), rad
+    gap : ndarray, shape (P,), mm
+        Pair gaps at time t (P = 0: no contacts).
+    rows : ndarray, shape (P, 26)
+    limit_tol, contact_tol : float
+    use_limits, release : bool
+    max_solves : int
+
+    Returns
+    -------
+    v : ndarray, shape (26,)
+    locked : ndarray, shape (20,), bool
+    active : ndarray, shape (P,), bool
+    lam_joint : ndarray, shape (20,)
+        Impulses of the fixed joints (zero for the free ones).
+    lam_contact : ndarray, shape (P,)
+    passes : ndarray, shape (max_solves, 5), int
+        Joints marked by each pass of step 3 (-1: none in that finger).
+    n_passes, n_solves : int
+    """
+    nv = v_free.shape[0]
+    nj_all = qj.shape[0]
+    P = gap.shape[0]
+    locked = np.zeros(nj_all, np.bool_)
+    lim = np.zeros(nj_all)
+    side = np.zeros(nj_all)  # +1 at a lower limit, -1 at an upper one
+    active = np.zeros(P, np.bool_)
+    AiR = np.zeros((nv, P))  # Ainv rows^T
+    gap_free = gap.copy()  # predicted gaps of the free step
+    for k in range(P):
+        for a in range(nv):
+            acc = 0.0
+            for b in range(nv):
+                acc += Ainv[a, b] * rows[k, b]
+            AiR[a, k] = acc
+            gap_free[k] += h * rows[k, a] * v_free[a]
+    passes = -np.ones((max_solves, 5), np.int64)
+    n_passes = 0
+    n_solves = 0
+    releases = 0
+    v = v_free.copy()
+    qn = np.empty(nj_all)
+    ids = np.empty(0, np.int64)
+    lam = np.zeros(0)
+    S = np.zeros((0, 0))
+    while n_solves < max_solves:
+        # Step 2: solve the dynamics of the current (merged-link) model, the fingers
+        # kept apart: pivot on the least-index complementarity violation.
+        while n_solves < max_solves:
+            ids, lam, S = _solve_set(
+                locked, active, lim, qj, v_free, Ainv, AiR, rows, gap_free, h, v
+            )
+            n_solves += 1
+            flip = -1
+            a = 0
+            for k in range(P):
+                while a < ids.shape[0] and ids[a] < nj_all + k:
+                    a += 1
+                if active[k]:  # ids are sorted: ids[a] is contact k
+                    if lam[a] * S[a, a] * h < -contact_tol:  # it would pull
+                        flip = k
+                        break
+                else:
+                    g = gap[k]
+                    for col in range(nv):
+                        g += h * rows[k, col] * v[col]
+                    if g < -contact_tol:  # it would penetrate
+                        flip = k
+                        break
+            if flip < 0:
+                break
+            active[flip] = not active[flip]
+
+        # Step 3: per finger, from the palm outwards, the first joint that keeps at
+        # (or goes past) its limit over the step.
+        marked = False
+        if use_limits:
+            for j in range(nj_all):
+                qn[j] = qj[j] + h * v[_NG + j]
+            for f in range(nj_all // 4):
+                for j in range(4 * f, 4 * f + 4):
+                    if locked[j]:
+                        continue
+                    at_lo = qn[j] <= lo[j] + limit_tol
+                    if at_lo or qn[j] >= hi[j] - limit_tol:
+                        # Step 4: fix it (merge the two links it joins).
+                        locked[j] = True
+                        lim[j] = lo[j] if at_lo else hi[j]
+                        side[j] = 1.0 if at_lo else -1.0
+                        passes[n_passes, f] = j
+                        marked = True
+                        break
+        if marked:
+            n_passes += 1
+            continue  # Step 5: back to step 2.
+
+        # Release: unfix the joint whose impulse would pull it onto its limit most
+        # (by more than the tolerance over the step), and go back to step 2.
+        if release and releases < nj_all:
+            worst, worst_pull = -1, 1.0
+            for a in range(ids.shape[0]):
+                ia = ids[a]
+                if ia < nj_all:
+                    pull = -side[ia] * lam[a] * S[a, a] * h / limit_tol
+                    if pull > worst_pull:
+                        worst, worst_pull = ia, pull
+            if worst >= 0:
+                locked[worst] = False
+                releases += 1
+                continue
+        break  # Step 6: no joint marked.
+    lam_joint = np.zeros(nj_all)
+    lam_contact = np.zeros(P)
+    for a in range(ids.shape[0]):
+        ia = ids[a]
+        if ia < nj_all:
+            lam_joint[ia] = lam[a]
+        else:
+            lam_contact[ia - nj_all] = lam[a]
+    return v, locked, active, lam_joint, lam_contact, passes, n_passes, n_solves
