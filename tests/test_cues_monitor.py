@@ -4,6 +4,7 @@ import logging
 from types import SimpleNamespace
 
 import numpy as np
+import pytest
 
 from handtrack.camera import Camera
 from handtrack.cues import CueConfig, IntensityMonitor, choose_patches, patch_means
@@ -38,7 +39,7 @@ def test_monitor_switches_the_shading_term_on_significant_changes(caplog):
     assert "frame 5" in msgs[1] and msgs[1].endswith("off")
 
 
-def test_patches_are_chosen_in_smooth_areas_one_per_large_segment():
+def test_patches_are_chosen_in_smooth_flat_areas():
     rng = np.random.default_rng(0)
     model = HandModel.default()
     part = np.full((200, 300), -1, np.int16)
@@ -47,14 +48,48 @@ def test_patches_are_chosen_in_smooth_areas_one_per_large_segment():
     depth = np.where(part >= 0, 400.0, np.inf)
     local = np.zeros((200, 300, 3))
     local[..., 0], local[..., 1] = np.meshgrid(np.arange(300), np.arange(200))
-    render = SimpleNamespace(part=part, depth=depth, local=local, normal=np.zeros((200, 300, 3)))
+    normal = np.zeros((200, 300, 3))
+    normal[..., 2] = -1.0
+    render = SimpleNamespace(part=part, depth=depth, local=local, normal=normal)
     gray = rng.uniform(0, 1, (200, 300)).astype(np.float32)  # rough everywhere ...
-    gray[100:120, 60:80] = 0.5  # ... but one smooth spot on part 0
-    gray[40:60, 200:220] = 0.3  # ... and one on part 4
-    link, loc = choose_patches(render, model, gray, CueConfig(monitor_patches=6, monitor_radius=2))
+    gray[100:112, 60:72] = 0.5  # ... but one smooth spot on part 0
+    gray[40:52, 200:212] = 0.3  # ... and one on part 4
+    link, loc = choose_patches(render, model, gray, CueConfig(monitor_patches=2, monitor_radius=2))
     assert sorted(link) == sorted(model.part_link[[0, 4]])
     for lk, (x, y) in zip(link, loc[:, :2], strict=True):
         if lk == model.part_link[0]:
-            assert 62 <= x <= 77 and 102 <= y <= 117
+            assert 62 <= x <= 69 and 102 <= y <= 109
         else:
-            assert 202 <= x <= 217 and 42 <= y <= 57
+            assert 202 <= x <= 209 and 42 <= y <= 49
+
+
+@pytest.mark.parametrize(
+    ("light", "motion", "on"),
+    [("side", "turn", True), ("top", "turn", False), ("side", "shift", False),
+     ("top", "flex", False)],
+)
+def test_monitor_sees_the_side_light_shading_change_of_fig_2d(light, motion, on):
+    # Fig. 2(d): under a side light a turning hand's smooth areas change dramatically;
+    # from the top, or for translations, they do not. Measured median changes per frame
+    # (3 seeds x 5 frames): side turn 0.0195, top turn 0.0024, side shift 0.0018, top
+    # flexion 0.0019 (noise floor ~0.002 for noise 0.01); threshold 0.006.
+    from handtrack.cues._scene import LIGHTS, SCENE_CAMERA, base_pose, textured_frame
+    from handtrack.kinematics import left_jacobian_so3
+
+    model, camera, cfg = HandModel.default(), SCENE_CAMERA(), CueConfig()
+    rng = np.random.default_rng(0)
+    q = base_pose(model)
+    img, rr = textured_frame(model, q, camera, LIGHTS[light], texture=0.1, noise=0.01, rng=rng)
+    mon = IntensityMonitor(*choose_patches(rr, model, img, cfg), cfg)
+    mon.update(img, forward_kinematics(model, q), camera)
+    use = []
+    for _ in range(4):
+        if motion == "turn":  # 0.03 rad per frame about the camera's vertical axis
+            q[3:6] += np.linalg.solve(left_jacobian_so3(q[3:6]), [0.0, 0.03, 0.0])
+        elif motion == "shift":
+            q[:3] += [2.0, 1.0, 3.0]
+        else:
+            q[6:] += 0.04 * (np.arange(20) % 4 != 0)
+        img, _ = textured_frame(model, q, camera, LIGHTS[light], texture=0.1, noise=0.01, rng=rng)
+        use.append(mon.update(img, forward_kinematics(model, q), camera).use_shading)
+    assert use == [on] * 4

@@ -99,3 +99,31 @@ def test_tips_out_of_order_are_refused_and_the_mask_is_found():
     gray = np.where(mask, 170, 30) + rng.normal(0, 5, mask.shape)
     found = hand_mask(np.clip(gray, 0, 255).astype(np.uint8))
     assert np.mean(found != mask) < 0.005
+
+
+def test_rendered_hand_outline_forces_follow_a_translation():
+    from handtrack.cues._scene import LIGHTS, SCENE_CAMERA, base_pose, textured_frame
+    from handtrack.kinematics import keypoints3d
+
+    model, camera = HandModel.default(), SCENE_CAMERA()
+    q = base_pose(model)
+    q[6:] = 0.0
+    q[[6 + 0, 6 + 4, 6 + 12, 6 + 16]] = [0.3, 0.15, 0.1, 0.25]  # spread the fingers
+    q1 = q.copy()
+    q1[:2] += [3.0, -2.0]  # mm, parallel to the image plane
+    _, rr0 = textured_frame(model, q, camera, LIGHTS["top"])
+    img1, _ = textured_frame(model, q1, camera, LIGHTS["top"], noise=0.01,
+                             rng=np.random.default_rng(0))
+    tips = [4, 8, 12, 16, 20]
+    seg0 = segment_fingers(hand_outline(rr0.part >= 0), camera.project(keypoints3d(model, q)[tips]))
+    seg1 = segment_fingers(hand_outline(hand_mask(img1)),  # frame k+1: from the image
+                           camera.project(keypoints3d(model, q1)[tips]))
+    fo = outline_forces(rr0, model, seg0, seg1)
+    shift = camera.project(keypoints3d(model, q1)) - camera.project(keypoints3d(model, q))
+    err = np.linalg.norm(fo.f2d - shift.mean(0), axis=1)
+    assert len(fo) > 180
+    # Pixel outlines and the arc-length matching leave ~1 px per point (up to 3 px along
+    # the little finger's outer side, whose base comes from symmetry); no bias overall.
+    assert np.median(err) < 1.2 and np.percentile(err, 90) < 2.5  # px
+    assert np.linalg.norm(fo.f2d.mean(0) - shift.mean(0)) < 0.5  # px
+    assert set(np.unique(fo.link)) <= set(model.part_link)  # forces sit on model points

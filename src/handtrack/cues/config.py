@@ -81,7 +81,10 @@ class CueConfig:
         running away. ``inf`` switches it off.
     monitor_threshold : float, intensity per frame
         The shading term is switched on when the median absolute per-frame change of
-        the monitored patch means exceeds this (Sec. 1).
+        the monitored patch means exceeds this (Sec. 1). Measured on rendered frames
+        with sensor noise 0.01 and 5 x 5 patches: 0.002 median (0.005 at most) for
+        translations, flexions and rotations under a top light; 0.018-0.022 for a
+        0.03 rad/frame turn under a side light (``tests/test_cues_monitor.py``).
     monitor_patches : int
         Number of small smooth hand areas watched by the intensity monitor.
     monitor_radius : int, px
@@ -117,7 +120,7 @@ class CueConfig:
     prior_sigma_t: float = 20.0
     prior_sigma_r: float = 0.2
     prior_sigma_joint: float = 0.3
-    monitor_threshold: float = 0.004
+    monitor_threshold: float = 0.006
     monitor_patches: int = 6
     monitor_radius: int = 2
 

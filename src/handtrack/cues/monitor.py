@@ -52,8 +52,15 @@ def patch_means(gray: np.ndarray, uv: np.ndarray, radius: int) -> np.ndarray:
     return out
 
 
-def choose_patches(render, model: HandModel, gray: np.ndarray, config: CueConfig | None = None):
-    """Choose the monitored areas: the smoothest spot of each of the largest segments.
+def choose_patches(render, model: HandModel, gray: np.ndarray, config: CueConfig | None = None,
+                   min_separation: float = 15.0):
+    """Choose the monitored areas: small, smooth and flat spots of the hand.
+
+    Candidates are interior model points; each is scored by the local variance of
+    the frame's intensity (texture) plus that of the model's normals (curvature) in
+    the patch window, and the lowest-scoring spots at least ``min_separation`` px
+    apart are taken. Flatness matters: on a curved segment the smoothest spot is the
+    intensity extremum, where a rotation changes the shading least.
 
     Parameters
     ----------
@@ -65,6 +72,7 @@ def choose_patches(render, model: HandModel, gray: np.ndarray, config: CueConfig
         The frame the model is fitted to.
     config : CueConfig, optional
         ``monitor_patches``, ``monitor_radius``.
+    min_separation : float, px
 
     Returns
     -------
@@ -77,19 +85,25 @@ def choose_patches(render, model: HandModel, gray: np.ndarray, config: CueConfig
     pts = interior_points(render, model, step=2, margin=r + 3.0, depth_jump_mm=config.depth_jump_mm)
     if len(pts) == 0:
         return np.zeros(0, int), np.zeros((0, 3))
-    g = as_float(gray)
     k = 2 * r + 1
-    mean = cv2.blur(g, (k, k))
-    var = cv2.blur(g * g, (k, k)) - mean * mean  # local variance: small = smooth
+
+    def local_var(img):
+        mean = cv2.blur(img, (k, k))
+        return cv2.blur(img * img, (k, k)) - mean * mean
+
     xs, ys = pts.uv[:, 0].astype(int), pts.uv[:, 1].astype(int)
-    v = var[ys, xs]
-    parts, counts = np.unique(pts.part, return_counts=True)
-    chosen = []
-    for p in parts[np.argsort(-counts, kind="stable")][: config.monitor_patches]:
-        idx = np.flatnonzero(pts.part == p)
-        chosen.append(idx[np.argmin(v[idx])])
-    chosen = np.asarray(chosen, int)
-    return pts.link[chosen], pts.local[chosen]
+    score = local_var(as_float(gray))[ys, xs].astype(float)
+    nrm = np.asarray(render.normal, np.float32)
+    for c in range(3):
+        score += local_var(np.ascontiguousarray(nrm[..., c]))[ys, xs]
+    chosen: list[int] = []
+    for i in np.argsort(score, kind="stable"):
+        if len(chosen) == config.monitor_patches:
+            break
+        if all(np.hypot(*(pts.uv[i] - pts.uv[j])) >= min_separation for j in chosen):
+            chosen.append(int(i))
+    sel = np.asarray(chosen, int)
+    return pts.link[sel], pts.local[sel]
 
 
 @dataclass(frozen=True)

@@ -43,14 +43,21 @@ __all__ = [
 ]
 
 
-def hand_mask(gray: np.ndarray, dark_background: bool = True) -> np.ndarray:
-    """Hand silhouette of a frame by Otsu's threshold and the largest component.
+def hand_mask(gray: np.ndarray, dark_background: bool = True, k: float = 5.0) -> np.ndarray:
+    """Hand silhouette of a frame with a plain background: a threshold and the largest region.
+
+    Otsu's threshold splits the frame into a background class and the rest; the
+    background's median and spread (median absolute deviation) then set the final
+    threshold ``median + k * 1.4826 MAD``, low enough to keep the shaded side of the
+    hand that Otsu's threshold alone cuts off.
 
     Parameters
     ----------
-    gray : ndarray, shape (H, W), uint8
+    gray : ndarray, shape (H, W), uint8 or float in [0, 1]
     dark_background : bool
-        The hand is brighter than the background.
+        The hand is brighter than the background (else the image is inverted first).
+    k : float
+        Threshold in background standard deviations.
 
     Returns
     -------
@@ -59,9 +66,15 @@ def hand_mask(gray: np.ndarray, dark_background: bool = True) -> np.ndarray:
     g = np.asarray(gray)
     if g.dtype != np.uint8:
         g = np.clip(np.rint(g * 255.0), 0, 255).astype(np.uint8)
-    mode = cv2.THRESH_BINARY if dark_background else cv2.THRESH_BINARY_INV
-    _, bw = cv2.threshold(cv2.GaussianBlur(g, (5, 5), 0), 0, 255, mode | cv2.THRESH_OTSU)
-    bw = cv2.morphologyEx(bw, cv2.MORPH_CLOSE, np.ones((5, 5), np.uint8))
+    if not dark_background:
+        g = 255 - g
+    t, _ = cv2.threshold(g, 0, 255, cv2.THRESH_BINARY | cv2.THRESH_OTSU)
+    bg = g[g <= t].astype(float)
+    med = float(np.median(bg)) if bg.size else 0.0
+    mad = float(np.median(np.abs(bg - med))) if bg.size else 0.0
+    thr = min(t, med + k * max(1.4826 * mad, 1.0))
+    bw = (g > thr).astype(np.uint8)
+    bw = cv2.morphologyEx(bw, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
     n, lab, stats, _ = cv2.connectedComponentsWithStats(bw, connectivity=8)
     if n <= 1:
         return np.zeros(g.shape, bool)
