@@ -32,11 +32,12 @@ def as_float(gray: np.ndarray) -> np.ndarray:
 
 
 def smoothed(gray: np.ndarray, sigma: float) -> np.ndarray:
-    """Gaussian smoothing (float32); ``sigma <= 0`` returns the float frame."""
+    """Gaussian smoothing, float32, kernel cut at 2 sigma; ``sigma <= 0``: the float frame."""
     g = as_float(gray)
     if sigma <= 0:
         return g
-    return cv2.GaussianBlur(g, (0, 0), sigma)
+    k = 2 * int(np.ceil(2 * sigma)) + 1
+    return cv2.GaussianBlur(g, (k, k), sigma)
 
 
 def bbox(uv: np.ndarray, pad: float, shape: tuple[int, int]) -> tuple[int, int, int, int]:

@@ -67,14 +67,22 @@ class CueConfig:
     alpha : float, 1/frame
         Baumgarte gain, alpha in Eq. (5) and (9).
     w_edge, w_flow, w_shading : float
-        Cue weights: inverse variances, ``1 / sigma^2`` of each cue's residual
-        (px^-2 for edges and flow, intensity^-2 for shading). The defaults are the
-        measured residual spreads on rendered frames (``benchmarks/bench_cues.py
-        --weights``): edge normal error ~1 px, flow error ~0.3 px, Eq. (9) residual
-        ~0.02 of the intensity range.
+        Cue weights: inverse variances ``1 / sigma^2`` of each cue's residual at the
+        true velocity (px^-2 for edges and flow, intensity^-2 for Eq. 9). Defaults
+        from the robust spreads (1.4826 MAD) measured on rendered frame pairs of
+        random motion, two lights, sensor noise 0.01 (``benchmarks/bench_cues.py
+        --weights``): edge normal residual 0.72 px, flow 0.30 px, Eq. (9) 0.025,
+        i.e. 1.9, 11 and 1600. The edge weight is then divided by 4: contour samples
+        3 px apart have correlated errors, and on the same frames a sweep of the
+        three weights by x0.25/1/4 gave the smallest keypoint error after one solve
+        with the edges at x0.25 (median error ratio 0.31 against 0.34).
     damping : float
         Levenberg-Marquardt damping of :func:`~handtrack.cues.forces.solve_qdot`,
         relative to the diagonal of the normal matrix.
+    irls_iters : int
+        Huber reweightings of the least-squares solve (0: plain least squares).
+    huber_k : float
+        Huber threshold, in units of each cue's sigma (``1 / sqrt(w)``).
     prior_sigma_t, prior_sigma_r, prior_sigma_joint : float
         Zero-mean prior on the per-frame velocity of the solve (mm, rad, rad per
         frame): it keeps the DOF the cues barely see (depth, hidden fingers) from
@@ -113,10 +121,12 @@ class CueConfig:
     shading_min_ndotl: float = 0.05
     smooth_sigma: float = 1.0
     alpha: float = 0.5
-    w_edge: float = 1.0
-    w_flow: float = 10.0
-    w_shading: float = 2500.0
+    w_edge: float = 0.5
+    w_flow: float = 11.0
+    w_shading: float = 1600.0
     damping: float = 1e-3
+    irls_iters: int = 3
+    huber_k: float = 2.0
     prior_sigma_t: float = 20.0
     prior_sigma_r: float = 0.2
     prior_sigma_joint: float = 0.3

@@ -461,7 +461,10 @@ def solve_qdot(
         Cue weights, ``damping`` (relative to the normal matrix's diagonal) and the
         zero-velocity prior ``prior_sigma_*``.
     method : {"lstsq", "lagrange"}
-        ``"lstsq"``: one weighted, damped least-squares problem of all rows.
+        ``"lstsq"``: one weighted, damped least-squares problem of all rows, made
+        robust by ``config.irls_iters`` Huber reweightings (threshold
+        ``config.huber_k`` of each cue's sigma ``1 / sqrt(w)``): mismatched edges and
+        failed flow vectors are outliers, not noise.
         ``"lagrange"``: Eq. (9) as a constraint (Sec. 5): ``qdot`` is restricted to
         the least-squares solutions of the weighted Eq. (9) rows (``qdot = A^+ b + N z``
         with ``N`` the null space of ``A``, the Lagrange-multiplier solution of the
@@ -511,13 +514,18 @@ def solve_qdot(
             x0 = x0 + N @ z
         qdot[idx] = x0
     elif blocks:
-        H = np.diag(_prior_precision(config)[idx])
-        g = np.zeros(len(idx))
-        for A, b, w in blocks.values():
-            Af = A[:, idx]
-            H += Af.T @ (w[:, None] * Af)
-            g += Af.T @ (w * b)
-        qdot[idx] = _damped_solve(H, g, config.damping)
+        A = np.vstack([a[:, idx] for a, _, _ in blocks.values()])
+        b = np.concatenate([bb for _, bb, _ in blocks.values()])
+        w = np.concatenate([ww for _, _, ww in blocks.values()])
+        prior = np.diag(_prior_precision(config)[idx])
+        rw = np.ones(len(b))  # robust (Huber) reweighting, IRLS
+        for it in range(config.irls_iters + 1):
+            ww = w * rw
+            x = _damped_solve(prior + A.T @ (ww[:, None] * A), A.T @ (ww * b), config.damping)
+            if it < config.irls_iters:
+                z = np.abs(A @ x - b) * np.sqrt(w)  # residuals in units of each cue's sigma
+                rw = np.where(z <= config.huber_k, 1.0, config.huber_k / np.maximum(z, 1e-12))
+        qdot[idx] = x
     cost = {k: float(np.sum(w * (A @ qdot - b) ** 2)) for k, (A, b, w) in blocks.items()}
     n_rows = {k: len(b) for k, (_, b, _) in blocks.items()}
     return QdotSolution(qdot=qdot, cost=cost, n_rows=n_rows)

@@ -21,9 +21,9 @@ from .forces import (
     EdgeForces,
     FlowForces,
     SegmentWrenches,
-    generalized_forces,
     rows_force,
     segment_wrenches,
+    wrench_generalized_forces,
 )
 from .shading import ShadingRows, shading_rows
 
@@ -183,8 +183,8 @@ def cue_iteration(
                                 use_shading=use_shading, presmoothed=True)
             rows.uv[:] += off
     with stopwatch(st, "forces"):
-        f_q = generalized_forces(model, frames, camera, fe, ff, config=config)
+        wr = segment_wrenches(model, frames, camera, fe, ff, config=config)
+        f_q = wrench_generalized_forces(model, frames, camera, wr)  # (J_p J)^T f_2d, Sec. 3.3
         if rows is not None:
             f_q = f_q + rows_force(rows)
-        wr = segment_wrenches(model, frames, camera, fe, ff, config=config)
     return CueResult(edge=fe, flow=ff, rows=rows, f_q=f_q, wrenches=wr, stage=st)

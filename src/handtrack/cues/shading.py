@@ -187,6 +187,15 @@ def reflectance_jacobian(
 
 def image_gradient(img: np.ndarray, uv: np.ndarray) -> np.ndarray:
     """Central-difference gradient of a float image at sub-pixel points, shape (m, 2), per px."""
+    uv = np.asarray(uv, float)
+    xi, yi = uv[:, 0].astype(np.intp), uv[:, 1].astype(np.intp)
+    h, w = img.shape
+    if (np.array_equal(xi, uv[:, 0]) and np.array_equal(yi, uv[:, 1]) and len(uv)
+            and xi.min() >= 1 and yi.min() >= 1 and xi.max() < w - 1 and yi.max() < h - 1):
+        # pixel centres away from the border: plain central differences
+        gx = 0.5 * (img[yi, xi + 1] - img[yi, xi - 1])
+        gy = 0.5 * (img[yi + 1, xi] - img[yi - 1, xi])
+        return np.stack([gx, gy], -1)
     ex = np.array([1.0, 0.0])
     ey = np.array([0.0, 1.0])
     gx = 0.5 * (sample_bilinear(img, uv + ex) - sample_bilinear(img, uv - ex))
