@@ -1,36 +1,55 @@
 """Image cues and generalized forces (Lu et al. 2003, Sec. 3.2-4).
 
-One cue iteration of the tracker, from frame ``k`` (which the model's pose ``q``
-fits) to frame ``k + 1``::
+One cue iteration of the tracker runs from frame ``k`` (which the model's pose ``q``
+fits) to frame ``k + 1``. :func:`cue_iteration` does all of it in the hand's region of
+interest and times each stage (:class:`CueStage`)::
 
     cfg = CueConfig()
     frames = forward_kinematics(model, q, shape)
-    rr = render_model(model, q, shape, camera)                     # handtrack.render
-    cont = occluding_contours(model, frames, camera, rr, spacing_px=3)
+    rr = render_model(model, q, shape, camera)                       # handtrack.render
+    cont = occluding_contours(model, frames, camera, rr, spacing_px=3.0)
+    est = estimate_light(first_gray, rr0, model, albedo)              # once (Sec. 4)
+    mon = IntensityMonitor(*choose_patches(rr0, model, first_gray))   # once (Sec. 1)
+    ...
+    use = mon.update(gray, frames, camera).use_shading
+    res = cue_iteration(model, frames, camera, rr, cont, prev_gray, gray, config=cfg,
+                        light=est.light, albedo=est.albedo, use_shading=use)
+    res.f_q, res.wrenches                   # generalized force (26,); per-link F, tau
+    sol = solve_qdot(model, frames, camera, [res.edge, res.flow], res.rows, config=cfg)
 
-    emap = edge_map(gray, cfg, around=cont.uv)                      # Canny, Sec. 3.2
-    f_edge = edge_forces(emap, cont, cfg)                           # Eq. (1)
+The pieces, each usable alone:
 
-    g0 = smoothed(prev_gray, cfg.smooth_sigma)
-    pts = interior_points(rr, model, step=cfg.flow_step, margin=cfg.flow_margin,
-                          depth_jump_mm=cfg.depth_jump_mm, gray=g0,
-                          grad_min=cfg.flow_grad_min, max_points=cfg.flow_max_points)
-    f_flow = flow_forces(prev_gray, gray, pts, cfg)                 # Eq. (2)
+* Edges (Sec. 3.2, Eq. 1): :func:`edge_map` (Canny near the contours),
+  :func:`occluding_mask` (contour samples with an image edge behind them),
+  :func:`contour_polarity`, :func:`edge_forces` (search along the projected normal,
+  orientation and polarity agreement) -> :class:`EdgeForces`;
+  :func:`contour_edge_forces` chains them.
+* Finger segmentation (Sec. 3.2, Fig. 1d): :func:`hand_mask`, :func:`hand_outline`,
+  :func:`k_curvature`, :func:`segment_fingers` (curvature base points, symmetry at
+  the end fingers), :func:`match_fingers` (arc-length normalisation) and
+  :func:`outline_forces` -> :class:`OutlineForces`.
+* Optical flow (Sec. 3.2, Eq. 2): :func:`interior_mask`, :func:`interior_points`
+  (significant gradient, a margin from silhouette and depth jumps, shared out over
+  the segments), :func:`lk_flow` (pyramidal LK, forward-backward check),
+  :func:`flow_forces` -> :class:`FlowForces`.
+* Forces (Sec. 3.3): :func:`projected_jacobian` (``J_p J``, (N, 2, 26)),
+  :func:`projected_rows` (``v^T J_p J``), :func:`generalized_forces`
+  (``f_q = (J_p J)^T f_2d``), :func:`segment_wrenches` (per link ``F = sum f_i``,
+  ``tau = sum r_i x f_i``, camera frame, about the link frame's origin),
+  :func:`wrench_generalized_forces`.
+* Shading (Sec. 4, Eq. 5-9): :func:`estimate_light` -> :class:`LightEstimate`,
+  :func:`normal_jacobian` (``dn/dq``), :func:`reflectance_jacobian` (``dL/dq``),
+  :func:`shading_points`, :func:`shading_rows` -> :class:`ShadingRows` (``A qdot = b``
+  of Eq. 9, or Eq. 7 with ``use_shading=False``), :func:`rows_force`.
+* The solve (Sec. 5, Eq. 10-11): :func:`solve_qdot` -> :class:`QdotSolution`
+  (weighted robust least squares, or Eq. 9 as a constraint with ``method="lagrange"``).
+* The intensity monitor (Sec. 1, Fig. 2d): :func:`choose_patches`,
+  :func:`patch_means`, :class:`IntensityMonitor` -> :class:`MonitorReading`.
 
-    f_q = generalized_forces(model, frames, camera, f_edge, f_flow, config=cfg)  # Sec. 3.3
-    wrench = segment_wrenches(model, frames, camera, f_edge, f_flow, config=cfg)
-
-    light = estimate_light(...)          # once, on the initial frame (Sec. 4)
-    if monitor.update(gray, frames, camera).use_shading:            # Sec. 1
-        rows = shading_rows(prev_gray, gray, spts, model, frames, camera, light, cfg)  # Eq. (9)
-    sol = solve_qdot(model, frames, camera, [f_edge, f_flow], rows, config=cfg)  # Eq. (10-11)
-
-:func:`cue_iteration` runs exactly this (minus rendering) and fills a
-:class:`CueStage` timing record.
-
-Conventions: pixels ``(u, v)`` OpenCV; intensities in [0, 1]; camera frame x right,
-y down, z forward; the pose ``q`` (26,) of ``docs/conventions.md``; velocities per
-frame. A model point is ``(link, unit local coordinates)``.
+Conventions: pixels ``(u, v)`` OpenCV; intensities in [0, 1] (uint8 frames are
+divided by 255); camera frame x right, y down, z forward; the pose ``q`` (26,) of
+``docs/conventions.md``; velocities and forces per frame. A model point is
+``(link, unit local coordinates)`` as in :mod:`handtrack.kinematics`.
 """
 
 from ._image import smoothed

@@ -52,7 +52,8 @@ class CueConfig:
     flow_step : int, px
         Grid step of the candidate flow points.
     flow_max_points : int
-        At most this many flow points (those of largest gradient are kept).
+        At most this many flow points, shared out over the segments round-robin
+        (within a segment the largest gradients first).
     depth_jump_mm : float, mm
         A jump of the model's depth between neighbouring pixels larger than this is a
         depth discontinuity (self-occlusion edge).
@@ -60,12 +61,16 @@ class CueConfig:
         Grid step of the shading sample points (interior, same margin as the flow).
     shading_max_points : int
     shading_min_ndotl : float
-        Shading points must face the light by at least this (``n . l``); in attached
-        shadow ``dL/dq = 0`` and the rows carry no shading information.
+        Points with ``|n . l|`` below this (at the terminator, the kink of
+        ``max(0, n . l)``) are left out of the rows of Eq. (9).
     smooth_sigma : float, px
         Gaussian pre-smoothing of the frames for the gradients of Eq. (7) and (9).
     alpha : float, 1/frame
-        Baumgarte gain, alpha in Eq. (5) and (9).
+        Baumgarte gain, alpha in Eq. (5) and (9): the fraction of the intensity
+        residual ``L - I`` corrected per frame. Kept small because ``L`` models one
+        albedo per part: on a textured hand at rest (25 % albedo texture, all cues
+        solved together) 0.5 gave a spurious depth velocity of 0.39 mm/frame, 0.2 of
+        0.18 mm/frame, 0 of 0.05 mm/frame.
     w_edge, w_flow, w_shading : float
         Cue weights: inverse variances ``1 / sigma^2`` of each cue's residual at the
         true velocity (px^-2 for edges and flow, intensity^-2 for Eq. 9). Defaults
@@ -120,7 +125,7 @@ class CueConfig:
     shading_max_points: int = 600
     shading_min_ndotl: float = 0.05
     smooth_sigma: float = 1.0
-    alpha: float = 0.5
+    alpha: float = 0.2
     w_edge: float = 0.5
     w_flow: float = 11.0
     w_shading: float = 1600.0
