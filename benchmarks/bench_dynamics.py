@@ -17,6 +17,7 @@ import numpy as np  # noqa: E402
 import pinocchio as pin  # noqa: E402
 
 from handtrack.dynamics import DynamicsConfig, DynState, HandDynamics  # noqa: E402
+from handtrack.dynamics._kernels import HAVE_NUMBA  # noqa: E402
 from handtrack.model import HandModel  # noqa: E402
 
 
@@ -51,11 +52,12 @@ def scenarios(model: HandModel):
     f_lim[6 + np.array([7, 11])] = 200.0
     lim = DynState(q_lim, np.zeros(26))
 
-    # index and middle pressed together: contacts active
+    # index and middle pressed together (settled into contact first, see main)
     q_touch = q_mid.copy()
-    q_touch[[10, 14]] = [-0.10, 0.06]
+    q_touch[[11, 15]] = 0.2
+    q_touch[[12, 16]] = 0.3
     f_touch = np.zeros(26)
-    f_touch[[10, 14]] = [-3000.0, 3000.0]
+    f_touch[[10, 14]] = [-1000.0, 1000.0]
 
     cfg = DynamicsConfig(substeps=1)
     rest = DynState.at_rest(model.rest_pose())
@@ -74,22 +76,27 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3000)
     args = ap.parse_args()
     model = HandModel.default()
-    print(f"pinocchio {pin.__version__}, numpy {np.__version__}, one thread")
-    print(f"{'situation':44s} {'solves':>6s} {'locked':>6s} {'contacts':>8s} {'median us':>10s}")
+    print(f"pinocchio {pin.__version__}, numpy {np.__version__}, numba: {HAVE_NUMBA}, one thread")
+    print("one integration step (dt = 1/30 s) of the full hand, median over --repeat calls;")
+    print("'chained': the state returned by the previous step (the tracking loop),")
+    print("'fresh': a new DynState (its pose converted to pinocchio's first)\n")
+    head = f"{'situation':34s} {'solves':>6s} {'fixed':>5s} {'contacts':>8s}"
+    print(f"{head} {'chained us':>10s} {'fresh us':>9s}")
     for name, cfg, state, f_q in scenarios(model):
         dyn = HandDynamics(model, config=cfg)
         if not isinstance(state, DynState):  # settle into contact first
             s = DynState(state, np.zeros(26))
-            for _ in range(30):
+            for _ in range(8):
                 s = dyn.step(s, f_q=f_q)
             state = s
-        out = dyn.step(state, f_q=f_q)
-        # a fresh state each call (no cached conversion): the worst case
+        chained = dyn.step(state, f_q=f_q)  # carries the converted pinocchio state
         fresh = DynState(state.q.copy(), state.qd.copy())
-        us = median_us(lambda: dyn.step(fresh, f_q=f_q), args.repeat)  # noqa: B023
+        us_chain = median_us(lambda: dyn.step(chained, f_q=f_q), args.repeat)  # noqa: B023
+        us_fresh = median_us(lambda: dyn.step(fresh, f_q=f_q), args.repeat)  # noqa: B023
+        out = dyn.step(chained, f_q=f_q)
         print(
-            f"{name:44s} {out.n_solves:6d} {int(out.locked.sum()):6d} "
-            f"{len(out.contacts):8d} {us:10.1f}"
+            f"{name:34s} {out.n_solves:6d} {int(out.locked.sum()):5d} "
+            f"{len(out.contacts):8d} {us_chain:10.1f} {us_fresh:9.1f}"
         )
 
     # where the time of a step goes: the pinocchio calls alone
@@ -100,15 +107,15 @@ def main() -> None:
     rows = [
         ("computeJointJacobians", lambda: pin.computeJointJacobians(b.hand.model, b.data, qp)),
         ("nonLinearEffects (RNEA)", lambda: pin.nonLinearEffects(b.hand.model, b.data, qp, v)),
-        ("computeMinverse (ABA-type)", lambda: pin.computeMinverse(b.arm_model, b.arm_data, qp)),
-        ("aba", lambda: pin.aba(b.hand.model, b.data, qp, v, v)),
-        ("np.array(data.oMi)", lambda: np.array(b.data.oMi)),
+        ("computeMinverse (M + h D)^-1", lambda: pin.computeMinverse(b.arm_model, b.arm_data, qp)),
+        ("aba (not used by a step)", lambda: pin.aba(b.hand.model, b.data, qp, v, v)),
         ("integrate", lambda: pin.integrate(b.hand.model, qp, v)),
+        ("15 link poses from data.oMi", lambda: [b.data.oMi[i].homogeneous for i in b.phal_ids]),
     ]
     print()
-    print(f"{'pinocchio call':44s} {'median us':>10s}")
+    print(f"{'pinocchio call':34s} {'median us':>10s}")
     for name, fn in rows:
-        print(f"{name:44s} {median_us(fn, args.repeat):10.1f}")
+        print(f"{name:34s} {median_us(fn, args.repeat):10.1f}")
 
 
 if __name__ == "__main__":

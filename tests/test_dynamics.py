@@ -20,6 +20,7 @@ from handtrack.dynamics import (
     part_inertia,
     pose_from_pin,
     pose_to_pin,
+    solve_constrained,
     velocity_from_pin,
     velocity_map,
     velocity_to_pin,
@@ -613,10 +614,52 @@ def test_bad_input_is_refused(right):
         DynState.at_rest(np.zeros(25))
 
 
+def test_constraint_solution_is_complementary(right):
+    """The step's velocity solves the constrained problem: the fixed joints and active
+    contacts are equalities (the reference solve), nothing else is violated, and no
+    constraint pulls (the complementarity conditions of the limit/contact problem)."""
+    rng = np.random.default_rng(18)
+    lo, hi = right.dof_limits.T
+    h = 1 / 30
+    dyn = HandDynamics(right)
+    for _ in range(20):
+        qj = rng.uniform(lo, hi)
+        at = rng.random(20) < 0.3  # some joints start at a limit
+        qj[at] = np.where(rng.random(at.sum()) < 0.5, lo[at], hi[at])
+        M = dyn.mass_matrix(np.r_[0, 0, 400, 0, 0, 0, qj])
+        Ainv = np.linalg.inv(M + h * np.diag(dyn.damping))
+        v_free = rng.normal(0, 4, N_DOF)
+        rows = rng.normal(0, 1, (6, N_DOF)) * 20
+        gap = rng.uniform(-0.2, 3.0, 6)
+        v, locked, active, lam_j, lam_c, _, _, n = _kernels.limit_procedure(
+            qj, v_free, Ainv, h, lo, hi, gap, rows, 1e-9, 1e-6, True, True, 200
+        )
+        assert n < 200
+        # equalities, checked against the array reference solve
+        jl = np.flatnonzero(locked)
+        qn = qj + h * v[6:]
+        lim = np.where(np.abs(qn[jl] - lo[jl]) < np.abs(qn[jl] - hi[jl]), lo[jl], hi[jl])
+        C = np.zeros((len(jl), N_DOF))
+        C[np.arange(len(jl)), 6 + jl] = 1
+        C = np.vstack([C, rows[active]])
+        target = np.r_[(lim - qj[jl]) / h, -gap[active] / h]
+        v_ref, lam_ref = solve_constrained(Ainv, v_free, C, target)
+        np.testing.assert_allclose(v, v_ref, atol=1e-7 * (1 + np.abs(v).max()))
+        # feasibility: joints inside their limits, no penetration
+        assert np.all(qn >= lo - 1e-7) and np.all(qn <= hi + 1e-7)
+        assert np.all(gap + h * rows @ v >= -1e-5)
+        # no contact pulls; a fixed joint pulls at most by the tolerance
+        s_kk = np.einsum("ki,ij,kj->k", rows, Ainv, rows)
+        assert np.all(lam_c[active] * s_kk[active] * h >= -1e-6)
+        side = np.where(lim == lo[jl], 1.0, -1.0)
+        d = np.diag(Ainv)[6 + jl]
+        assert np.all(side * lam_j[jl] * d * h >= -1e-9 - 1e-12 * np.abs(lam_j[jl] * d * h))
+
+
 def test_kernels_run_uncompiled_too(right):
     """Without numba the same kernels run as Python and give the same answer."""
-    if not _kernels.HAVE_NUMBA:
-        pytest.skip("numba not installed: the kernels already run as Python")
+    if not hasattr(_kernels.limit_procedure, "py_func"):
+        pytest.skip("numba missing or disabled: the kernels already run as Python")
     rng = np.random.default_rng(17)
     lo, hi = right.dof_limits.T
     qj = lo + 0.3 * (hi - lo)

@@ -27,7 +27,7 @@ except ImportError:  # pragma: no cover - exercised only where numba is missing
         return lambda f: f
 
 
-__all__ = ["HAVE_NUMBA", "limit_procedure", "pair_geometry"]
+__all__ = ["HAVE_NUMBA", "contact_limit_procedure", "limit_procedure", "pair_geometry"]
 
 _NG = 6  # global DOF
 
@@ -62,19 +62,27 @@ def pair_geometry(frames, length, radius, J, support, ia, ib):
     normal = np.empty((P, 3))
     ca = np.empty((P, 3))
     cb = np.empty((P, 3))
-    for k in range(P):
+    for k in range(P):  # scalars only: no temporary arrays in this loop
         i, j = ia[k], ib[k]
-        p1 = frames[i, :3, 3]
-        d1 = frames[i, :3, 1] * length[i]
-        p2 = frames[j, :3, 3]
-        d2 = frames[j, :3, 1] * length[j]
-        r = p1 - p2
+        p10, p11, p12 = frames[i, 0, 3], frames[i, 1, 3], frames[i, 2, 3]
+        d10, d11, d12 = (
+            frames[i, 0, 1] * length[i],
+            frames[i, 1, 1] * length[i],
+            frames[i, 2, 1] * length[i],
+        )
+        p20, p21, p22 = frames[j, 0, 3], frames[j, 1, 3], frames[j, 2, 3]
+        d20, d21, d22 = (
+            frames[j, 0, 1] * length[j],
+            frames[j, 1, 1] * length[j],
+            frames[j, 2, 1] * length[j],
+        )
+        r0, r1, r2 = p10 - p20, p11 - p21, p12 - p22
         # Ericson, Real-Time Collision Detection (2005), Sec. 5.1.9
-        a = d1[0] * d1[0] + d1[1] * d1[1] + d1[2] * d1[2]
-        e = d2[0] * d2[0] + d2[1] * d2[1] + d2[2] * d2[2]
-        f = d2[0] * r[0] + d2[1] * r[1] + d2[2] * r[2]
-        c = d1[0] * r[0] + d1[1] * r[1] + d1[2] * r[2]
-        b = d1[0] * d2[0] + d1[1] * d2[1] + d1[2] * d2[2]
+        a = d10 * d10 + d11 * d11 + d12 * d12
+        e = d20 * d20 + d21 * d21 + d22 * d22
+        f = d20 * r0 + d21 * r1 + d22 * r2
+        c = d10 * r0 + d11 * r1 + d12 * r2
+        b = d10 * d20 + d11 * d21 + d12 * d22
         denom = a * e - b * b
         s = 0.0
         if denom > 1e-12 * a * e:  # not parallel
@@ -86,32 +94,27 @@ def pair_geometry(frames, length, radius, J, support, ia, ib):
         elif t > 1.0:
             t = 1.0
             s = min(max((b - c) / a, 0.0), 1.0)
-        c1 = p1 + s * d1
-        c2 = p2 + t * d2
-        diff = c1 - c2
-        dist = math.sqrt(diff[0] ** 2 + diff[1] ** 2 + diff[2] ** 2)
-        n = diff.copy()
+        c10, c11, c12 = p10 + s * d10, p11 + s * d11, p12 + s * d12
+        c20, c21, c22 = p20 + t * d20, p21 + t * d21, p22 + t * d22
+        n0, n1, n2 = c10 - c20, c11 - c21, c12 - c22
+        dist = math.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
         if dist < 1e-9:  # crossing axes: the common normal of the two axes
-            n[0] = d1[1] * d2[2] - d1[2] * d2[1]
-            n[1] = d1[2] * d2[0] - d1[0] * d2[2]
-            n[2] = d1[0] * d2[1] - d1[1] * d2[0]
-        nn = math.sqrt(n[0] ** 2 + n[1] ** 2 + n[2] ** 2)
+            n0 = d11 * d22 - d12 * d21
+            n1 = d12 * d20 - d10 * d22
+            n2 = d10 * d21 - d11 * d20
+        nn = math.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
         if nn < 1e-300:
-            n[0], n[1], n[2], nn = 1.0, 0.0, 0.0, 1.0
-        n /= nn
+            n0, n1, n2, nn = 1.0, 0.0, 0.0, 1.0
+        n0, n1, n2 = n0 / nn, n1 / nn, n2 / nn
         gap[k] = dist - radius[i] - radius[j]
-        normal[k] = n
-        ca[k] = c1
-        cb[k] = c2
+        normal[k, 0], normal[k, 1], normal[k, 2] = n0, n1, n2
+        ca[k, 0], ca[k, 1], ca[k, 2] = c10, c11, c12
+        cb[k, 0], cb[k, 1], cb[k, 2] = c20, c21, c22
         # n . x_dot(x) = n . v_O + (x x n) . omega per velocity column
-        xa0 = c1[1] * n[2] - c1[2] * n[1]
-        xa1 = c1[2] * n[0] - c1[0] * n[2]
-        xa2 = c1[0] * n[1] - c1[1] * n[0]
-        xb0 = c2[1] * n[2] - c2[2] * n[1]
-        xb1 = c2[2] * n[0] - c2[0] * n[2]
-        xb2 = c2[0] * n[1] - c2[1] * n[0]
+        xa0, xa1, xa2 = c11 * n2 - c12 * n1, c12 * n0 - c10 * n2, c10 * n1 - c11 * n0
+        xb0, xb1, xb2 = c21 * n2 - c22 * n1, c22 * n0 - c20 * n2, c20 * n1 - c21 * n0
         for col in range(nv):
-            lin = n[0] * J[0, col] + n[1] * J[1, col] + n[2] * J[2, col]
+            lin = n0 * J[0, col] + n1 * J[1, col] + n2 * J[2, col]
             val = 0.0
             if support[i, col]:
                 val += lin + xa0 * J[3, col] + xa1 * J[4, col] + xa2 * J[5, col]
@@ -198,12 +201,9 @@ def _solve_set(locked, active, lim, qj, v_free, Ainv, AiR, rows, gap_free, h, v)
                 for col in range(nv):
                     acc += rows[k, col] * K[col, b]
                 S[a, b] = acc
-    if nc > 0:  # contact rows may be nearly redundant (two fully fixed fingers)
-        tr = 0.0
+    if nc > 0:  # contact rows may be nearly redundant: a ridge, relative per row
         for a in range(m):
-            tr += S[a, a]
-        for a in range(m):
-            S[a, a] += 1e-12 * tr / m
+            S[a, a] *= 1.0 + 1e-10
     lam = _cholesky_solve(S, rhs) if m > 0 else np.zeros(0)
     for a in range(nv):
         acc = v_free[a]
@@ -267,14 +267,11 @@ def limit_procedure(
     lim = np.zeros(nj_all)
     side = np.zeros(nj_all)  # +1 at a lower limit, -1 at an upper one
     active = np.zeros(P, np.bool_)
-    AiR = np.zeros((nv, P))  # Ainv rows^T
+    AiR = np.zeros((nv, P))  # Ainv rows^T, a column filled when its contact first acts
+    have_air = np.zeros(P, np.bool_)
     gap_free = gap.copy()  # predicted gaps of the free step
     for k in range(P):
         for a in range(nv):
-            acc = 0.0
-            for b in range(nv):
-                acc += Ainv[a, b] * rows[k, b]
-            AiR[a, k] = acc
             gap_free[k] += h * rows[k, a] * v_free[a]
     passes = -np.ones((max_solves, 5), np.int64)
     n_passes = 0
@@ -312,6 +309,13 @@ def limit_procedure(
             if flip < 0:
                 break
             active[flip] = not active[flip]
+            if not have_air[flip]:
+                for a in range(nv):
+                    acc = 0.0
+                    for b in range(nv):
+                        acc += Ainv[a, b] * rows[flip, b]
+                    AiR[a, flip] = acc
+                have_air[flip] = True
 
         # Step 3: per finger, from the palm outwards, the first joint that keeps at
         # (or goes past) its limit over the step.
@@ -360,3 +364,23 @@ def limit_procedure(
         else:
             lam_contact[ia - nj_all] = lam[a]
     return v, locked, active, lam_joint, lam_contact, passes, n_passes, n_solves
+
+
+@njit(cache=True)
+def contact_limit_procedure(
+    frames, length, radius, J, support, ia, ib,
+    qj, v_free, Ainv, h, lo, hi, limit_tol, contact_tol, use_limits, release, max_solves,
+):  # fmt: skip
+    """:func:`pair_geometry` then :func:`limit_procedure` in one call (one dispatch).
+
+    Returns the outputs of :func:`limit_procedure` followed by ``gap, normal, ca, cb``
+    of :func:`pair_geometry`.
+    """
+    gap, rows, normal, ca, cb = pair_geometry(frames, length, radius, J, support, ia, ib)
+    v, locked, active, lam_j, lam_c, passes, n_passes, n_solves = limit_procedure(
+        qj, v_free, Ainv, h, lo, hi, gap, rows, limit_tol, contact_tol,
+        use_limits, release, max_solves,
+    )  # fmt: skip
+    return (
+        v, locked, active, lam_j, lam_c, passes, n_passes, n_solves, gap, normal, ca, cb
+    )  # fmt: skip

@@ -12,7 +12,7 @@ import pinocchio as pin
 
 from ..model import N_DOF, N_GLOBAL, N_JOINTS, N_LINKS, N_PARTS, HandModel, default_shape
 from . import _kernels
-from .contacts import ContactPairs, PairGeometry, capsule_radii, contact_pairs, pair_geometry
+from .contacts import ContactPairs, capsule_radii, contact_pairs
 from .rigid import (
     PinHand,
     build_pin_hand,
@@ -107,6 +107,8 @@ class DynamicsConfig:
         tau = np.broadcast_to(np.asarray(self.damping_time, float), (N_DOF,))
         if np.any(tau <= 0):
             raise ValueError("damping_time must be > 0 (inf for no damping)")
+        if self.mode == "first" and self.metric == "damping" and not np.all(np.isfinite(tau)):
+            raise ValueError("the first-order 'damping' metric needs a finite damping_time")
 
 
 @dataclass(frozen=True)
@@ -205,7 +207,8 @@ def solve_constrained(
     Solves ``A (v - v_free) = C^T lam``, ``C v = target`` (Lagrange multipliers): the
     constrained velocity closest to the free one in the metric ``A``. With ``C`` the
     unit rows of fixed joints this is exactly the dynamics of the model whose links
-    across those joints are merged (Sec. 5 step 4).
+    across those joints are merged (Sec. 5 step 4). This is the array form of each
+    solve of the compiled limit procedure (:mod:`._kernels`), kept as its reference.
 
     Parameters
     ----------
@@ -225,8 +228,8 @@ def solve_constrained(
         return v_free, np.zeros(0)
     AiCt = Ainv @ C.T
     S = C @ AiCt
-    # Redundant rows (a contact of two fingers both fully fixed): a tiny ridge.
-    S[np.diag_indices_from(S)] += 1e-12 * max(float(np.trace(S)) / len(S), 1e-300)
+    # Nearly redundant rows (two contacts of the same fingers): a tiny relative ridge.
+    S[np.diag_indices_from(S)] *= 1.0 + 1e-10
     lam = np.linalg.solve(S, target - C @ v_free)
     return v_free + AiCt @ lam, lam
 
@@ -448,12 +451,7 @@ class HandDynamics:
             Ainv = self._first_order_inverse(b, qp, r)
             v_free = Ainv @ tau  # Eq. (10): W q_dot = f_q
 
-        pg = None
-        if cfg.contacts:
-            oMi = data.oMi
-            frames = np.array([oMi[i].homogeneous for i in b.phal_ids])
-            pg = pair_geometry(self.pairs, frames, b.phal_length, b.phal_radius, J, b.phal_support)
-        v_new, info = self._limit_procedure(qp[7:], v_free, Ainv, h, pg)
+        v_new, info = self._constrained(b, data, J, qp[7:], v_free, Ainv, h)
         qp_new = pin.integrate(pm, qp, v_new * h)
         if cfg.limits:  # fixed joints land on their limit up to round-off: make it exact
             np.clip(qp_new[7:], self._lo, self._hi, out=qp_new[7:])
@@ -473,30 +471,41 @@ class HandDynamics:
         out[3:6, 3:6] = Jl.T @ Jl
         return out
 
-    def _limit_procedure(self, qj, v_free, Ainv, h, pg: PairGeometry | None):
+    def _constrained(self, b: _Built, data, J, qj, v_free, Ainv, h):
         """Sec. 5 steps 2-5 on one integration step; returns v and the step's record."""
         cfg = self.config
-        gap, rows = (_NO_GAP, _NO_ROWS) if pg is None else (pg.gap, pg.rows)
-        v, locked, active, _, lam_c, passes, n_passes, n_solves = _kernels.limit_procedure(
-            qj, v_free, Ainv, h, self._lo, self._hi, gap, rows,
-            cfg.limit_tol, cfg.contact_tol, cfg.limits, cfg.release, cfg.max_solves,
-        )  # fmt: skip
-        contacts = ()
-        if pg is not None and active.any():
-            # lam is an impulse in the second-order mode, a force in the first-order one
-            imp = 1.0 if cfg.mode == "second" else h
-            contacts = tuple(
-                Contact(
-                    link_a=int(self.pairs.link_a[k]),
-                    link_b=int(self.pairs.link_b[k]),
-                    normal=pg.normal[k].copy(),
-                    point_a=pg.c_a[k].copy(),
-                    point_b=pg.c_b[k].copy(),
-                    gap=float(pg.gap[k]),
-                    impulse=float(lam_c[k] * imp),
-                )
-                for k in np.flatnonzero(active)
+        Ainv = np.ascontiguousarray(Ainv)
+        flags = (cfg.limit_tol, cfg.contact_tol, cfg.limits, cfg.release, cfg.max_solves)
+        if not cfg.contacts:
+            v, locked, _, _, _, passes, n_passes, n_solves = _kernels.limit_procedure(
+                qj, v_free, Ainv, h, self._lo, self._hi, _NO_GAP, _NO_ROWS, *flags
             )
+            contacts = ()
+        else:
+            oMi = data.oMi
+            frames = np.array([oMi[i].homogeneous for i in b.phal_ids])
+            pairs = self.pairs
+            (v, locked, active, _, lam_c, passes, n_passes, n_solves,
+             gap, normal, ca, cb) = _kernels.contact_limit_procedure(
+                frames, b.phal_length, b.phal_radius, J, b.phal_support,
+                pairs.index_a, pairs.index_b, qj, v_free, Ainv, h, self._lo, self._hi, *flags,
+            )  # fmt: skip
+            contacts = ()
+            if active.any():
+                # lam is an impulse in the second-order mode, a force in the first-order one
+                imp = 1.0 if cfg.mode == "second" else h
+                contacts = tuple(
+                    Contact(
+                        link_a=int(pairs.link_a[k]),
+                        link_b=int(pairs.link_b[k]),
+                        normal=normal[k].copy(),
+                        point_a=ca[k].copy(),
+                        point_b=cb[k].copy(),
+                        gap=float(gap[k]),
+                        impulse=float(lam_c[k] * imp),
+                    )
+                    for k in np.flatnonzero(active)
+                )
         marks = tuple(tuple(int(j) for j in row if j >= 0) for row in passes[:n_passes])
         return v, (locked, contacts, marks, int(n_solves))
 
