@@ -76,11 +76,12 @@ class CueConfig:
         true velocity (px^-2 for edges and flow, intensity^-2 for Eq. 9). Defaults
         from the robust spreads (1.4826 MAD) measured on rendered frame pairs of
         random motion, two lights, sensor noise 0.01 (``benchmarks/bench_cues.py
-        --weights``): edge normal residual 0.72 px, flow 0.30 px, Eq. (9) 0.025,
-        i.e. 1.9, 11 and 1600. The edge weight is then divided by 4: contour samples
-        3 px apart have correlated errors, and on the same frames a sweep of the
-        three weights by x0.25/1/4 gave the smallest keypoint error after one solve
-        with the edges at x0.25 (median error ratio 0.31 against 0.34).
+        --weights``): edge normal residual 0.75 px, flow 0.30 px, Eq. (9) 0.018
+        (with ``alpha = 0.2``), i.e. 1.8, 11 and 3200. The edge weight is then
+        divided by about 4: contour samples 3 px apart have correlated errors, and on
+        the same frames a sweep of the weights (edges x1/4/1/8, Eq. 9 x0.5..4) gave
+        a mean keypoint error after one solve of 0.49 (edges x1/4) against 0.62 at
+        the plain inverse variance.
     damping : float
         Levenberg-Marquardt damping of :func:`~handtrack.cues.forces.solve_qdot`,
         relative to the diagonal of the normal matrix.
@@ -104,8 +105,8 @@ class CueConfig:
         Half side of each monitored patch.
     """
 
-    canny_low: float = 20.0
-    canny_high: float = 60.0
+    canny_low: float = 10.0
+    canny_high: float = 25.0
     edge_window: int = 12
     edge_min_cos: float = 0.8
     edge_probe_px: float = 2.0
@@ -128,7 +129,7 @@ class CueConfig:
     alpha: float = 0.2
     w_edge: float = 0.5
     w_flow: float = 11.0
-    w_shading: float = 1600.0
+    w_shading: float = 3200.0
     damping: float = 1e-3
     irls_iters: int = 3
     huber_k: float = 2.0
