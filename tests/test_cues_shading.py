@@ -201,3 +201,21 @@ def test_side_light_shading_aware_constraint_reduces_the_flow_bias(model):
     assert e["eq9_all"] < 0.8 * e["eq7_all"]
     for k, v in FIGURES.items():  # the figures stated above, loosely (OpenCV versions)
         assert e[k] == pytest.approx(v, abs=0.03)
+
+
+def test_light_estimate_on_the_true_hand_of_the_synthetic_sequences():
+    # A different hand (capsules, rounded palm, skin texture) than the model whose
+    # normals the fit uses: the trimmed fit keeps the direction within ~15 degrees
+    # under the grazing side light (34 degrees without trimming), ~3 from the top.
+    import cv2
+
+    from handtrack.render import render_model
+    from handtrack.synth.sequence import SynthConfig, synthesize
+
+    for light, max_deg in (("top", 6.0), ("side", 18.0)):
+        seq = synthesize(SynthConfig(scenario="rotate-flex", frames=2, light=light))
+        gray = cv2.cvtColor(seq.frame(0), cv2.COLOR_BGR2GRAY)
+        rr = render_model(seq.model, seq.q[0], None, seq.camera)  # the default shape
+        est = estimate_light(gray, rr, seq.model, albedo=1.0)
+        ang = np.degrees(np.arccos(np.clip(est.light.direction @ seq.light.direction, -1, 1)))
+        assert ang < max_deg, (light, ang)
