@@ -34,7 +34,9 @@ __all__ = [
     "QdotSolution",
     "Rows",
     "SegmentWrenches",
+    "cue_rows",
     "generalized_forces",
+    "huber_weights",
     "projected_jacobian",
     "projected_rows",
     "rows_force",
@@ -433,6 +435,44 @@ def _force_rows(model, frames, camera, fs: PointForces, config: CueConfig):
     return JpJ.reshape(-1, N_DOF), fs.f2d.reshape(-1), np.repeat(w, 2)
 
 
+def cue_rows(
+    model: HandModel,
+    frames: LinkFrames,
+    camera: Camera,
+    forces: tuple[PointForces, ...] | list[PointForces] = (),
+    rows: Rows | None = None,
+    config: CueConfig | None = None,
+) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Linear rows ``A qdot = b`` with weights ``w`` of each cue, keyed by cue name.
+
+    An edge force gives one row along its contour normal, ``n^T J_p J qdot = n^T f_edge``;
+    a flow force two, ``J_p J qdot = f_flow``; ``rows`` (Eq. 9) are passed through as
+    ``"shading"``. Weights include the cue weight of ``config``.
+    """
+    config = config or CueConfig()
+    blocks: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+    for fs in forces:
+        if len(fs):
+            A, b, w = _force_rows(model, frames, camera, fs, config)
+            if fs.cue in blocks:
+                A0, b0, w0 = blocks[fs.cue]
+                A, b, w = np.vstack([A0, A]), np.concatenate([b0, b]), np.concatenate([w0, w])
+            blocks[fs.cue] = (A, b, w)
+    if rows is not None and len(rows):
+        blocks["shading"] = (rows.A, rows.b, rows.weight)
+    return blocks
+
+
+def huber_weights(residual: np.ndarray, weight: np.ndarray, k: float) -> np.ndarray:
+    """IRLS factors of the Huber loss for residuals in units of each row's sigma ``1/sqrt(w)``.
+
+    Rows within ``k`` sigmas keep their weight (factor 1); beyond, the factor is
+    ``k / |z|``, so that a mismatched edge or a failed flow vector counts linearly.
+    """
+    z = np.abs(residual) * np.sqrt(weight)
+    return np.where(z <= k, 1.0, k / np.maximum(z, 1e-12))
+
+
 def solve_qdot(
     model: HandModel,
     frames: LinkFrames,
@@ -480,16 +520,7 @@ def solve_qdot(
     if method not in ("lstsq", "lagrange"):
         raise ValueError(f"method must be 'lstsq' or 'lagrange', not {method!r}")
     free = np.ones(N_DOF, bool) if free is None else np.asarray(free, bool)
-    blocks = {}
-    for fs in forces:
-        if len(fs):
-            A, b, w = _force_rows(model, frames, camera, fs, config)
-            if fs.cue in blocks:
-                A0, b0, w0 = blocks[fs.cue]
-                A, b, w = np.vstack([A0, A]), np.concatenate([b0, b]), np.concatenate([w0, w])
-            blocks[fs.cue] = (A, b, w)
-    if rows is not None and len(rows):
-        blocks["shading"] = (rows.A, rows.b, rows.weight)
+    blocks = cue_rows(model, frames, camera, forces, rows, config)
 
     idx = np.flatnonzero(free)
     qdot = np.zeros(N_DOF)
@@ -523,8 +554,7 @@ def solve_qdot(
             ww = w * rw
             x = _damped_solve(prior + A.T @ (ww[:, None] * A), A.T @ (ww * b), config.damping)
             if it < config.irls_iters:
-                z = np.abs(A @ x - b) * np.sqrt(w)  # residuals in units of each cue's sigma
-                rw = np.where(z <= config.huber_k, 1.0, config.huber_k / np.maximum(z, 1e-12))
+                rw = huber_weights(A @ x - b, w, config.huber_k)
         qdot[idx] = x
     cost = {k: float(np.sum(w * (A @ qdot - b) ** 2)) for k, (A, b, w) in blocks.items()}
     n_rows = {k: len(b) for k, (_, b, _) in blocks.items()}
