@@ -17,7 +17,7 @@ import numpy as np  # noqa: E402
 import pinocchio as pin  # noqa: E402
 
 from handtrack.dynamics import DynamicsConfig, DynState, HandDynamics  # noqa: E402
-from handtrack.dynamics._kernels import HAVE_NUMBA  # noqa: E402
+from handtrack.dynamics._kernels import limit_procedure  # noqa: E402
 from handtrack.model import HandModel  # noqa: E402
 
 
@@ -59,15 +59,16 @@ def scenarios(model: HandModel):
     f_touch = np.zeros(26)
     f_touch[[10, 14]] = [-1000.0, 1000.0]
 
-    cfg = DynamicsConfig(substeps=1)
+    one = dict(substeps=1, max_step_angle=float("inf"))  # one integration step per call
+    cfg = DynamicsConfig(**one)
     rest = DynState.at_rest(model.rest_pose())
     return [
-        ("free, no contact check", DynamicsConfig(contacts=False), mid, f_small),
+        ("free, no contact check", DynamicsConfig(contacts=False, **one), mid, f_small),
         ("free, limits + contact check", cfg, mid, f_small),
         ("6 joints pushed onto limits", cfg, lim, f_lim),
         ("rest pose (4 PIPs at limit)", cfg, rest, f_small),
         ("fingers in contact", cfg, q_touch, f_touch),
-        ("first-order mode, 6 at limits", DynamicsConfig(mode="first"), lim, f_lim),
+        ("first-order mode, 6 at limits", DynamicsConfig(mode="first", **one), lim, f_lim),
     ]
 
 
@@ -76,8 +77,9 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3000)
     args = ap.parse_args()
     model = HandModel.default()
-    print(f"pinocchio {pin.__version__}, numpy {np.__version__}, numba: {HAVE_NUMBA}, one thread")
-    print("one integration step (dt = 1/30 s) of the full hand, median over --repeat calls;")
+    compiled = hasattr(limit_procedure, "py_func")  # False: numba missing or disabled
+    print(f"pinocchio {pin.__version__}, numpy {np.__version__}, compiled kernels: {compiled}")
+    print("one integration step (h = dt = 1/30 s) of the full hand, median over --repeat calls;")
     print("'chained': the state returned by the previous step (the tracking loop),")
     print("'fresh': a new DynState (its pose converted to pinocchio's first)\n")
     head = f"{'situation':34s} {'solves':>6s} {'fixed':>5s} {'contacts':>8s}"

@@ -217,7 +217,7 @@ def test_aba_equals_crba_and_rnea():
 def test_free_step_solves_the_implicit_damped_equation(right):
     """(M + h D)(v+ - v) = h (tau - b(q, v) - D v) for a step with no constraint."""
     rng = np.random.default_rng(7)
-    cfg = DynamicsConfig(contacts=False, limits=False)
+    cfg = DynamicsConfig(contacts=False, limits=False, max_step_angle=INF)  # one step
     dyn = HandDynamics(right, config=cfg)
     q = mid_pose(right)
     s = DynState(q, rng.normal(0, 0.5, N_DOF))
@@ -325,7 +325,9 @@ def test_link_wrench_agrees_with_pinocchio_fext(right):
 
 def test_step_with_wrench_equals_step_with_its_generalized_force(right):
     rng = np.random.default_rng(11)
-    dyn = HandDynamics(right, config=DynamicsConfig(contacts=False))
+    # one integration step: over several, f_q is held in our coordinates, the wrench in
+    # the world
+    dyn = HandDynamics(right, config=DynamicsConfig(contacts=False, max_step_angle=INF))
     q = mid_pose(right)
     s = DynState(q, rng.normal(0, 0.2, N_DOF))
     wrench = LinkWrench(rng.normal(0, 5, (21, 3)), rng.normal(0, 50, (21, 3)), np.zeros((21, 3)))
@@ -430,10 +432,10 @@ def test_locked_joints_merge_links_exactly_as_a_reduced_model(right):
         f[6 + j] = -3000.0 if limit == lo[j] else 3000.0
     qd = rng.normal(0, 0.3, N_DOF)
     qd[[6 + j for j in pushed]] = 0.0
-    cfg = DynamicsConfig(contacts=False, damping_time=INF)
+    cfg = DynamicsConfig(contacts=False, damping_time=INF, max_step_angle=INF)  # one step
     dyn = HandDynamics(right, config=cfg)
     out = dyn.step(DynState(q, qd), f_q=f)
-    assert sorted(np.flatnonzero(out.locked)) == sorted(pushed)
+    assert out.n_steps == 1 and sorted(np.flatnonzero(out.locked)) == sorted(pushed)
 
     hand = dyn.pin_hand
     qp, v = pose_to_pin(q), velocity_to_pin(q, qd)
@@ -455,7 +457,7 @@ def test_limit_passes_go_from_the_palm_outwards(right):
     for j in (5, 6, 7, 13, 14):  # index MCP, PIP, DIP and middle MCP, PIP at their limits
         q[6 + j] = lo[j]
         qd[6 + j] = -3.0  # moving on outwards
-    cfg = DynamicsConfig(contacts=False)
+    cfg = DynamicsConfig(contacts=False, max_step_angle=INF)  # one step: one procedure
     free = HandDynamics(right, config=dataclasses.replace(cfg, limits=False))
     q_free = free.step(DynState(q, qd)).q
     assert np.all(q_free[6 + np.array([5, 6, 7, 13, 14])] < lo[[5, 6, 7, 13, 14]])
@@ -476,15 +478,25 @@ def test_joint_crossing_a_limit_lands_on_it(right):
     assert s.q[12] == 0.0 and abs(s.qd[12]) < 1e-9
 
 
-def test_limits_hold_under_random_forces(model):
+@pytest.mark.parametrize("mode", ["second", "first"])
+def test_limits_and_contacts_hold_under_random_forces(model, mode):
+    """Violent random joint torques (tens of rad/s): limits exact, fingers never pass."""
     rng = np.random.default_rng(15)
     lo, hi = model.dof_limits.T
-    dyn = HandDynamics(model)
+    dyn = HandDynamics(model, config=DynamicsConfig(mode=mode))
     s = DynState.at_rest(mid_pose(model))
-    for _ in range(40):
-        s = dyn.step(s, f_q=rng.normal(0, 2000, N_DOF) * np.r_[np.zeros(6), np.ones(20)])
+    steps = []
+    for i in range(60):
+        if i % 10 == 0:
+            f = np.r_[np.zeros(6), rng.normal(0, 1500, 20)]
+        s = dyn.step(s, f_q=f)
+        steps.append(s.n_steps)
         assert np.all(s.q[6:] >= lo) and np.all(s.q[6:] <= hi)
         assert np.all(np.isfinite(s.qd))
+        if i % 3 == 0:
+            gap = min(finger_gap(model, s.q, k, k + 1) for k in range(4))
+            assert gap > -0.1  # mm
+    assert max(steps) > 1  # fast frames were split (max_step_angle)
 
 
 # ------------------------------------------------------------------ non-penetration (Sec. 5)

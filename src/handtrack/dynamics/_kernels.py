@@ -125,8 +125,8 @@ def pair_geometry(frames, length, radius, J, support, ia, ib):
 
 
 @njit(cache=True)
-def _cholesky_solve(S, rhs):
-    """Solve ``S x = rhs`` for symmetric positive definite ``S`` (m, m), in place."""
+def _cholesky(S):
+    """Lower Cholesky factor of a symmetric positive definite ``S`` (m, m)."""
     m = S.shape[0]
     L = np.zeros((m, m))
     for j in range(m):
@@ -140,6 +140,13 @@ def _cholesky_solve(S, rhs):
             for k in range(j):
                 x -= L[i, k] * L[j, k]
             L[i, j] = x / d
+    return L
+
+
+@njit(cache=True)
+def _chol_solve(L, rhs):
+    """Solve ``L L^T x = rhs``."""
+    m = L.shape[0]
     y = rhs.copy()
     for i in range(m):
         for k in range(i):
@@ -153,64 +160,150 @@ def _cholesky_solve(S, rhs):
 
 
 @njit(cache=True)
-def _solve_set(locked, active, lim, qj, v_free, Ainv, AiR, rows, gap_free, h, v):
-    """Velocity with the fixed joints and active contacts as equalities.
+def _contacts(gap, rows, Ainv, K, Lc, v0, h, contact_tol, max_sweeps, lam, cand, U, Z):
+    """Impulses of the finger contacts with the fixed joints held (the LCP of step 2).
 
-    Writes ``v`` (nv,) and returns ``(ids, lam, S)``: constraint ids (joint ``j`` -> ``j``,
-    contact ``k`` -> ``n_joints + k``), their impulses and the Delassus matrix
-    ``S = C Ainv C^T``.
+    ``w = gap + h rows v >= 0``, ``lam >= 0``, ``lam . w = 0`` with
+    ``v = v0 + sum_k U[:, k] lam_k``, ``U[:, k] = Ainv_L rows_k^T`` the response of
+    the joint-constrained model to a unit impulse on contact ``k``. Projected
+    Gauss-Seidel (robust when contacts are redundant), then an exact solve on the
+    contacts it found active, kept if it is feasible. Candidates enter as they are
+    found violated. ``lam``, ``cand``, ``U`` (nv, P) and ``Z`` (m, P), with
+    ``Z[:, k] = S_L^-1 K^T rows_k^T``, are updated in place.
+
+    Returns
+    -------
+    v : ndarray, shape (nv,)
+    n_sweeps : int
     """
-    nv = v_free.shape[0]
-    nj_all = qj.shape[0]
-    P = gap_free.shape[0]
-    m = 0
-    for j in range(nj_all):
-        if locked[j]:
-            m += 1
-    nc = 0
-    for k in range(P):
-        if active[k]:
-            nc += 1
-    m += nc
-    ids = np.empty(m, np.int64)
-    K = np.empty((nv, m))  # Ainv C^T
-    c = 0
-    for j in range(nj_all):
-        if locked[j]:
-            ids[c] = j
-            K[:, c] = Ainv[:, _NG + j]
-            c += 1
-    for k in range(P):
-        if active[k]:
-            ids[c] = nj_all + k
-            K[:, c] = AiR[:, k]
-            c += 1
-    S = np.empty((m, m))
-    rhs = np.empty(m)
-    for a in range(m):
-        ia = ids[a]
-        if ia < nj_all:
-            rhs[a] = (lim[ia] - qj[ia]) / h - v_free[_NG + ia]  # lands on the limit
-            for b in range(m):
-                S[a, b] = K[_NG + ia, b]
-        else:
-            k = ia - nj_all
-            rhs[a] = -gap_free[k] / h  # lands in contact
-            for b in range(m):
+    nv = v0.shape[0]
+    P = gap.shape[0]
+    m = K.shape[1]
+    v = v0.copy()
+    w = np.empty(P)
+    n_sweeps = 0
+    for _round in range(P + 1):
+        # predicted gaps; new candidates are the violated pairs not yet considered
+        grew = False
+        for k in range(P):
+            g = gap[k]
+            for col in range(nv):
+                g += h * rows[k, col] * v[col]
+            w[k] = g
+            if not cand[k] and g < -contact_tol:
+                cand[k] = True
+                grew = True
+                for a in range(nv):  # Ainv rows_k^T
+                    acc = 0.0
+                    for b in range(nv):
+                        acc += Ainv[a, b] * rows[k, b]
+                    U[a, k] = acc
+                if m > 0:  # minus its part taken by the fixed joints
+                    t = np.empty(m)
+                    for c in range(m):
+                        acc = 0.0
+                        for a in range(nv):
+                            acc += K[a, c] * rows[k, a]
+                        t[c] = acc
+                    z = _chol_solve(Lc, t)
+                    for c in range(m):
+                        Z[c, k] = z[c]
+                    for a in range(nv):
+                        acc = 0.0
+                        for c in range(m):
+                            acc += K[a, c] * z[c]
+                        U[a, k] -= acc
+        if not grew:
+            break
+        idx = np.flatnonzero(cand)
+        n = idx.shape[0]
+        D = np.empty((n, n))  # gap change per unit impulse
+        for i in range(n):
+            for j in range(n):
                 acc = 0.0
                 for col in range(nv):
-                    acc += rows[k, col] * K[col, b]
-                S[a, b] = acc
-    if nc > 0:  # contact rows may be nearly redundant: a ridge, relative per row
-        for a in range(m):
-            S[a, a] *= 1.0 + 1e-10
-    lam = _cholesky_solve(S, rhs) if m > 0 else np.zeros(0)
-    for a in range(nv):
-        acc = v_free[a]
-        for b in range(m):
-            acc += K[a, b] * lam[b]
-        v[a] = acc
-    return ids, lam, S
+                    acc += rows[idx[i], col] * U[col, idx[j]]
+                D[i, j] = h * acc
+        w0 = np.empty(n)  # gaps without the contact impulses
+        for i in range(n):
+            acc = w[idx[i]]
+            for j in range(n):
+                acc -= D[i, j] * lam[idx[j]]
+            w0[i] = acc
+        x = np.empty(n)
+        ww = np.empty(n)
+        for i in range(n):
+            x[i] = lam[idx[i]]
+        for i in range(n):
+            acc = w0[i]
+            for j in range(n):
+                acc += D[i, j] * x[j]
+            ww[i] = acc
+        # projected Gauss-Seidel
+        for _sweep in range(max_sweeps):
+            n_sweeps += 1
+            worst = 0.0
+            for i in range(n):
+                if D[i, i] <= 1e-12 * h:  # held by fixed joints only: cannot act
+                    continue
+                new = max(0.0, x[i] - ww[i] / D[i, i])
+                dx = new - x[i]
+                if dx != 0.0:
+                    x[i] = new
+                    for j in range(n):
+                        ww[j] += D[j, i] * dx
+            for i in range(n):
+                if D[i, i] <= 1e-12 * h:
+                    continue
+                viol = -ww[i] if x[i] == 0.0 else abs(ww[i])
+                worst = max(worst, viol)
+            if worst <= contact_tol:
+                break
+        # exact solve on the active ones, kept when feasible
+        na = 0
+        for i in range(n):
+            if x[i] > 0.0:
+                na += 1
+        if na > 0:
+            act = np.empty(na, np.int64)
+            c = 0
+            for i in range(n):
+                if x[i] > 0.0:
+                    act[c] = i
+                    c += 1
+            Da = np.empty((na, na))
+            ra = np.empty(na)
+            for i in range(na):
+                ra[i] = -w0[act[i]]
+                for j in range(na):
+                    Da[i, j] = D[act[i], act[j]]
+                Da[i, i] *= 1.0 + 1e-9
+            xa = _chol_solve(_cholesky(Da), ra)
+            ok = True
+            for i in range(na):
+                if xa[i] < 0.0:
+                    ok = False
+            if ok:
+                xe = np.zeros(n)
+                for i in range(na):
+                    xe[act[i]] = xa[i]
+                for i in range(n):
+                    acc = w0[i]
+                    for j in range(n):
+                        acc += D[i, j] * xe[j]
+                    if acc < -contact_tol:
+                        ok = False
+                if ok:
+                    for i in range(n):
+                        x[i] = xe[i]
+        for i in range(n):
+            lam[idx[i]] = x[i]
+        for a in range(nv):
+            acc = v0[a]
+            for i in range(n):
+                acc += U[a, idx[i]] * x[i]
+            v[a] = acc
+    return v, n_sweeps
 
 
 @njit(cache=True)
@@ -221,15 +314,10 @@ def limit_procedure(
     """Sec. 5 steps 2-5 for one integration step, with finger contacts.
 
     Constraints: a fixed joint ``j`` has ``v_j = (limit_j - q_j) / h`` (it lands on its
-    limit and stays: the two links it joins move as one link); an active contact ``k``
-    has ``rows_k v = -gap_k / h`` (its capsules land in contact). The velocity is
-    ``v = v_free + Ainv C^T lam`` with ``C v = target`` (Lagrange multipliers).
-
-    Step 2 ("solve the dynamics") includes the non-penetration of the fingers, a linear
-    complementarity problem (predicted gap >= 0, impulse >= 0, one of them zero),
-    solved exactly by Murty's least-index principal pivoting (finite for the positive
-    definite ``S`` here; K. G. Murty, *Linear Complementarity, Linear and Nonlinear
-    Programming*, 1988, Sec. 4.2), warm-started from the previous solve's contacts.
+    limit and stays: the two links it joins move as one link); the contacts keep the
+    predicted capsule gaps ``gap + h rows v >= 0`` with impulses ``>= 0`` that act
+    only in contact (a linear complementarity problem, :func:`_contacts`). The
+    velocity is ``v = v_free + Ainv C^T lam`` (Lagrange multipliers).
 
     Parameters
     ----------
@@ -247,12 +335,14 @@ def limit_procedure(
     limit_tol, contact_tol : float
     use_limits, release : bool
     max_solves : int
+        Cap on the solves of step 2 (each with its contact problem).
 
     Returns
     -------
     v : ndarray, shape (26,)
     locked : ndarray, shape (20,), bool
     active : ndarray, shape (P,), bool
+        Contacts with a positive impulse.
     lam_joint : ndarray, shape (20,)
         Impulses of the fixed joints (zero for the free ones).
     lam_contact : ndarray, shape (P,)
@@ -266,56 +356,51 @@ def limit_procedure(
     locked = np.zeros(nj_all, np.bool_)
     lim = np.zeros(nj_all)
     side = np.zeros(nj_all)  # +1 at a lower limit, -1 at an upper one
-    active = np.zeros(P, np.bool_)
-    AiR = np.zeros((nv, P))  # Ainv rows^T, a column filled when its contact first acts
-    have_air = np.zeros(P, np.bool_)
-    gap_free = gap.copy()  # predicted gaps of the free step
-    for k in range(P):
-        for a in range(nv):
-            gap_free[k] += h * rows[k, a] * v_free[a]
     passes = -np.ones((max_solves, 5), np.int64)
     n_passes = 0
     n_solves = 0
     releases = 0
     v = v_free.copy()
     qn = np.empty(nj_all)
-    ids = np.empty(0, np.int64)
-    lam = np.zeros(0)
-    S = np.zeros((0, 0))
+    lam_c = np.zeros(P)
+    lam_j = np.zeros(nj_all)
+    jl = np.empty(0, np.int64)
     while n_solves < max_solves:
-        # Step 2: solve the dynamics of the current (merged-link) model, the fingers
-        # kept apart: pivot on the least-index complementarity violation.
-        while n_solves < max_solves:
-            ids, lam, S = _solve_set(
-                locked, active, lim, qj, v_free, Ainv, AiR, rows, gap_free, h, v
-            )
-            n_solves += 1
-            flip = -1
-            a = 0
-            for k in range(P):
-                while a < ids.shape[0] and ids[a] < nj_all + k:
-                    a += 1
-                if active[k]:  # ids are sorted: ids[a] is contact k
-                    if lam[a] * S[a, a] * h < -contact_tol:  # it would pull
-                        flip = k
-                        break
-                else:
-                    g = gap[k]
-                    for col in range(nv):
-                        g += h * rows[k, col] * v[col]
-                    if g < -contact_tol:  # it would penetrate
-                        flip = k
-                        break
-            if flip < 0:
-                break
-            active[flip] = not active[flip]
-            if not have_air[flip]:
-                for a in range(nv):
-                    acc = 0.0
-                    for b in range(nv):
-                        acc += Ainv[a, b] * rows[flip, b]
-                    AiR[a, flip] = acc
-                have_air[flip] = True
+        # Step 2: solve the dynamics of the current (merged-link) model.
+        n_solves += 1
+        jl = np.flatnonzero(locked)
+        m = jl.shape[0]
+        K = np.empty((nv, m))  # Ainv C_L^T
+        S = np.empty((m, m))  # C_L Ainv C_L^T
+        rhs = np.empty(m)
+        for c in range(m):
+            K[:, c] = Ainv[:, _NG + jl[c]]
+        for c in range(m):
+            rhs[c] = (lim[jl[c]] - qj[jl[c]]) / h - v_free[_NG + jl[c]]  # lands on the limit
+            for d in range(m):
+                S[c, d] = K[_NG + jl[c], d]
+        Lc = _cholesky(S)
+        lam0 = _chol_solve(Lc, rhs)
+        v0 = v_free.copy()
+        for a in range(nv):
+            for c in range(m):
+                v0[a] += K[a, c] * lam0[c]
+        # the fingers kept apart (contacts found afresh for each joint set)
+        lam_c[:] = 0.0
+        if P > 0:
+            cand = np.zeros(P, np.bool_)
+            U = np.zeros((nv, P))
+            Z = np.zeros((m, P))
+            v, _ = _contacts(gap, rows, Ainv, K, Lc, v0, h, contact_tol, 200, lam_c, cand, U, Z)
+            for c in range(m):  # the joints' share of the contact impulses
+                acc = lam0[c]
+                for k in range(P):
+                    acc -= Z[c, k] * lam_c[k]
+                lam_j[jl[c]] = acc
+        else:
+            v[:] = v0
+            for c in range(m):
+                lam_j[jl[c]] = lam0[c]
 
         # Step 3: per finger, from the palm outwards, the first joint that keeps at
         # (or goes past) its limit over the step.
@@ -344,26 +429,22 @@ def limit_procedure(
         # (by more than the tolerance over the step), and go back to step 2.
         if release and releases < nj_all:
             worst, worst_pull = -1, 1.0
-            for a in range(ids.shape[0]):
-                ia = ids[a]
-                if ia < nj_all:
-                    pull = -side[ia] * lam[a] * S[a, a] * h / limit_tol
-                    if pull > worst_pull:
-                        worst, worst_pull = ia, pull
+            for c in range(m):
+                j = jl[c]
+                pull = -side[j] * lam_j[j] * Ainv[_NG + j, _NG + j] * h / limit_tol
+                if pull > worst_pull:
+                    worst, worst_pull = j, pull
             if worst >= 0:
                 locked[worst] = False
+                lam_j[worst] = 0.0
                 releases += 1
                 continue
         break  # Step 6: no joint marked.
-    lam_joint = np.zeros(nj_all)
-    lam_contact = np.zeros(P)
-    for a in range(ids.shape[0]):
-        ia = ids[a]
-        if ia < nj_all:
-            lam_joint[ia] = lam[a]
-        else:
-            lam_contact[ia - nj_all] = lam[a]
-    return v, locked, active, lam_joint, lam_contact, passes, n_passes, n_solves
+    active = lam_c > 0.0
+    for j in range(nj_all):
+        if not locked[j]:
+            lam_j[j] = 0.0
+    return v, locked, active, lam_j, lam_c, passes, n_passes, n_solves
 
 
 @njit(cache=True)

@@ -53,7 +53,13 @@ class DynamicsConfig:
     dt : float, s
         One frame (one call of :meth:`HandDynamics.step`).
     substeps : int
-        Integration steps per frame, each of ``dt / substeps``.
+        Integration steps per frame, each of ``dt / substeps`` (at least).
+    max_step_angle : float, rad
+        More integration steps are taken in a frame when the state's velocity would
+        turn a joint or the palm by more than this in one step (at most 16 per
+        frame): the contact constraints are linearised over a step, so a finger
+        moving fast would otherwise end a frame slightly inside its neighbour.
+        ``inf``: always ``substeps``.
     damping_time : float or array_like (26,), s
         Sets the diagonal damping ``D_k = M_kk(rest) / damping_time_k`` (in pinocchio's
         velocity coordinates, ``M`` at the rest pose of the current shape): with no
@@ -86,6 +92,7 @@ class DynamicsConfig:
     mode: str = "second"
     dt: float = 1.0 / 30.0
     substeps: int = 1
+    max_step_angle: float = 0.25
     damping_time: float | tuple = 0.1
     metric: str = "damping"
     force_gain: float = 1.0
@@ -95,15 +102,15 @@ class DynamicsConfig:
     release: bool = True
     limit_tol: float = 1e-9
     contact_tol: float = 1e-6
-    max_solves: int = 100
+    max_solves: int = 200
 
     def __post_init__(self):
         if self.mode not in _MODES:
             raise ValueError(f"mode must be one of {_MODES}, not {self.mode!r}")
         if self.metric not in _METRICS:
             raise ValueError(f"metric must be one of {_METRICS}, not {self.metric!r}")
-        if not (self.dt > 0 and self.substeps >= 1):
-            raise ValueError("dt must be > 0 and substeps >= 1")
+        if not (self.dt > 0 and self.substeps >= 1 and self.max_step_angle > 0):
+            raise ValueError("dt, max_step_angle must be > 0 and substeps >= 1")
         tau = np.broadcast_to(np.asarray(self.damping_time, float), (N_DOF,))
         if np.any(tau <= 0):
             raise ValueError("damping_time must be > 0 (inf for no damping)")
@@ -179,6 +186,8 @@ class DynState:
         (at most one per finger per pass, from the palm outwards).
     n_solves : int
         Number of dynamics solves (Sec. 5 step 2) in the frame.
+    n_steps : int
+        Integration steps the frame took (``substeps`` or more, ``max_step_angle``).
     """
 
     q: np.ndarray
@@ -187,6 +196,7 @@ class DynState:
     contacts: tuple = ()
     passes: tuple = ()
     n_solves: int = 0
+    n_steps: int = 0
     # pinocchio (q, v) of this state and the (q, qd) they were converted from
     _pin: tuple | None = field(default=None, repr=False, compare=False)
 
@@ -229,7 +239,7 @@ def solve_constrained(
     AiCt = Ainv @ C.T
     S = C @ AiCt
     # Nearly redundant rows (two contacts of the same fingers): a tiny relative ridge.
-    S[np.diag_indices_from(S)] *= 1.0 + 1e-10
+    S[np.diag_indices_from(S)] *= 1.0 + 1e-9
     lam = np.linalg.solve(S, target - C @ v_free)
     return v_free + AiCt @ lam, lam
 
@@ -247,6 +257,7 @@ class _Built:
     phal_length: np.ndarray  # (15,) mm
     phal_radius: np.ndarray  # (15,) mm
     phal_support: np.ndarray  # (15, 26) bool
+    h: float  # the step the armature is set for
 
 
 class HandDynamics:
@@ -299,7 +310,8 @@ class HandDynamics:
         tau = np.broadcast_to(np.asarray(cfg.damping_time, float), (N_DOF,))
         damping = np.diag(M0) / tau
         arm = pin.Model(hand.model)
-        arm.armature = damping * (cfg.dt / cfg.substeps)  # (M + h D) in one O(n) inverse
+        h = cfg.dt / cfg.substeps
+        arm.armature = damping * h  # (M + h D) in one O(n) inverse; see _set_step
         phal = self.pairs.phalanx_links
         return _Built(
             hand=hand,
@@ -311,6 +323,7 @@ class HandDynamics:
             phal_length=hand.dims[phal, 1].copy(),
             phal_radius=capsule_radii(hand.dims[phal]),
             phal_support=hand.support[phal].copy(),
+            h=h,
         )
 
     @property
@@ -394,16 +407,29 @@ class HandDynamics:
                 if np.shape(getattr(wrench, name)) != (N_LINKS, 3):
                     raise ValueError(f"wrench.{name} must have shape (21, 3)")
         qp, v = self._pin_state(state)
-        h = cfg.dt / cfg.substeps
         r = np.array(state.q, float)[3:6]  # the rotation vector of qp, kept continuous
+        n_sub = cfg.substeps
+        free = self._free(b, qp, v, self._set_step(b, cfg.dt / n_sub), r, f_q, wrench)
+        if np.isfinite(cfg.max_step_angle):
+            # the fastest turn over the frame, from the velocity now and after one step
+            turn = cfg.dt * max(_max_turn(v), _max_turn(free[2]))
+            need = min(_MAX_SUBSTEPS, int(np.ceil(turn / cfg.max_step_angle)))
+            if need > n_sub:
+                n_sub = need
+                free = self._free(b, qp, v, self._set_step(b, cfg.dt / n_sub), r, f_q, wrench)
+        h = cfg.dt / n_sub
         n_total = 0
-        for _ in range(cfg.substeps):
-            qp, v, r, info = self._substep(b, qp, v, h, r, f_q, wrench)
+        for i in range(n_sub):
+            if i:
+                free = self._free(b, qp, v, h, r, f_q, wrench)
+            qp, v, r, info = self._advance(b, qp, h, r, *free)
             n_total += info[3]
         q = np.concatenate([qp[:3], r, qp[7:]])
         qd = velocity_from_pin(q, v)
         locked, contacts, passes, _ = info
-        return DynState(q, qd, locked, contacts, passes, n_total, _pin=(qp, v, q.copy(), qd.copy()))
+        return DynState(
+            q, qd, locked, contacts, passes, n_total, n_sub, _pin=(qp, v, q.copy(), qd.copy())
+        )
 
     # ------------------------------------------------------------------ internals
     def _pin_state(self, state: DynState):
@@ -426,7 +452,15 @@ class HandDynamics:
         W[:, 3:] += o[:, _C1] * F[:, _C2] - o[:, _C2] * F[:, _C1]  # + origin x F
         return ((W @ J) * b.hand.support).sum(0)  # sum_l J_l^T W_l
 
-    def _substep(self, b: _Built, qp, v, h, r, f_q, wrench):
+    @staticmethod
+    def _set_step(b: _Built, h: float) -> float:
+        if h != b.h:  # the armature h D of (M + h D)
+            b.arm_model.armature = b.damping * h
+            b.h = h
+        return h
+
+    def _free(self, b: _Built, qp, v, h, r, f_q, wrench):
+        """The unconstrained step: ``(J, Ainv, v_free)`` (Jacobian, metric, velocity)."""
         cfg = self.config
         pm, data = b.hand.model, b.data
         pin.computeJointJacobians(pm, data, qp)  # also the forward kinematics
@@ -450,10 +484,13 @@ class HandDynamics:
         else:
             Ainv = self._first_order_inverse(b, qp, r)
             v_free = Ainv @ tau  # Eq. (10): W q_dot = f_q
+        return J, Ainv, v_free
 
-        v_new, info = self._constrained(b, data, J, qp[7:], v_free, Ainv, h)
-        qp_new = pin.integrate(pm, qp, v_new * h)
-        if cfg.limits:  # fixed joints land on their limit up to round-off: make it exact
+    def _advance(self, b: _Built, qp, h, r, J, Ainv, v_free):
+        """Limits and contacts on the free step, then ``q+ = q (+) h v+``."""
+        v_new, info = self._constrained(b, b.data, J, qp[7:], v_free, Ainv, h)
+        qp_new = pin.integrate(b.hand.model, qp, v_new * h)
+        if self.config.limits:  # fixed joints land on their limit up to round-off: exact
             np.clip(qp_new[7:], self._lo, self._hi, out=qp_new[7:])
         return qp_new, v_new, rotvec_from_quat(qp_new[3:7], near=r), info
 
@@ -508,6 +545,14 @@ class HandDynamics:
                 )
         marks = tuple(tuple(int(j) for j in row if j >= 0) for row in passes[:n_passes])
         return v, (locked, contacts, marks, int(n_solves))
+
+
+_MAX_SUBSTEPS = 16
+
+
+def _max_turn(v: np.ndarray) -> float:
+    """Fastest rate of turn in a pinocchio velocity: a joint or the palm, rad/s."""
+    return max(float(np.abs(v[N_GLOBAL:]).max()), float(np.linalg.norm(v[3:6])))
 
 
 _C1, _C2 = [1, 2, 0], [2, 0, 1]  # (a x b) = a[C1] b[C2] - a[C2] b[C1]
