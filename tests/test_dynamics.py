@@ -276,6 +276,15 @@ def test_energy_and_momentum():
     assert np.abs(momentum(s) - h0).max() < 1e-3 * np.abs(h0).max()
 
 
+def test_gravity_makes_the_free_hand_fall_rigidly(right):
+    g = np.array([0.0, 9810.0, 0.0])  # mm/s^2, down the image
+    cfg = DynamicsConfig(gravity=tuple(g), damping_time=INF, contacts=False)
+    dyn = HandDynamics(right, config=cfg)
+    s = dyn.step(DynState.at_rest(mid_pose(right)))
+    np.testing.assert_allclose(s.qd[:3], g * cfg.dt, atol=1e-9)  # free fall
+    np.testing.assert_allclose(s.qd[3:], 0.0, atol=1e-9)  # no internal motion
+
+
 # ------------------------------------------------------------------ external forces
 def test_link_wrench_gives_the_generalized_force_of_its_points(model):
     rng = np.random.default_rng(9)

@@ -2,11 +2,12 @@
 
 The hand is a tree of rigid bodies (Sec. 2) on a free-floating palm: a box palm and
 15 solid elliptic-cylinder phalanges of tissue density ``HandModel.density``
-(1.1 g/cm^3, Dempster 1955), the five dummy links massless. Its dynamics are computed
-by pinocchio (Featherstone's spatial algebra; the O(n) articulated-body algorithm
-for ``(M + h D)^-1``, RNEA for ``b(q, v)``), built from the model and the current shape
+(1.1 g/cm^3, Dempster 1955; the whole hand weighs 0.41 kg), the five dummy links
+massless. Its dynamics are computed by pinocchio in Featherstone's spatial algebra:
+``(M + h D)^-1`` by ``computeMinverse`` (the articulated-body recursion, O(n) per
+column) and ``b(q, v)`` by RNEA, on a tree built from the model and the current shape
 (:func:`rigid.build_pin_hand`, rebuilt by :meth:`HandDynamics.set_shape`, Sec. 6).
-Units: mm, kg, s (forces mN, torques mN mm).
+Units: mm, kg, s (forces mN, torques mN mm). Gravity is off by default.
 
 Two modes (:class:`DynamicsConfig`):
 
@@ -18,16 +19,25 @@ Two modes (:class:`DynamicsConfig`):
   moves with the generalized force (``W`` diagonal damping, the mass matrix, or the
   identity on our coordinates: the paper's literal ``q_dot = f_q``).
 
-Joint limits follow Sec. 5 steps 1-6 in each integration step: solve with all joints
+Joint limits follow Sec. 5 steps 1-6 in each integration step (step 1 is implicit: a
+joint is marked only if it keeps at, or would pass, its limit): solve with all joints
 free; for each finger, from the palm outwards, mark the first joint that keeps at (or
 would pass) its limit; fix the marked joints, which merges the two links each joins
 (done as the Lagrange-multiplier constraint ``v_j = (limit - q_j)/h`` on the full
 system, equal to the reduced model's dynamics; tested against pinocchio's
 ``buildReducedModel``); solve again; repeat until no joint is marked. Then a fixed
 joint whose constraint impulse would have to pull it onto its limit is released and
-the procedure resumes (``release``). Neighbouring fingers' capsules do not
-interpenetrate (:mod:`.contacts`): a predicted penetration becomes a contact
-constraint in the same loop, released when its impulse would pull.
+the procedure resumes (``release``). Joint angles never leave their limits.
+
+Neighbouring fingers' capsules do not interpenetrate (:mod:`.contacts`): every solve
+of step 2 includes the contact problem (predicted gaps ``>= 0``, impulses ``>= 0``,
+complementary), solved by projected Gauss-Seidel and an exact solve on its active
+set. The gaps are linearised over a step, so a frame whose motion would turn a joint
+by more than ``max_step_angle`` is split into more integration steps.
+
+The inner loops (capsule geometry, the limit passes, the contact problem) are
+compiled by numba when it is installed (:mod:`._kernels`); without it they run as
+Python, about 25 times slower.
 
 API::
 
@@ -38,6 +48,8 @@ API::
     s = dyn.step(s, wrench=LinkWrench(F, tau, origin))   # per-segment F, tau (21, 3)
     s.q, s.qd, s.locked, s.contacts            # (26,), (26,), (20,) bool, tuple
     dyn.set_shape(shape)                       # (16, 3), Sec. 6
+    dyn.generalized_force(q, wrench)           # the f_q (26,) of per-segment wrenches
+    dyn.mass_matrix(q)                         # M (26, 26) on our coordinates
 
 Coordinates: ``s.q`` and ``s.qd`` are ours (rotation vector, world = camera frame);
 the maps to pinocchio's configuration, velocity and forces are in :mod:`.rigid`.

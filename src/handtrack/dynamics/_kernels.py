@@ -1,10 +1,10 @@
 """Compiled inner loops of a dynamics step: finger-pair geometry and Sec. 5's procedure.
 
 A step is a handful of O(n) pinocchio calls (~10 us) and this glue; written as
-array code it costs ~10-20 numpy calls of ~1.5 us each per solve, so the glue is
+array code it costs tens of numpy calls of ~1.5 us each per solve, so the glue is
 written here as plain loops compiled by numba when it is installed (``cache=True``:
-compiled once per machine, ~5 s). Without numba the same functions run as Python,
-correct but ~100x slower.
+compiled once per machine, ~6 s). Without numba the same functions run as Python,
+correct but about 25 times slower (~2 ms per step).
 """
 
 from __future__ import annotations

@@ -55,11 +55,11 @@ class DynamicsConfig:
     substeps : int
         Integration steps per frame, each of ``dt / substeps`` (at least).
     max_step_angle : float, rad
-        More integration steps are taken in a frame when the state's velocity would
-        turn a joint or the palm by more than this in one step (at most 16 per
-        frame): the contact constraints are linearised over a step, so a finger
-        moving fast would otherwise end a frame slightly inside its neighbour.
-        ``inf``: always ``substeps``.
+        More integration steps are taken in a frame when its motion (the velocity
+        now or after one free step) would turn a joint or the palm by more than this
+        in one step (at most 16 per frame): the contact gaps are linearised over a
+        step, so a finger moving fast would otherwise end a frame inside its
+        neighbour. ``inf``: always ``substeps``.
     damping_time : float or array_like (26,), s
         Sets the diagonal damping ``D_k = M_kk(rest) / damping_time_k`` (in pinocchio's
         velocity coordinates, ``M`` at the rest pose of the current shape): with no
@@ -79,14 +79,15 @@ class DynamicsConfig:
     contacts : bool
         Keep neighbouring fingers from interpenetrating.
     release : bool
-        After the limit procedure converges, unlock any joint (or contact) whose
-        constraint impulse would have to pull it onto its limit, and solve again.
+        After the limit procedure converges, unlock the joint whose constraint
+        impulse would have to pull it onto its limit, and go on with the procedure
+        (contacts never pull: their problem is solved with impulses ``>= 0``).
     limit_tol : float, rad
         A joint within this of a limit at the end of the step "keeps at its limit".
     contact_tol : float, mm
-        A predicted gap below ``-contact_tol`` activates a contact.
+        Accuracy of the contact problem: predicted gaps ``>= -contact_tol``.
     max_solves : int
-        Cap on the solves of one integration step.
+        Cap on the solves (Sec. 5 step 2) of one integration step.
     """
 
     mode: str = "second"
@@ -133,7 +134,8 @@ class Contact:
     gap : float, mm
         Capsule gap at the start of the step (the step brings it to zero).
     impulse : float, mN s
-        Normal impulse of the step (>= 0: pushes the fingers apart).
+        Normal impulse of the step (> 0: pushes the fingers apart); in the
+        first-order mode the contact force times the step.
     """
 
     link_a: int
