@@ -30,6 +30,7 @@ from .kinematics import LinkFrames, forward_kinematics, points_world
 from .model import FINGER_NAMES, HandModel
 
 __all__ = [
+    "OverlayWriter",
     "BONES",
     "COLORS",
     "Polyline",
@@ -249,6 +250,72 @@ def draw_wireframe(
     return out
 
 
+class OverlayWriter:
+    """Write overlay frames to an mp4 (and optionally PNGs) as they come.
+
+    The video goes to a temporary file beside ``path`` and is renamed when the writer
+    is closed without an error, so an interrupted run never leaves a half-written
+    ``path`` nor replaces a previous one. Use as a context manager.
+
+    Parameters
+    ----------
+    path : str or Path
+        The ``.mp4`` to write.
+    fps : float
+    png_dir : str or Path, optional
+        Also write each frame as ``png_dir/000000.png ...`` (by frame index).
+    """
+
+    def __init__(self, path: str | Path, fps: float = 30.0, png_dir: str | Path | None = None):
+        self.path = Path(path)
+        if self.path.is_dir():
+            raise InputError(self.path, "is a folder, expected a video file name")
+        self.fps = float(fps)
+        self.png_dir = None if png_dir is None else Path(png_dir)
+        self._tmp = self.path.with_name(
+            f".{self.path.stem}.tmp{os.getpid()}{self.path.suffix or '.mp4'}"
+        )
+        self._writer = None
+        self.frames = 0
+
+    def __enter__(self) -> OverlayWriter:
+        return self
+
+    def write(self, image: np.ndarray, index: int | None = None) -> None:
+        """Append one BGR (or grey) frame."""
+        if image.ndim == 2:
+            image = cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)
+        if self._writer is None:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            size = (image.shape[1], image.shape[0])
+            self._writer = cv2.VideoWriter(str(self._tmp), cv2.VideoWriter_fourcc(*"mp4v"),
+                                           self.fps, size)  # fmt: skip
+            if not self._writer.isOpened():
+                raise InputError(self.path, "cannot open an mp4 video writer (OpenCV, mp4v)")
+        self._writer.write(image)
+        if self.png_dir is not None:
+            self.png_dir.mkdir(parents=True, exist_ok=True)
+            name = self.frames if index is None else index
+            cv2.imwrite(str(self.png_dir / f"{name:06d}.png"), image)
+        self.frames += 1
+
+    def close(self, ok: bool = True) -> None:
+        """Finish the video; with ``ok`` False (an error) drop it."""
+        try:
+            if self._writer is not None:
+                self._writer.release()
+                self._writer = None
+                if ok:
+                    self._tmp.replace(self.path)
+            elif ok:
+                raise InputError(self.path, "no frames to write")
+        finally:
+            self._tmp.unlink(missing_ok=True)
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        self.close(ok=exc_type is None)
+
+
 def write_overlay_video(
     frames: Iterable,
     poses: PoseSequence | np.ndarray,
@@ -290,20 +357,12 @@ def write_overlay_video(
     path : Path
     """
     path = Path(path)
-    if path.is_dir():
-        raise InputError(path, "is a folder, expected a video file name")
     if isinstance(poses, PoseSequence):
         by_index = {int(i): q for i, q in zip(poses.index, poses.q, strict=True)}
         shape = poses.shape
     else:
         by_index = dict(enumerate(np.atleast_2d(np.asarray(poses, float))))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    if png_dir is not None:
-        png_dir = Path(png_dir)
-        png_dir.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}{path.suffix or '.mp4'}")
-    writer = None
-    try:
+    with OverlayWriter(path, fps, png_dir) as out:
         for n, item in enumerate(frames):
             index, image = item if isinstance(item, tuple) else (n, item)
             if index in by_index:
@@ -313,23 +372,7 @@ def write_overlay_video(
                 image = cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)
             if extra is not None:
                 image = extra(index, image)
-            if writer is None:
-                size = (image.shape[1], image.shape[0])
-                writer = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*"mp4v"), fps, size)
-                if not writer.isOpened():
-                    raise InputError(path, "cannot open an mp4 video writer (OpenCV, mp4v)")
-            writer.write(image)
-            if png_dir is not None:
-                cv2.imwrite(str(png_dir / f"{index:06d}.png"), image)
-        if writer is None:
-            raise InputError(path, "no frames to write")
-        writer.release()
-        writer = None
-        tmp.replace(path)
-    finally:
-        if writer is not None:
-            writer.release()
-        tmp.unlink(missing_ok=True)
+            out.write(image, index)
     return path
 
 
