@@ -433,6 +433,76 @@ class HandDynamics:
             q, qd, locked, contacts, passes, n_total, n_sub, _pin=(qp, v, q.copy(), qd.copy())
         )
 
+    def implicit_step(
+        self,
+        state: DynState,
+        q_lin: np.ndarray,
+        H: np.ndarray,
+        g: np.ndarray,
+    ) -> DynState:
+        """One frame under image forces that are springs, integrated implicitly.
+
+        The cue rows of a frame are linear in the pose near ``q_lin``: their generalized
+        force is ``f(q) = g - H (q - q_lin)`` with ``g = (J_p J)^T W r`` (Sec. 3.3) and the
+        stiffness ``H = (J_p J)^T W (J_p J)``. Implicit Euler of the dynamics with this
+        force (pinocchio velocity ``v = G q_dot``, ``tau = G^-T f``),
+
+            (M + h D + h^2 K) v+ = M v + h (tau - b),
+            tau = G^-T (g + H (q_lin - q)),  K = G^-T H G^-1,
+
+        (``b`` the bias forces of RNEA, ``q`` the pose at time t) stays stable however stiff the image makes the springs,
+        and tends to the Gauss-Newton step of the cues where they dominate; the inertia
+        pulls toward the motion the velocity predicts and the damping toward rest, which
+        is what holds the DOF the image does not see. The first-order law of Eq. (10)
+        becomes ``(W + h K) v = tau``. The joint-limit procedure of Sec. 5 and the finger
+        contacts then act on this step in its own metric, as in :meth:`step`. Call it
+        again from the same ``state`` with a new ``q_lin`` to iterate within a frame.
+
+        Parameters
+        ----------
+        state : DynState
+            The state at the start of the frame (time t).
+        q_lin : ndarray, shape (26,)
+            Pose the rows were linearised at.
+        H : ndarray, shape (26, 26)
+            Stiffness of the cue rows in our coordinates (times ``force_gain``).
+        g : ndarray, shape (26,)
+            Generalized force of the cue rows at ``q_lin`` (times ``force_gain``).
+
+        Returns
+        -------
+        DynState
+            At ``t + dt`` (one integration step; joint angles within their limits).
+        """
+        cfg = self.config
+        b = self._b
+        qp, v = self._pin_state(state)
+        q0 = np.asarray(state.q, float)
+        r = q0[3:6]
+        h = self._set_step(b, cfg.dt)
+        Gi = np.linalg.inv(velocity_map(q0))  # q_dot = G^-1 v
+        K = cfg.force_gain * (Gi.T @ H @ Gi)
+        tau = cfg.force_gain * (Gi.T @ (g + H @ (np.asarray(q_lin, float) - q0)))
+        pm, data = b.hand.model, b.data
+        pin.computeJointJacobians(pm, data, qp)
+        J = data.J.copy()
+        if cfg.mode == "second":
+            M = pin.crba(pm, data, qp)
+            M = np.triu(M) + np.triu(M, 1).T
+            nle = pin.nonLinearEffects(pm, data, qp, v)
+            A = M + h * np.diag(b.damping) + h * h * K
+            Ainv = np.linalg.inv(A)
+            v_free = Ainv @ (M @ v + h * (tau - nle))
+        else:
+            W = np.linalg.inv(self._first_order_inverse(b, qp, r))
+            Ainv = np.linalg.inv(W + h * K)
+            v_free = Ainv @ tau
+        qp, v, r, info = self._advance(b, qp, h, r, J, Ainv, v_free)
+        q = np.concatenate([qp[:3], r, qp[7:]])
+        qd = velocity_from_pin(q, v)
+        locked, contacts, passes, n = info
+        return DynState(q, qd, locked, contacts, passes, n, 1, _pin=(qp, v, q.copy(), qd.copy()))
+
     # ------------------------------------------------------------------ internals
     def _pin_state(self, state: DynState):
         c = state._pin

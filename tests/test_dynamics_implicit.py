@@ -1,0 +1,83 @@
+"""The implicit step with image springs that the tracker drives (Sec. 3.3, 5)."""
+
+import numpy as np
+import pytest
+
+from handtrack.dynamics import DynamicsConfig, DynState, HandDynamics
+from handtrack.model import N_DOF, HandModel
+
+
+def spring(target, q_lin, k):
+    """Rows that pull every DOF to ``target``: H = k I, g = k (target - q_lin)."""
+    return k * np.eye(N_DOF), k * (target - q_lin)
+
+
+@pytest.fixture(scope="module")
+def model():
+    return HandModel.default()
+
+
+def start(model):
+    q = model.rest_pose(translation=(0, 40, 400), rotvec=(np.pi, 0, 0))
+    q[6:] = np.clip(0.3, *model.dof_limits.T)
+    return DynState.at_rest(q)
+
+
+@pytest.mark.parametrize("mode", ["second", "first"])
+def test_stiff_springs_reach_the_target(model, mode):
+    dyn = HandDynamics(model, config=DynamicsConfig(mode=mode, contacts=False))
+    s0 = start(model)
+    target = s0.q.copy()
+    target[:3] += [3.0, -2.0, 5.0]
+    target[3:6] += [0.02, -0.03, 0.01]
+    target[6:] += 0.05
+    H, g = spring(target, s0.q, 1e7)
+    out = dyn.implicit_step(s0, s0.q, H, g)
+    # the image dominates a 0.4 kg hand: the step is the Gauss-Newton step, up to the
+    # second-order difference between the Lie-group integration (a screw) and a straight
+    # line in rotation-vector coordinates
+    np.testing.assert_allclose(out.q[:3], target[:3], atol=0.15)  # mm
+    np.testing.assert_allclose(out.q[3:], target[3:], atol=5e-3)  # rad
+    q = out.q
+    for _ in range(3):  # re-linearised, as the tracker's iterations do
+        H, g = spring(target, q, 1e7)
+        q = dyn.implicit_step(s0, q, H, g).q
+    np.testing.assert_allclose(q, target, atol=1e-5)
+
+
+def test_zero_springs_are_the_free_step(model):
+    dyn = HandDynamics(model, config=DynamicsConfig(mode="second", contacts=False))
+    s0 = start(model)
+    s0 = DynState(q=s0.q, qd=np.r_[30.0, -10.0, 5.0, 0.2, 0.0, -0.1, np.full(20, 0.5)])
+    out = dyn.implicit_step(s0, s0.q, np.zeros((N_DOF, N_DOF)), np.zeros(N_DOF))
+    ref = dyn.step(s0)
+    np.testing.assert_allclose(out.q, ref.q, atol=1e-9)
+
+
+def test_a_target_past_a_limit_stops_at_the_limit(model):
+    dyn = HandDynamics(model, config=DynamicsConfig(mode="second", contacts=False))
+    s0 = start(model)
+    j = 6 + 6  # index PIP flexion
+    target = s0.q.copy()
+    target[j] = model.dof_limits[j - 6, 1] + 0.4  # past the upper limit
+    target[6 + 10] += 0.1  # middle PIP, free
+    H, g = spring(target, s0.q, 1e7)
+    out = dyn.implicit_step(s0, s0.q, H, g)
+    assert out.q[j] == pytest.approx(model.dof_limits[j - 6, 1])  # Sec. 5: held at the limit
+    assert out.locked[j - 6]
+    assert out.q[6 + 10] == pytest.approx(target[6 + 10], abs=1e-3)  # others as unconstrained
+    lo, hi = model.dof_limits.T
+    assert np.all(out.q[6:] >= lo - 1e-12) and np.all(out.q[6:] <= hi + 1e-12)
+
+
+def test_iterating_from_the_same_state_converges_to_the_implicit_solution(model):
+    """Re-linearising at the last result (the tracker's inner loop) is a fixed point."""
+    dyn = HandDynamics(model, config=DynamicsConfig(mode="second", contacts=False))
+    s0 = start(model)
+    target = s0.q + 0.01
+    q = s0.q.copy()
+    for _ in range(3):
+        H, g = spring(target, q, 50.0)
+        q = dyn.implicit_step(s0, q, H, g).q
+    H, g = spring(target, q, 50.0)
+    np.testing.assert_allclose(dyn.implicit_step(s0, q, H, g).q, q, atol=1e-9)
