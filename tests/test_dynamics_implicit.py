@@ -30,19 +30,14 @@ def test_stiff_springs_reach_the_target(model, mode):
     target = s0.q.copy()
     target[:3] += [3.0, -2.0, 5.0]
     target[3:6] += [0.02, -0.03, 0.01]
-    target[6:] += 0.05
-    H, g = spring(target, s0.q, 1e7)
+    target[6:] = np.clip(target[6:] + 0.04, *model.dof_limits.T)
+    k = 1e10  # h^2 k >> the hand's inertia (0.4 kg, ~500 kg mm^2): the image dominates
+    H, g = spring(target, s0.q, k)
     out = dyn.implicit_step(s0, s0.q, H, g)
-    # the image dominates a 0.4 kg hand: the step is the Gauss-Newton step, up to the
-    # second-order difference between the Lie-group integration (a screw) and a straight
-    # line in rotation-vector coordinates
-    np.testing.assert_allclose(out.q[:3], target[:3], atol=0.15)  # mm
-    np.testing.assert_allclose(out.q[3:], target[3:], atol=5e-3)  # rad
-    q = out.q
-    for _ in range(3):  # re-linearised, as the tracker's iterations do
-        H, g = spring(target, q, 1e7)
-        q = dyn.implicit_step(s0, q, H, g).q
-    np.testing.assert_allclose(q, target, atol=1e-5)
+    # the step is then the Gauss-Newton step, on the manifold: the Lie-group
+    # integration (a screw) is reconciled with the spring's linear coordinates
+    np.testing.assert_allclose(out.q[:3], target[:3], atol=2e-3)  # mm
+    np.testing.assert_allclose(out.q[3:], target[3:], atol=1e-5)  # rad
 
 
 def test_zero_springs_are_the_free_step(model):

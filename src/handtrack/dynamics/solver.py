@@ -450,13 +450,14 @@ class HandDynamics:
             (M + h D + h^2 K) v+ = M v + h (tau - b),
             tau = G^-T (g + H (q_lin - q)),  K = G^-T H G^-1,
 
-        (``b`` the bias forces of RNEA, ``q`` the pose at time t) stays stable however stiff the image makes the springs,
-        and tends to the Gauss-Newton step of the cues where they dominate; the inertia
-        pulls toward the motion the velocity predicts and the damping toward rest, which
-        is what holds the DOF the image does not see. The first-order law of Eq. (10)
-        becomes ``(W + h K) v = tau``. The joint-limit procedure of Sec. 5 and the finger
-        contacts then act on this step in its own metric, as in :meth:`step`. Call it
-        again from the same ``state`` with a new ``q_lin`` to iterate within a frame.
+        (``b`` the bias forces of RNEA, ``q`` the pose at time t) stays stable however stiff
+        the image makes the springs, and tends to the Gauss-Newton step of the cues where
+        they dominate; the inertia pulls toward the motion the velocity predicts and the
+        damping toward rest, which is what holds the DOF the image does not see. The first-
+        order law of Eq. (10) becomes ``(W + h K) v = tau``. The joint-limit procedure of
+        Sec. 5 and the finger contacts then act on this step in its own metric, as in
+        :meth:`step`. Call it again from the same ``state`` with a new ``q_lin`` to iterate
+        within a frame.
 
         Parameters
         ----------
@@ -490,14 +491,24 @@ class HandDynamics:
             M = pin.crba(pm, data, qp)
             M = np.triu(M) + np.triu(M, 1).T
             nle = pin.nonLinearEffects(pm, data, qp, v)
-            A = M + h * np.diag(b.damping) + h * h * K
-            Ainv = np.linalg.inv(A)
-            v_free = Ainv @ (M @ v + h * (tau - nle))
+            Ainv = np.linalg.inv(M + h * np.diag(b.damping) + h * h * K)
+            base = M @ v - h * nle
         else:
             W = np.linalg.inv(self._first_order_inverse(b, qp, r))
             Ainv = np.linalg.inv(W + h * K)
-            v_free = Ainv @ tau
-        qp, v, r, info = self._advance(b, qp, h, r, J, Ainv, v_free)
+            base = np.zeros(N_DOF)
+        h_tau = h if cfg.mode == "second" else 1.0
+        # The spring is linear in our coordinates, but q+ = q (+) h v+ is pinocchio's
+        # Lie-group integration, not q + h G^-1 v+: a second pass feeds the difference
+        # back into the force so that the step is consistent on the manifold.
+        qlin_step = np.asarray(q_lin, float) - q0
+        for _ in range(2):
+            v_free = Ainv @ (base + h_tau * tau)
+            qp_new, v_new, r_new, info = self._advance(b, qp, h, r, J, Ainv, v_free)
+            q_new = np.concatenate([qp_new[:3], r_new, qp_new[7:]])
+            miss = (q_new - q0) - h * (Gi @ v_new)
+            tau = cfg.force_gain * (Gi.T @ (g + H @ (qlin_step - miss)))
+        qp, v, r = qp_new, v_new, r_new
         q = np.concatenate([qp[:3], r, qp[7:]])
         qd = velocity_from_pin(q, v)
         locked, contacts, passes, n = info
