@@ -1,0 +1,510 @@
+"""The tracker: the system of Lu et al. (2003) put together (Sec. 3.1, 5 and 6).
+
+Per frame ``k -> k + 1``:
+
+1. *Temporal cues at the pose of frame k* (the model fits frame ``k``): Lucas-Kanade flow
+   at interior model points gives 2D targets in frame ``k + 1`` (Eq. 2), and the
+   generalized optical-flow constraint gives linear rows on the frame's motion
+   ``dq = q_{k+1} - q_k`` (Eq. 9, or Eq. 7 when the intensity monitor of Sec. 1 finds no
+   significant shading change).
+2. *Prediction*: the second-order dynamics carries the velocity over (Sec. 1: "we use it
+   to predict finger motion from one frame to the next"); the first-order law does not.
+3. *Iterations* (at most ``iterations``): render the model at the current pose (visibility,
+   Sec. 3.1), search the Canny edges of frame ``k + 1`` along the visible occluding
+   contours (Eq. 1), re-linearise the flow targets, stack every cue's rows, and take one
+   step of the dynamics with the cue forces ``f_q = (J_p J)^T W f_2d`` (Sec. 3.3) treated
+   implicitly (their stiffness ``(J_p J)^T W (J_p J)``), under the joint-limit procedure of
+   Sec. 5 and finger non-penetration; Huber reweighting makes mismatched edges and
+   failed flow vectors count linearly. Stop when the keypoints move less than
+   ``converge_px``.
+4. *Shape refinement* (Sec. 6), during the first ``refine_frames`` frames: the residuals of
+   the edges and of the generalized flow constraint at the estimated motion become rows
+   on the 48 non-isotropic scale factors (through ``dx/ds``), solved together with a small
+   pose correction. Monocular images do not fix the hand's overall size (a larger hand
+   farther away projects the same), so a weak prior toward the average hand fixes that
+   gauge.
+
+Occluded fingers get no rows; their joint angles keep their values, so they follow the
+palm's rigid motion and pick their edges up again when they reappear (Sec. 3.1).
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field, replace
+
+import cv2
+import numpy as np
+
+from .camera import Camera
+from .cues import (
+    CueConfig,
+    IntensityMonitor,
+    choose_patches,
+    contour_edge_forces,
+    cue_iteration,
+    cue_rows,
+    estimate_light,
+    huber_weights,
+)
+from .dynamics import DynamicsConfig, DynState, HandDynamics
+from .fit import FitResult, fit_keypoints
+from .kinematics import forward_kinematics, points_world, shape_jacobian
+from .model import N_DOF, N_GLOBAL, N_PARTS, HandModel, default_shape
+from .render import occluding_contours, render_model
+
+__all__ = ["CUE_NAMES", "FrameResult", "Tracker", "TrackerConfig"]
+
+log = logging.getLogger("handtrack.tracker")
+
+CUE_NAMES = ("edges", "flow", "shading")
+
+#: Cue settings of the tracker. The cues' own defaults weight each cue by the inverse
+#: variance of its one-frame residual; over a sequence, though, flow and the intensity
+#: rows are temporal (frame k to k+1) and their errors accumulate as drift, which only
+#: the edges of each frame correct. On a sequence rendered with the model itself
+#: (rotate-flex, 30 frames, top light) the 2D error falls from 3.6 px at the per-frame
+#: weights (w_flow 11) to 0.87 px at w_flow 1, and w_shading 300 (from 3200) keeps the
+#: rows from pulling the same way (2.7 px -> 1.0 px); under a side light the shading
+#: term then lowers the error (5.6 -> 5.0 px).
+TRACKING_CUES = CueConfig(w_flow=1.0, w_shading=300.0)
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    """Settings of :class:`Tracker`.
+
+    Attributes
+    ----------
+    cues : tuple of str
+        Any of ``"edges"``, ``"flow"``, ``"shading"``.
+    refine_frames : int
+        Frames of shape refinement after the first (Sec. 6: "10-20 frames"); 0 for none.
+    dynamics : {"second", "first"}
+        Second-order model (mass, damping; predicts the next frame) or the first-order
+        deformable-model law of Eq. (10).
+    iterations : int
+        Budget of cue/dynamics iterations per frame.
+    converge_px : float
+        Stop iterating when no keypoint moved more than this, pixels.
+    fps : float
+        Frame rate: the dynamics' time step is ``1 / fps``.
+    contour_spacing_px : float
+        Sampling of the model's occluding contours, pixels.
+    irls_iters : int
+        Huber reweightings of each iteration's solve.
+    shape_sigma : float
+        Prior spread of each scale factor about the average hand (the gauge).
+    shape_bounds : tuple of float
+        Scale factors are kept in this range.
+    force_gain : float
+        Converts the cue rows' weighted pixel residuals into forces on the dynamic
+        model (mN per unit of ``(J_p J)^T W f_2d``); larger makes the image stiffer
+        against the hand's inertia and damping.
+    damping_time : float, s
+        Time scale on which an unobserved DOF's speed decays (joint damping).
+    cue : CueConfig
+    dyn : DynamicsConfig or None
+        Default: built from ``dynamics`` and ``fps``.
+    """
+
+    cues: tuple = CUE_NAMES
+    refine_frames: int = 15
+    dynamics: str = "second"
+    iterations: int = 4
+    converge_px: float = 0.1
+    fps: float = 30.0
+    contour_spacing_px: float = 3.0
+    irls_iters: int = 2
+    shape_sigma: float = 0.15
+    shape_bounds: tuple = (0.7, 1.4)
+    force_gain: float = 100.0
+    damping_time: float = 1.0
+    cue: CueConfig = field(default_factory=lambda: TRACKING_CUES)
+    dyn: DynamicsConfig | None = None
+
+    def __post_init__(self):
+        unknown = set(self.cues) - set(CUE_NAMES)
+        if unknown or not self.cues:
+            raise ValueError(f"cues must be a non-empty subset of {CUE_NAMES}, got {self.cues}")
+        if self.dynamics not in ("first", "second"):
+            raise ValueError(f"dynamics must be 'first' or 'second', not {self.dynamics!r}")
+        if self.refine_frames < 0 or self.iterations < 1 or self.fps <= 0:
+            raise ValueError("refine_frames >= 0, iterations >= 1 and fps > 0 are required")
+
+    def dynamics_config(self) -> DynamicsConfig:
+        """The dynamics settings in force."""
+        if self.dyn is not None:
+            return self.dyn
+        return DynamicsConfig(mode=self.dynamics, dt=1.0 / self.fps, force_gain=self.force_gain,
+                              damping_time=self.damping_time)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class FrameResult:
+    """The tracker's output for one frame.
+
+    Attributes
+    ----------
+    index : int
+        Frame index in the input.
+    q : ndarray, shape (26,)
+        Pose (docs/conventions.md), world frame of the camera's extrinsics.
+    joints3d : ndarray, shape (21, 3), mm, camera frame
+    joints2d : ndarray, shape (21, 2), pixels (with the camera's distortion)
+    shape : ndarray, shape (16, 3)
+        Part scales in use for this frame.
+    shading : bool
+        Whether the shading term of Eq. (9) was used (intensity monitor, Sec. 1).
+    iterations : int
+    residual_px : dict
+        Robust RMS residual of each cue at the solution (pixels; intensity for shading).
+    n_rows : dict
+        Rows of each cue in the last iteration.
+    locked : ndarray, shape (20,), bool
+        Joints held at a limit in the last step (Sec. 5).
+    timings : dict
+        Milliseconds per stage: ``render``, ``cues``, ``solve``, ``refine``.
+    """
+
+    index: int
+    q: np.ndarray
+    joints3d: np.ndarray
+    joints2d: np.ndarray
+    shape: np.ndarray
+    shading: bool = False
+    iterations: int = 0
+    residual_px: dict = field(default_factory=dict)
+    n_rows: dict = field(default_factory=dict)
+    locked: np.ndarray = field(default_factory=lambda: np.zeros(20, bool))
+    timings: dict = field(default_factory=dict)
+
+
+class _Clock:
+    def __init__(self):
+        self.ms: dict[str, float] = {}
+
+    def __call__(self, name):
+        clock = self
+
+        class _T:
+            def __enter__(self):
+                self.t = time.perf_counter()
+
+            def __exit__(self, *exc):
+                clock.ms[name] = clock.ms.get(name, 0.0) + 1e3 * (time.perf_counter() - self.t)
+
+        return _T()
+
+
+class Tracker:
+    """Track one hand through a sequence (Lu et al. 2003).
+
+    Parameters
+    ----------
+    model : HandModel
+    camera : Camera
+    config : TrackerConfig, optional
+    shape : ndarray, shape (16, 3), optional
+        Starting shape; default the average hand (Sec. 2).
+
+    Examples
+    --------
+    >>> tracker = Tracker(HandModel.default("right"), camera)    # doctest: +SKIP
+    >>> fit = tracker.initialise(first_image, clicks)             # doctest: +SKIP
+    >>> results = [tracker.step(image) for image in rest]         # doctest: +SKIP
+    """
+
+    def __init__(
+        self,
+        model: HandModel,
+        camera: Camera,
+        config: TrackerConfig | None = None,
+        shape: np.ndarray | None = None,
+    ):
+        self.model = model
+        self.camera = camera
+        self.config = config or TrackerConfig()
+        self.shape = default_shape() if shape is None else np.asarray(shape, float).copy()
+        self.dyn = HandDynamics(model, self.shape, self.config.dynamics_config())
+        self.state: DynState | None = None
+        self.frame = -1
+        self._gray: np.ndarray | None = None
+        self._render = None
+        self.light = None
+        self.albedo = 1.0
+        self.monitor: IntensityMonitor | None = None
+        self._shape_info: np.ndarray | None = None  # Sec. 6: information about the shape
+        self._shape_mean = self.shape.ravel().copy()
+
+    # ------------------------------------------------------------------ images
+    def _to_gray(self, image: np.ndarray) -> np.ndarray:
+        image = self.camera.undistort_image(np.asarray(image))
+        if image.ndim == 3:
+            image = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+        return image
+
+    def result(self, index: int, q: np.ndarray, **kw) -> FrameResult:
+        """A :class:`FrameResult` of pose ``q`` with the current shape."""
+        from .kinematics import keypoints3d
+
+        xw = keypoints3d(self.model, q, self.shape)
+        xc = self.camera.world_to_camera(xw)
+        uv = self.camera.project_camera(xc, distort=True)
+        return FrameResult(index=index, q=q.copy(), joints3d=xc, joints2d=uv,
+                           shape=self.shape.copy(), **kw)  # fmt: skip
+
+    # ------------------------------------------------------------------ start
+    def initialise(self, image: np.ndarray, keypoints2d: np.ndarray, index: int = 0) -> FitResult:
+        """Fit the model to the user's 21 keypoints on the first frame (Sec. 3.1).
+
+        Also estimates the light ``l_p`` once from this frame and the fitted model
+        (Sec. 4) and chooses the intensity monitor's patches (Sec. 1).
+
+        Raises
+        ------
+        handtrack.fit.FitError
+            When no hand within the joint limits fits the keypoints.
+        """
+        fit = fit_keypoints(self.model, self.camera, keypoints2d, self.shape)
+        gray = self._to_gray(image)
+        rr = render_model(self.model, fit.q, self.shape, self.camera)
+        cfg = self.config.cue
+        if "shading" in self.config.cues:
+            est = estimate_light(gray, rr, self.model, 1.0, cfg)
+            self.light, self.albedo = est.light, est.albedo
+            self.monitor = IntensityMonitor(*choose_patches(rr, self.model, gray, cfg), cfg)
+            self.monitor.update(gray, forward_kinematics(self.model, fit.q, self.shape),
+                                self.camera)  # fmt: skip
+        self.state = DynState.at_rest(fit.q)
+        self._gray, self._render, self.frame = gray, rr, index
+        return fit
+
+    # ------------------------------------------------------------------ per frame
+    def step(self, image: np.ndarray, index: int | None = None) -> FrameResult:
+        """Track the next frame.
+
+        Parameters
+        ----------
+        image : ndarray, shape (H, W, 3) BGR or (H, W), uint8
+        index : int, optional
+            Its frame index (default: one after the last).
+        """
+        if self.state is None:
+            raise RuntimeError("call initialise() first")
+        cfg, cc = self.config, self.config.cue
+        clock = _Clock()
+        index = self.frame + 1 if index is None else int(index)
+        gray = self._to_gray(image)
+        model, cam, shape = self.model, self.camera, self.shape
+        q_k = self.state.q
+        frames_k = forward_kinematics(model, q_k, shape)
+        with clock("render"):
+            cont_k = occluding_contours(model, frames_k, cam, self._render,
+                                        spacing_px=cfg.contour_spacing_px)  # fmt: skip
+        state_pred = self.dyn.predict(self.state) if cfg.dynamics == "second" else self.state
+        use_shading = False
+        if self.monitor is not None:
+            frames_pred = forward_kinematics(model, state_pred.q, shape)
+            use_shading = self.monitor.update(gray, frames_pred, cam).use_shading
+
+        with clock("cues"):
+            temporal = cue_iteration(
+                model, frames_k, cam, self._render, cont_k, self._gray, gray, config=cc,
+                light=self.light, albedo=self.albedo, use_shading=use_shading,
+                with_rows="shading" in cfg.cues,
+            )  # fmt: skip
+        flow = temporal.flow if "flow" in cfg.cues else None
+        flow_target = None if flow is None else flow.uv + flow.f2d  # Eq. (2): p_{k+1}
+        rows = temporal.rows
+
+        q = state_pred.q.copy()
+        new_state = state_pred
+        it = 0
+        blocks = {}
+        for it in range(1, cfg.iterations + 1):
+            frames_i = forward_kinematics(model, q, shape)
+            forces = []
+            if "edges" in cfg.cues:
+                if it == 1 and np.array_equal(q, q_k):
+                    forces.append(temporal.edge)
+                else:
+                    with clock("render"):
+                        rr = render_model(model, q, shape, cam, need_normals=False,
+                                          need_local=False)  # fmt: skip
+                        cont = occluding_contours(model, frames_i, cam, rr,
+                                                  spacing_px=cfg.contour_spacing_px)  # fmt: skip
+                    with clock("cues"):
+                        forces.append(contour_edge_forces(gray, cont, rr, cc,
+                                                          prev_gray=self._gray))  # fmt: skip
+            if flow is not None and len(flow):
+                uv_now = cam.project(points_world(frames_i, flow.link, flow.local))
+                forces.append(replace(flow, uv=uv_now, f2d=flow_target - uv_now))
+            with clock("solve"):
+                blocks = cue_rows(model, frames_i, cam, forces, None, cc)
+                if rows is not None and len(rows):
+                    # Eq. (9) is linear in the frame's motion dq = q - q_k
+                    blocks["shading"] = (rows.A, rows.b - rows.A @ (q - q_k), rows.weight)
+                new_state, delta = self._solve(blocks, q, state_pred)
+            q_new = new_state.q
+            moved = np.abs(cam.project(points_world(
+                forward_kinematics(model, q_new, shape), model.keypoint_link,
+                model.keypoint_local)) - cam.project(points_world(
+                frames_i, model.keypoint_link, model.keypoint_local))).max()  # fmt: skip
+            q = q_new
+            if moved < cfg.converge_px:
+                break
+
+        if cfg.refine_frames and index - self._first_index < cfg.refine_frames:
+            with clock("refine"):
+                q = self._refine_shape(gray, q, q_k, flow, flow_target, rows)
+                new_state = replace(new_state, q=q)
+        self.state = new_state
+        with clock("render"):
+            self._render = render_model(model, q, self.shape, cam)
+        self._gray, self.frame = gray, index
+        residual = {k: float(np.sqrt(np.mean(b**2))) for k, (_, b, _) in blocks.items()}
+        return self.result(
+            index, q, shading=use_shading, iterations=it, residual_px=residual,
+            n_rows={k: len(b) for k, (_, b, _) in blocks.items()},
+            locked=np.asarray(new_state.locked, bool).copy(), timings=clock.ms,
+        )  # fmt: skip
+
+    @property
+    def _first_index(self) -> int:
+        return getattr(self, "_start", 0)
+
+    # ------------------------------------------------------------------ the solve
+    def _solve(self, blocks, q, state_pred):
+        """One implicit dynamics step with the cue rows as springs (Sec. 3.3, 5).
+
+        Returns the new state and the pose change from ``q``.
+        """
+        if not blocks:
+            return state_pred, np.zeros(N_DOF)
+        A = np.vstack([a for a, _, _ in blocks.values()])
+        b = np.concatenate([bb for _, bb, _ in blocks.values()])
+        w = np.concatenate([ww for _, _, ww in blocks.values()])
+        rw = np.ones(len(b))
+        state = state_pred
+        for r in range(self.config.irls_iters + 1):
+            ww = w * rw
+            H = A.T @ (ww[:, None] * A)
+            g = A.T @ (ww * b)  # f_q = (J_p J)^T W f_2d, Sec. 3.3
+            state = self.dyn.implicit_step(self.state, q, H, g)
+            if r < self.config.irls_iters:
+                rw = huber_weights(A @ (state.q - q) - b, w, self.config.cue.huber_k)
+        return state, state.q - q
+
+    # ------------------------------------------------------------------ Sec. 6
+    def _refine_shape(self, gray, q, q_k, flow, flow_target, rows) -> np.ndarray:
+        """One shape-correction step from the cue residuals at the estimated motion (Sec. 6).
+
+        Returns the pose after the joint small pose correction; updates ``self.shape``.
+        """
+        model, cam, cfg, cc = self.model, self.camera, self.config, self.config.cue
+        frames = forward_kinematics(model, q, self.shape)
+        rr = render_model(model, q, self.shape, cam, need_normals=False, need_local=False)
+        cont = occluding_contours(model, frames, cam, rr, spacing_px=cfg.contour_spacing_px)
+        forces = []
+        if "edges" in cfg.cues:
+            forces.append(contour_edge_forces(gray, cont, rr, cc, prev_gray=self._gray))
+        if flow is not None and len(flow):
+            uv_now = cam.project(points_world(frames, flow.link, flow.local))
+            forces.append(replace(flow, uv=uv_now, f2d=flow_target - uv_now))
+        Aq, As, b, w = [], [], [], []
+        for fs in forces:
+            if not len(fs):
+                continue
+            ((Aq_i, b_i, w_i),) = cue_rows(model, frames, cam, [fs], None, cc).values()
+            x = points_world(frames, fs.link, fs.local)
+            JpJs = cam.J_p(x) @ shape_jacobian(model, frames, fs.link, fs.local)
+            if hasattr(fs, "normal"):
+                As_i = np.einsum("ni,nij->nj", fs.normal, JpJs)  # n^T J_p dx/ds
+            else:
+                As_i = JpJs.reshape(-1, N_PARTS * 3)
+            Aq.append(Aq_i)
+            As.append(As_i)
+            b.append(b_i)
+            w.append(w_i)
+        if not b:
+            return q
+        # Sec. 6 step 3: the residuals become a constraint on the shape. The shape is one
+        # fixed unknown over the refinement frames, so each frame adds its information to
+        # a recursive least-squares estimate (Gauss-Newton in information form): steps
+        # shrink as evidence accumulates and a factor the views do not observe (say a
+        # finger's thickness seen only from the front) stays at the average hand, the
+        # gauge that fixes the overall size. The pose gets a small correction in the same
+        # solve, so that a residual the pose explains is not blamed on the shape.
+        n_s = N_PARTS * 3
+        A = np.hstack([np.vstack(Aq), np.vstack(As)])
+        b = np.concatenate(b)
+        w = np.concatenate(w)
+        s = self.shape.ravel()
+        if self._shape_info is None:
+            self._shape_info = np.eye(n_s) / cfg.shape_sigma**2
+        prior = np.zeros((N_DOF + n_s, N_DOF + n_s))
+        prior[:N_DOF, :N_DOF] = np.diag(1.0 / np.r_[
+            np.full(3, cc.prior_sigma_t), np.full(3, cc.prior_sigma_r),
+            np.full(N_DOF - N_GLOBAL, cc.prior_sigma_joint)] ** 2)  # fmt: skip
+        prior[N_DOF:, N_DOF:] = self._shape_info
+        rhs_prior = np.zeros(N_DOF + n_s)
+        rhs_prior[N_DOF:] = self._shape_info @ (self._shape_mean - s)
+        rw = np.ones(len(b))
+        for r in range(cfg.irls_iters + 1):
+            ww = w * rw
+            H = A.T @ (ww[:, None] * A) + prior
+            x = np.linalg.solve(H, A.T @ (ww * b) + rhs_prior)
+            if r < cfg.irls_iters:
+                rw = huber_weights(A @ x - b, w, cc.huber_k)
+        Hs = A[:, N_DOF:].T @ ((w * rw)[:, None] * A[:, N_DOF:])
+        lo, hi = cfg.shape_bounds
+        new_s = np.clip(s + x[N_DOF:], lo, hi)
+        # the information now held about the shape, and the estimate it is centred on
+        self._shape_info = self._shape_info + Hs
+        self._shape_mean = new_s
+        self.shape = new_s.reshape(N_PARTS, 3)
+        self.dyn.set_shape(self.shape)
+        return self.model.clip(q + x[:N_DOF])
+
+    # ------------------------------------------------------------------ a sequence
+    def track(
+        self, frames: Iterable[tuple[int, np.ndarray]], keypoints2d: np.ndarray, start: int = 0,
+        max_frames: int | None = None,
+    ) -> Iterator[FrameResult]:
+        """Initialise on frame ``start`` and track the frames after it.
+
+        Parameters
+        ----------
+        frames : iterable of (index, image)
+            What :class:`handtrack.io.FrameSource` yields; frames before ``start`` are
+            skipped.
+        keypoints2d : ndarray, shape (21, 2)
+            The user's joint locations in frame ``start``.
+        max_frames : int, optional
+            Stop after this many frames (the initial one included).
+
+        Yields
+        ------
+        FrameResult
+            One per frame, the initial frame first (its pose is the fit).
+        """
+        n = 0
+        for index, image in frames:
+            if index < start:
+                continue
+            if max_frames is not None and n >= max_frames:
+                return
+            if self.state is None:
+                self._start = index
+                t0 = time.perf_counter()
+                fit = self.initialise(image, keypoints2d, index)
+                ms = 1e3 * (time.perf_counter() - t0)
+                log.info("initial fit: median %.2f px, rms %.2f px", fit.median_px, fit.rms_px)
+                yield self.result(index, fit.q, residual_px={"init": fit.rms_px},
+                                  timings={"init": ms})  # fmt: skip
+            else:
+                yield self.step(image, index)
+            n += 1
