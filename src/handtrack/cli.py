@@ -20,6 +20,7 @@ __all__ = ["main"]
 COMMANDS = {
     "synth": ("handtrack.synth.cli", "render a synthetic sequence with ground truth"),
     "demo": ("handtrack.demo", "the main job on the embedded synthetic default"),
+    "track": ("handtrack.track_cli", "track a hand through a video or a folder of images"),
     "eval": ("handtrack.evaluate", "compare tracked poses with ground truth"),
     "overlay": ("handtrack.overlay", "draw the model wire frame of poses over frames (mp4)"),
 }

@@ -1,22 +1,25 @@
 """``handtrack demo --out DIR``: the main job on the embedded synthetic default.
 
-Until the tracker exists this synthesises the ``rotate-flex`` sequence (Fig. 3) with a
-10 % shape error into ``DIR/sequence`` and writes its ground truth in the poses format
-(``DIR/poses.json``) and as a wire-frame overlay (``DIR/overlay.mp4``). The demo
-rewrites its own outputs on every run; other files in ``DIR`` are left alone.
+Synthesises the ``rotate-flex`` sequence of the paper's Fig. 3 (the hand turns, the
+fingers bend toward the thumb and back) with a 10 % shape error and a side light into
+``DIR/sequence``, tracks it from its noisy initial clicks with every cue and shape
+refinement, writes ``DIR/poses.json`` and ``DIR/overlay.mp4`` (the projected wireframe,
+as in Fig. 3), evaluates the poses against the ground truth and prints the table. The
+demo rewrites its own outputs on every run; other files in ``DIR`` are left alone.
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import time
 from pathlib import Path
 
 from .errors import InputError
-from .io import open_frames, write_poses
-from .overlay import write_overlay_video
+from .io import read_poses
+from .metrics import evaluate
+from .pipeline import stderr_progress, track_sequence, write_run
 from .synth import SynthConfig, synthesize, write_sequence
+from .tracker import TrackerConfig
 
 __all__ = ["configure", "run"]
 
@@ -32,26 +35,39 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Synthesise, then write the ground truth as poses and as an overlay video."""
+    """Synthesise, track, evaluate."""
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise InputError(out, "exists and is not a folder")
-    config = SynthConfig(scenario="rotate-flex", seed=args.seed, frames=args.frames)
-    seq = synthesize(config.validate())
+    if args.frames is not None and args.frames < 2:
+        raise InputError("--frames", f"must be at least 2, got {args.frames}")
+    config = SynthConfig(scenario="rotate-flex", seed=args.seed, frames=args.frames,
+                         light="side", shape_error=0.1)  # fmt: skip
     start = time.perf_counter()
+    seq = synthesize(config.validate())
     seq_dir = write_sequence(seq, out / "sequence", force=True)
     t_synth = time.perf_counter() - start
-    poses = dataclasses.replace(seq.groundtruth, kind="poses")
-    write_poses(out / "poses.json", poses)
-    video = write_overlay_video(
-        open_frames(seq_dir / "frames"),
-        poses,
-        seq.model,
-        seq.camera,
-        out / "overlay.mp4",
-        png_dir=out / "overlay" if args.png else None,
-    )
-    print(f"sequence: {seq_dir} ({len(seq)} frames, {1000 * t_synth / len(seq):.0f} ms/frame)")
-    print(f"poses:    {out / 'poses.json'} (ground truth until the tracker exists)")
-    print(f"overlay:  {video}" + (f" and {out / 'overlay'}/*.png" if args.png else ""))
+    print(f"sequence: {seq_dir} ({len(seq)} frames of rotate-flex, side light, 10 % shape "
+          f"error; {1000 * t_synth / len(seq):.0f} ms/frame to synthesise)")  # fmt: skip
+    update, close = stderr_progress(len(seq))
+    try:
+        result = track_sequence(
+            seq_dir / "frames", seq.camera, seq.init, TrackerConfig(),
+            overlay=out / "overlay.mp4", overlay_png=out / "overlay" if args.png else None,
+            progress=update,
+        )  # fmt: skip
+    finally:
+        close()
+    write_run(result, out)
+    gt = read_poses(seq_dir / "groundtruth.json")
+    idx = result.poses.index
+    ev = evaluate(result.poses.joints3d, gt.joints3d[idx], result.poses.joints2d,
+                  gt.joints2d[idx])  # fmt: skip
+    print(f"tracked:  {len(result.results)} frames at {result.fps:.1f} fps "
+          f"(initial fit {result.init_rms_px:.2f} px rms)")  # fmt: skip
+    print(f"poses:    {out / 'poses.json'}")
+    pngs = f" and {out / 'overlay'}/*.png" if args.png else ""
+    print(f"overlay:  {out / 'overlay.mp4'}{pngs}")
+    print()
+    print(ev.table())
     return 0

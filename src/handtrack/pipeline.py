@@ -1,0 +1,209 @@
+"""Track a whole sequence from files: what ``handtrack track``, the demo and the benchmark run.
+
+Reads the frames (a video or a folder of images), the camera and the user's clicks, runs
+:class:`handtrack.tracker.Tracker` over them, draws the projected wireframe over every
+frame as it goes (Fig. 3-4) and returns the poses in the ``poses.json`` format.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .camera import Camera
+from .errors import InputError
+from .fit import FitError
+from .io import FrameSource, InitKeypoints, PoseSequence, open_frames, write_poses
+from .model import HandModel
+from .overlay import OverlayWriter, draw_wireframe
+from .tracker import FrameResult, Tracker, TrackerConfig
+
+__all__ = ["TrackRun", "check_inputs", "stderr_progress", "track_sequence", "write_run"]
+
+
+@dataclass
+class TrackRun:
+    """The outcome of :func:`track_sequence`.
+
+    Attributes
+    ----------
+    results : list of FrameResult
+        One per tracked frame, the initial one first.
+    poses : PoseSequence
+        The ``poses.json`` content: per-frame ``q``, ``joints3d`` (camera frame, with the
+        shape in use at that frame) and ``joints2d``; ``shape`` is the final (refined) one.
+    init_rms_px : float
+        Reprojection error of the initial fit.
+    seconds : float
+        Wall time of tracking (reading and overlay drawing included), the initial fit
+        excluded.
+    stage_ms : dict
+        Mean milliseconds per frame of each stage (render, cues, solve, refine, io).
+    """
+
+    results: list
+    poses: PoseSequence
+    init_rms_px: float
+    seconds: float
+    stage_ms: dict = field(default_factory=dict)
+
+    @property
+    def fps(self) -> float:
+        """Frames tracked per second after the initial fit."""
+        n = len(self.results) - 1
+        return n / self.seconds if self.seconds > 0 and n > 0 else float("nan")
+
+
+def check_inputs(frames: FrameSource, camera: Camera, init: InitKeypoints, sources: dict) -> None:
+    """Refuse inputs that disagree with each other, naming the file at fault."""
+    if (frames.width, frames.height) != (camera.width, camera.height):
+        raise InputError(
+            sources.get("camera"),
+            f"is for {camera.width}x{camera.height} images, the frames are "
+            f"{frames.width}x{frames.height}",
+        )
+    if frames.kind == "folder" and init.frame >= len(frames):
+        problem = f"frame {init.frame} is past the last of {len(frames)} frames"
+        raise InputError(sources.get("init"), problem)
+
+
+def _poses(model: HandModel, results: list[FrameResult], shape: np.ndarray) -> PoseSequence:
+    return PoseSequence(
+        index=np.array([r.index for r in results], int),
+        q=np.stack([r.q for r in results]),
+        joints3d=np.stack([r.joints3d for r in results]),
+        joints2d=np.stack([r.joints2d for r in results]),
+        handedness=model.handedness,
+        shape=np.asarray(shape, float),
+        dof_limits=model.limits_full,
+    )
+
+
+def track_sequence(
+    frames: str | Path | FrameSource,
+    camera: Camera,
+    init: InitKeypoints,
+    config: TrackerConfig | None = None,
+    *,
+    overlay: str | Path | None = None,
+    overlay_png: str | Path | None = None,
+    max_frames: int | None = None,
+    progress: Callable[[int, float], None] | None = None,
+    sources: dict | None = None,
+) -> TrackRun:
+    """Track the hand through a sequence.
+
+    Parameters
+    ----------
+    frames : path or FrameSource
+        A video file or a folder of images.
+    camera : Camera
+    init : InitKeypoints
+        The user's 21 joint locations, handedness and the frame they were given on.
+    config : TrackerConfig, optional
+    overlay : path, optional
+        Write the wireframe over each frame to this mp4 (as it tracks).
+    overlay_png : path, optional
+        Also write the overlay frames as PNGs into this folder.
+    max_frames : int, optional
+        Track at most this many frames (the initial one included).
+    progress : callable, optional
+        ``progress(frames_done, fps)`` after each frame.
+    sources : dict, optional
+        File names for error messages: ``{"camera": ..., "init": ..., "frames": ...}``.
+
+    Returns
+    -------
+    TrackRun
+
+    Raises
+    ------
+    InputError
+        Unreadable frames, inputs that disagree, or clicks no hand fits.
+    """
+    sources = sources or {}
+    src = frames if isinstance(frames, FrameSource) else open_frames(frames)
+    check_inputs(src, camera, init, sources)
+    model = HandModel.default(init.handedness)
+    tracker = Tracker(model, camera, config)
+    results: list[FrameResult] = []
+    totals: dict[str, float] = {}
+    t_start = None
+    writer = OverlayWriter(overlay, src.fps or tracker.config.fps, overlay_png) if overlay else None
+    try:
+        last: dict = {}
+
+        def keep_last():
+            for index, image in src:
+                last["image"] = image
+                yield index, image
+
+        stream = tracker.track(keep_last(), init.keypoints2d, start=init.frame,
+                               max_frames=max_frames)  # fmt: skip
+        t_io = time.perf_counter()
+        while True:
+            try:
+                r = next(stream)
+            except StopIteration:
+                break
+            except FitError as err:
+                raise InputError(sources.get("init", "init.json"), str(err)) from None
+            results.append(r)
+            if t_start is None:
+                t_start = time.perf_counter()  # the clock starts after the initial fit
+            else:
+                for k, v in r.timings.items():
+                    totals[k] = totals.get(k, 0.0) + v
+            if writer is not None:
+                writer.write(draw_wireframe(last["image"], model, r.q, camera, r.shape,
+                                            text=f"frame {r.index}"), r.index)  # fmt: skip
+            t_now = time.perf_counter()
+            totals["io+overlay"] = totals.get("io+overlay", 0.0) + 1e3 * (t_now - t_io) - sum(
+                r.timings.values()
+            )
+            t_io = t_now
+            if progress is not None and t_start is not None:
+                n = len(results) - 1
+                dt = t_now - t_start
+                progress(len(results), n / dt if dt > 0 and n else 0.0)
+        if not results:
+            raise InputError(sources.get("frames", src.path), f"no frame at or after {init.frame}")
+    except BaseException:
+        if writer is not None:
+            writer.close(ok=False)
+        raise
+    if writer is not None:
+        writer.close(ok=True)
+    seconds = time.perf_counter() - t_start if t_start is not None else 0.0
+    n = max(len(results) - 1, 1)
+    stage_ms = {k: v / n for k, v in totals.items()}
+    stage_ms["io+overlay"] = max(stage_ms.get("io+overlay", 0.0) - stage_ms.get("init", 0.0), 0.0)
+    stage_ms.pop("init", None)
+    init_rms = results[0].residual_px.get("init", float("nan"))
+    return TrackRun(results, _poses(model, results, tracker.shape), init_rms, seconds, stage_ms)
+
+
+def write_run(run: TrackRun, out: Path) -> Path:
+    """Write ``poses.json`` of a run into ``out``."""
+    return write_poses(Path(out) / "poses.json", run.poses)
+
+
+def stderr_progress(total: int | None):
+    """A tqdm progress bar with the running fps on stderr (only on an interactive terminal)."""
+    if not sys.stderr.isatty():
+        return None, lambda: None
+    from tqdm import tqdm
+
+    bar = tqdm(total=total, unit="frame", file=sys.stderr, dynamic_ncols=True, leave=False)
+
+    def update(done: int, fps: float) -> None:
+        bar.n = done
+        bar.set_postfix_str(f"{fps:5.1f} fps", refresh=False)
+        bar.refresh()
+
+    return update, bar.close

@@ -1,0 +1,117 @@
+"""``handtrack track``: track a hand through a video or a folder of images."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InputError
+from .io import read_camera, read_init
+from .pipeline import stderr_progress, track_sequence, write_run
+from .tracker import CUE_NAMES, TrackerConfig
+
+__all__ = ["configure", "run"]
+
+OUTPUTS = ("poses.json", "overlay.mp4")
+
+
+def _cues(text: str) -> tuple[str, ...]:
+    names = tuple(c.strip() for c in text.split(",") if c.strip())
+    bad = [c for c in names if c not in CUE_NAMES]
+    if bad or not names:
+        raise argparse.ArgumentTypeError(
+            f"unknown cue {', '.join(bad) or text!r}: choose from {', '.join(CUE_NAMES)}"
+        )
+    return names
+
+
+def _nonneg(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"{v} is negative")
+    return v
+
+
+def _positive(text: str) -> int:
+    v = _nonneg(text)
+    if v == 0:
+        raise argparse.ArgumentTypeError("must be at least 1")
+    return v
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    """Add the arguments of ``handtrack track``."""
+    parser.add_argument("input", help="a video file (what OpenCV reads) or a folder of images")
+    parser.add_argument("--camera", required=True, help="camera.json (docs/formats.md)")
+    parser.add_argument("--init", required=True, help="init.json: the 21 clicked joints")
+    parser.add_argument("--out", required=True, help="output folder")
+    parser.add_argument("--cues", type=_cues, default=CUE_NAMES,
+                        help="comma-separated subset of edges,flow,shading (default all)")
+    parser.add_argument("--refine-frames", type=_nonneg, default=15,
+                        help="frames of shape refinement, Sec. 6 (default 15; 0 for none)")
+    parser.add_argument("--dynamics", choices=("first", "second"), default="second",
+                        help="second-order model (predicts) or the first-order law of Eq. 10")
+    parser.add_argument("--max-frames", type=_positive, default=None,
+                        help="track at most this many frames")
+    parser.add_argument("--fps", type=float, default=None,
+                        help="frame rate for the dynamics (default: the video's, else 30)")
+    parser.add_argument("--png", action="store_true", help="also write overlay PNGs")
+    parser.add_argument("--force", action="store_true", help="overwrite earlier outputs in OUT")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Track, write DIR/poses.json and DIR/overlay.mp4, print a summary."""
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise InputError(out, "exists and is not a folder")
+    clash = [name for name in OUTPUTS if (out / name).exists()]
+    if clash and not args.force:
+        raise InputError(out / clash[0], "exists; use --force to overwrite")
+    if args.fps is not None and not args.fps > 0:
+        raise InputError("--fps", f"must be positive, got {args.fps}")
+    camera = read_camera(args.camera)
+    init = read_init(args.init)
+    from .io import open_frames
+
+    frames = open_frames(args.input)
+    fps = args.fps or frames.fps or 30.0
+    config = TrackerConfig(cues=args.cues, refine_frames=args.refine_frames,
+                           dynamics=args.dynamics, fps=fps)  # fmt: skip
+    if not args.quiet:
+        logging.basicConfig(level=logging.WARNING, format="%(message)s")
+    total = len(frames) - init.frame if frames.kind == "folder" else None
+    if args.max_frames is not None and total is not None:
+        total = min(total, args.max_frames)
+    update, close = (None, lambda: None) if args.quiet else stderr_progress(total)
+    out.mkdir(parents=True, exist_ok=True)
+    try:
+        result = track_sequence(
+            frames, camera, init, config, overlay=out / "overlay.mp4",
+            overlay_png=(out / "overlay") if args.png else None, max_frames=args.max_frames,
+            progress=update,
+            sources={"camera": args.camera, "init": args.init, "frames": args.input},
+        )  # fmt: skip
+    finally:
+        close()
+    write_run(result, out)
+    if not args.quiet:
+        shape = result.poses.shape
+        stages = ", ".join(f"{k} {v:.1f}" for k, v in result.stage_ms.items())
+        print(f"tracked {len(result.results)} frames of {args.input} ({init.handedness} hand)")
+        print(f"initial fit: {result.init_rms_px:.2f} px rms over the 21 clicks")
+        print(f"speed: {result.fps:.1f} fps after the initial fit (ms per frame: {stages})")
+        print(f"shape: scale factors {shape.min():.3f} .. {shape.max():.3f} "
+              f"(mean {shape.mean():.3f}) after {args.refine_frames} frames of refinement")
+        print(f"wrote {out / 'poses.json'} and {out / 'overlay.mp4'}")
+    if getattr(args, "json_summary", False):  # pragma: no cover - for scripts
+        json.dump({"fps": result.fps}, sys.stdout)
+    return 0 if np.isfinite(result.init_rms_px) else 2
