@@ -3,11 +3,13 @@
 import cv2
 import numpy as np
 import pytest
+from scipy.ndimage import map_coordinates
 
 from handtrack.camera import Camera
 from handtrack.kinematics import forward_kinematics, keypoints3d
 from handtrack.model import JOINT_NAMES, HandModel
-from handtrack.render import render_model
+from handtrack.render import model_primitives, occluding_contours, render, render_model
+from handtrack.render.raycast import nearest_pixels
 from handtrack.synth import (
     DEFAULT_FRAMES,
     FOREARM_PART,
@@ -15,9 +17,11 @@ from handtrack.synth import (
     SynthConfig,
     synthesize,
     trajectory,
+    true_hand_primitives,
     true_shape,
 )
 from handtrack.synth.images import SKIN_RGB
+from handtrack.synth.truehand import PALM_EDGE_RADIUS
 
 SMALL = dict(width=160, height=120)
 MIDDLE_TIP = JOINT_NAMES.index("middle_tip")
@@ -195,13 +199,128 @@ def test_init_noise_has_the_requested_std():
 
 # ---------------------------------------------------------------------- the true hand
 def test_true_hand_is_not_the_tracking_model(seq):
-    """Same skeleton, different solids: the silhouettes overlap but differ."""
+    """Same skeleton and dimensions, different (rounded) solids: close but not equal."""
     for i in (0, len(seq) // 2):
         r = seq.render(i)
         hand = r.silhouette & (r.part != FOREARM_PART)
         model_sil = render_model(seq.model, seq.q[i], seq.true_shape, seq.camera).silhouette
         iou = (hand & model_sil).sum() / (hand | model_sil).sum()
-        assert 0.6 < iou < 0.95
+        assert 0.85 < iou < 0.98  # the model's dimensions, but rounded ends and palm
+
+
+def _boundary_offsets(mask, uv, normal, reach_px=30.0, step_px=0.25):
+    """Signed distance, px, along ``normal`` from ``uv`` to the boundary of ``mask``.
+
+    Positive when the boundary lies outside ``uv`` (the mask extends beyond the point);
+    NaN when no boundary is within ``reach_px`` (e.g. the palm's wrist edge, which runs
+    on into the forearm).
+    """
+    s = np.arange(-reach_px, reach_px + step_px / 2, step_px)
+    pts = uv[:, None, :] + s[None, :, None] * normal[:, None, :]
+    val = map_coordinates(mask.astype(np.float32), [pts[..., 1], pts[..., 0]], order=1)
+    inside = val >= 0.5
+    k0 = len(s) // 2  # s[k0] == 0
+    out = np.full(len(uv), np.nan)
+    for i, (row, v) in enumerate(zip(inside, val, strict=True)):
+        if row[k0]:  # first sample outside, going outward
+            j = k0 + np.argmax(~row[k0:])
+            if not row[j]:
+                out[i] = s[j - 1] + (v[j - 1] - 0.5) / (v[j - 1] - v[j]) * step_px
+        else:  # first sample inside, going inward
+            j = k0 - 1 - np.argmax(row[k0 - 1 :: -1])
+            if row[j]:
+                out[i] = s[j] + (v[j] - 0.5) / (v[j] - v[j + 1]) * step_px
+    return out
+
+
+@pytest.fixture(scope="module")
+def contour_offsets():
+    """Model contour offsets to the true silhouette at the true pose and shape, 640x480.
+
+    Only the model's outer silhouette (2 px outside is background in the model's own
+    rendering), where an edge of the true hand's silhouette is expected.
+    """
+    s = synthesize(SynthConfig(frames=20, shape_error=0.0))
+    out = {"palm": [], "phalanges": [], "self": []}
+    for i in (0, 6, 12):  # palm toward the camera, then turned by ~35 degrees
+        frames = forward_kinematics(s.model, s.q[i], s.true_shape)
+        mr = render_model(s.model, s.q[i], s.true_shape, s.camera)
+        cp = occluding_contours(s.model, frames, s.camera, mr)
+        rows, cols, _ = nearest_pixels(cp.uv + 2.0 * cp.normal2d, mr.silhouette.shape)
+        outer = ~mr.silhouette[rows, cols]
+        d = _boundary_offsets(s.render(i).silhouette, cp.uv[outer], cp.normal2d[outer])
+        part = cp.part[outer]
+        out["palm"].append(d[part == 0])
+        out["phalanges"].append(d[part > 0])
+        out["self"].append(_boundary_offsets(mr.silhouette, cp.uv[outer], cp.normal2d[outer]))
+    return {k: np.concatenate(v) for k, v in out.items()}
+
+
+def test_offset_measure_is_unbiased(contour_offsets):
+    d = contour_offsets["self"]  # the model's contour against its own silhouette
+    assert np.isfinite(d).mean() > 0.95 and abs(np.nanmean(d)) < 0.2  # px
+
+
+def test_model_contours_lie_on_the_true_silhouette_at_shape_error_0(contour_offsets):
+    """The rounded true hand has the model's dimensions: no systematic contour offset.
+
+    (Before the palm was a rounded box and the capsules' mean radius the cylinders',
+    the model's contour lay 2-10 px outside the true silhouette.)
+    """
+    palm, phal = contour_offsets["palm"], contour_offsets["phalanges"]
+    assert np.isfinite(phal).mean() > 0.99 and np.isfinite(palm).mean() > 0.6
+    assert abs(np.nanmean(palm)) < 2.0  # px: rounded edges, slightly fuller than the box
+    assert abs(np.nanmean(phal)) < 1.0  # px: mean capsule radius is the cylinder's
+    assert np.nanmean(np.abs(phal)) > 0.5  # px: still a different surface
+
+
+def _swept_half_width(prim, y):
+    """Half-width (local x) of a capsule's outline at ``y`` (N,) mm: the swept spheres."""
+    r0, r1, length, _, _ = prim.capsule_params()
+    c = np.linspace(0.0, length, 2001)  # sphere centres along the axis
+    r = r0 + (r1 - r0) * c / length
+    h2 = r[None] ** 2 - (y[:, None] - c[None]) ** 2
+    return np.sqrt(np.maximum(h2, 0.0).max(axis=1))
+
+
+@pytest.mark.parametrize("err", [0.0, 0.3])
+def test_phalanges_are_tapered_capsules_of_the_cylinders_mean_width(model, err):
+    shape = true_shape(np.random.default_rng(5), err)
+    frames = forward_kinematics(model, np.zeros(26), shape)
+    prims = [p for p in true_hand_primitives(model, frames) if 1 <= p.part < FOREARM_PART]
+    assert len(prims) == 15
+    for prim in prims:
+        w, length, t = frames.dims[prim.link]
+        y = np.linspace(0.0, length, 801)
+        mean_half = _swept_half_width(prim, y).mean()
+        assert abs(mean_half - w / 2) < 0.02 * w / 2  # the cylinder's mean width (2%)
+        assert prim.taper < 1.0 and np.isclose(prim.size[2] / prim.size[0], t / w)
+        if (prim.part - 1) % 3 == 2:  # distal: the rounded end is the fingertip keypoint
+            assert np.isclose(prim.local_bounds()[1][1], length)
+
+
+def test_large_shape_error_builds_a_valid_hand():
+    """Seed 2 at shape error 0.5 has a short, wide distal phalanx (once a capsule error)."""
+    s = synthesize(SynthConfig(frames=1, seed=2, shape_error=0.5, **SMALL))
+    assert s.render(0).silhouette.sum() > 500
+
+
+def test_palm_is_a_rounded_box_following_the_box_outline(model):
+    """Seen square on, the true palm covers the box but for its rounded corners."""
+    frames = forward_kinematics(model, np.zeros(26))
+    W, L, T = frames.dims[0]
+    palm = [p for p in true_hand_primitives(model, frames) if p.part == 0]
+    # palm frame = camera frame, the palm 5 m away (nearly orthographic, 4 px/mm), face on
+    R, t = frames.R[0].T, -frames.R[0].T @ frames.p[0] + [0, -L / 2, 5000.0]
+    K = np.array([[20000.0, 0, 320], [0, 20000, 240], [0, 0, 1]])
+    cam = Camera(640, 480, K, np.zeros(5), R, t)
+    true = render(palm, cam, need_normals=False, need_local=False).silhouette
+    box = render(model_primitives(model, frames)[:1], cam, need_normals=False).silhouette
+    px_mm = 20000.0 / 5000.0
+    corners = 4 * (1 - np.pi / 4) * (PALM_EDGE_RADIUS * T * px_mm) ** 2
+    assert (box & ~true).sum() < corners  # px^2: only the corners are cut off
+    rim_mm = (true & ~box).sum() / (2 * L * px_mm) / px_mm  # mean bulge per side
+    assert 1.0 < rim_mm < 3.0  # "a slight bulge": 1-3 mm fuller than the box each side
 
 
 def test_true_hand_is_built_on_the_skeleton():
