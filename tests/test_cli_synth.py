@@ -203,10 +203,12 @@ def test_demo_writes_poses_and_overlay(tmp_path, capsys):
         assert run_cli(["demo", "--out", out, "--frames", "3"]) == 0
     printed = capsys.readouterr().out
     assert "overlay.mp4" in printed and "poses.json" in printed
+    assert "MPJPE, camera space" in printed  # the demo tracks and evaluates
     poses = read_poses(out / "poses.json")
     gt = read_poses(out / "sequence" / "groundtruth.json")
     assert poses.kind == "poses" and gt.kind == "groundtruth"
-    np.testing.assert_array_equal(poses.joints3d, gt.joints3d)
+    np.testing.assert_array_equal(poses.index, gt.index)  # every frame tracked
+    assert not np.array_equal(poses.joints3d, gt.joints3d)  # tracked, not copied
     src = open_frames(out / "overlay.mp4")
     assert (src.width, src.height, len(list(src))) == (640, 480, 3)
 

@@ -95,6 +95,11 @@ class TrackerConfig:
         Sampling of the model's occluding contours, pixels.
     irls_iters : int
         Huber reweightings of each iteration's solve.
+    refine_axes : tuple of str
+        Which of each part's ``"width"``, ``"length"``, ``"thickness"`` Sec. 6 refines.
+        Thickness is left out by default: seen mostly from the front it is barely
+        observed, and on a sequence rendered with the model and a known 10 % shape error
+        refining it made its error grow (0.076 -> 0.117) while width and length shrank.
     shape_sigma : float
         Prior spread of each scale factor about the average hand (the gauge).
     shape_bounds : tuple of float
@@ -118,6 +123,7 @@ class TrackerConfig:
     fps: float = 30.0
     contour_spacing_px: float = 3.0
     irls_iters: int = 2
+    refine_axes: tuple = ("width", "length")
     shape_sigma: float = 0.15
     shape_bounds: tuple = (0.7, 1.4)
     force_gain: float = 100.0
@@ -444,7 +450,10 @@ class Tracker:
         w = np.concatenate(w)
         s = self.shape.ravel()
         if self._shape_info is None:
-            self._shape_info = np.eye(n_s) / cfg.shape_sigma**2
+            axes = np.array([a in cfg.refine_axes for a in ("width", "length", "thickness")])
+            frozen = ~np.tile(axes, N_PARTS)
+            prec = np.where(frozen, 1e12, 1.0 / cfg.shape_sigma**2)  # a frozen axis: no step
+            self._shape_info = np.diag(prec)
         prior = np.zeros((N_DOF + n_s, N_DOF + n_s))
         prior[:N_DOF, :N_DOF] = np.diag(1.0 / np.r_[
             np.full(3, cc.prior_sigma_t), np.full(3, cc.prior_sigma_r),

@@ -1,0 +1,166 @@
+"""The tracker end to end (Sec. 3.1, 5, 6), ``handtrack track`` and its bad input."""
+
+import json
+
+import numpy as np
+import pytest
+
+from handtrack.cli import main
+from handtrack.io import InitKeypoints, read_camera, read_init, read_poses, write_init
+from handtrack.metrics import evaluate
+from handtrack.model import HandModel
+from handtrack.pipeline import track_sequence
+from handtrack.tracker import Tracker, TrackerConfig
+
+FRAMES = 12  # tracked: the first 12 of a 60-frame rotate-flex (its normal speed)
+
+
+@pytest.fixture(scope="module")
+def seq(tmp_path_factory):
+    """rotate-flex, top light, no shape error, exact clicks, 320x240."""
+    out = tmp_path_factory.mktemp("track") / "seq"
+    argv = ["synth", "rotate-flex", str(out), "--frames", "60", "--size", "320x240",
+            "--shape-error", "0", "--init-noise", "0", "--light", "top", "--quiet"]
+    assert main(argv) == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def run(seq):
+    cam = read_camera(seq / "camera.json")
+    return track_sequence(seq / "frames", cam, read_init(seq / "init.json"),
+                          TrackerConfig(refine_frames=0), max_frames=FRAMES)
+
+
+def test_tracks_a_short_synthetic_sequence(seq, run):
+    gt = read_poses(seq / "groundtruth.json")
+    assert list(run.poses.index) == list(range(FRAMES))
+    n = FRAMES
+    ev = evaluate(run.poses.joints3d, gt.joints3d[:n], run.poses.joints2d, gt.joints2d[:n])
+    # measured: 1.1 px and 7.3 mm (the rounded true hand is not the model; depth is the
+    # weakest DOF from one camera); the bounds leave room for platform differences
+    assert ev.err2d_px < 2.5
+    assert ev.mpjpe_mm < 15.0
+    assert ev.lost_frames == 0
+    lo, hi = HandModel.default().dof_limits.T
+    assert np.all(run.poses.q[:, 6:] >= lo - 1e-9) and np.all(run.poses.q[:, 6:] <= hi + 1e-9)
+
+
+def test_results_carry_timings_rows_and_the_shape(run):
+    r = run.results[-1]
+    assert {"render", "cues", "solve"} <= set(r.timings)
+    assert r.n_rows.get("edge", 0) > 20 and r.n_rows.get("flow", 0) > 20
+    assert r.shape.shape == (16, 3) and r.joints3d.shape == (21, 3)
+    assert run.fps > 0
+
+
+def test_shape_refinement_changes_the_shape_then_freezes_it(seq):
+    cam = read_camera(seq / "camera.json")
+    out = track_sequence(seq / "frames", cam, read_init(seq / "init.json"),
+                         TrackerConfig(refine_frames=3, cues=("edges", "flow")), max_frames=6)
+    shapes = np.stack([r.shape for r in out.results])
+    assert not np.allclose(shapes[3], 1.0)  # refined during frames 1..3
+    np.testing.assert_array_equal(shapes[4], shapes[-1])  # then frozen
+    np.testing.assert_array_equal(out.poses.shape, shapes[-1])  # and written out
+
+
+def test_an_unseen_finger_follows_the_palm():
+    """A finger with no observation keeps its joint angles (Sec. 3.1)."""
+    from handtrack.camera import Camera
+    from handtrack.dynamics import DynState
+
+    model = HandModel.default()
+    cam = Camera.from_fov(320, 240, 60)
+    tracker = Tracker(model, cam, TrackerConfig(cues=("edges",), refine_frames=0,
+                                                dynamics="first"))
+    q = model.rest_pose(translation=(0, 30, 400), rotvec=(np.pi, 0, 0))
+    q[6:] = np.clip(0.3, *model.dof_limits.T)
+    tracker.state = DynState.at_rest(q)
+    from handtrack.render import render_model
+
+    tracker._render = render_model(model, q, tracker.shape, cam)
+    blank = np.zeros((240, 320), np.uint8)  # nothing in the image: no edge anywhere
+    tracker._gray = blank
+    r = tracker.step(blank)
+    np.testing.assert_allclose(r.q[6:], q[6:], atol=1e-6)
+
+
+def test_config_rejects_bad_values():
+    with pytest.raises(ValueError, match="cues"):
+        TrackerConfig(cues=("edges", "colour"))
+    with pytest.raises(ValueError, match="dynamics"):
+        TrackerConfig(dynamics="third")
+
+
+# ---------------------------------------------------------------------- the command
+def test_track_command_writes_poses_and_overlay(seq, tmp_path, cli, capsys):
+    out = tmp_path / "run"
+    argv = ["track", seq / "frames", "--camera", seq / "camera.json", "--init",
+            seq / "init.json", "--out", out, "--max-frames", "4", "--refine-frames", "2"]
+    capsys.readouterr()
+    assert cli(argv) == 0
+    printed = capsys.readouterr().out
+    assert "tracked 4 frames" in printed and "fps" in printed
+    poses = read_poses(out / "poses.json")
+    assert list(poses.index) == [0, 1, 2, 3]
+    data = json.loads((out / "poses.json").read_text())
+    assert data["format"] == "handtrack/poses/1" and len(data["model"]["dof_names"]) == 26
+    assert (out / "overlay.mp4").stat().st_size > 1000
+    assert cli(["eval", out / "poses.json", seq / "groundtruth.json"]) == 0
+
+
+def test_track_refuses_to_overwrite(seq, tmp_path, cli):
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "poses.json").write_text("keep me")
+    argv = ["track", seq / "frames", "--camera", seq / "camera.json", "--init",
+            seq / "init.json", "--out", out]
+    cli.one_line_error(argv, "poses.json", "--force")
+    assert (out / "poses.json").read_text() == "keep me"  # nothing lost
+
+
+@pytest.mark.parametrize(
+    "change, fragments",
+    [
+        ({"camera": "missing.json"}, ["missing.json"]),
+        ({"input": "nowhere"}, ["nowhere"]),
+        ({"extra": ["--cues", "edges,colour"]}, ["colour"]),
+        ({"extra": ["--refine-frames", "-1"]}, ["refine-frames"]),
+        ({"extra": ["--max-frames", "0"]}, ["max-frames"]),
+        ({"extra": ["--dynamics", "third"]}, ["dynamics"]),
+    ],
+)
+def test_track_bad_input_is_one_line(seq, tmp_path, cli, change, fragments):
+    args = {"input": seq / "frames", "camera": seq / "camera.json", "init": seq / "init.json"}
+    args.update({k: tmp_path / v if k in ("camera", "input") else v
+                 for k, v in change.items() if k != "extra"})
+    argv = ["track", args["input"], "--camera", args["camera"], "--init", args["init"],
+            "--out", tmp_path / "run", *change.get("extra", [])]
+    cli.one_line_error(argv, *fragments)
+    assert not (tmp_path / "run" / "poses.json").exists()
+
+
+def test_track_camera_for_another_image_size(seq, tmp_path, cli):
+    cam = json.loads((seq / "camera.json").read_text())
+    cam["width"], cam["height"] = 640, 480
+    (tmp_path / "cam.json").write_text(json.dumps(cam))
+    argv = ["track", seq / "frames", "--camera", tmp_path / "cam.json", "--init",
+            seq / "init.json", "--out", tmp_path / "run"]
+    cli.one_line_error(argv, "cam.json", "640x480", "320x240")
+
+
+def test_track_clicks_no_hand_fits(seq, tmp_path, cli):
+    rng = np.random.default_rng(0)
+    write_init(tmp_path / "init.json", InitKeypoints(rng.uniform(40, 200, (21, 2)), "right", 0))
+    argv = ["track", seq / "frames", "--camera", seq / "camera.json", "--init",
+            tmp_path / "init.json", "--out", tmp_path / "run"]
+    cli.one_line_error(argv, "init.json", "no hand")
+    assert not (tmp_path / "run" / "overlay.mp4").exists()
+
+
+def test_track_unreadable_video(seq, tmp_path, cli):
+    bad = tmp_path / "clip.mp4"
+    bad.write_bytes(b"not a video at all")
+    argv = ["track", bad, "--camera", seq / "camera.json", "--init", seq / "init.json",
+            "--out", tmp_path / "run"]
+    cli.one_line_error(argv, "clip.mp4")
