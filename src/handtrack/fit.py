@@ -85,7 +85,7 @@ def fit_keypoints(
     shape: np.ndarray | None = None,
     *,
     click_sigma_px: float = 3.0,
-    prior_weight: float = 0.3,
+    prior_weight: float = 6.0,
     max_error: float = 0.12,
 ) -> FitResult:
     """Fit all 26 DOF of the model to 21 image keypoints.
@@ -101,8 +101,12 @@ def fit_keypoints(
     click_sigma_px : float
         Expected click error; the soft-L1 loss is quadratic below it, linear above.
     prior_weight : float
-        Pull of the joint angles toward the relaxed hand, in pixels per radian: it only
-        decides what the image cannot (a finger flexed toward or away from the camera).
+        Pull of the joint angles toward the relaxed hand, in pixels per radian: the
+        click error over the spread of poses one expects (3 px / 0.5 rad). It decides
+        what the image cannot: a finger flexed toward the camera shortens its image only
+        to second order, so without it the fit bends fingers to absorb click noise and
+        shape error (on rotate-flex with 3 px clicks and a 10 % shape error the first
+        frame's 3D error fell from 56 to 31 mm when the weight went from 0.3 to 10).
     max_error : float
         Largest acceptable median keypoint error, as a fraction of the hand's image size
         (wrist to middle MCP); beyond it no hand fits the clicks and :class:`FitError` is
