@@ -24,5 +24,12 @@ test: $(DEVSTAMP)
 	$(BIN)/ruff check src tests benchmarks
 	$(BIN)/pytest -q
 
+# The benchmark suite on one thread (docs/benchmarks.md): about a minute, and the full run.
+bench-quick: $(DEVSTAMP)
+	OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 $(BIN)/handtrack bench --quick --out out/bench-quick
+
+bench: $(DEVSTAMP)
+	OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 $(BIN)/handtrack bench --out out/bench
+
 clean:
 	rm -rf $(VENV) out

@@ -23,6 +23,7 @@ COMMANDS = {
     "track": ("handtrack.track_cli", "track a hand through a video or a folder of images"),
     "eval": ("handtrack.evaluate", "compare tracked poses with ground truth"),
     "overlay": ("handtrack.overlay", "draw the model wire frame of poses over frames (mp4)"),
+    "bench": ("handtrack.bench.cli", "accuracy and speed: synthetic suite, scaling, real video"),
 }
 
 

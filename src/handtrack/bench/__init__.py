@@ -1,0 +1,49 @@
+"""The benchmark suite behind ``handtrack bench``: accuracy and speed side by side.
+
+* :mod:`~handtrack.bench.suite`: the synthetic scenario matrix against ground truth
+  (cue sets, shape refinement, dynamics order), per-stage timing.
+* :mod:`~handtrack.bench.scaling`: cost per frame against image size and sequence length.
+* :mod:`~handtrack.bench.real`: the TI1K real videos, fingertips against their labels.
+* :mod:`~handtrack.bench.plots`, :mod:`~handtrack.bench.report`: figures, Markdown, JSON.
+* :mod:`~handtrack.bench.machine`: one thread, the machine, the code version, memory.
+* :mod:`~handtrack.bench.cli`: the command.
+
+The results of a full run and how to read them are in ``docs/benchmarks.md``.
+"""
+
+from .real import LOST_PX, RealClipResult, real_overall, run_clip, run_real
+from .scaling import LoopedFrames, length_scaling, pingpong_index, resolution_scaling
+from .suite import (
+    CUE_SETS,
+    STAGES,
+    RunResult,
+    RunSpec,
+    SequenceCache,
+    full_matrix,
+    quick_matrix,
+    run_one,
+    run_suite,
+    summarise,
+)
+
+__all__ = [
+    "CUE_SETS",
+    "LOST_PX",
+    "STAGES",
+    "LoopedFrames",
+    "RealClipResult",
+    "RunResult",
+    "RunSpec",
+    "SequenceCache",
+    "full_matrix",
+    "length_scaling",
+    "pingpong_index",
+    "quick_matrix",
+    "real_overall",
+    "resolution_scaling",
+    "run_clip",
+    "run_one",
+    "run_real",
+    "run_suite",
+    "summarise",
+]

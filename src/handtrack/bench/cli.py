@@ -1,0 +1,343 @@
+"""``handtrack bench [--quick] [--out DIR]``: the benchmark suite.
+
+Runs, in order, on one thread (:func:`handtrack.bench.machine.single_thread`):
+
+1. the synthetic suite (:mod:`handtrack.bench.suite`): scenarios x lights x cue sets x
+   refinement x dynamics order against ground truth;
+2. scaling (:mod:`handtrack.bench.scaling`): cost per frame at 320x240, 640x480 and
+   1280x720, and along 100, 1,000 and 10,000 frames;
+3. the TI1K real videos (:mod:`handtrack.bench.real`), skipped with a reason when the
+   data set is absent;
+
+then writes ``DIR/bench.md``, ``DIR/bench.json`` and ``DIR/plots/*.png``. ``--quick`` is a
+subset that finishes in about a minute on a 2-core machine (``make bench-quick``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import time
+from datetime import UTC, datetime
+from pathlib import Path
+
+from ..datasets import find_ti1k, ti1k_clips
+from ..errors import InputError
+from ..synth import SCENARIOS
+from . import plots as P
+from .machine import code_version, machine_info, single_thread
+from .real import LOST_PX, real_overall, run_real
+from .report import (
+    accuracy_table,
+    length_table,
+    real_table,
+    resolution_table,
+    suite_sections,
+    write_report,
+)
+from .scaling import length_scaling, resolution_scaling
+from .suite import SequenceCache, full_matrix, quick_matrix, run_suite, summarise
+
+__all__ = ["FULL", "QUICK", "configure", "run"]
+
+#: What a full run does (the defaults of every part).
+FULL = {
+    "suite": {"frames": None, "size": (640, 480), "seeds": (0,)},
+    "resolution": {"sizes": ((320, 240), (640, 480), (1280, 720)), "frames": 60},
+    "length": {"lengths": (100, 1000, 10000), "block": 100, "size": (320, 240)},
+    "real": {"max_frames": None, "clips": None},
+}
+#: What ``--quick`` does.
+QUICK = {
+    "suite": {"frames": 24, "size": (320, 240), "seeds": (0,)},
+    "resolution": {"sizes": ((640, 480),), "frames": 12},
+    "length": {"lengths": (100, 200), "block": 100, "size": (320, 240)},
+    "real": {"max_frames": 15, "clips": ("rotation/1", "translation/1")},
+}
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT, got {text!r}") from None
+    return w, h
+
+
+def _ints(text: str) -> tuple[int, ...]:
+    try:
+        return tuple(int(v) for v in text.split(","))
+    except ValueError:
+        msg = f"expected comma-separated integers, got {text!r}"
+        raise argparse.ArgumentTypeError(msg) from None
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    """Add the options of ``handtrack bench``."""
+    parser.add_argument(
+        "--quick",
+        action="store_true",
+        help="a subset that runs in about a minute (see handtrack.bench.cli.QUICK)",
+    )
+    parser.add_argument(
+        "--out",
+        metavar="DIR",
+        default=None,
+        help="output folder (default out/bench, or out/bench-quick with --quick)",
+    )
+    parser.add_argument(
+        "--cache",
+        metavar="DIR",
+        default=None,
+        help="synthetic sequences are drawn once into this folder (default DIR/sequences)",
+    )
+    parser.add_argument("--no-real", action="store_true", help="skip the TI1K real videos")
+    parser.add_argument("--no-scaling", action="store_true", help="skip the scaling runs")
+    parser.add_argument("--no-plots", action="store_true", help="write no PNG figures")
+    parser.add_argument(
+        "--scenarios",
+        default=None,
+        metavar="A,B",
+        help=f"suite scenarios (default all: {','.join(SCENARIOS)}; "
+        "--quick: rotate-flex,flex-occlude)",
+    )
+    parser.add_argument(
+        "--lights",
+        default=None,
+        metavar="A,B",
+        help="suite lights (default top,side; --quick: side)",
+    )
+    parser.add_argument(
+        "--frames",
+        type=int,
+        default=None,
+        help="frames per suite sequence (default: each scenario's own; --quick 24)",
+    )
+    parser.add_argument(
+        "--size",
+        type=_size,
+        default=None,
+        metavar="WxH",
+        help="suite image size (default 640x480; --quick 320x240)",
+    )
+    parser.add_argument("--seeds", type=_ints, default=None, metavar="0,1",
+                        help="suite seeds (default 0)")  # fmt: skip
+
+
+def _command(args: argparse.Namespace) -> str:
+    parts = ["handtrack bench"]
+    for flag in ("quick", "no_real", "no_scaling", "no_plots"):
+        if getattr(args, flag):
+            parts.append("--" + flag.replace("_", "-"))
+    for opt in ("out", "cache", "scenarios", "lights", "frames", "seeds", "size"):
+        v = getattr(args, opt)
+        if v is not None:
+            if opt == "size":
+                v = f"{v[0]}x{v[1]}"
+            elif opt == "seeds":
+                v = ",".join(map(str, v))
+            parts.append(f"--{opt} {v}")
+    return " ".join(parts)
+
+
+def _specs(args: argparse.Namespace, plan: dict) -> list:
+    s = plan["suite"]
+    frames = args.frames if args.frames is not None else s["frames"]
+    size = args.size or s["size"]
+    seeds = args.seeds or s["seeds"]
+    if frames is not None and frames < 3:
+        raise InputError("--frames", f"must be at least 3, got {frames}")
+    names = args.scenarios.split(",") if args.scenarios else None
+    lights = args.lights.split(",") if args.lights else None
+    for n in names or ():
+        if n not in SCENARIOS:
+            raise InputError("--scenarios", f"{n!r} is not one of {', '.join(SCENARIOS)}")
+    for li in lights or ():
+        if li not in ("top", "side"):
+            raise InputError("--lights", f"{li!r} is not top or side")
+    if args.quick:
+        specs = quick_matrix(frames=frames, size=size)
+        specs = [sp for sp in specs if (names is None or sp.scenario in names)
+                 and (lights is None or sp.light in lights)]  # fmt: skip
+        return [type(sp)(**{**sp.__dict__, "seed": seed}) for seed in seeds for sp in specs]
+    return full_matrix(names or SCENARIOS, lights or ("top", "side"), seeds, frames, size)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the benchmark and write its report."""
+    t_start = time.perf_counter()
+    threads = single_thread()
+    plan = QUICK if args.quick else FULL
+    specs = _specs(args, plan)
+    out = Path(args.out or ("out/bench-quick" if args.quick else "out/bench"))
+    if out.exists() and not out.is_dir():
+        raise InputError(out, "exists and is not a folder")
+    out.mkdir(parents=True, exist_ok=True)
+
+    def log(msg: str) -> None:
+        print(msg, flush=True)
+
+    cache = SequenceCache(args.cache or out / "sequences", log)
+    meta = {
+        "command": _command(args),
+        "started": datetime.now(UTC).isoformat(timespec="seconds"),
+        "quick": bool(args.quick),
+        "plan": plan,
+        "code": code_version(),
+        "machine": machine_info(),
+        "threads": threads,
+        "node": platform.node(),
+        "wall_seconds": {},
+    }
+    wall = meta["wall_seconds"]
+    log(f"handtrack bench: {len(specs)} suite runs -> {out}")
+
+    t = time.perf_counter()
+    results = run_suite(specs, cache, log=log)
+    wall["suite"] = time.perf_counter() - t
+
+    resolution, length = None, None
+    if not args.no_scaling:
+        log("scaling with image size:")
+        t = time.perf_counter()
+        r = plan["resolution"]
+        resolution = resolution_scaling(cache, r["sizes"], r["frames"], log=log)
+        wall["resolution"] = time.perf_counter() - t
+        log("scaling with sequence length:")
+        t = time.perf_counter()
+        ln = plan["length"]
+        length = length_scaling(cache, ln["lengths"], ln["block"], ln["size"], log=log)
+        wall["length"] = time.perf_counter() - t
+
+    real, real_skip = None, None
+    if args.no_real:
+        real_skip = "--no-real"
+    else:
+        clips = ti1k_clips() if find_ti1k() is not None else []
+        if not clips:
+            real_skip = ("the TI1K videos are absent (looked for ../shared/data/ti1k and "
+                         "$HANDTRACK_TI1K)")  # fmt: skip
+        else:
+            want = plan["real"]["clips"]
+            clips = [c for c in clips if want is None or c.name in want]
+            log(f"real video: {len(clips)} TI1K clips")
+            t = time.perf_counter()
+            real = run_real(clips, max_frames=plan["real"]["max_frames"], log=log)
+            wall["real"] = time.perf_counter() - t
+    if real_skip:
+        log(f"real video skipped: {real_skip}")
+
+    wall["synthesis"] = cache.synth_seconds
+    figures = []
+    if not args.no_plots:
+        t = time.perf_counter()
+        figures = _plots(out / "plots", results, resolution, length, real, log)
+        wall["plots"] = time.perf_counter() - t
+    wall["total"] = time.perf_counter() - t_start
+
+    sections = _sections(meta, results, resolution, length, real, real_skip, figures, out)
+    payload = {
+        "meta": meta,
+        "suite": {"runs": [r.to_dict() for r in results],
+                  "by_setting": summarise(results, lambda s: s.setting)},
+        "scaling": {"resolution": resolution, "length": length},
+        "real": None if real is None else {
+            "lost_px": LOST_PX, "clips": [r.to_dict() for r in real],
+            "overall": _real_overall_rows(real)},
+        "real_skipped": real_skip,
+        "plots": [str(f.relative_to(out)) for f in figures],
+    }  # fmt: skip
+    json_path, md_path = write_report(out, payload, sections)
+    print()
+    print(accuracy_table(summarise(results, lambda s: s.setting)))
+    print()
+    log(f"report: {md_path} and {json_path} ({wall['total']:.0f} s wall)")
+    failed = sum(r.evaluation is None for r in results) + sum(
+        r.error is not None for r in real or ()
+    )
+    if failed:
+        log(f"{failed} run(s) failed: see the report")
+    return 1 if failed else 0
+
+
+def _real_overall_rows(real) -> list[dict]:
+    rows = [real_overall(real)]
+    kinds = dict.fromkeys(r.name.split("/")[0] for r in real)
+    if len(kinds) > 1:
+        rows += [real_overall([r for r in real if r.name.startswith(k + "/")], f"all {k}")
+                 for k in kinds]  # fmt: skip
+    return rows
+
+
+def _plots(folder: Path, results, resolution, length, real, log) -> list[Path]:
+    if not P.have_matplotlib():
+        log("plots skipped: matplotlib is not installed (pip install 'handtrack[viz]')")
+        return []
+    figs = []
+    ok = [r for r in results if r.evaluation is not None]
+    if ok:
+        figs.append(P.plot_error_per_frame(ok, folder / "error_per_frame.png"))
+        figs.append(P.plot_per_joint(ok, folder / "per_joint.png"))
+        full = [r for r in ok if r.spec.refine and r.spec.dynamics == "second"
+                and len(r.spec.cues) == 3]  # fmt: skip
+        for scenario in ("rotate-flex", "flex-occlude"):
+            pick = [r for r in full if r.spec.scenario == scenario and r.spec.light == "side"]
+            if pick:
+                figs.append(P.plot_joint_angles(pick[0], folder / f"angles_{scenario}.png"))
+        if not any(f.name.startswith("angles_") for f in figs):
+            figs.append(P.plot_joint_angles(ok[0], folder / "angles.png"))
+        by = summarise(ok, lambda s: s.setting)
+        figs.append(P.plot_stage_times([(r["key"], r["stage_ms"]) for r in by],
+                                       folder / "stages_by_setting.png",
+                                       "time per stage, per tracker setting"))  # fmt: skip
+    if resolution:
+        figs.append(P.plot_stage_times([(f"{r['width']}x{r['height']}", r["stage_ms"])
+                                        for r in resolution], folder / "stages_by_size.png",
+                                       "time per stage, per image size"))  # fmt: skip
+    if length:
+        figs.append(P.plot_length_scaling(length, folder / "length.png"))
+    if real:
+        summaries = [r.summary() for r in real]
+        figs.append(P.plot_real(summaries, folder / "real.png"))
+        figs.append(P.plot_real_per_frame(real, folder / "real_per_frame.png", LOST_PX))
+    log(f"plots: {len(figs)} PNG in {folder}")
+    return figs
+
+
+def _sections(meta, results, resolution, length, real, real_skip, figures, out):
+    m, c, w = meta["machine"], meta["code"], meta["wall_seconds"]
+    modified = ", ".join(c["modified"]) if c.get("modified") else "none"
+    walls = ", ".join(f"{k} {v:.0f} s" for k, v in w.items())
+    head = "\n".join([
+        f"- command: `{meta['command']}`",
+        f"- started: {meta['started']}; wall time: {walls}",
+        f"- code: handtrack {c['handtrack']}, commit `{c['commit']}`; modified tracked files: "
+        f"{modified}",
+        f"- machine: {m['cpu']}, {m['cores']} cores, {m['ram_gb']} GB RAM; {m['os']}; "
+        f"Python {m['python']}, NumPy {m['numpy']}, SciPy {m['scipy']}, OpenCV {m['opencv']}",
+        f"- threads: one (OpenBLAS {'; '.join(meta['threads']['openblas']) or 'not loaded'}, "
+        f"OpenCV {meta['threads']['opencv']}, numba {meta['threads']['numba']})",
+    ])  # fmt: skip
+    sections = [("Run", head)] + suite_sections(results)
+    if resolution:
+        sections.append(("Scaling with image size (rotate-flex, side light, every cue)",
+                         resolution_table(resolution)))  # fmt: skip
+    if length:
+        w_, h_ = length["size"]
+        sections.append((
+            f"Scaling with sequence length ({w_}x{h_}, {length['base_frames']} frames of "
+            f"{length['scenario']} played forwards and backwards)",
+            length_table(length) + f"\n\nThe pipeline keeps about "
+            f"{length['kept_bytes_per_frame']} bytes per tracked frame for poses.json; "
+            f"{length['seconds']:.0f} s for the run.",
+        ))  # fmt: skip
+    if real is not None:
+        summaries = [r.summary() for r in real]
+        sections.append(("Real video: TI1K fingertips against the data set's labels",
+                         real_table(summaries, _real_overall_rows(real))))  # fmt: skip
+    elif real_skip:
+        sections.append(("Real video", f"Skipped: {real_skip}."))
+    if figures:
+        sections.append(("Figures", "\n".join(f"![{f.stem}]({f.relative_to(out)})"
+                                              for f in figures)))  # fmt: skip
+    return sections

@@ -1,0 +1,247 @@
+"""The benchmark's figures (PNG, matplotlib's Agg backend).
+
+matplotlib is an optional dependency (the ``[viz]`` and ``[dev]`` extras): it is imported
+only when a figure is drawn, and :func:`have_matplotlib` tells the caller whether to try.
+Every function writes one small PNG and returns its path.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+
+from ..model import DOF_NAMES, JOINT_NAMES
+from .suite import STAGES, RunResult
+
+__all__ = [
+    "have_matplotlib",
+    "plot_error_per_frame",
+    "plot_joint_angles",
+    "plot_length_scaling",
+    "plot_per_joint",
+    "plot_real",
+    "plot_real_per_frame",
+    "plot_stage_times",
+]
+
+_DPI = 80
+
+
+def have_matplotlib() -> bool:
+    """Whether matplotlib can be imported."""
+    return importlib.util.find_spec("matplotlib") is not None
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, path: Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=_DPI, bbox_inches="tight")
+    _plt().close(fig)
+    return path
+
+
+def _headline(results: list[RunResult]) -> list[RunResult]:
+    """Runs with refinement and second-order dynamics (the cue-set comparison)."""
+    sel = [r for r in results if r.spec.refine and r.spec.dynamics == "second"
+           and r.evaluation is not None]  # fmt: skip
+    return sel or [r for r in results if r.evaluation is not None]
+
+
+def plot_error_per_frame(results: list[RunResult], path: str | Path) -> Path:
+    """MPJPE of every frame, one panel per sequence, one line per cue set."""
+    plt = _plt()
+    runs = _headline(results)
+    seqs = list(dict.fromkeys(r.spec.sequence for r in runs))
+    ncol = min(len(seqs), 5)
+    nrow = int(np.ceil(len(seqs) / ncol))
+    fig, axes = plt.subplots(nrow, ncol, figsize=(3.0 * ncol, 2.4 * nrow), squeeze=False,
+                             sharey=True)  # fmt: skip
+    for ax, seq in zip(axes.ravel(), seqs, strict=False):
+        for r in runs:
+            if r.spec.sequence == seq:
+                ax.plot(r.evaluation.per_frame_mm, lw=1.2, label=r.spec.setting)
+        ax.set_title(seq.rsplit("/", 1)[0], fontsize=9)
+        ax.grid(alpha=0.3)
+    for ax in axes.ravel()[len(seqs) :]:
+        ax.axis("off")
+    for ax in axes[:, 0]:
+        ax.set_ylabel("MPJPE (mm)")
+    for ax in axes[-1]:
+        ax.set_xlabel("frame")
+    handles, labels = axes.ravel()[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=3, fontsize=8, frameon=False,
+               bbox_to_anchor=(0.5, -0.04))  # fmt: skip
+    fig.tight_layout(rect=(0, 0.05, 1, 1))
+    return _save(fig, path)
+
+
+def plot_per_joint(results: list[RunResult], path: str | Path) -> Path:
+    """Per-joint 3D error averaged over the sequences, grouped bars per cue set."""
+    plt = _plt()
+    runs = _headline(results)
+    settings = list(dict.fromkeys(r.spec.setting for r in runs))
+    fig, ax = plt.subplots(figsize=(10, 3.6))
+    width = 0.8 / max(len(settings), 1)
+    x = np.arange(len(JOINT_NAMES))
+    for i, s in enumerate(settings):
+        pj = np.array([[r.evaluation.per_joint_mm[j] for j in JOINT_NAMES]
+                       for r in runs if r.spec.setting == s])  # fmt: skip
+        ax.bar(x + (i - (len(settings) - 1) / 2) * width, pj.mean(axis=0), width, label=s)
+    ax.set_xticks(x, JOINT_NAMES, rotation=60, ha="right", fontsize=8)
+    ax.set_ylabel("mean 3D error (mm)")
+    ax.grid(axis="y", alpha=0.3)
+    ax.legend(fontsize=8, frameon=False)
+    ax.set_title("per-joint error, camera space, mean over the sequences", fontsize=10)
+    return _save(fig, path)
+
+
+#: DOF plotted by :func:`plot_joint_angles`.
+ANGLE_DOFS = ("global_ry", "global_rz", "index_mcp_flex", "index_pip_flex",
+              "ring_mcp_flex", "little_mcp_flex")  # fmt: skip
+
+
+def plot_joint_angles(result: RunResult, path: str | Path, dofs: tuple = ANGLE_DOFS) -> Path:
+    """Tracked joint angles against the ground truth over one run, degrees."""
+    plt = _plt()
+    q, g = np.degrees(result.q), np.degrees(result.q_gt)
+    ncol = 3
+    nrow = int(np.ceil(len(dofs) / ncol))
+    fig, axes = plt.subplots(nrow, ncol, figsize=(3.2 * ncol, 2.3 * nrow), squeeze=False)
+    for ax, name in zip(axes.ravel(), dofs, strict=False):
+        d = DOF_NAMES.index(name)
+        ax.plot(g[:, d], "k-", lw=1.5, label="ground truth")
+        ax.plot(q[:, d], "C3--", lw=1.2, label="tracked")
+        ax.set_title(name, fontsize=9)
+        ax.grid(alpha=0.3)
+    for ax in axes.ravel()[len(dofs) :]:
+        ax.axis("off")
+    for ax in axes[:, 0]:
+        ax.set_ylabel("degrees")
+    axes[0, 0].legend(fontsize=7, frameon=False)
+    fig.suptitle(f"{result.spec.sequence}: {result.spec.setting}", fontsize=10)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_stage_times(rows: list[tuple[str, dict]], path: str | Path, title: str = "") -> Path:
+    """Stacked bars of milliseconds per frame by stage.
+
+    Parameters
+    ----------
+    rows : list of (label, stage_ms)
+        ``stage_ms`` as :func:`handtrack.bench.suite.stage_breakdown` returns.
+    """
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(max(4.0, 1.3 * len(rows) + 2), 3.6))
+    x = np.arange(len(rows))
+    bottom = np.zeros(len(rows))
+    for key, label in STAGES:
+        v = np.array([ms.get(key, 0.0) for _, ms in rows])
+        ax.bar(x, v, 0.6, bottom=bottom, label=label)
+        bottom += v
+    ax.set_xticks(x, [lab for lab, _ in rows], rotation=20, ha="right", fontsize=8)
+    ax.set_ylabel("ms per frame (one core)")
+    ax.grid(axis="y", alpha=0.3)
+    ax.legend(fontsize=8, frameon=False, loc="upper left", bbox_to_anchor=(1.0, 1.0))
+    if title:
+        ax.set_title(title, fontsize=10)
+    return _save(fig, path)
+
+
+def plot_length_scaling(length: dict, path: str | Path) -> Path:
+    """Time per frame, memory and error per block along the long looped sequence."""
+    plt = _plt()
+    b = length["blocks"]
+    n = np.array([r["frames"] for r in b])
+    fig, axes = plt.subplots(1, 3, figsize=(11, 3.0))
+    axes[0].plot(n, [r["block_ms"] for r in b], "C0.-", ms=3)
+    axes[0].set_ylabel(f"ms per frame (blocks of {length['block']})")
+    axes[1].plot(n, [r["rss_mb"] for r in b], "C1.-", ms=3)
+    axes[1].set_ylabel("resident memory (MB)")
+    axes[2].plot(n, [r["block_mpjpe_mm"] for r in b], "C3.-", ms=3)
+    axes[2].set_ylabel("MPJPE over the block (mm)")
+    for ax in axes:
+        ax.set_xlabel("frames tracked")
+        ax.grid(alpha=0.3)
+        if n.max() >= 1000:
+            ax.set_xscale("log")
+    w, h = length["size"]
+    fig.suptitle(f"{length['scenario']}/{length['light']}, {w}x{h}, {length['base_frames']} "
+                 "frames played forwards and backwards", fontsize=10)  # fmt: skip
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_real(summaries: list[dict], path: str | Path) -> Path:
+    """Median fingertip error per TI1K clip, the tracker beside MediaPipe."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(10, 3.4))
+    x = np.arange(len(summaries))
+    series = [("track_thumb_median_px", "tracker, thumb tip", "C3", None),
+              ("track_index_median_px", "tracker, index tip", "C1", None),
+              ("mp_thumb_median_px", "MediaPipe, thumb tip", "C0", "//"),
+              ("mp_index_median_px", "MediaPipe, index tip", "C2", "//")]  # fmt: skip
+    width = 0.2
+    for i, (key, label, color, hatch) in enumerate(series):
+        v = np.array([s[key] for s in summaries], float)
+        ax.bar(x + (i - 1.5) * width, np.nan_to_num(v, nan=1.0), width, label=label,
+               color=color, hatch=hatch, alpha=0.85)  # fmt: skip
+    ax.set_xticks(x, [s["clip"] for s in summaries], rotation=30, ha="right", fontsize=8)
+    ax.set_ylabel("median error vs label (px)")
+    ax.set_yscale("log")
+    ax.set_ylim(bottom=1.0)
+    ax.grid(axis="y", alpha=0.3)
+    ax.legend(fontsize=8, frameon=False, ncol=2)
+    ax.set_title("TI1K fingertips: 640x480, labels of the data set", fontsize=10)
+    return _save(fig, path)
+
+
+def plot_real_per_frame(results: list, path: str | Path, lost_px: float = 50.0) -> Path:
+    """Fingertip error of every frame of every TI1K clip, tracker and MediaPipe.
+
+    Parameters
+    ----------
+    results : list of RealClipResult
+    lost_px : float
+        Drawn as a dotted line (the lost-frame threshold).
+    """
+    plt = _plt()
+    ncol = 4
+    nrow = int(np.ceil(len(results) / ncol))
+    fig, axes = plt.subplots(nrow, ncol, figsize=(2.8 * ncol, 2.1 * nrow), squeeze=False,
+                             sharey=True)  # fmt: skip
+    for ax, r in zip(axes.ravel(), results, strict=False):
+        if len(r.index):
+            err = np.where(np.isfinite(r.err_px), r.err_px, np.nan)
+            ax.plot(r.index, err[:, 1], "C1-", lw=1.2, label="tracker, index")
+            ax.plot(r.index, err[:, 0], "C3--", lw=1.0, label="tracker, thumb")
+            ax.plot(r.index, r.mp_err_px[:, 1], "C2-", lw=0.8, alpha=0.8, label="MediaPipe, index")
+            ax.plot(r.index, r.mp_err_px[:, 0], "C0--", lw=0.8, alpha=0.8,
+                    label="MediaPipe, thumb")  # fmt: skip
+        ax.axhline(lost_px, color="k", ls=":", lw=0.8)
+        ax.set_yscale("log")
+        ax.set_ylim(0.5, 1000)
+        ax.set_title(r.name + (" (failed)" if r.error else ""), fontsize=9)
+        ax.grid(alpha=0.3)
+    for ax in axes.ravel()[len(results) :]:
+        ax.axis("off")
+    for ax in axes[:, 0]:
+        ax.set_ylabel("error vs label (px)")
+    for ax in axes[-1]:
+        ax.set_xlabel("frame")
+    handles, labels = axes.ravel()[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=4, fontsize=8, frameon=False,
+               bbox_to_anchor=(0.5, -0.03))  # fmt: skip
+    fig.tight_layout(rect=(0, 0.04, 1, 1))
+    return _save(fig, path)

@@ -1,0 +1,252 @@
+"""The benchmark's Markdown tables and JSON file.
+
+Pure functions from results to text; :func:`write_report` writes ``bench.md`` and
+``bench.json`` into the output folder. The JSON holds every figure of every run (the
+Markdown is a digest of it); NaN and infinity are written as ``null``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from ..io import write_json
+from ..metrics import LOST_MM
+from .real import LOST_PX
+from .suite import CUE_SETS, STAGES, RunResult, RunSpec, summarise
+
+__all__ = [
+    "STAGE_NOTE",
+    "accuracy_table",
+    "json_ready",
+    "length_table",
+    "markdown_table",
+    "pivot_table",
+    "real_table",
+    "resolution_table",
+    "runs_table",
+    "speed_table",
+    "suite_sections",
+    "write_report",
+]
+
+
+def _f(v, digits: int = 1) -> str:
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "-"
+    return f"{v:.{digits}f}"
+
+
+def markdown_table(header: list[str], rows: list[list[str]], align: str | None = None) -> str:
+    """A Markdown table; ``align`` is one of ``l``/``r`` per column (default: l then r)."""
+    align = align or "l" + "r" * (len(header) - 1)
+    widths = [max(len(str(c)) for c in col) for col in zip(header, *rows, strict=True)]
+
+    def line(cells):
+        return "| " + " | ".join(str(c).ljust(w) for c, w in zip(cells, widths, strict=True)) + " |"
+
+    rule = "|" + "|".join(("-" * (w + 1) + ":") if a == "r" else ("-" * (w + 2))
+                          for w, a in zip(widths, align, strict=True)) + "|"  # fmt: skip
+    return "\n".join([line(header), rule] + [line(r) for r in rows])
+
+
+def accuracy_table(rows: list[dict], key_name: str = "tracker setting") -> str:
+    """Accuracy of :func:`~handtrack.bench.suite.summarise` rows (means over sequences)."""
+    header = [key_name, "runs", "MPJPE cam (mm)", "MPJPE root-rel (mm)", "2D (px)",
+              "PCK AUC 20-50", "jitter (GT) mm/f^2", f"lost (>{LOST_MM:.0f} mm)"]  # fmt: skip
+    body = []
+    for r in rows:
+        runs = f"{r['runs']}" + (f" ({r['failed']} failed)" if r["failed"] else "")
+        body.append([r["key"], runs, _f(r["mpjpe_mm"]), _f(r["mpjpe_rr_mm"]), _f(r["err2d_px"]),
+                     _f(r["pck_auc"], 3), f"{_f(r['jitter'], 2)} ({_f(r['jitter_gt'], 2)})",
+                     f"{r['lost_frames']}/{r['frames']}"])  # fmt: skip
+    return markdown_table(header, body)
+
+
+def speed_table(rows: list[tuple[str, dict]], key_name: str = "tracker setting") -> str:
+    """Milliseconds per frame by stage and frames per second, one row per (label, stage_ms)."""
+    header = [key_name] + [f"{lab} (ms)" for _, lab in STAGES] + ["total (ms)", "fps"]
+    body = []
+    for label, ms in rows:
+        total = ms.get("total", float("nan"))
+        fps = 1e3 / total if total and math.isfinite(total) and total > 0 else float("nan")
+        body.append([label] + [_f(ms.get(k)) for k, _ in STAGES] + [_f(total), _f(fps)])
+    return markdown_table(header, body)
+
+
+def pivot_table(
+    results: list[RunResult],
+    metric: str,
+    cols: Callable[[RunSpec], str],
+    rows: Callable[[RunSpec], str] = lambda s: s.sequence,
+    keep: Callable[[RunSpec], bool] = lambda s: True,
+    digits: int = 1,
+    corner: str = "sequence",
+) -> str:
+    """One metric of :class:`~handtrack.metrics.Evaluation` as a rows x columns table.
+
+    A last row gives each column's mean over the rows.
+    """
+    sel = [r for r in results if keep(r.spec)]
+    row_keys = list(dict.fromkeys(rows(r.spec) for r in sel))
+    col_keys = list(dict.fromkeys(cols(r.spec) for r in sel))
+    cell: dict = {}
+    for r in sel:
+        v = float("nan") if r.evaluation is None else getattr(r.evaluation, metric)
+        cell.setdefault((rows(r.spec), cols(r.spec)), []).append(v)
+    body = []
+    for rk in row_keys:
+        body.append([rk] + [_f(np.mean(cell[(rk, ck)]) if (rk, ck) in cell else None, digits)
+                            for ck in col_keys])  # fmt: skip
+    means = []
+    for ck in col_keys:
+        vals = [np.mean(cell[(rk, ck)]) for rk in row_keys if (rk, ck) in cell]
+        means.append(_f(float(np.mean(vals)) if vals else None, digits))
+    body.append(["**mean**"] + means)
+    return markdown_table([corner] + col_keys, body)
+
+
+def runs_table(results: list[RunResult]) -> str:
+    """Every run: sequence, setting, the headline metrics and fps."""
+    header = ["sequence", "setting", "frames", "MPJPE cam", "root-rel", "2D px", "AUC",
+              "jitter", "lost", "fps"]  # fmt: skip
+    body = []
+    for r in results:
+        ev = r.evaluation
+        if ev is None:
+            body.append([r.spec.sequence, r.spec.setting, "-", f"failed: {r.error}"] + ["-"] * 6)
+            continue
+        body.append([r.spec.sequence, r.spec.setting, str(ev.frames), _f(ev.mpjpe_mm),
+                     _f(ev.mpjpe_rr_mm), _f(ev.err2d_px), _f(ev.pck_auc, 3), _f(ev.jitter, 2),
+                     str(ev.lost_frames), _f(r.fps)])  # fmt: skip
+    return markdown_table(header, body, "ll" + "r" * 8)
+
+
+def resolution_table(rows: list[dict]) -> str:
+    """Cost per frame by stage at each image size."""
+    table = speed_table([(f"{r['width']}x{r['height']}", r["stage_ms"]) for r in rows],
+                        key_name="image size")  # fmt: skip
+    acc = markdown_table(
+        ["image size", "frames", "MPJPE cam (mm)", "2D (px)", "px ratio vs 320x240"],
+        [[f"{r['width']}x{r['height']}", str(r["frames"]), _f(r["mpjpe_mm"]), _f(r["err2d_px"]),
+          _f(r["width"] * r["height"] / (320 * 240), 0)] for r in rows],
+    )  # fmt: skip
+    return table + "\n\n" + acc
+
+
+def length_table(length: dict) -> str:
+    """Time per frame, memory and error at each checkpoint of the long sequence."""
+    header = ["frames tracked", f"ms/frame (last {length['block']})",
+              "ms/frame (mean so far)", "RSS (MB)", "peak RSS (MB)", "MPJPE last block (mm)",
+              "2D last block (px)"]  # fmt: skip
+    body = [[f"{p['frames']:,}", _f(p["block_ms"]), _f(p["mean_ms"]), _f(p["rss_mb"], 0),
+             _f(p["peak_rss_mb"], 0), _f(p["block_mpjpe_mm"]), _f(p["block_err2d_px"])]
+            for p in length["points"]]  # fmt: skip
+    return markdown_table(header, body)
+
+
+def real_table(summaries: list[dict], overall: list[dict]) -> str:
+    """Fingertip errors per TI1K clip and pooled, beside MediaPipe's."""
+    header = ["clip", "hand", "frames", "thumb med/mean (px)", "index med/mean (px)",
+              "MediaPipe thumb med/mean", "MediaPipe index med/mean",
+              f"lost (>{LOST_PX:.0f} px)", "MediaPipe >50 px / missing", "fps"]  # fmt: skip
+
+    def row(s, bold=False):
+        name = f"**{s['clip']}**" if bold else s["clip"]
+        if s.get("error"):
+            return [name, s["hand"], "0", f"failed: {s['error']}", "-", "-", "-",
+                    f"{s['lost']}/{s['expected']}", "-", "-"]  # fmt: skip
+        return [name, s["hand"], str(s["frames"]),
+                f"{_f(s['track_thumb_median_px'])} / {_f(s['track_thumb_mean_px'])}",
+                f"{_f(s['track_index_median_px'])} / {_f(s['track_index_mean_px'])}",
+                f"{_f(s['mp_thumb_median_px'])} / {_f(s['mp_thumb_mean_px'])}",
+                f"{_f(s['mp_index_median_px'])} / {_f(s['mp_index_mean_px'])}",
+                f"{s['lost']}/{s['expected']}", f"{s['mp_over']} / {s['mp_missing']}",
+                _f(s["fps"])]  # fmt: skip
+
+    body = [row(s) for s in summaries] + [row(s, True) for s in overall]
+    return markdown_table(header, body, "ll" + "r" * 8)
+
+
+def json_ready(obj):
+    """Numbers, lists and dicts only; NaN/inf -> None, numpy scalars and arrays converted."""
+    if isinstance(obj, dict):
+        return {str(k): json_ready(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_ready(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return json_ready(obj.tolist())
+    if isinstance(obj, (np.bool_, bool)):
+        return bool(obj)
+    if isinstance(obj, (np.integer, int)):
+        return int(obj)
+    if isinstance(obj, (np.floating, float)):
+        return float(obj) if math.isfinite(obj) else None
+    if obj is None or isinstance(obj, str):
+        return obj
+    return str(obj)
+
+
+#: What each column of the speed tables covers.
+STAGE_NOTE = (
+    "image cues = the tracker's `cues` timer (edge search along the model contours, "
+    "Lucas-Kanade flow, Eq. 9 rows); forces+dynamics = its `solve` timer (the cue "
+    "rows/forces and the implicit dynamics step with the joint-limit procedure: one timer "
+    "for both); rendering = `render` (visibility, contours); refinement = `refine` (the "
+    "Sec. 6 step, first frames only, averaged over all frames); frame I/O = decoding each "
+    "frame, timed by the harness; other = the rest of each frame's wall time (prediction, "
+    "intensity monitor, kinematics, convergence test). One thread, no overlay drawn; the "
+    "initial fit is excluded."
+)
+
+
+def _headline(spec: RunSpec) -> bool:
+    return spec.refine and spec.dynamics == "second"
+
+
+def suite_sections(results: list[RunResult]) -> list[tuple[str, str]]:
+    """The suite's Markdown sections: (title, body)."""
+    by_setting = summarise(results, lambda s: s.setting)
+    out = [
+        ("Synthetic suite: every tracker setting (mean over the sequences)",
+         accuracy_table(by_setting)),
+        ("Speed per tracker setting (ms per frame, one core)",
+         speed_table([(r["key"], r["stage_ms"]) for r in by_setting]) + "\n\n" + STAGE_NOTE),
+    ]  # fmt: skip
+    if len({r.spec.light for r in results}) > 1:
+        by_light = summarise(results, lambda s: f"{s.light} light: {s.setting}")
+        out.append(("Per light", accuracy_table(by_light, "light: setting")))
+    out += [
+        ("MPJPE (mm) per sequence and cue set (refinement on, second order)",
+         pivot_table(results, "mpjpe_mm", cols=lambda s: "+".join(s.cues), keep=_headline)),
+        ("Root-relative MPJPE (mm) per sequence and cue set (refinement on, second order)",
+         pivot_table(results, "mpjpe_rr_mm", cols=lambda s: "+".join(s.cues), keep=_headline)),
+        ("2D error (px) per sequence and cue set (refinement on, second order)",
+         pivot_table(results, "err2d_px", cols=lambda s: "+".join(s.cues), keep=_headline)),
+        ("MPJPE (mm) per sequence: refinement and dynamics order, every cue",
+         pivot_table(results, "mpjpe_mm", cols=lambda s: s.setting.split(", ", 1)[1],
+                     keep=lambda s: tuple(s.cues) == CUE_SETS[-1])),
+        ("Every run", runs_table(results)),
+    ]  # fmt: skip
+    return out
+
+
+def write_report(out: str | Path, payload: dict, sections: list[tuple[str, str]],
+                 title: str = "handtrack bench") -> tuple[Path, Path]:  # fmt: skip
+    """Write ``out/bench.json`` (``payload``) and ``out/bench.md`` (``sections``).
+
+    Returns
+    -------
+    (json_path, md_path)
+    """
+    out = Path(out)
+    json_path = write_json(out / "bench.json", json_ready(payload))
+    lines = [f"# {title}", ""]
+    for head, body in sections:
+        lines += [f"## {head}", "", body.rstrip(), ""]
+    md_path = out / "bench.md"
+    md_path.write_text("\n".join(lines))
+    return json_path, md_path

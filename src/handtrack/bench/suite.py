@@ -1,0 +1,450 @@
+"""The synthetic scenario suite: a matrix of tracking runs against ground truth.
+
+Each run is one synthetic sequence (scenario, light, seed, frame count, image size; a
+:class:`~handtrack.synth.SynthConfig`) tracked with one tracker setting (cue set, shape
+refinement on or off, first- or second-order dynamics; a
+:class:`~handtrack.tracker.TrackerConfig` built from the tracker's own defaults, so the
+suite measures whatever the tracker currently is). Sequences are synthesised once into a
+cache folder and read back from PNG like any user's frames; the tracker is deterministic,
+so the accuracy figures of a run are exactly reproducible (the speed figures are not:
+they depend on the machine's load).
+
+Stages
+------
+The tracker times ``render``, ``cues``, ``solve`` and ``refine`` itself
+(:attr:`handtrack.tracker.FrameResult.timings`); this module times the frame reads and
+takes the rest of each frame's wall time as ``other``. The names the report uses:
+
+================  ==========  ===================================================
+report            tracker     what it covers
+================  ==========  ===================================================
+image cues        cues        Canny edge search along the model contours, Lucas-Kanade
+                              flow, the Eq. (9) shading rows
+forces+dynamics   solve       the cue rows/forces ``(J_p J)^T W f_2d`` and the implicit
+                              dynamics step with the joint-limit procedure (one timer
+                              for both in the tracker)
+rendering         render      model depth/visibility and occluding contours
+refinement        refine      the Sec. 6 shape-refinement step (first frames only)
+frame I/O         (here)      decoding the PNG or video frame
+other             (here)      the rest: prediction, intensity monitor, forward
+                              kinematics, convergence test, results
+================  ==========  ===================================================
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from ..io import FrameSource, open_frames
+from ..metrics import Evaluation, evaluate
+from ..pipeline import TrackRun, track_sequence
+from ..synth import SCENARIOS, SynthConfig, SyntheticSequence, synthesize, write_sequence
+from ..tracker import TrackerConfig
+
+__all__ = [
+    "CUE_SETS",
+    "LIGHTS",
+    "STAGES",
+    "RunResult",
+    "RunSpec",
+    "SequenceCache",
+    "TimedFrames",
+    "full_matrix",
+    "quick_matrix",
+    "run_one",
+    "run_suite",
+    "stage_breakdown",
+    "summarise",
+]
+
+#: The cue sets compared: edges; edges + flow; edges + flow + shading.
+CUE_SETS = (("edges",), ("edges", "flow"), ("edges", "flow", "shading"))
+LIGHTS = ("top", "side")
+#: (key in :func:`stage_breakdown`, label in the report), in report order.
+STAGES = (
+    ("cues", "image cues"),
+    ("solve", "forces+dynamics"),
+    ("render", "rendering"),
+    ("refine", "refinement"),
+    ("io", "frame I/O"),
+    ("other", "other"),
+)
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run of the suite: a synthetic sequence and a tracker setting.
+
+    Attributes
+    ----------
+    scenario : str
+        One of :data:`handtrack.synth.SCENARIOS`.
+    light : {"top", "side"}
+    cues : tuple of str
+    refine : bool
+        Shape refinement over the tracker's default ``refine_frames``, or none.
+    dynamics : {"second", "first"}
+    seed : int
+    frames : int or None
+        None for the scenario's default length.
+    size : tuple of int
+        Image (width, height), px.
+    shape_error : float
+        Fraction by which the true hand differs from the model (SynthConfig).
+    """
+
+    scenario: str
+    light: str
+    cues: tuple = CUE_SETS[-1]
+    refine: bool = True
+    dynamics: str = "second"
+    seed: int = 0
+    frames: int | None = None
+    size: tuple = (640, 480)
+    shape_error: float = 0.1
+
+    def synth_config(self) -> SynthConfig:
+        """The sequence's :class:`SynthConfig` (every other option at its default)."""
+        w, h = self.size
+        return SynthConfig(scenario=self.scenario, seed=self.seed, frames=self.frames,
+                           width=int(w), height=int(h), light=self.light,
+                           shape_error=self.shape_error)  # fmt: skip
+
+    def tracker_config(self, base: TrackerConfig | None = None) -> TrackerConfig:
+        """The tracker defaults (or ``base``) with this run's cues, refinement, dynamics."""
+        base = base or TrackerConfig()
+        return replace(base, cues=tuple(self.cues), dynamics=self.dynamics,
+                       refine_frames=base.refine_frames if self.refine else 0)  # fmt: skip
+
+    @property
+    def setting(self) -> str:
+        """The tracker setting, e.g. ``"edges+flow+shading, refine, 2nd"``."""
+        order = "2nd" if self.dynamics == "second" else "1st"
+        return f"{'+'.join(self.cues)}, {'refine' if self.refine else 'no refine'}, {order}"
+
+    @property
+    def sequence(self) -> str:
+        """The sequence, e.g. ``"rotate-flex/side/s0"``."""
+        return f"{self.scenario}/{self.light}/s{self.seed}"
+
+    def to_dict(self) -> dict:
+        """A JSON-ready dict."""
+        d = asdict(self)
+        d["cues"], d["size"] = list(self.cues), list(self.size)
+        d["setting"], d["sequence"] = self.setting, self.sequence
+        return d
+
+
+def full_matrix(
+    scenarios: Iterable[str] = SCENARIOS,
+    lights: Iterable[str] = LIGHTS,
+    seeds: Iterable[int] = (0,),
+    frames: int | None = None,
+    size: tuple = (640, 480),
+) -> list[RunSpec]:
+    """Every scenario x light x seed x cue set x refinement x dynamics order."""
+    return [
+        RunSpec(sc, li, cues, refine, dyn, seed, frames, tuple(size))
+        for sc in scenarios for li in lights for seed in seeds for cues in CUE_SETS
+        for refine in (True, False) for dyn in ("second", "first")
+    ]  # fmt: skip
+
+
+def quick_matrix(frames: int = 24, size: tuple = (320, 240)) -> list[RunSpec]:
+    """The ``--quick`` subset.
+
+    rotate-flex and flex-occlude under the side light: the three cue sets with
+    refinement and second-order dynamics, plus every cue without refinement and every
+    cue with first-order dynamics.
+    """
+    specs = []
+    for sc in ("rotate-flex", "flex-occlude"):
+        base = RunSpec(sc, "side", frames=frames, size=tuple(size))
+        specs += [replace(base, cues=c) for c in CUE_SETS]
+        specs += [replace(base, refine=False), replace(base, dynamics="first")]
+    return specs
+
+
+# ---------------------------------------------------------------------- sequences
+def _synth_fingerprint() -> str:
+    """A hash of the code that draws synthetic frames (so a stale cache is redrawn)."""
+    root = Path(__file__).resolve().parents[1]
+    files = sorted((root / "synth").glob("*.py")) + sorted((root / "render").glob("*.py"))
+    files += [root / "kinematics.py", root / "camera.py", root / "model.py",
+              root / "data" / "hand_default.json"]  # fmt: skip
+    h = hashlib.sha256()
+    for f in files:
+        if f.is_file():
+            h.update(f.name.encode())
+            h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
+class SequenceCache:
+    """Synthetic sequences written once to ``root`` and reused.
+
+    A folder ``root/<scenario>-<light>-s<seed>-<W>x<H>-f<frames>-e<shape error>`` holds
+    the files of :func:`handtrack.synth.write_sequence` plus ``synth.json``: the
+    configuration and a hash of the synthesis code. A folder whose ``synth.json``
+    differs is redrawn.
+
+    Parameters
+    ----------
+    root : path
+    log : callable, optional
+        Receives one line per sequence drawn.
+    """
+
+    def __init__(self, root: str | Path, log: Callable[[str], None] | None = None):
+        self.root = Path(root)
+        self.log = log or (lambda msg: None)
+        self._seqs: dict = {}
+        self._fingerprint = _synth_fingerprint()
+        self.synth_seconds = 0.0
+
+    @staticmethod
+    def key(cfg: SynthConfig) -> str:
+        """Folder name of a configuration."""
+        frames = "default" if cfg.frames is None else str(cfg.frames)
+        return (f"{cfg.scenario}-{cfg.light}-s{cfg.seed}-{cfg.width}x{cfg.height}-f{frames}"
+                f"-e{cfg.shape_error:g}")  # fmt: skip
+
+    def get(self, cfg: SynthConfig) -> tuple[SyntheticSequence, Path]:
+        """The sequence (ground truth in memory) and its folder on disk."""
+        if cfg in self._seqs:
+            return self._seqs[cfg]
+        seq = synthesize(cfg)
+        folder = self.root / self.key(cfg)
+        stamp = folder / "synth.json"
+        want = {"config": asdict(cfg), "code": self._fingerprint}
+        try:
+            have = json.loads(stamp.read_text())
+        except (OSError, json.JSONDecodeError):
+            have = None
+        n_files = len(list((folder / "frames").glob("*.png"))) if have == want else -1
+        if n_files != len(seq):
+            t0 = time.perf_counter()
+            write_sequence(seq, folder, force=True)
+            stamp.write_text(json.dumps(want, indent=1) + "\n")
+            dt = time.perf_counter() - t0
+            self.synth_seconds += dt
+            self.log(f"  drew {self.key(cfg)}: {len(seq)} frames in {dt:.1f} s")
+        self._seqs[cfg] = (seq, folder)
+        return seq, folder
+
+
+# ---------------------------------------------------------------------- timing
+class TimedFrames(FrameSource):
+    """A :class:`FrameSource` that records how long each frame takes to read.
+
+    Parameters
+    ----------
+    src : FrameSource
+        The frames to pass through.
+
+    Attributes
+    ----------
+    read_ms : list of (int, float)
+        ``(index, milliseconds)`` of every frame yielded.
+    """
+
+    def __init__(self, src: FrameSource):
+        super().__init__(src.path, src.kind, src.files, src._first, src.fps)
+        self._src = src
+        self.read_ms: list[tuple[int, float]] = []
+
+    def __len__(self) -> int:
+        return len(self._src)
+
+    def __iter__(self) -> Iterator[tuple[int, np.ndarray]]:
+        it = iter(self._src)
+        while True:
+            t0 = time.perf_counter()
+            try:
+                index, image = next(it)
+            except StopIteration:
+                return
+            self.read_ms.append((index, 1e3 * (time.perf_counter() - t0)))
+            yield index, image
+
+
+def stage_breakdown(run: TrackRun, frames: TimedFrames) -> dict:
+    """Milliseconds per tracked frame of each stage of :data:`STAGES`, and ``total``.
+
+    The initial fit and its frame are excluded (as in :attr:`TrackRun.seconds`);
+    ``other`` is the frame's wall time not covered by the timed stages.
+    """
+    n = len(run.results) - 1
+    if n < 1:
+        return {k: float("nan") for k, _ in STAGES} | {"total": float("nan")}
+    first, last = run.results[0].index, run.results[-1].index
+    sums = {k: 0.0 for k in ("render", "cues", "solve", "refine")}
+    for r in run.results[1:]:
+        for k, v in r.timings.items():
+            sums[k] = sums.get(k, 0.0) + v
+    io = sum(ms for i, ms in frames.read_ms if first < i <= last)
+    out = {k: sums.get(k, 0.0) / n for k in ("cues", "solve", "render", "refine")}
+    out["io"] = io / n
+    out["total"] = 1e3 * run.seconds / n
+    out["other"] = max(out["total"] - sum(out[k] for k, _ in STAGES if k != "other"), 0.0)
+    return out
+
+
+# ---------------------------------------------------------------------- runs
+@dataclass
+class RunResult:
+    """The outcome of one run of the suite.
+
+    Attributes
+    ----------
+    spec : RunSpec
+    evaluation : Evaluation or None
+        None when the run failed.
+    stage_ms : dict
+        Milliseconds per tracked frame by stage (:func:`stage_breakdown`).
+    fps : float
+        Tracked frames per second (initial fit excluded).
+    init_rms_px : float
+    err2d_per_frame : list of float
+        Mean 2D keypoint error of each frame, px.
+    q, q_gt : ndarray, shape (T, 26), or None
+        Tracked and true poses (kept for the plots, not written to JSON).
+    error : str or None
+        Why the run failed.
+    """
+
+    spec: RunSpec
+    evaluation: Evaluation | None
+    stage_ms: dict = field(default_factory=dict)
+    fps: float = float("nan")
+    init_rms_px: float = float("nan")
+    err2d_per_frame: list = field(default_factory=list)
+    q: np.ndarray | None = None
+    q_gt: np.ndarray | None = None
+    error: str | None = None
+
+    def to_dict(self) -> dict:
+        """A JSON-ready dict (without the pose arrays)."""
+        return {
+            "spec": self.spec.to_dict(),
+            "evaluation": None if self.evaluation is None else self.evaluation.to_dict(),
+            "stage_ms": self.stage_ms,
+            "fps": self.fps,
+            "init_rms_px": self.init_rms_px,
+            "err2d_per_frame": self.err2d_per_frame,
+            "error": self.error,
+        }
+
+
+def run_one(spec: RunSpec, cache: SequenceCache, base: TrackerConfig | None = None) -> RunResult:
+    """Synthesise (or reuse) the sequence of ``spec``, track it and evaluate.
+
+    A run that raises is returned with ``error`` set rather than stopping the suite.
+    """
+    seq, folder = cache.get(spec.synth_config())
+    frames = TimedFrames(open_frames(folder / "frames"))
+    try:
+        run = track_sequence(frames, seq.camera, seq.init, spec.tracker_config(base))
+    except Exception as err:  # noqa: BLE001 - a benchmark reports a failed run and goes on
+        return RunResult(spec, None, error=f"{type(err).__name__}: {err}")
+    gt = seq.groundtruth
+    idx = run.poses.index
+    ev = evaluate(run.poses.joints3d, gt.joints3d[idx], run.poses.joints2d, gt.joints2d[idx])
+    e2d = np.linalg.norm(run.poses.joints2d - gt.joints2d[idx], axis=-1).mean(axis=1)
+    return RunResult(
+        spec, ev, stage_breakdown(run, frames), run.fps, run.init_rms_px,
+        [float(v) for v in e2d], run.poses.q.copy(), gt.q[idx].copy(),
+    )  # fmt: skip
+
+
+def run_suite(
+    specs: list[RunSpec],
+    cache: SequenceCache,
+    base: TrackerConfig | None = None,
+    log: Callable[[str], None] | None = None,
+    warmup: bool = True,
+) -> list[RunResult]:
+    """Run every spec in order.
+
+    Parameters
+    ----------
+    specs : list of RunSpec
+    cache : SequenceCache
+    base : TrackerConfig, optional
+        Tracker settings other than cues/refinement/dynamics (default: the defaults).
+    log : callable, optional
+        Receives one line per run.
+    warmup : bool
+        First track 3 frames of the first sequence untimed (loads numba's compiled
+        kernels and the OpenCV/FFmpeg code paths, which would otherwise count against
+        the first run's speed).
+    """
+    log = log or (lambda msg: None)
+    if warmup and specs:
+        seq, folder = cache.get(specs[0].synth_config())
+        track_sequence(folder / "frames", seq.camera, seq.init,
+                       specs[0].tracker_config(base), max_frames=3)  # fmt: skip
+    results = []
+    for i, spec in enumerate(specs, 1):
+        r = run_one(spec, cache, base)
+        results.append(r)
+        if r.evaluation is None:
+            log(f"[{i}/{len(specs)}] {spec.sequence:26s} {spec.setting:36s} FAILED: {r.error}")
+        else:
+            ev = r.evaluation
+            log(f"[{i}/{len(specs)}] {spec.sequence:26s} {spec.setting:36s} "
+                f"MPJPE {ev.mpjpe_mm:6.1f} mm  2D {ev.err2d_px:5.1f} px  "
+                f"{r.fps:5.1f} fps")  # fmt: skip
+    return results
+
+
+# ---------------------------------------------------------------------- summary
+_METRICS = ("mpjpe_mm", "mpjpe_rr_mm", "err2d_px", "pck_auc", "jitter", "jitter_gt")
+
+
+def summarise(results: list[RunResult], by: Callable[[RunSpec], object]) -> list[dict]:
+    """Group runs and average them.
+
+    Parameters
+    ----------
+    results : list of RunResult
+    by : callable
+        ``by(spec)`` gives the group key (e.g. ``lambda s: s.setting``).
+
+    Returns
+    -------
+    list of dict
+        One per group in first-seen order: ``key``, ``runs``, ``failed``, the mean over
+        the group's successful runs of each metric (every sequence counts once, whatever
+        its length), ``lost_frames`` and ``frames`` (sums), ``fps`` (frames over seconds
+        of all runs) and ``stage_ms`` (frame-weighted means).
+    """
+    groups: dict = {}
+    for r in results:
+        groups.setdefault(by(r.spec), []).append(r)
+    rows = []
+    for key, rs in groups.items():
+        ok = [r for r in rs if r.evaluation is not None]
+        row = {"key": key, "runs": len(rs), "failed": len(rs) - len(ok)}
+        for m in _METRICS:
+            vals = [getattr(r.evaluation, m) for r in ok]
+            row[m] = float(np.mean(vals)) if vals else float("nan")
+        row["lost_frames"] = int(sum(r.evaluation.lost_frames for r in ok))
+        row["frames"] = int(sum(r.evaluation.frames for r in ok))
+        n = np.array([r.evaluation.frames - 1 for r in ok], float)
+        if ok and n.sum() > 0:
+            ms = {k: float(sum(r.stage_ms[k] * w for r, w in zip(ok, n, strict=True)) / n.sum())
+                  for k in ok[0].stage_ms}  # fmt: skip
+            row["stage_ms"] = ms
+            row["fps"] = 1e3 / ms["total"] if ms["total"] > 0 else float("nan")
+        else:
+            row["stage_ms"], row["fps"] = {}, float("nan")
+        rows.append(row)
+    return rows

@@ -1,0 +1,153 @@
+"""The benchmark harness on tiny runs: the matrix, the report files, the real-video part.
+
+No timing is asserted (speed is what the benchmark prints, never a test).
+"""
+
+import json
+
+import numpy as np
+import pytest
+
+from handtrack.bench import (
+    CUE_SETS,
+    RunSpec,
+    SequenceCache,
+    full_matrix,
+    pingpong_index,
+    quick_matrix,
+    run_suite,
+    summarise,
+)
+from handtrack.bench.report import json_ready, markdown_table
+from handtrack.cli import main
+from handtrack.datasets import find_ti1k, ti1k_clips
+from handtrack.synth import SCENARIOS
+
+TI1K = find_ti1k()
+
+
+def test_full_matrix_covers_every_factor_once():
+    specs = full_matrix()
+    assert len(specs) == len(SCENARIOS) * 2 * len(CUE_SETS) * 2 * 2
+    assert len(set(specs)) == len(specs)
+    assert {s.light for s in specs} == {"top", "side"}
+    assert {tuple(s.cues) for s in specs} == set(CUE_SETS)
+    assert {(s.refine, s.dynamics) for s in specs} == {
+        (r, d) for r in (True, False) for d in ("first", "second")
+    }
+
+
+def test_quick_matrix_compares_the_cue_sets_and_both_ablations():
+    specs = quick_matrix()
+    settings = {s.setting for s in specs}
+    assert {"+".join(c) + ", refine, 2nd" for c in CUE_SETS} <= settings
+    assert "edges+flow+shading, no refine, 2nd" in settings
+    assert "edges+flow+shading, refine, 1st" in settings
+
+
+def test_spec_builds_the_tracker_setting_from_the_defaults():
+    off = RunSpec("grasp", "top", cues=("edges",), refine=False, dynamics="first")
+    cfg = off.tracker_config()
+    assert cfg.cues == ("edges",) and cfg.refine_frames == 0 and cfg.dynamics == "first"
+    assert RunSpec("grasp", "top").tracker_config().refine_frames > 0
+    sc = RunSpec("count", "side", seed=3, frames=9, size=(160, 120)).synth_config()
+    assert (sc.scenario, sc.light, sc.seed, sc.frames, sc.width, sc.height) == (
+        "count", "side", 3, 9, 160, 120,
+    )  # fmt: skip
+
+
+def test_pingpong_plays_forwards_then_backwards():
+    assert [pingpong_index(k, 4) for k in range(9)] == [0, 1, 2, 3, 2, 1, 0, 1, 2]
+    assert pingpong_index(5, 1) == 0
+
+
+def test_tiny_suite_is_exactly_reproducible_and_cached(tmp_path):
+    spec = RunSpec("rotate-flex", "side", frames=6, size=(160, 120))
+    lines = []
+    cache = SequenceCache(tmp_path / "seq", lines.append)
+    (a,) = run_suite([spec], cache, warmup=False)
+    (b,) = run_suite([spec], cache, warmup=False)
+    assert sum("drew" in ln for ln in lines) == 1  # drawn once, then reused
+    assert a.error is None and a.evaluation.frames == 6
+    assert np.array_equal(a.q, b.q)  # the tracker is deterministic: figures reproduce
+    assert a.evaluation.mpjpe_mm == b.evaluation.mpjpe_mm
+    stages = a.stage_ms
+    assert set(stages) == {"cues", "solve", "render", "refine", "io", "other", "total"}
+    assert all(v >= 0 for v in stages.values())
+    row = summarise([a, b], lambda s: s.setting)[0]
+    assert row["runs"] == 2 and row["frames"] == 12 and row["mpjpe_mm"] == a.evaluation.mpjpe_mm
+
+
+@pytest.fixture
+def restore_thread_env(monkeypatch):
+    """The command sets the thread variables for its process: put them back after."""
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
+                "NUMEXPR_NUM_THREADS"):  # fmt: skip
+        monkeypatch.setenv(var, "1")
+
+
+def test_bench_command_writes_json_and_markdown(tmp_path, capsys, restore_thread_env):
+    out = tmp_path / "bench"
+    argv = ["bench", "--quick", "--out", str(out), "--no-real", "--no-scaling", "--no-plots",
+            "--scenarios", "rotate-flex", "--frames", "6", "--size", "160x120"]  # fmt: skip
+    assert main(argv) == 0
+    data = json.loads((out / "bench.json").read_text())
+    assert set(data) >= {"meta", "suite", "scaling", "real", "real_skipped", "plots"}
+    assert data["real_skipped"] == "--no-real"
+    assert data["meta"]["threads"]["opencv"] == 1
+    assert data["meta"]["machine"]["cores"] >= 1
+    runs = data["suite"]["runs"]
+    assert len(runs) == 5  # three cue sets, no refinement, first order
+    ev = runs[0]["evaluation"]
+    for key in ("mpjpe_mm", "mpjpe_rr_mm", "err2d_px", "pck_auc", "jitter", "lost_frames",
+                "per_joint_mm", "per_frame_mm"):  # fmt: skip
+        assert key in ev
+    assert len(ev["per_frame_mm"]) == 6
+    md = (out / "bench.md").read_text()
+    for heading in ("## Run", "## Synthetic suite", "## Speed per tracker setting", "## Every run"):
+        assert heading in md
+    assert "MPJPE cam (mm)" in md and "forces+dynamics (ms)" in md
+    assert "MPJPE cam (mm)" in capsys.readouterr().out  # the headline table is printed
+
+
+def test_bad_options_are_one_line_errors(tmp_path, capsys):
+    assert main(["bench", "--out", str(tmp_path), "--scenarios", "juggle"]) == 2
+    assert "juggle" in capsys.readouterr().err
+
+
+def test_plots_are_written(tmp_path):
+    pytest.importorskip("matplotlib")
+    from handtrack.bench import plots
+
+    spec = RunSpec("rotate-flex", "side", frames=6, size=(160, 120))
+    (r,) = run_suite([spec], SequenceCache(tmp_path / "seq"), warmup=False)
+    paths = [
+        plots.plot_error_per_frame([r], tmp_path / "e.png"),
+        plots.plot_per_joint([r], tmp_path / "j.png"),
+        plots.plot_joint_angles(r, tmp_path / "a.png"),
+        plots.plot_stage_times([("x", r.stage_ms)], tmp_path / "s.png"),
+    ]
+    for p in paths:
+        assert p.stat().st_size > 1000 and p.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_report_helpers():
+    assert json_ready({"a": float("nan"), "b": np.float32(1.5), "c": np.arange(2)}) == {
+        "a": None, "b": 1.5, "c": [0, 1],
+    }  # fmt: skip
+    table = markdown_table(["k", "v"], [["x", "1.0"]])
+    assert table.splitlines()[1] == "|---|----:|"
+
+
+@pytest.mark.skipif(TI1K is None, reason="../shared/data/ti1k is not present")
+def test_real_clip_fingertips_are_measured_beside_mediapipe():
+    from handtrack.bench import run_clip
+
+    clip = ti1k_clips(TI1K)[0]
+    r = run_clip(clip, max_frames=4)
+    assert r.error is None
+    assert r.err_px.shape == r.mp_err_px.shape == (3, 2)
+    s = r.summary()
+    assert s["frames"] == 3 and s["expected"] == 3
+    assert np.isfinite(s["mp_index_median_px"]) and np.isfinite(s["track_index_median_px"])
+    assert s["track_index_median_px"] < 50  # the first frames after the fit stay on the hand
