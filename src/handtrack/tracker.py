@@ -69,7 +69,7 @@ CUE_NAMES = ("edges", "flow", "shading")
 #: weights (w_flow 11) to 0.87 px at w_flow 1, and w_shading 300 (from 3200) keeps the
 #: rows from pulling the same way (2.7 px -> 1.0 px); under a side light the shading
 #: term then lowers the error (5.6 -> 5.0 px).
-TRACKING_CUES = CueConfig(w_flow=1.0, w_shading=300.0)
+TRACKING_CUES = CueConfig(w_edge=2.0, w_flow=1.0, w_shading=300.0)
 
 
 @dataclass(frozen=True)
@@ -97,11 +97,15 @@ class TrackerConfig:
         Huber reweightings of each iteration's solve.
     refine_axes : tuple of str
         Which of each part's ``"width"``, ``"length"``, ``"thickness"`` Sec. 6 refines.
-        Thickness is left out by default: seen mostly from the front it is barely
-        observed, and on a sequence rendered with the model and a known 10 % shape error
-        refining it made its error grow (0.076 -> 0.117) while width and length shrank.
+        Widths only by default. Thickness, seen mostly from the front, is barely observed
+        (refining it made its error grow, 0.076 -> 0.117, on a sequence rendered with the
+        model and a known 10 % shape error). Lengths are observed where the fingers end
+        and bend; refining them helped on that sequence (MPJPE 18.5 -> 12.3 mm) but on the
+        rounded synthetic hand the tips' edges and the scale-depth ambiguity shrank the
+        hand and sent it away (12 -> 40 mm), so they are left to the user to enable.
     shape_sigma : float
-        Prior spread of each scale factor about the average hand (the gauge).
+        Prior spread of each scale factor about the average hand (the gauge that fixes
+        the overall size, which one camera cannot see).
     shape_bounds : tuple of float
         Scale factors are kept in this range.
     force_gain : float
@@ -123,8 +127,8 @@ class TrackerConfig:
     fps: float = 30.0
     contour_spacing_px: float = 3.0
     irls_iters: int = 2
-    refine_axes: tuple = ("width", "length")
-    shape_sigma: float = 0.15
+    refine_axes: tuple = ("width",)
+    shape_sigma: float = 0.1
     shape_bounds: tuple = (0.7, 1.4)
     force_gain: float = 100.0
     damping_time: float = 1.0
@@ -173,6 +177,8 @@ class FrameResult:
         Joints held at a limit in the last step (Sec. 5).
     timings : dict
         Milliseconds per stage: ``render``, ``cues``, ``solve``, ``refine``.
+    diverged : bool
+        The dynamics step failed numerically and the pose is the prediction.
     """
 
     index: int
@@ -186,6 +192,15 @@ class FrameResult:
     n_rows: dict = field(default_factory=dict)
     locked: np.ndarray = field(default_factory=lambda: np.zeros(20, bool))
     timings: dict = field(default_factory=dict)
+    diverged: bool = False
+
+
+def _subset(forces, keep):
+    """The forces (a PointForces dataclass) selected by a boolean mask."""
+    from dataclasses import fields
+
+    return replace(forces, **{f.name: getattr(forces, f.name)[keep] for f in fields(forces)
+                              if isinstance(getattr(forces, f.name), np.ndarray)})  # fmt: skip
 
 
 class _Clock:
@@ -242,6 +257,7 @@ class Tracker:
         self.light = None
         self.albedo = 1.0
         self.monitor: IntensityMonitor | None = None
+        self._diverged = False
         self._shape_info: np.ndarray | None = None  # Sec. 6: information about the shape
         self._shape_mean = self.shape.ravel().copy()
 
@@ -310,7 +326,7 @@ class Tracker:
         with clock("render"):
             cont_k = occluding_contours(model, frames_k, cam, self._render,
                                         spacing_px=cfg.contour_spacing_px)  # fmt: skip
-        state_pred = self.dyn.predict(self.state) if cfg.dynamics == "second" else self.state
+        state_pred = self._predict()
         use_shading = False
         if self.monitor is not None:
             frames_pred = forward_kinematics(model, state_pred.q, shape)
@@ -328,6 +344,7 @@ class Tracker:
 
         q = state_pred.q.copy()
         new_state = state_pred
+        self._diverged = False
         it = 0
         blocks = {}
         for it in range(1, cfg.iterations + 1):
@@ -376,7 +393,21 @@ class Tracker:
             index, q, shading=use_shading, iterations=it, residual_px=residual,
             n_rows={k: len(b) for k, (_, b, _) in blocks.items()},
             locked=np.asarray(new_state.locked, bool).copy(), timings=clock.ms,
+            diverged=self._diverged,
         )  # fmt: skip
+
+    def _predict(self) -> DynState:
+        """The dynamics' prediction of this frame (Sec. 1); at rest if it failed."""
+        if self.config.dynamics != "second":
+            return self.state
+        try:
+            pred = self.dyn.predict(self.state)
+        except ValueError:  # a non-finite state inside pinocchio's conversions
+            pred = None
+        if pred is None or not (np.all(np.isfinite(pred.q)) and np.all(np.isfinite(pred.qd))):
+            log.warning("frame %d: the prediction failed; starting from rest", self.frame + 1)
+            return DynState.at_rest(self.state.q)
+        return pred
 
     @property
     def _first_index(self) -> int:
@@ -400,6 +431,10 @@ class Tracker:
             H = A.T @ (ww[:, None] * A)
             g = A.T @ (ww * b)  # f_q = (J_p J)^T W f_2d, Sec. 3.3
             state = self.dyn.implicit_step(self.state, q, H, g)
+            if not (np.all(np.isfinite(state.q)) and np.all(np.isfinite(state.qd))):
+                log.warning("frame %d: the step diverged; keeping the prediction", self.frame + 1)
+                self._diverged = True
+                return state_pred, np.zeros(N_DOF)
             if r < self.config.irls_iters:
                 rw = huber_weights(A @ (state.q - q) - b, w, self.config.cue.huber_k)
         return state, state.q - q
@@ -416,7 +451,13 @@ class Tracker:
         cont = occluding_contours(model, frames, cam, rr, spacing_px=cfg.contour_spacing_px)
         forces = []
         if "edges" in cfg.cues:
-            forces.append(contour_edge_forces(gray, cont, rr, cc, prev_gray=self._gray))
+            fe = contour_edge_forces(gray, cont, rr, cc, prev_gray=self._gray)
+            # The flat end of a fingertip cylinder is wider than a real, rounded tip: the
+            # image edge found from its rim lies inside and would shorten the finger. The
+            # pose step can live with that bias; the shape step would learn it.
+            part = model.link_part[fe.link]
+            cap = (fe.local[:, 1] > 0.98) & (part > 0) & (part % 3 == 0)
+            forces.append(_subset(fe, ~cap))
         if flow is not None and len(flow):
             uv_now = cam.project(points_world(frames, flow.link, flow.local))
             forces.append(replace(flow, uv=uv_now, f2d=flow_target - uv_now))
