@@ -47,7 +47,11 @@ from .cues import (
     cue_iteration,
     cue_rows,
     estimate_light,
+    hand_mask,
+    hand_outline,
     huber_weights,
+    outline_forces,
+    segment_fingers,
 )
 from .dynamics import DynamicsConfig, DynState, HandDynamics
 from .fit import FitResult, fit_keypoints
@@ -114,6 +118,15 @@ class TrackerConfig:
         against the hand's inertia and damping.
     damping_time : float, s
         Time scale on which an unobserved DOF's speed decays (joint damping).
+    segmentation : bool
+        Add the finger segmentation of Sec. 3.2 to the edge cue: the hand's outline in
+        the frame (a plain background is needed) and the model's are cut into fingers at
+        the base points found by curvature, and matched along each finger by arc length,
+        which pulls along a finger as well as across it. Skipped in a frame whose hand
+        mask disagrees with the model's silhouette by more than half its area. Off by
+        default: on the synthetic rotate-flex sequences it made tracking worse (top light,
+        13.3 -> 27.5 mm; side light, 14.5 -> 123 mm), the outline matches being thrown by
+        the forearm and the thumb's base; see the tracker issue's notes.
     cue : CueConfig
     dyn : DynamicsConfig or None
         Default: built from ``dynamics`` and ``fps``.
@@ -132,6 +145,7 @@ class TrackerConfig:
     shape_bounds: tuple = (0.7, 1.4)
     force_gain: float = 100.0
     damping_time: float = 1.0
+    segmentation: bool = False
     cue: CueConfig = field(default_factory=lambda: TRACKING_CUES)
     dyn: DynamicsConfig | None = None
 
@@ -353,15 +367,20 @@ class Tracker:
             if "edges" in cfg.cues:
                 if it == 1 and np.array_equal(q, q_k):
                     forces.append(temporal.edge)
+                    if cfg.segmentation:
+                        with clock("cues"):
+                            forces.append(self._outline(gray, self._render, frames_i))
                 else:
                     with clock("render"):
                         rr = render_model(model, q, shape, cam, need_normals=False,
-                                          need_local=False)  # fmt: skip
+                                          need_local=cfg.segmentation)  # fmt: skip
                         cont = occluding_contours(model, frames_i, cam, rr,
                                                   spacing_px=cfg.contour_spacing_px)  # fmt: skip
                     with clock("cues"):
                         forces.append(contour_edge_forces(gray, cont, rr, cc,
                                                           prev_gray=self._gray))  # fmt: skip
+                        if cfg.segmentation:
+                            forces.append(self._outline(gray, rr, frames_i))
             if flow is not None and len(flow):
                 uv_now = cam.project(points_world(frames_i, flow.link, flow.local))
                 forces.append(replace(flow, uv=uv_now, f2d=flow_target - uv_now))
@@ -395,6 +414,29 @@ class Tracker:
             locked=np.asarray(new_state.locked, bool).copy(), timings=clock.ms,
             diverged=self._diverged,
         )  # fmt: skip
+
+    def _outline(self, gray, rr, frames):
+        """Edge forces of the Sec. 3.2 finger segmentation (None-safe: may be empty)."""
+        from .cues.segmentation import OutlineForces
+
+        empty = OutlineForces(link=np.zeros(0, int), local=np.zeros((0, 3)),
+                              uv=np.zeros((0, 2)), f2d=np.zeros((0, 2)), weight=np.zeros(0),
+                              finger=np.zeros(0, int))  # fmt: skip
+        sil = np.asarray(rr.part) >= 0
+        mask = hand_mask(gray)
+        area = sil.sum()
+        if area == 0 or abs(int(mask.sum()) - int(area)) > 0.5 * area:
+            return empty
+        tip = [4, 8, 12, 16, 20]
+        km = self.model
+        tips = self.camera.project(points_world(frames, km.keypoint_link[tip],
+                                                km.keypoint_local[tip]))  # fmt: skip
+        try:
+            seg_img = segment_fingers(hand_outline(mask), tips)
+            seg_mod = segment_fingers(hand_outline(sil), tips)
+            return outline_forces(rr, self.model, seg_mod, seg_img)
+        except (ValueError, IndexError):
+            return empty
 
     def _predict(self) -> DynState:
         """The dynamics' prediction of this frame (Sec. 1); at rest if it failed."""
