@@ -136,7 +136,7 @@ class TrackerConfig:
     refine_frames: int = 15
     dynamics: str = "second"
     iterations: int = 4
-    converge_px: float = 0.1
+    converge_px: float = 0.3
     fps: float = 30.0
     contour_spacing_px: float = 3.0
     irls_iters: int = 2
