@@ -118,6 +118,12 @@ class TrackerConfig:
         against the hand's inertia and damping.
     damping_time : float, s
         Time scale on which an unobserved DOF's speed decays (joint damping).
+    joint_stiffness : float
+        Passive stiffness of the finger joints toward a relaxed hand (every flexion
+        0.15 rad), in the units of the cue rows (px^2 per rad^2 of weighted residual):
+        it acts only where the image is silent. Off by default: it helps where the hand
+        is near relaxed (rotate-flex, 13.5 -> 11.3 mm at 1000) and hurts where it is not
+        (grasp 36 -> 52 mm, count 11 -> 25 mm).
     segmentation : bool
         Add the finger segmentation of Sec. 3.2 to the edge cue: the hand's outline in
         the frame (a plain background is needed) and the model's are cut into fingers at
@@ -146,6 +152,7 @@ class TrackerConfig:
     force_gain: float = 100.0
     damping_time: float = 1.0
     segmentation: bool = False
+    joint_stiffness: float = 0.0
     cue: CueConfig = field(default_factory=lambda: TRACKING_CUES)
     dyn: DynamicsConfig | None = None
 
@@ -468,10 +475,15 @@ class Tracker:
         w = np.concatenate([ww for _, _, ww in blocks.values()])
         rw = np.ones(len(b))
         state = state_pred
+        k = self.config.joint_stiffness
+        neutral = np.clip(0.15, *self.model.dof_limits.T)
         for r in range(self.config.irls_iters + 1):
             ww = w * rw
             H = A.T @ (ww[:, None] * A)
             g = A.T @ (ww * b)  # f_q = (J_p J)^T W f_2d, Sec. 3.3
+            if k > 0:  # passive joint stiffness toward a relaxed hand
+                H[N_GLOBAL:, N_GLOBAL:] += k * np.eye(N_DOF - N_GLOBAL)
+                g[N_GLOBAL:] -= k * (q[N_GLOBAL:] - neutral)
             state = self.dyn.implicit_step(self.state, q, H, g)
             if not (np.all(np.isfinite(state.q)) and np.all(np.isfinite(state.qd))):
                 log.warning("frame %d: the step diverged; keeping the prediction", self.frame + 1)
