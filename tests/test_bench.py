@@ -78,6 +78,23 @@ def test_tiny_suite_is_exactly_reproducible_and_cached(tmp_path):
     assert row["runs"] == 2 and row["frames"] == 12 and row["mpjpe_mm"] == a.evaluation.mpjpe_mm
 
 
+def test_a_failed_run_is_reported_and_counted_as_lost(tmp_path, monkeypatch):
+    import handtrack.bench.suite as suite
+
+    def diverge(frames, *args, **kwargs):
+        for i, _ in frames:
+            if i == 2:
+                raise ValueError("cannot convert float NaN to integer")
+
+    monkeypatch.setattr(suite, "track_sequence", diverge)
+    spec = RunSpec("rotate-flex", "side", frames=5, size=(160, 120))
+    (r,) = run_suite([spec], SequenceCache(tmp_path / "seq"), warmup=False)
+    assert r.evaluation is None and r.failed_at == 2
+    assert r.error.startswith("ValueError: cannot convert") and "test_bench.py" in r.error
+    row = summarise([r], lambda s: s.setting)[0]
+    assert row["failed"] == 1 and row["lost_frames"] == row["frames"] == 5
+
+
 @pytest.fixture
 def restore_thread_env(monkeypatch):
     """The command sets the thread variables for its process: put them back after."""

@@ -36,7 +36,14 @@ from .report import (
     write_report,
 )
 from .scaling import length_scaling, resolution_scaling
-from .suite import SequenceCache, full_matrix, quick_matrix, run_suite, summarise
+from .suite import (
+    SequenceCache,
+    describe_error,
+    full_matrix,
+    quick_matrix,
+    run_suite,
+    summarise,
+)
 
 __all__ = ["FULL", "QUICK", "configure", "run"]
 
@@ -206,7 +213,11 @@ def run(args: argparse.Namespace) -> int:
         log("scaling with sequence length:")
         t = time.perf_counter()
         ln = plan["length"]
-        length = length_scaling(cache, ln["lengths"], ln["block"], ln["size"], log=log)
+        try:
+            length = length_scaling(cache, ln["lengths"], ln["block"], ln["size"], log=log)
+        except Exception as err:  # noqa: BLE001 - report it with the rest
+            length = {"error": describe_error(err)}
+            log(f"  FAILED: {length['error']}")
         wall["length"] = time.perf_counter() - t
 
     real, real_skip = None, None
@@ -255,6 +266,8 @@ def run(args: argparse.Namespace) -> int:
     failed = sum(r.evaluation is None for r in results) + sum(
         r.error is not None for r in real or ()
     )
+    failed += int(bool(length and "error" in length))
+    failed += sum(r.get("error") is not None for r in resolution or ())
     if failed:
         log(f"{failed} run(s) failed: see the report")
     return 1 if failed else 0
@@ -294,7 +307,7 @@ def _plots(folder: Path, results, resolution, length, real, log) -> list[Path]:
         figs.append(P.plot_stage_times([(f"{r['width']}x{r['height']}", r["stage_ms"])
                                         for r in resolution], folder / "stages_by_size.png",
                                        "time per stage, per image size"))  # fmt: skip
-    if length:
+    if length and "error" not in length:
         figs.append(P.plot_length_scaling(length, folder / "length.png"))
     if real:
         summaries = [r.summary() for r in real]
@@ -322,7 +335,9 @@ def _sections(meta, results, resolution, length, real, real_skip, figures, out):
     if resolution:
         sections.append(("Scaling with image size (rotate-flex, side light, every cue)",
                          resolution_table(resolution)))  # fmt: skip
-    if length:
+    if length and "error" in length:
+        sections.append(("Scaling with sequence length", f"Failed: {length['error']}."))
+    elif length:
         w_, h_ = length["size"]
         sections.append((
             f"Scaling with sequence length ({w_}x{h_}, {length['base_frames']} frames of "

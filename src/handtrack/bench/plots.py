@@ -173,6 +173,7 @@ def plot_length_scaling(length: dict, path: str | Path) -> Path:
     axes[2].set_ylabel("MPJPE over the block (mm)")
     for ax in axes:
         ax.set_xlabel("frames tracked")
+        ax.set_ylim(bottom=0.0)  # memory and time from zero: small changes look small
         ax.grid(alpha=0.3)
         if n.max() >= 1000:
             ax.set_xscale("log")

@@ -24,6 +24,7 @@ from ..datasets import Ti1kClip
 from ..io import InitKeypoints, open_frames
 from ..pipeline import track_sequence
 from ..tracker import TrackerConfig
+from .suite import TimedFrames, describe_error
 
 __all__ = ["LOST_PX", "TIPS", "RealClipResult", "real_overall", "run_clip", "run_real"]
 
@@ -149,13 +150,14 @@ def run_clip(
     expected = max(last - start - 1, 0)
     init = InitKeypoints(clip.init_keypoints, clip.handedness, start)
     t0 = time.perf_counter()
+    frames = TimedFrames(open_frames(clip.video))
     try:
-        run = track_sequence(open_frames(clip.video), clip.camera, init, config,
-                             max_frames=last - start)  # fmt: skip
+        run = track_sequence(frames, clip.camera, init, config, max_frames=last - start)
     except Exception as err:  # noqa: BLE001 - a benchmark reports a failed clip and goes on
         empty = np.zeros((0, 2))
+        at = frames.read_ms[-1][0] if frames.read_ms else None
         return RealClipResult(clip.name, clip.handedness, start, np.zeros(0, int), empty,
-                              empty, error=f"{type(err).__name__}: {err}",
+                              empty, error=f"frame {at}: {describe_error(err)}",
                               seconds=time.perf_counter() - t0, expected=expected)  # fmt: skip
     seconds = time.perf_counter() - t0
     idx = run.poses.index

@@ -117,12 +117,16 @@ def runs_table(results: list[RunResult]) -> str:
     for r in results:
         ev = r.evaluation
         if ev is None:
-            body.append([r.spec.sequence, r.spec.setting, "-", f"failed: {r.error}"] + ["-"] * 6)
+            body.append([r.spec.sequence, r.spec.setting, str(r.frames),
+                         f"failed at frame {r.failed_at}"] + ["-"] * 6)  # fmt: skip
             continue
         body.append([r.spec.sequence, r.spec.setting, str(ev.frames), _f(ev.mpjpe_mm),
                      _f(ev.mpjpe_rr_mm), _f(ev.err2d_px), _f(ev.pck_auc, 3), _f(ev.jitter, 2),
                      str(ev.lost_frames), _f(r.fps)])  # fmt: skip
-    return markdown_table(header, body, "ll" + "r" * 8)
+    table = markdown_table(header, body, "ll" + "r" * 8)
+    failures = [f"- {r.spec.sequence}, {r.spec.setting}: frame {r.failed_at}: {r.error}"
+                for r in results if r.error]  # fmt: skip
+    return table + ("\n\nFailed runs:\n\n" + "\n".join(failures) if failures else "")
 
 
 def resolution_table(rows: list[dict]) -> str:
@@ -157,7 +161,7 @@ def real_table(summaries: list[dict], overall: list[dict]) -> str:
     def row(s, bold=False):
         name = f"**{s['clip']}**" if bold else s["clip"]
         if s.get("error"):
-            return [name, s["hand"], "0", f"failed: {s['error']}", "-", "-", "-",
+            return [name, s["hand"], "0", "failed", "-", "-", "-",
                     f"{s['lost']}/{s['expected']}", "-", "-"]  # fmt: skip
         return [name, s["hand"], str(s["frames"]),
                 f"{_f(s['track_thumb_median_px'])} / {_f(s['track_thumb_mean_px'])}",
@@ -168,7 +172,9 @@ def real_table(summaries: list[dict], overall: list[dict]) -> str:
                 _f(s["fps"])]  # fmt: skip
 
     body = [row(s) for s in summaries] + [row(s, True) for s in overall]
-    return markdown_table(header, body, "ll" + "r" * 8)
+    table = markdown_table(header, body, "ll" + "r" * 8)
+    failures = [f"- {s['clip']}: {s['error']}" for s in summaries if s.get("error")]
+    return table + ("\n\nFailed clips:\n\n" + "\n".join(failures) if failures else "")
 
 
 def json_ready(obj):

@@ -36,6 +36,7 @@ from __future__ import annotations
 import hashlib
 import json
 import time
+import traceback
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -56,6 +57,7 @@ __all__ = [
     "RunSpec",
     "SequenceCache",
     "TimedFrames",
+    "describe_error",
     "full_matrix",
     "quick_matrix",
     "run_one",
@@ -317,7 +319,11 @@ class RunResult:
     q, q_gt : ndarray, shape (T, 26), or None
         Tracked and true poses (kept for the plots, not written to JSON).
     error : str or None
-        Why the run failed.
+        Why the run failed: the exception and where it was raised.
+    frames : int
+        Frames of the sequence (all of them count as lost when the run failed).
+    failed_at : int or None
+        The frame being tracked when the run failed.
     """
 
     spec: RunSpec
@@ -329,6 +335,8 @@ class RunResult:
     q: np.ndarray | None = None
     q_gt: np.ndarray | None = None
     error: str | None = None
+    frames: int = 0
+    failed_at: int | None = None
 
     def to_dict(self) -> dict:
         """A JSON-ready dict (without the pose arrays)."""
@@ -340,6 +348,8 @@ class RunResult:
             "init_rms_px": self.init_rms_px,
             "err2d_per_frame": self.err2d_per_frame,
             "error": self.error,
+            "frames": self.frames,
+            "failed_at": self.failed_at,
         }
 
 
@@ -353,15 +363,23 @@ def run_one(spec: RunSpec, cache: SequenceCache, base: TrackerConfig | None = No
     try:
         run = track_sequence(frames, seq.camera, seq.init, spec.tracker_config(base))
     except Exception as err:  # noqa: BLE001 - a benchmark reports a failed run and goes on
-        return RunResult(spec, None, error=f"{type(err).__name__}: {err}")
+        at = frames.read_ms[-1][0] if frames.read_ms else None
+        return RunResult(spec, None, error=describe_error(err), frames=len(seq), failed_at=at)
     gt = seq.groundtruth
     idx = run.poses.index
     ev = evaluate(run.poses.joints3d, gt.joints3d[idx], run.poses.joints2d, gt.joints2d[idx])
     e2d = np.linalg.norm(run.poses.joints2d - gt.joints2d[idx], axis=-1).mean(axis=1)
     return RunResult(
         spec, ev, stage_breakdown(run, frames), run.fps, run.init_rms_px,
-        [float(v) for v in e2d], run.poses.q.copy(), gt.q[idx].copy(),
+        [float(v) for v in e2d], run.poses.q.copy(), gt.q[idx].copy(), frames=len(seq),
     )  # fmt: skip
+
+
+def describe_error(err: BaseException) -> str:
+    """``Type: message (at file.py:line in function)`` of the innermost frame."""
+    tb = traceback.extract_tb(err.__traceback__)
+    where = f" (at {Path(tb[-1].filename).name}:{tb[-1].lineno} in {tb[-1].name})" if tb else ""
+    return f"{type(err).__name__}: {err}{where}"
 
 
 def run_suite(
@@ -396,7 +414,8 @@ def run_suite(
         r = run_one(spec, cache, base)
         results.append(r)
         if r.evaluation is None:
-            log(f"[{i}/{len(specs)}] {spec.sequence:26s} {spec.setting:36s} FAILED: {r.error}")
+            log(f"[{i}/{len(specs)}] {spec.sequence:26s} {spec.setting:36s} FAILED at frame "
+                f"{r.failed_at}: {r.error}")  # fmt: skip
         else:
             ev = r.evaluation
             log(f"[{i}/{len(specs)}] {spec.sequence:26s} {spec.setting:36s} "
@@ -423,8 +442,9 @@ def summarise(results: list[RunResult], by: Callable[[RunSpec], object]) -> list
     list of dict
         One per group in first-seen order: ``key``, ``runs``, ``failed``, the mean over
         the group's successful runs of each metric (every sequence counts once, whatever
-        its length), ``lost_frames`` and ``frames`` (sums), ``fps`` (frames over seconds
-        of all runs) and ``stage_ms`` (frame-weighted means).
+        its length), ``lost_frames`` and ``frames`` (sums; every frame of a failed run
+        counts as lost), ``fps`` (frames over seconds of the successful runs) and
+        ``stage_ms`` (frame-weighted means).
     """
     groups: dict = {}
     for r in results:
@@ -436,8 +456,10 @@ def summarise(results: list[RunResult], by: Callable[[RunSpec], object]) -> list
         for m in _METRICS:
             vals = [getattr(r.evaluation, m) for r in ok]
             row[m] = float(np.mean(vals)) if vals else float("nan")
+        failed = [r for r in rs if r.evaluation is None]
         row["lost_frames"] = int(sum(r.evaluation.lost_frames for r in ok))
-        row["frames"] = int(sum(r.evaluation.frames for r in ok))
+        row["lost_frames"] += int(sum(r.frames for r in failed))
+        row["frames"] = int(sum(r.evaluation.frames for r in ok) + sum(r.frames for r in failed))
         n = np.array([r.evaluation.frames - 1 for r in ok], float)
         if ok and n.sum() > 0:
             ms = {k: float(sum(r.stage_ms[k] * w for r, w in zip(ok, n, strict=True)) / n.sum())
