@@ -49,7 +49,7 @@ __all__ = ["FULL", "QUICK", "configure", "run"]
 
 #: What a full run does (the defaults of every part).
 FULL = {
-    "suite": {"frames": None, "size": (640, 480), "seeds": (0,)},
+    "suite": {"frames": None, "size": (640, 480), "seeds": (0, 1)},
     "resolution": {"sizes": ((320, 240), (640, 480), (1280, 720)), "frames": 60},
     "length": {"lengths": (100, 1000, 10000), "block": 100, "size": (320, 240)},
     "real": {"max_frames": None, "clips": None},
@@ -128,7 +128,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
         help="suite image size (default 640x480; --quick 320x240)",
     )
     parser.add_argument("--seeds", type=_ints, default=None, metavar="0,1",
-                        help="suite seeds (default 0)")  # fmt: skip
+                        help="suite seeds (default 0,1; --quick 0)")  # fmt: skip
 
 
 def _command(args: argparse.Namespace) -> str:
