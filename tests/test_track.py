@@ -166,3 +166,44 @@ def test_track_unreadable_video(seq, tmp_path, cli):
     argv = ["track", bad, "--camera", seq / "camera.json", "--init", seq / "init.json",
             "--out", tmp_path / "run"]
     cli.one_line_error(argv, "clip.mp4")
+
+
+def test_track_fps_must_be_a_frame_rate(seq, tmp_path, cli):
+    for bad in ("inf", "1e-300", "nan", "-1"):
+        argv = ["track", seq / "frames", "--camera", seq / "camera.json", "--init",
+                seq / "init.json", "--out", tmp_path / "run", "--fps", bad]
+        cli.one_line_error(argv, "--fps")
+    assert not (tmp_path / "run").exists()  # nothing made for a refused run
+
+
+def test_track_force_refuses_a_folder_in_the_way(seq, tmp_path, cli):
+    (tmp_path / "run" / "poses.json").mkdir(parents=True)
+    argv = ["track", seq / "frames", "--camera", seq / "camera.json", "--init",
+            seq / "init.json", "--out", tmp_path / "run", "--force", "--max-frames", "2"]
+    cli.one_line_error(argv, "poses.json", "folder")
+    assert not (tmp_path / "run" / "overlay.mp4").exists()
+
+
+def test_a_tracker_runs_two_sequences_from_scratch(seq):
+    """The second track() starts with a new fit and the initial shape (no carried state)."""
+    cam = read_camera(seq / "camera.json")
+    init = read_init(seq / "init.json")
+    from handtrack.io import open_frames
+
+    tracker = Tracker(HandModel.default(init.handedness), cam,
+                      TrackerConfig(refine_frames=2, cues=("edges",)))
+    first = list(tracker.track(open_frames(seq / "frames"), init.keypoints2d, max_frames=4))
+    second = list(tracker.track(open_frames(seq / "frames"), init.keypoints2d, max_frames=4))
+    assert "init" in second[0].residual_px  # re-initialised from the clicks
+    np.testing.assert_allclose(second[0].q, first[0].q)
+    np.testing.assert_array_equal(second[0].shape, np.ones((16, 3)))
+    np.testing.assert_allclose(second[-1].q, first[-1].q, atol=1e-9)
+
+
+def test_refinement_runs_for_exactly_the_frames_asked(seq):
+    cam = read_camera(seq / "camera.json")
+    out = track_sequence(seq / "frames", cam, read_init(seq / "init.json"),
+                         TrackerConfig(refine_frames=3, cues=("edges",)), max_frames=6)
+    refined = [not np.array_equal(a.shape, b.shape)
+               for a, b in zip(out.results, out.results[1:], strict=False)]
+    assert refined == [True, True, True, False, False]  # frames 1, 2, 3 refined

@@ -17,7 +17,7 @@ from pathlib import Path
 from .errors import InputError
 from .io import read_poses
 from .metrics import evaluate
-from .pipeline import stderr_progress, track_sequence, write_run
+from .pipeline import stderr_progress, track_sequence
 from .synth import SynthConfig, synthesize, write_sequence
 from .tracker import TrackerConfig
 
@@ -53,12 +53,12 @@ def run(args: argparse.Namespace) -> int:
     try:
         result = track_sequence(
             seq_dir / "frames", seq.camera, seq.init, TrackerConfig(),
-            overlay=out / "overlay.mp4", overlay_png=out / "overlay" if args.png else None,
+            poses=out / "poses.json", overlay=out / "overlay.mp4",
+            overlay_png=out / "overlay" if args.png else None,
             progress=update,
         )  # fmt: skip
     finally:
         close()
-    write_run(result, out)
     gt = read_poses(seq_dir / "groundtruth.json")
     idx = result.poses.index
     ev = evaluate(result.poses.joints3d, gt.joints3d[idx], result.poses.joints2d,

@@ -112,10 +112,14 @@ def write_json(path: str | Path, data: dict) -> Path:
     """
     path = Path(path)
     text = _dumps(data) + "\n"  # before touching the disk: a bad value changes nothing
-    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    tmp.write_text(text, encoding="utf-8")
-    tmp.replace(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp.write_text(text, encoding="utf-8")
+        tmp.replace(path)
+    except OSError as err:
+        tmp.unlink(missing_ok=True)
+        raise InputError(path, f"cannot write: {err.strerror or err}") from None
     return path
 
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import shutil
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -272,6 +273,10 @@ class OverlayWriter:
             raise InputError(self.path, "is a folder, expected a video file name")
         self.fps = float(fps)
         self.png_dir = None if png_dir is None else Path(png_dir)
+        # PNGs go to a temporary folder too, which replaces png_dir only on success
+        self._png_tmp = None if png_dir is None else self.png_dir.with_name(
+            f".{self.png_dir.name}.tmp{os.getpid()}"
+        )
         self._tmp = self.path.with_name(
             f".{self.path.stem}.tmp{os.getpid()}{self.path.suffix or '.mp4'}"
         )
@@ -293,24 +298,30 @@ class OverlayWriter:
             if not self._writer.isOpened():
                 raise InputError(self.path, "cannot open an mp4 video writer (OpenCV, mp4v)")
         self._writer.write(image)
-        if self.png_dir is not None:
-            self.png_dir.mkdir(parents=True, exist_ok=True)
+        if self._png_tmp is not None:
+            self._png_tmp.mkdir(parents=True, exist_ok=True)
             name = self.frames if index is None else index
-            cv2.imwrite(str(self.png_dir / f"{name:06d}.png"), image)
+            cv2.imwrite(str(self._png_tmp / f"{name:06d}.png"), image)
         self.frames += 1
 
     def close(self, ok: bool = True) -> None:
-        """Finish the video; with ``ok`` False (an error) drop it."""
+        """Finish the video (and the PNG folder); with ``ok`` False (an error) drop them."""
         try:
             if self._writer is not None:
                 self._writer.release()
                 self._writer = None
                 if ok:
                     self._tmp.replace(self.path)
+                    if self._png_tmp is not None and self._png_tmp.is_dir():
+                        if self.png_dir.is_dir():
+                            shutil.rmtree(self.png_dir)  # the earlier run's, as --force asked
+                        self._png_tmp.replace(self.png_dir)
             elif ok:
                 raise InputError(self.path, "no frames to write")
         finally:
             self._tmp.unlink(missing_ok=True)
+            if self._png_tmp is not None and self._png_tmp.is_dir():
+                shutil.rmtree(self._png_tmp)
 
     def __exit__(self, exc_type, exc, tb) -> None:
         self.close(ok=exc_type is None)

@@ -23,7 +23,7 @@ from .model import HandModel
 from .overlay import OverlayWriter, draw_wireframe
 from .tracker import FrameResult, Tracker, TrackerConfig
 
-__all__ = ["TrackRun", "check_inputs", "stderr_progress", "track_sequence", "write_run"]
+__all__ = ["TrackRun", "check_inputs", "stderr_progress", "track_sequence"]
 
 
 @dataclass
@@ -43,7 +43,9 @@ class TrackRun:
         Wall time of tracking (reading and overlay drawing included), the initial fit
         excluded.
     stage_ms : dict
-        Mean milliseconds per frame of each stage (render, cues, solve, refine, io).
+        Mean milliseconds per frame of each stage after the first: ``render``, ``cues``,
+        ``solve``, ``refine`` (the tracker's) and ``io+overlay`` (reading, drawing and
+        writing, the rest of the frame's wall time).
     """
 
     results: list
@@ -90,6 +92,7 @@ def track_sequence(
     init: InitKeypoints,
     config: TrackerConfig | None = None,
     *,
+    poses: str | Path | None = None,
     overlay: str | Path | None = None,
     overlay_png: str | Path | None = None,
     max_frames: int | None = None,
@@ -106,6 +109,9 @@ def track_sequence(
     init : InitKeypoints
         The user's 21 joint locations, handedness and the frame they were given on.
     config : TrackerConfig, optional
+    poses : path, optional
+        Write the ``poses.json`` here (before the overlay is committed, so that a run
+        leaves either both outputs or neither).
     overlay : path, optional
         Write the wireframe over each frame to this mp4 (as it tracks).
     overlay_png : path, optional
@@ -154,18 +160,19 @@ def track_sequence(
             except FitError as err:
                 raise InputError(sources.get("init", "init.json"), str(err)) from None
             results.append(r)
-            if t_start is None:
-                t_start = time.perf_counter()  # the clock starts after the initial fit
-            else:
+            first = t_start is None
+            if not first:
                 for k, v in r.timings.items():
                     totals[k] = totals.get(k, 0.0) + v
             if writer is not None:
                 writer.write(draw_wireframe(last["image"], model, r.q, camera, r.shape,
                                             text=f"frame {r.index}"), r.index)  # fmt: skip
             t_now = time.perf_counter()
-            totals["io+overlay"] = totals.get("io+overlay", 0.0) + 1e3 * (t_now - t_io) - sum(
-                r.timings.values()
-            )
+            if first:
+                t_start = t_now  # the clock starts after the initial fit and its frame
+            else:
+                rest = 1e3 * (t_now - t_io) - sum(r.timings.values())
+                totals["io+overlay"] = totals.get("io+overlay", 0.0) + rest
             t_io = t_now
             if progress is not None and t_start is not None:
                 n = len(results) - 1
@@ -173,24 +180,20 @@ def track_sequence(
                 progress(len(results), n / dt if dt > 0 and n else 0.0)
         if not results:
             raise InputError(sources.get("frames", src.path), f"no frame at or after {init.frame}")
+        seconds = time.perf_counter() - t_start
+        sequence = _poses(model, results, tracker.shape)
+        if poses is not None:
+            write_poses(poses, sequence)
     except BaseException:
         if writer is not None:
             writer.close(ok=False)
         raise
     if writer is not None:
         writer.close(ok=True)
-    seconds = time.perf_counter() - t_start if t_start is not None else 0.0
     n = max(len(results) - 1, 1)
     stage_ms = {k: v / n for k, v in totals.items()}
-    stage_ms["io+overlay"] = max(stage_ms.get("io+overlay", 0.0) - stage_ms.get("init", 0.0), 0.0)
-    stage_ms.pop("init", None)
     init_rms = results[0].residual_px.get("init", float("nan"))
-    return TrackRun(results, _poses(model, results, tracker.shape), init_rms, seconds, stage_ms)
-
-
-def write_run(run: TrackRun, out: Path) -> Path:
-    """Write ``poses.json`` of a run into ``out``."""
-    return write_poses(Path(out) / "poses.json", run.poses)
+    return TrackRun(results, sequence, init_rms, seconds, stage_ms)
 
 
 def stderr_progress(total: int | None):

@@ -3,16 +3,13 @@
 from __future__ import annotations
 
 import argparse
-import json
 import logging
-import sys
+import math
 from pathlib import Path
-
-import numpy as np
 
 from .errors import InputError
 from .io import read_camera, read_init
-from .pipeline import stderr_progress, track_sequence, write_run
+from .pipeline import stderr_progress, track_sequence
 from .tracker import CUE_NAMES, TrackerConfig
 
 __all__ = ["configure", "run"]
@@ -62,7 +59,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-frames", type=_positive, default=None,
                         help="track at most this many frames")
     parser.add_argument("--fps", type=float, default=None,
-                        help="frame rate for the dynamics (default: the video's, else 30)")
+                        help="frame rate of the input, for the dynamics' time step and the "
+                        "overlay video (default: the video's, else 30)")
     parser.add_argument("--png", action="store_true", help="also write overlay PNGs")
     parser.add_argument("--force", action="store_true", help="overwrite earlier outputs in OUT")
     parser.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
@@ -73,11 +71,15 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise InputError(out, "exists and is not a folder")
-    clash = [name for name in OUTPUTS if (out / name).exists()]
-    if clash and not args.force:
-        raise InputError(out / clash[0], "exists; use --force to overwrite")
-    if args.fps is not None and not args.fps > 0:
-        raise InputError("--fps", f"must be positive, got {args.fps}")
+    outputs = OUTPUTS + (("overlay",) if args.png else ())
+    for name in outputs:
+        target = out / name
+        if target.exists() and not args.force:
+            raise InputError(target, "exists; use --force to overwrite")
+        if name != "overlay" and target.is_dir():
+            raise InputError(target, "is a folder, not a file to overwrite")
+    if args.fps is not None and not (math.isfinite(args.fps) and 1.0 <= args.fps <= 1000.0):
+        raise InputError("--fps", f"must be a frame rate in [1, 1000], got {args.fps}")
     camera = read_camera(args.camera)
     init = read_init(args.init)
     from .io import open_frames
@@ -92,26 +94,23 @@ def run(args: argparse.Namespace) -> int:
     if args.max_frames is not None and total is not None:
         total = min(total, args.max_frames)
     update, close = (None, lambda: None) if args.quiet else stderr_progress(total)
-    out.mkdir(parents=True, exist_ok=True)
     try:
         result = track_sequence(
-            frames, camera, init, config, overlay=out / "overlay.mp4",
-            overlay_png=(out / "overlay") if args.png else None, max_frames=args.max_frames,
-            progress=update,
+            frames, camera, init, config, poses=out / "poses.json",
+            overlay=out / "overlay.mp4", overlay_png=(out / "overlay") if args.png else None,
+            max_frames=args.max_frames, progress=update,
             sources={"camera": args.camera, "init": args.init, "frames": args.input},
         )  # fmt: skip
     finally:
         close()
-    write_run(result, out)
     if not args.quiet:
         shape = result.poses.shape
         stages = ", ".join(f"{k} {v:.1f}" for k, v in result.stage_ms.items())
         print(f"tracked {len(result.results)} frames of {args.input} ({init.handedness} hand)")
         print(f"initial fit: {result.init_rms_px:.2f} px rms over the 21 clicks")
         print(f"speed: {result.fps:.1f} fps after the initial fit (ms per frame: {stages})")
+        refined = min(args.refine_frames, len(result.results) - 1)
         print(f"shape: scale factors {shape.min():.3f} .. {shape.max():.3f} "
-              f"(mean {shape.mean():.3f}) after {args.refine_frames} frames of refinement")
+              f"(mean {shape.mean():.3f}) after {refined} frames of refinement")
         print(f"wrote {out / 'poses.json'} and {out / 'overlay.mp4'}")
-    if getattr(args, "json_summary", False):  # pragma: no cover - for scripts
-        json.dump({"fps": result.fps}, sys.stdout)
-    return 0 if np.isfinite(result.init_rms_px) else 2
+    return 0

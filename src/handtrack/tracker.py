@@ -17,10 +17,12 @@ Per frame ``k -> k + 1``:
    Sec. 5 and finger non-penetration; Huber reweighting makes mismatched edges and
    failed flow vectors count linearly. Stop when the keypoints move less than
    ``converge_px``.
-4. *Shape refinement* (Sec. 6), during the first ``refine_frames`` frames: the residuals of
-   the edges and of the generalized flow constraint at the estimated motion become rows
-   on the 48 non-isotropic scale factors (through ``dx/ds``), solved together with a small
-   pose correction. Monocular images do not fix the hand's overall size (a larger hand
+4. *Shape refinement* (Sec. 6), during the first ``refine_frames`` frames after the initial
+   one: the residuals of the edges and of the flow targets at the estimated motion become
+   rows on the non-isotropic scale factors (through ``dx/ds``), solved together with a small
+   pose correction. (The paper also uses the residual of Eq. 9; its shape derivative, through
+   the normals, is not implemented: the intensity rows drive the motion only.) Monocular
+   images do not fix the hand's overall size (a larger hand
    farther away projects the same), so a weak prior toward the average hand fixes that
    gauge.
 
@@ -191,7 +193,9 @@ class FrameResult:
         Whether the shading term of Eq. (9) was used (intensity monitor, Sec. 1).
     iterations : int
     residual_px : dict
-        Robust RMS residual of each cue at the solution (pixels; intensity for shading).
+        RMS of each cue's rows (``edge``, ``flow``, ``shading``) at the pose of the last
+        iteration, before its step: pixels, intensity for shading; ``init`` on the first
+        frame (the fit's reprojection error).
     n_rows : dict
         Rows of each cue in the last iteration.
     locked : ndarray, shape (20,), bool
@@ -278,9 +282,9 @@ class Tracker:
         self.light = None
         self.albedo = 1.0
         self.monitor: IntensityMonitor | None = None
-        self._diverged = False
-        self._shape_info: np.ndarray | None = None  # Sec. 6: information about the shape
-        self._shape_mean = self.shape.ravel().copy()
+        self._initial_shape = self.shape.copy()
+        self._start = 0
+        self._reset_shape()
 
     # ------------------------------------------------------------------ images
     def _to_gray(self, image: np.ndarray) -> np.ndarray:
@@ -299,6 +303,13 @@ class Tracker:
         return FrameResult(index=index, q=q.copy(), joints3d=xc, joints2d=uv,
                            shape=self.shape.copy(), **kw)  # fmt: skip
 
+    def _reset_shape(self) -> None:
+        self.shape = self._initial_shape.copy()
+        self.dyn.set_shape(self.shape)
+        self._diverged = False
+        self._shape_info: np.ndarray | None = None  # Sec. 6: information about the shape
+        self._shape_mean = self.shape.ravel().copy()
+
     # ------------------------------------------------------------------ start
     def initialise(self, image: np.ndarray, keypoints2d: np.ndarray, index: int = 0) -> FitResult:
         """Fit the model to the user's 21 keypoints on the first frame (Sec. 3.1).
@@ -311,6 +322,8 @@ class Tracker:
         handtrack.fit.FitError
             When no hand within the joint limits fits the keypoints.
         """
+        self._reset_shape()  # a new sequence starts from the initial shape
+        self._start = int(index)
         fit = fit_keypoints(self.model, self.camera, keypoints2d, self.shape)
         gray = self._to_gray(image)
         rr = render_model(self.model, fit.q, self.shape, self.camera)
@@ -396,7 +409,7 @@ class Tracker:
                 if rows is not None and len(rows):
                     # Eq. (9) is linear in the frame's motion dq = q - q_k
                     blocks["shading"] = (rows.A, rows.b - rows.A @ (q - q_k), rows.weight)
-                new_state, delta = self._solve(blocks, q, state_pred)
+                new_state = self._solve(blocks, q, state_pred)
             q_new = new_state.q
             moved = np.abs(cam.project(points_world(
                 forward_kinematics(model, q_new, shape), model.keypoint_link,
@@ -406,9 +419,9 @@ class Tracker:
             if moved < cfg.converge_px:
                 break
 
-        if cfg.refine_frames and index - self._first_index < cfg.refine_frames:
+        if cfg.refine_frames and index - self._start <= cfg.refine_frames:
             with clock("refine"):
-                q = self._refine_shape(gray, q, q_k, flow, flow_target, rows)
+                q = self._refine_shape(gray, q, flow, flow_target)
                 new_state = replace(new_state, q=q)
         self.state = new_state
         with clock("render"):
@@ -458,18 +471,11 @@ class Tracker:
             return DynState.at_rest(self.state.q)
         return pred
 
-    @property
-    def _first_index(self) -> int:
-        return getattr(self, "_start", 0)
-
     # ------------------------------------------------------------------ the solve
     def _solve(self, blocks, q, state_pred):
-        """One implicit dynamics step with the cue rows as springs (Sec. 3.3, 5).
-
-        Returns the new state and the pose change from ``q``.
-        """
+        """One implicit dynamics step with the cue rows as springs (Sec. 3.3, 5): the state."""
         if not blocks:
-            return state_pred, np.zeros(N_DOF)
+            return state_pred
         A = np.vstack([a for a, _, _ in blocks.values()])
         b = np.concatenate([bb for _, bb, _ in blocks.values()])
         w = np.concatenate([ww for _, _, ww in blocks.values()])
@@ -488,13 +494,13 @@ class Tracker:
             if not (np.all(np.isfinite(state.q)) and np.all(np.isfinite(state.qd))):
                 log.warning("frame %d: the step diverged; keeping the prediction", self.frame + 1)
                 self._diverged = True
-                return state_pred, np.zeros(N_DOF)
+                return state_pred
             if r < self.config.irls_iters:
                 rw = huber_weights(A @ (state.q - q) - b, w, self.config.cue.huber_k)
-        return state, state.q - q
+        return state
 
     # ------------------------------------------------------------------ Sec. 6
-    def _refine_shape(self, gray, q, q_k, flow, flow_target, rows) -> np.ndarray:
+    def _refine_shape(self, gray, q, flow, flow_target) -> np.ndarray:
         """One shape-correction step from the cue residuals at the estimated motion (Sec. 6).
 
         Returns the pose after the joint small pose correction; updates ``self.shape``.
@@ -563,11 +569,13 @@ class Tracker:
             x = np.linalg.solve(H, A.T @ (ww * b) + rhs_prior)
             if r < cfg.irls_iters:
                 rw = huber_weights(A @ x - b, w, cc.huber_k)
-        Hs = A[:, N_DOF:].T @ ((w * rw)[:, None] * A[:, N_DOF:])
         lo, hi = cfg.shape_bounds
         new_s = np.clip(s + x[N_DOF:], lo, hi)
-        # the information now held about the shape, and the estimate it is centred on
-        self._shape_info = self._shape_info + Hs
+        # The information now held about the shape, and the estimate it is centred on: the
+        # shape block of the joint system less what the pose correction explains (its
+        # Schur complement), so that what the pose could absorb is not counted twice.
+        Hqq, Hqs = H[:N_DOF, :N_DOF], H[:N_DOF, N_DOF:]
+        self._shape_info = H[N_DOF:, N_DOF:] - Hqs.T @ np.linalg.solve(Hqq, Hqs)
         self._shape_mean = new_s
         self.shape = new_s.reshape(N_PARTS, 3)
         self.dyn.set_shape(self.shape)
@@ -601,8 +609,7 @@ class Tracker:
                 continue
             if max_frames is not None and n >= max_frames:
                 return
-            if self.state is None:
-                self._start = index
+            if n == 0:
                 t0 = time.perf_counter()
                 fit = self.initialise(image, keypoints2d, index)
                 ms = 1e3 * (time.perf_counter() - t0)
