@@ -109,6 +109,12 @@ class TrackerConfig:
         and bend; refining them helped on that sequence (MPJPE 18.5 -> 12.3 mm) but on the
         rounded synthetic hand the tips' edges and the scale-depth ambiguity shrank the
         hand and sent it away (12 -> 40 mm), so they are left to the user to enable.
+    fixed_size : bool
+        Hold the mean of the refined factors fixed (the scale gauge exactly): only the
+        proportions change. On the sequence rendered with the model and a known 10 %
+        shape error this is best (width and length: 18.2 -> 11.7 mm, 2D 3.1 -> 2.4 px);
+        on the rounded synthetic hand the geometry's own bias is learnt instead
+        (rotate-flex side 0.12: 30 -> 63 mm), hence off by default.
     shape_sigma : float
         Prior spread of each scale factor about the average hand (the gauge that fixes
         the overall size, which one camera cannot see).
@@ -149,6 +155,7 @@ class TrackerConfig:
     contour_spacing_px: float = 3.0
     irls_iters: int = 2
     refine_axes: tuple = ("width",)
+    fixed_size: bool = False
     shape_sigma: float = 0.1
     shape_bounds: tuple = (0.7, 1.4)
     force_gain: float = 100.0
@@ -570,7 +577,13 @@ class Tracker:
             if r < cfg.irls_iters:
                 rw = huber_weights(A @ x - b, w, cc.huber_k)
         lo, hi = cfg.shape_bounds
-        new_s = np.clip(s + x[N_DOF:], lo, hi)
+        ds = x[N_DOF:]
+        if cfg.fixed_size:
+            # the gauge exactly: proportions change, the mean refined factor does not
+            free = np.tile([a in cfg.refine_axes for a in ("width", "length", "thickness")],
+                           N_PARTS)  # fmt: skip
+            ds = np.where(free, ds - ds[free].mean(), 0.0)
+        new_s = np.clip(s + ds, lo, hi)
         # The information now held about the shape, and the estimate it is centred on: the
         # shape block of the joint system less what the pose correction explains (its
         # Schur complement), so that what the pose could absorb is not counted twice.
