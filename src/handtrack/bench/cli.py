@@ -51,7 +51,7 @@ __all__ = ["FULL", "QUICK", "configure", "run"]
 FULL = {
     "suite": {"frames": None, "size": (640, 480), "seeds": (0, 1)},
     "resolution": {"sizes": ((320, 240), (640, 480), (1280, 720)), "frames": 60},
-    "length": {"lengths": (100, 1000, 10000), "block": 100, "size": (320, 240)},
+    "length": {"lengths": (100, 1000, 10000), "block": 100, "size": (640, 480)},
     "real": {"max_frames": None, "clips": None},
 }
 #: What ``--quick`` does.

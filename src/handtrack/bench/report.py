@@ -54,14 +54,23 @@ def markdown_table(header: list[str], rows: list[list[str]], align: str | None =
 
 
 def accuracy_table(rows: list[dict], key_name: str = "tracker setting") -> str:
-    """Accuracy of :func:`~handtrack.bench.suite.summarise` rows (means over sequences)."""
+    """Accuracy of :func:`~handtrack.bench.suite.summarise` rows.
+
+    Errors are "mean / median" over the sequences (each sequence's own mean over its
+    frames); the rest are means, and lost frames a sum.
+    """
     header = [key_name, "runs", "MPJPE cam (mm)", "MPJPE root-rel (mm)", "2D (px)",
               "PCK AUC 20-50", "jitter (GT) mm/f^2", f"lost (>{LOST_MM:.0f} mm)"]  # fmt: skip
     body = []
+
+    def both(r, m):
+        return f"{_f(r[m])} / {_f(r[m + '_median'])}"
+
     for r in rows:
         runs = f"{r['runs']}" + (f" ({r['failed']} failed)" if r["failed"] else "")
-        body.append([r["key"], runs, _f(r["mpjpe_mm"]), _f(r["mpjpe_rr_mm"]), _f(r["err2d_px"]),
-                     _f(r["pck_auc"], 3), f"{_f(r['jitter'], 2)} ({_f(r['jitter_gt'], 2)})",
+        body.append([r["key"], runs, both(r, "mpjpe_mm"), both(r, "mpjpe_rr_mm"),
+                     both(r, "err2d_px"), _f(r["pck_auc"], 3),
+                     f"{_f(r['jitter'], 2)} ({_f(r['jitter_gt'], 2)})",
                      f"{r['lost_frames']}/{r['frames']}"])  # fmt: skip
     return markdown_table(header, body)
 
@@ -88,7 +97,7 @@ def pivot_table(
 ) -> str:
     """One metric of :class:`~handtrack.metrics.Evaluation` as a rows x columns table.
 
-    A last row gives each column's mean over the rows.
+    Two last rows give each column's mean and median over the rows.
     """
     sel = [r for r in results if keep(r.spec)]
     row_keys = list(dict.fromkeys(rows(r.spec) for r in sel))
@@ -101,11 +110,10 @@ def pivot_table(
     for rk in row_keys:
         body.append([rk] + [_f(np.mean(cell[(rk, ck)]) if (rk, ck) in cell else None, digits)
                             for ck in col_keys])  # fmt: skip
-    means = []
-    for ck in col_keys:
-        vals = [np.mean(cell[(rk, ck)]) for rk in row_keys if (rk, ck) in cell]
-        means.append(_f(float(np.mean(vals)) if vals else None, digits))
-    body.append(["**mean**"] + means)
+    for name, stat in (("**mean**", np.mean), ("**median**", np.median)):
+        vals = [[np.mean(cell[(rk, ck)]) for rk in row_keys if (rk, ck) in cell]
+                for ck in col_keys]  # fmt: skip
+        body.append([name] + [_f(float(stat(v)) if v else None, digits) for v in vals])
     return markdown_table([corner] + col_keys, body)
 
 
@@ -217,7 +225,7 @@ def suite_sections(results: list[RunResult]) -> list[tuple[str, str]]:
     """The suite's Markdown sections: (title, body)."""
     by_setting = summarise(results, lambda s: s.setting)
     out = [
-        ("Synthetic suite: every tracker setting (mean over the sequences)",
+        ("Synthetic suite: every tracker setting (errors: mean / median over the sequences)",
          accuracy_table(by_setting)),
         ("Speed per tracker setting (ms per frame, one core)",
          speed_table([(r["key"], r["stage_ms"]) for r in by_setting]) + "\n\n" + STAGE_NOTE),

@@ -111,7 +111,7 @@ def length_scaling(
     cache: SequenceCache,
     lengths: tuple = (100, 1000, 10000),
     block: int = 100,
-    size: tuple = (320, 240),
+    size: tuple = (640, 480),
     base_frames: int = 60,
     scenario: str = "rotate-flex",
     light: str = "side",

@@ -426,6 +426,9 @@ def run_suite(
 
 # ---------------------------------------------------------------------- summary
 _METRICS = ("mpjpe_mm", "mpjpe_rr_mm", "err2d_px", "pck_auc", "jitter", "jitter_gt")
+#: Metrics also given as the median over the group's runs (one diverged run, its hand
+#: metres away, would otherwise decide the mean).
+_MEDIANS = ("mpjpe_mm", "mpjpe_rr_mm", "err2d_px")
 
 
 def summarise(results: list[RunResult], by: Callable[[RunSpec], object]) -> list[dict]:
@@ -442,7 +445,8 @@ def summarise(results: list[RunResult], by: Callable[[RunSpec], object]) -> list
     list of dict
         One per group in first-seen order: ``key``, ``runs``, ``failed``, the mean over
         the group's successful runs of each metric (every sequence counts once, whatever
-        its length), ``lost_frames`` and ``frames`` (sums; every frame of a failed run
+        its length), the median of MPJPE, root-relative MPJPE and 2D error as
+        ``<metric>_median``, ``lost_frames`` and ``frames`` (sums; every frame of a failed run
         counts as lost), ``fps`` (frames over seconds of the successful runs) and
         ``stage_ms`` (frame-weighted means).
     """
@@ -456,6 +460,8 @@ def summarise(results: list[RunResult], by: Callable[[RunSpec], object]) -> list
         for m in _METRICS:
             vals = [getattr(r.evaluation, m) for r in ok]
             row[m] = float(np.mean(vals)) if vals else float("nan")
+            if m in _MEDIANS:
+                row[m + "_median"] = float(np.median(vals)) if vals else float("nan")
         failed = [r for r in rs if r.evaluation is None]
         row["lost_frames"] = int(sum(r.evaluation.lost_frames for r in ok))
         row["lost_frames"] += int(sum(r.frames for r in failed))
