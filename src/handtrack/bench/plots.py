@@ -75,6 +75,8 @@ def plot_error_per_frame(results: list[RunResult], path: str | Path) -> Path:
         ax.grid(alpha=0.3)
     for ax in axes.ravel()[len(seqs) :]:
         ax.axis("off")
+    top = max(max(r.evaluation.per_frame_mm) for r in runs)
+    axes[0, 0].set_ylim(0, min(1.05 * top, 200.0))  # a diverged run would flatten the rest
     for ax in axes[:, 0]:
         ax.set_ylabel("MPJPE (mm)")
     for ax in axes[-1]:
@@ -87,7 +89,7 @@ def plot_error_per_frame(results: list[RunResult], path: str | Path) -> Path:
 
 
 def plot_per_joint(results: list[RunResult], path: str | Path) -> Path:
-    """Per-joint 3D error averaged over the sequences, grouped bars per cue set."""
+    """Per-joint 3D error, median over the sequences, grouped bars per cue set."""
     plt = _plt()
     runs = _headline(results)
     settings = list(dict.fromkeys(r.spec.setting for r in runs))
@@ -97,12 +99,13 @@ def plot_per_joint(results: list[RunResult], path: str | Path) -> Path:
     for i, s in enumerate(settings):
         pj = np.array([[r.evaluation.per_joint_mm[j] for j in JOINT_NAMES]
                        for r in runs if r.spec.setting == s])  # fmt: skip
-        ax.bar(x + (i - (len(settings) - 1) / 2) * width, pj.mean(axis=0), width, label=s)
+        ax.bar(x + (i - (len(settings) - 1) / 2) * width, np.median(pj, axis=0), width, label=s)
     ax.set_xticks(x, JOINT_NAMES, rotation=60, ha="right", fontsize=8)
-    ax.set_ylabel("mean 3D error (mm)")
+    ax.set_ylabel("3D error (mm)")
     ax.grid(axis="y", alpha=0.3)
     ax.legend(fontsize=8, frameon=False)
-    ax.set_title("per-joint error, camera space, mean over the sequences", fontsize=10)
+    ax.set_title("per-joint error, camera space: median over the sequences of each "
+                 "sequence's mean", fontsize=10)  # fmt: skip
     return _save(fig, path)
 
 
