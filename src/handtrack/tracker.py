@@ -57,7 +57,7 @@ from .cues import (
 )
 from .dynamics import DynamicsConfig, DynState, HandDynamics
 from .fit import FitResult, fit_keypoints
-from .kinematics import forward_kinematics, points_world, shape_jacobian
+from .kinematics import forward_kinematics, keypoints3d, points_world, shape_jacobian
 from .model import N_DOF, N_GLOBAL, N_PARTS, HandModel, default_shape
 from .render import occluding_contours, render_model
 
@@ -302,8 +302,6 @@ class Tracker:
 
     def result(self, index: int, q: np.ndarray, **kw) -> FrameResult:
         """A :class:`FrameResult` of pose ``q`` with the current shape."""
-        from .kinematics import keypoints3d
-
         xw = keypoints3d(self.model, q, self.shape)
         xc = self.camera.world_to_camera(xw)
         uv = self.camera.project_camera(xc, distort=True)
