@@ -123,8 +123,8 @@ def test_bench_command_writes_json_and_markdown(tmp_path, capsys, restore_thread
     md = (out / "bench.md").read_text()
     for heading in ("## Run", "## Synthetic suite", "## Speed per tracker setting", "## Every run"):
         assert heading in md
-    assert "MPJPE cam (mm)" in md and "forces+dynamics (ms)" in md
-    assert "MPJPE cam (mm)" in capsys.readouterr().out  # the headline table is printed
+    assert "MPJPE cam mm (mean / median)" in md and "forces+dynamics (ms)" in md
+    assert "MPJPE cam mm" in capsys.readouterr().out  # the headline table is printed
 
 
 def test_bad_options_are_one_line_errors(tmp_path, capsys):

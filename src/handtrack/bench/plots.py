@@ -71,7 +71,7 @@ def plot_error_per_frame(results: list[RunResult], path: str | Path) -> Path:
         for r in runs:
             if r.spec.sequence == seq:
                 ax.plot(r.evaluation.per_frame_mm, lw=1.2, label=r.spec.setting)
-        ax.set_title(seq.rsplit("/", 1)[0], fontsize=9)
+        ax.set_title(seq, fontsize=9)
         ax.grid(alpha=0.3)
     for ax in axes.ravel()[len(seqs) :]:
         ax.axis("off")
@@ -82,9 +82,8 @@ def plot_error_per_frame(results: list[RunResult], path: str | Path) -> Path:
     for ax in axes[-1]:
         ax.set_xlabel("frame")
     handles, labels = axes.ravel()[0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="lower center", ncol=3, fontsize=8, frameon=False,
-               bbox_to_anchor=(0.5, -0.04))  # fmt: skip
-    fig.tight_layout(rect=(0, 0.05, 1, 1))
+    fig.legend(handles, labels, loc="lower center", ncol=3, fontsize=8, frameon=False)
+    fig.tight_layout(rect=(0, 0.03, 1, 1))
     return _save(fig, path)
 
 
@@ -178,8 +177,6 @@ def plot_length_scaling(length: dict, path: str | Path) -> Path:
         ax.set_xlabel("frames tracked")
         ax.set_ylim(bottom=0.0)  # memory and time from zero: small changes look small
         ax.grid(alpha=0.3)
-        if n.max() >= 1000:
-            ax.set_xscale("log")
     w, h = length["size"]
     fig.suptitle(f"{length['scenario']}/{length['light']}, {w}x{h}, {length['base_frames']} "
                  "frames played forwards and backwards", fontsize=10)  # fmt: skip

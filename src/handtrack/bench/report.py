@@ -59,8 +59,9 @@ def accuracy_table(rows: list[dict], key_name: str = "tracker setting") -> str:
     Errors are "mean / median" over the sequences (each sequence's own mean over its
     frames); the rest are means, and lost frames a sum.
     """
-    header = [key_name, "runs", "MPJPE cam (mm)", "MPJPE root-rel (mm)", "2D (px)",
-              "PCK AUC 20-50", "jitter (GT) mm/f^2", f"lost (>{LOST_MM:.0f} mm)"]  # fmt: skip
+    header = [key_name, "runs", "MPJPE cam mm (mean / median)", "root-rel mm (mean / median)",
+              "2D px (mean / median)", "PCK AUC 20-50", "jitter (GT) mm/f^2",
+              f"lost (>{LOST_MM:.0f} mm)"]  # fmt: skip
     body = []
 
     def both(r, m):
