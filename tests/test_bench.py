@@ -56,6 +56,22 @@ def test_spec_builds_the_tracker_setting_from_the_defaults():
     )  # fmt: skip
 
 
+def test_error_parts_separate_depth_and_see_through_rotation_vector_flips():
+    from handtrack.bench.suite import error_parts
+
+    gt = np.zeros((2, 21, 3))
+    gt[..., 2] = 400.0
+    est = gt + [3.0, 4.0, -10.0]  # 5 mm across the line of sight, 10 mm nearer the camera
+    q_gt, q = np.zeros((2, 26)), np.zeros((2, 26))
+    q_gt[:, 3] = np.pi - 1e-9  # palm to the camera, written from both sides of 180 degrees
+    q[:, 3] = -(np.pi - 1e-9)
+    parts = error_parts(est, gt, q, q_gt)
+    assert parts["lateral_mm"] == pytest.approx(5.0)
+    assert parts["depth_mm"] == pytest.approx(10.0)
+    assert parts["depth_bias_mm"] == pytest.approx(-10.0)
+    assert parts["rotation_deg"] < 1e-3  # the same orientation, not 360 degrees apart
+
+
 def test_pingpong_plays_forwards_then_backwards():
     assert [pingpong_index(k, 4) for k in range(9)] == [0, 1, 2, 3, 2, 1, 0, 1, 2]
     assert pingpong_index(5, 1) == 0

@@ -11,6 +11,7 @@ import importlib.util
 from pathlib import Path
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from ..model import DOF_NAMES, JOINT_NAMES
 from .suite import STAGES, RunResult
@@ -108,29 +109,43 @@ def plot_per_joint(results: list[RunResult], path: str | Path) -> Path:
     return _save(fig, path)
 
 
-#: DOF plotted by :func:`plot_joint_angles`.
-ANGLE_DOFS = ("global_ry", "global_rz", "index_mcp_flex", "index_pip_flex",
-              "ring_mcp_flex", "little_mcp_flex")  # fmt: skip
+#: Joint angles plotted by :func:`plot_joint_angles` (after the palm's orientation and depth).
+ANGLE_DOFS = ("index_mcp_flex", "index_pip_flex", "ring_mcp_flex", "little_mcp_flex")
 
 
 def plot_joint_angles(result: RunResult, path: str | Path, dofs: tuple = ANGLE_DOFS) -> Path:
-    """Tracked joint angles against the ground truth over one run, degrees."""
+    """The palm's orientation error, its depth and joint angles over one run.
+
+    The global rotation is shown as the angle between the tracked and the true orientation
+    (rotation vectors near 180 degrees, like the palm-to-camera pose, flip between
+    equivalent values, so their components are not comparable); the depth is the
+    translation's z, mm; the joint angles are in degrees against the ground truth.
+    """
     plt = _plt()
     q, g = np.degrees(result.q), np.degrees(result.q_gt)
+    rot = Rotation.from_rotvec(result.q[:, 3:6]).inv() * Rotation.from_rotvec(result.q_gt[:, 3:6])
     ncol = 3
-    nrow = int(np.ceil(len(dofs) / ncol))
+    nrow = int(np.ceil((len(dofs) + 2) / ncol))
     fig, axes = plt.subplots(nrow, ncol, figsize=(3.2 * ncol, 2.3 * nrow), squeeze=False)
-    for ax, name in zip(axes.ravel(), dofs, strict=False):
+    flat = axes.ravel()
+    flat[0].plot(np.degrees(rot.magnitude()), "C3-", lw=1.2)
+    flat[0].set_title("palm orientation error (deg)", fontsize=9)
+    flat[0].set_ylim(bottom=0.0)
+    flat[1].plot(result.q_gt[:, 2], "k-", lw=1.5, label="ground truth")
+    flat[1].plot(result.q[:, 2], "C3--", lw=1.2, label="tracked")
+    flat[1].set_title("depth t_z (mm)", fontsize=9)
+    for ax, name in zip(flat[2:], dofs, strict=False):
         d = DOF_NAMES.index(name)
         ax.plot(g[:, d], "k-", lw=1.5, label="ground truth")
         ax.plot(q[:, d], "C3--", lw=1.2, label="tracked")
-        ax.set_title(name, fontsize=9)
+        ax.set_title(f"{name} (deg)", fontsize=9)
+    for ax in flat:
         ax.grid(alpha=0.3)
-    for ax in axes.ravel()[len(dofs) :]:
+    for ax in flat[len(dofs) + 2 :]:
         ax.axis("off")
-    for ax in axes[:, 0]:
-        ax.set_ylabel("degrees")
-    axes[0, 0].legend(fontsize=7, frameon=False)
+    for ax in axes[-1]:
+        ax.set_xlabel("frame")
+    flat[1].legend(fontsize=7, frameon=False)
     fig.suptitle(f"{result.spec.sequence}: {result.spec.setting}", fontsize=10)
     fig.tight_layout()
     return _save(fig, path)

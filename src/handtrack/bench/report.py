@@ -20,7 +20,9 @@ from .suite import CUE_SETS, STAGES, RunResult, RunSpec, summarise
 
 __all__ = [
     "STAGE_NOTE",
+    "ERROR_PARTS_NOTE",
     "accuracy_table",
+    "error_parts_table",
     "json_ready",
     "length_table",
     "markdown_table",
@@ -73,6 +75,16 @@ def accuracy_table(rows: list[dict], key_name: str = "tracker setting") -> str:
                      both(r, "err2d_px"), _f(r["pck_auc"], 3),
                      f"{_f(r['jitter'], 2)} ({_f(r['jitter_gt'], 2)})",
                      f"{r['lost_frames']}/{r['frames']}"])  # fmt: skip
+    return markdown_table(header, body)
+
+
+def error_parts_table(rows: list[dict], key_name: str = "tracker setting") -> str:
+    """Where the 3D error lies: medians over the sequences of :func:`error_parts` figures."""
+    header = [key_name, "MPJPE cam (mm)", "across the line of sight (mm)",
+              "along it (mm)", "along it, signed (mm)", "palm orientation (deg)"]  # fmt: skip
+    body = [[r["key"], _f(r["mpjpe_mm_median"]), _f(r["lateral_mm_median"]),
+             _f(r["depth_mm_median"]), _f(r["depth_bias_mm_median"]),
+             _f(r["rotation_deg_median"])] for r in rows]  # fmt: skip
     return markdown_table(header, body)
 
 
@@ -218,6 +230,15 @@ STAGE_NOTE = (
 )
 
 
+#: What the columns of :func:`error_parts_table` are.
+ERROR_PARTS_NOTE = (
+    "Per-joint error split into its part across the line of sight (camera x, y) and along it "
+    "(z; signed: negative when the model is nearer the camera than the hand), and the angle "
+    "between the tracked and the true orientation of the palm (the angle of R^T R_gt: the "
+    "rotation vectors themselves jump near 180 degrees)."
+)
+
+
 def _headline(spec: RunSpec) -> bool:
     return spec.refine and spec.dynamics == "second"
 
@@ -231,6 +252,10 @@ def suite_sections(results: list[RunResult]) -> list[tuple[str, str]]:
         ("Speed per tracker setting (ms per frame, one core)",
          speed_table([(r["key"], r["stage_ms"]) for r in by_setting]) + "\n\n" + STAGE_NOTE),
     ]  # fmt: skip
+    out.append((
+        "Where the 3D error lies (medians over the sequences)",
+        error_parts_table(by_setting) + "\n\n" + ERROR_PARTS_NOTE,
+    ))  # fmt: skip
     if len({r.spec.light for r in results}) > 1:
         by_light = summarise(results, lambda s: f"{s.light} light: {s.setting}")
         out.append(("Per light", accuracy_table(by_light, "light: setting")))

@@ -42,6 +42,7 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from ..io import FrameSource, open_frames
 from ..metrics import Evaluation, evaluate
@@ -58,6 +59,7 @@ __all__ = [
     "SequenceCache",
     "TimedFrames",
     "describe_error",
+    "error_parts",
     "full_matrix",
     "quick_matrix",
     "run_one",
@@ -316,6 +318,9 @@ class RunResult:
     init_rms_px : float
     err2d_per_frame : list of float
         Mean 2D keypoint error of each frame, px.
+    errors : dict
+        The 3D error taken apart (:func:`error_parts`): ``lateral_mm``, ``depth_mm``,
+        ``depth_bias_mm``, ``rotation_deg``.
     q, q_gt : ndarray, shape (T, 26), or None
         Tracked and true poses (kept for the plots, not written to JSON).
     error : str or None
@@ -332,6 +337,7 @@ class RunResult:
     fps: float = float("nan")
     init_rms_px: float = float("nan")
     err2d_per_frame: list = field(default_factory=list)
+    errors: dict = field(default_factory=dict)
     q: np.ndarray | None = None
     q_gt: np.ndarray | None = None
     error: str | None = None
@@ -347,6 +353,7 @@ class RunResult:
             "fps": self.fps,
             "init_rms_px": self.init_rms_px,
             "err2d_per_frame": self.err2d_per_frame,
+            "errors": self.errors,
             "error": self.error,
             "frames": self.frames,
             "failed_at": self.failed_at,
@@ -369,10 +376,41 @@ def run_one(spec: RunSpec, cache: SequenceCache, base: TrackerConfig | None = No
     idx = run.poses.index
     ev = evaluate(run.poses.joints3d, gt.joints3d[idx], run.poses.joints2d, gt.joints2d[idx])
     e2d = np.linalg.norm(run.poses.joints2d - gt.joints2d[idx], axis=-1).mean(axis=1)
+    parts = error_parts(run.poses.joints3d, gt.joints3d[idx], run.poses.q, gt.q[idx])
     return RunResult(
         spec, ev, stage_breakdown(run, frames), run.fps, run.init_rms_px,
-        [float(v) for v in e2d], run.poses.q.copy(), gt.q[idx].copy(), frames=len(seq),
+        [float(v) for v in e2d], parts, run.poses.q.copy(), gt.q[idx].copy(), frames=len(seq),
     )  # fmt: skip
+
+
+def error_parts(joints3d: np.ndarray, gt3d: np.ndarray, q: np.ndarray, q_gt: np.ndarray) -> dict:
+    """The 3D error taken apart: across and along the line of sight, and the palm's turn.
+
+    Parameters
+    ----------
+    joints3d, gt3d : ndarray, shape (T, 21, 3), mm, camera frame
+    q, q_gt : ndarray, shape (T, 26)
+        Tracked and true poses, world = camera frame (the synthetic sequences).
+
+    Returns
+    -------
+    dict
+        ``lateral_mm``: mean per-joint error in camera x, y; ``depth_mm``: mean absolute
+        error in z; ``depth_bias_mm``: mean signed z error (negative: the model is nearer
+        the camera than the hand); ``rotation_deg``: mean angle between the tracked and
+        the true global orientation (rotation vectors differ near 180 degrees where the
+        rotations do not, so the angle of ``R^T R_gt`` is compared, not the vectors).
+    """
+    d = np.asarray(joints3d, float) - np.asarray(gt3d, float)
+    r = Rotation.from_rotvec(np.asarray(q)[:, 3:6]).inv() * Rotation.from_rotvec(
+        np.asarray(q_gt)[:, 3:6]
+    )
+    return {
+        "lateral_mm": float(np.linalg.norm(d[..., :2], axis=-1).mean()),
+        "depth_mm": float(np.abs(d[..., 2]).mean()),
+        "depth_bias_mm": float(d[..., 2].mean()),
+        "rotation_deg": float(np.degrees(r.magnitude()).mean()),
+    }
 
 
 def describe_error(err: BaseException) -> str:
@@ -446,7 +484,8 @@ def summarise(results: list[RunResult], by: Callable[[RunSpec], object]) -> list
         One per group in first-seen order: ``key``, ``runs``, ``failed``, the mean over
         the group's successful runs of each metric (every sequence counts once, whatever
         its length), the median of MPJPE, root-relative MPJPE and 2D error as
-        ``<metric>_median``, ``lost_frames`` and ``frames`` (sums; every frame of a failed run
+        ``<metric>_median``, the median of each :func:`error_parts` figure as
+        ``<part>_median``, ``lost_frames`` and ``frames`` (sums; every frame of a failed run
         counts as lost), ``fps`` (frames over seconds of the successful runs) and
         ``stage_ms`` (frame-weighted means).
     """
@@ -463,6 +502,9 @@ def summarise(results: list[RunResult], by: Callable[[RunSpec], object]) -> list
             if m in _MEDIANS:
                 row[m + "_median"] = float(np.median(vals)) if vals else float("nan")
         failed = [r for r in rs if r.evaluation is None]
+        for m in ("lateral_mm", "depth_mm", "depth_bias_mm", "rotation_deg"):
+            vals = [r.errors[m] for r in ok if m in r.errors]
+            row[m + "_median"] = float(np.median(vals)) if vals else float("nan")
         row["lost_frames"] = int(sum(r.evaluation.lost_frames for r in ok))
         row["lost_frames"] += int(sum(r.frames for r in failed))
         row["frames"] = int(sum(r.evaluation.frames for r in ok) + sum(r.frames for r in failed))
