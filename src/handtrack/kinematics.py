@@ -37,15 +37,13 @@ _EPS = np.finfo(float).eps
 def skew(v: np.ndarray) -> np.ndarray:
     """Cross-product matrices ``[v]x`` of vectors ``v`` (shape (..., 3)) -> (..., 3, 3)."""
     v = np.asarray(v, float)
-    z = np.zeros(v.shape[:-1])
-    return np.stack(
-        [
-            np.stack([z, -v[..., 2], v[..., 1]], -1),
-            np.stack([v[..., 2], z, -v[..., 0]], -1),
-            np.stack([-v[..., 1], v[..., 0], z], -1),
-        ],
-        -2,
-    )
+    # Filled in place: the tracker calls this tens of times a frame on small arrays,
+    # where nested np.stack costs more than the arithmetic.
+    k = np.zeros(v.shape[:-1] + (3, 3))
+    k[..., 0, 1], k[..., 0, 2] = -v[..., 2], v[..., 1]
+    k[..., 1, 0], k[..., 1, 2] = v[..., 2], -v[..., 0]
+    k[..., 2, 0], k[..., 2, 1] = -v[..., 1], v[..., 0]
+    return k
 
 
 def _rot_coeffs(theta: np.ndarray):

@@ -157,10 +157,10 @@ def interior_points(
     p = part[ys, xs].astype(int)
     return InteriorPoints(
         link=np.asarray(model.part_link)[p],
-        local=np.asarray(render.local)[ys, xs].astype(float),
+        local=render.local[ys, xs].astype(float),
         part=p,
         uv=np.stack([xs, ys], -1).astype(float),
-        normal=np.asarray(render.normal)[ys, xs].astype(float),
+        normal=render.normal[ys, xs].astype(float),
     )
 
 

@@ -148,8 +148,7 @@ def cue_iteration(
         win = (slice(y0, y1), slice(x0, x1))
         prev_u8, gray_u8 = as_u8(prev_gray)[win], as_u8(gray)[win]
         view = _RenderView(part=np.asarray(render.part)[win], depth=np.asarray(render.depth)[win],
-                           local=np.asarray(render.local)[win],
-                           normal=np.asarray(render.normal)[win])
+                           local=render.local[win], normal=render.normal[win])
         keep = occluding_mask(contours, render, config)
         c = _Contours(
             link=np.asarray(contours.link)[keep],

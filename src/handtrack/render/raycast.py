@@ -4,7 +4,10 @@ For each primitive only the pixels of its projected bounding box are cast: the r
 ``d = K^-1 [u, v, 1]`` (z component 1, so the ray parameter *is* the camera z) are moved
 into the primitive frame and intersected in closed form; a z-buffer keeps the nearest
 hit. Normals and unit-local coordinates are computed afterwards for the winning pixels
-only, from the depth buffer, all primitives of a kind at once.
+only, from the depth buffer, and only where they are read: :attr:`RenderResult.normal`
+and :attr:`RenderResult.local` are :class:`SurfaceBuffer` objects that compute the
+pixels they are indexed at (the cues read a few hundred of them) and fill the whole
+frame only when taken as an array.
 """
 
 from __future__ import annotations
@@ -18,7 +21,7 @@ from ..kinematics import forward_kinematics
 from ..model import HandModel
 from .primitives import Primitive, model_primitives
 
-__all__ = ["RenderResult", "render", "render_model", "visible"]
+__all__ = ["RenderResult", "SurfaceBuffer", "render", "render_model", "visible"]
 
 _I3 = np.eye(3)
 
@@ -35,9 +38,9 @@ class RenderResult:
         Index into :attr:`primitives` of the surface seen, -1 on the background.
     part : ndarray, shape (H, W), int16
         Part id of the surface seen, -1 on the background.
-    normal : ndarray, shape (H, W, 3), float32, or None
+    normal : SurfaceBuffer (H, W, 3) float32, or None
         Unit outward surface normal, camera frame; zero on the background.
-    local : ndarray, shape (H, W, 3), float32, or None
+    local : SurfaceBuffer (H, W, 3) float32, or None
         Unit-local coordinates of the hit point on its link (:attr:`link`): with
         ``kinematics.points_world`` they give back the 3D point; zero on the background.
     primitives : tuple of Primitive
@@ -81,6 +84,81 @@ class RenderResult:
         v, u = np.nonzero(self.silhouette)
         uv = np.stack([u, v], 1).astype(float)
         return uv, camera.unproject(uv, self.depth[v, u])
+
+
+class SurfaceBuffer:
+    """A per-pixel surface quantity of a rendering, computed where it is read.
+
+    Indexing with two integer arrays ``buf[rows, cols]`` computes just those pixels,
+    shape (N, 3) float32; a pair of slices ``buf[y0:y1, x0:x1]`` gives the buffer of
+    that window (still lazy, indexed in window coordinates); ``np.asarray(buf)`` and
+    any other index fill the whole frame once (cached).
+
+    The tracker reads normals and link coordinates at a few hundred flow and shading
+    points a frame; filling all ~30,000 foreground pixels cost more than the rest of
+    the rendering (about 8 ms at 640x480), hence this.
+    """
+
+    def __init__(self, ctx: dict, which: str, y0: int = 0, x0: int = 0, size=None):
+        self._ctx, self._which, self._y0, self._x0 = ctx, which, y0, x0
+        self._size = size or ctx["pbuf"].shape
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        """``(H, W, 3)`` of the buffer (or of its window)."""
+        return (*self._size, 3)
+
+    def _dense(self) -> np.ndarray:
+        cache = self._ctx.setdefault("dense", {})
+        if self._which not in cache:
+            c = self._ctx
+            H, W = c["pbuf"].shape
+            out = np.zeros((H, W, 3), np.float32)
+            rows, cols = np.nonzero(c["pbuf"] >= 0)
+            out[rows, cols] = _surface_at(c, rows, cols, self._which)
+            cache[self._which] = out
+        h, w = self._size
+        return cache[self._which][self._y0 : self._y0 + h, self._x0 : self._x0 + w]
+
+    def __array__(self, dtype=None, copy=None):
+        a = self._dense()
+        return a if dtype is None else a.astype(dtype)
+
+    def __getitem__(self, key):
+        if isinstance(key, tuple) and len(key) == 2:
+            a, b = key
+            if isinstance(a, slice) and isinstance(b, slice) and a.step is None and b.step is None:
+                y0, y1, _ = a.indices(self._size[0])
+                x0, x1, _ = b.indices(self._size[1])
+                return SurfaceBuffer(self._ctx, self._which, self._y0 + y0, self._x0 + x0,
+                                     (max(y1 - y0, 0), max(x1 - x0, 0)))  # fmt: skip
+            a, b = np.asarray(a), np.asarray(b)
+            if a.dtype.kind in "iu" and b.dtype.kind in "iu" and "dense" not in self._ctx:
+                rows, cols = np.broadcast_arrays(a + self._y0, b + self._x0)
+                return _surface_at(self._ctx, rows.ravel(), cols.ravel(), self._which).reshape(
+                    (*rows.shape, 3))  # fmt: skip
+        return self._dense()[key]
+
+
+def _surface_at(ctx: dict, rows: np.ndarray, cols: np.ndarray, which: str) -> np.ndarray:
+    """Normals (``which="normal"``) or unit-local coordinates of pixels, (N, 3) float32."""
+    pbuf, zbuf, prims = ctx["pbuf"], ctx["zbuf"], ctx["primitives"]
+    Rc, pc, xu, yv, kskew = ctx["Rc"], ctx["pc"], ctx["xu"], ctx["yv"], ctx["kskew"]
+    out = np.zeros((len(rows), 3), np.float32)
+    pid = pbuf[rows, cols]
+    z = zbuf[rows, cols].astype(float)
+    Xc = np.stack([(xu[cols] + kskew * yv[rows]) * z, yv[rows] * z, z], 1)
+    for i in np.unique(pid[pid >= 0]):
+        sel = pid == i
+        prim = prims[i]
+        Xp = (Xc[sel] - pc[i]) @ Rc[i]  # primitive frame
+        if which == "normal":
+            out[sel] = _normals_local(prim, Xp) @ Rc[i].T
+        else:
+            if np.any(prim.p_local) or np.any(prim.R_local != _I3):
+                Xp = Xp @ prim.R_local.T + prim.p_local  # link frame
+            out[sel] = Xp / prim.unit
+    return out
 
 
 # ---------------------------------------------------------------------- geometry helpers
@@ -304,11 +382,11 @@ def render(
             raise TypeError(f"render expects Primitive objects, got {type(pr).__name__}")
     H, W = camera.height, camera.width
     P = len(primitives)
-    zbuf = np.full((H, W), np.inf)
+    zbuf = np.full((H, W), np.inf, np.float32)  # the depth buffer returned, as is
     pbuf = np.full((H, W), -1, np.int16)
     qbuf = np.full((H, W), -1, np.int16)
     if P == 0:
-        return RenderResult(zbuf.astype(np.float32), pbuf, qbuf, None, None, (),
+        return RenderResult(zbuf, pbuf, qbuf, None, None, (),
                             np.zeros((0, 4), int))
     xu, yv, kskew = pixel_rays(camera)
     Rc, pc = camera_poses(primitives, camera)
@@ -326,45 +404,15 @@ def render(
             t, hit = _HIT[prim.kind](prim, o, d)
             reg = zbuf[v0:v1, u0:u1]
             win = hit & (t > near_mm) & (t < reg)
-            np.putmask(reg, win, t)
+            np.putmask(reg, win, t.astype(np.float32))
             np.putmask(pbuf[v0:v1, u0:u1], win, np.int16(i))
             np.putmask(qbuf[v0:v1, u0:u1], win, np.int16(prim.part))
-    depth = zbuf.astype(np.float32)
-    normal = np.zeros((H, W, 3), np.float32) if need_normals else None
-    local = np.zeros((H, W, 3), np.float32) if need_local else None
-    if need_normals or need_local:
-        _fill_surface(primitives, pbuf, zbuf, Rc, pc, xu, yv, kskew, normal, local)
+    depth = zbuf
+    ctx = {"pbuf": pbuf, "zbuf": zbuf, "primitives": primitives, "Rc": Rc, "pc": pc,
+           "xu": xu, "yv": yv, "kskew": kskew}  # fmt: skip
+    normal = SurfaceBuffer(ctx, "normal") if need_normals else None
+    local = SurfaceBuffer(ctx, "local") if need_local else None
     return RenderResult(depth, pbuf, qbuf, normal, local, primitives, bboxes)
-
-
-def _fill_surface(primitives, pbuf, zbuf, Rc, pc, xu, yv, kskew, normal, local):
-    """Write normals and unit-local coordinates of every foreground pixel."""
-    W = pbuf.shape[1]
-    flat = np.flatnonzero(pbuf >= 0)
-    pid = pbuf.ravel()[flat]
-    order = np.argsort(pid, kind="stable")  # group the pixels by primitive
-    flat, pid = flat[order], pid[order]
-    bounds = np.searchsorted(pid, np.arange(len(primitives) + 1))
-    rows, cols = np.divmod(flat, W)
-    z = zbuf.ravel()[flat]
-    Xc = np.stack([(xu[cols] + kskew * yv[rows]) * z, yv[rows] * z, z], 1)
-    nout = np.empty_like(Xc) if normal is not None else None
-    lout = np.empty_like(Xc) if local is not None else None
-    for i, prim in enumerate(primitives):
-        sl = slice(bounds[i], bounds[i + 1])
-        if sl.start == sl.stop:
-            continue
-        Xp = (Xc[sl] - pc[i]) @ Rc[i]  # primitive frame
-        if nout is not None:
-            nout[sl] = _normals_local(prim, Xp) @ Rc[i].T
-        if lout is not None:
-            if np.any(prim.p_local) or np.any(prim.R_local != _I3):
-                Xp = Xp @ prim.R_local.T + prim.p_local  # link frame
-            lout[sl] = Xp / prim.unit
-    if normal is not None:
-        normal.reshape(-1, 3)[flat] = nout
-    if local is not None:
-        local.reshape(-1, 3)[flat] = lout
 
 
 def render_model(
