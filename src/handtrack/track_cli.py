@@ -10,7 +10,7 @@ from pathlib import Path
 from .errors import InputError
 from .io import read_camera, read_init
 from .pipeline import stderr_progress, track_sequence
-from .tracker import CUE_NAMES, TrackerConfig
+from .tracker import CUE_NAMES, DEFAULT_CUES, TrackerConfig
 
 __all__ = ["configure", "run"]
 
@@ -50,8 +50,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--camera", required=True, help="camera.json (docs/formats.md)")
     parser.add_argument("--init", required=True, help="init.json: the 21 clicked joints")
     parser.add_argument("--out", required=True, help="output folder")
-    parser.add_argument("--cues", type=_cues, default=CUE_NAMES,
-                        help="comma-separated subset of edges,flow,shading (default all)")
+    parser.add_argument("--cues", type=_cues, default=DEFAULT_CUES,
+                        help="comma-separated subset of edges,flow,shading,silhouette "
+                             "(default all; edges,flow,shading is the paper's system)")
     parser.add_argument("--refine-frames", type=_nonneg, default=15,
                         help="frames of shape refinement, Sec. 6 (default 15; 0 for none)")
     parser.add_argument("--dynamics", choices=("first", "second"), default="second",

@@ -44,6 +44,7 @@ from .camera import Camera
 from .cues import (
     CueConfig,
     IntensityMonitor,
+    SkinModel,
     choose_patches,
     contour_edge_forces,
     cue_iteration,
@@ -54,6 +55,7 @@ from .cues import (
     huber_weights,
     outline_forces,
     segment_fingers,
+    silhouette_forces,
 )
 from .dynamics import DynamicsConfig, DynState, HandDynamics
 from .fit import FitResult, fit_keypoints
@@ -61,11 +63,17 @@ from .kinematics import forward_kinematics, keypoints3d, points_world, shape_jac
 from .model import N_DOF, N_GLOBAL, N_PARTS, HandModel, default_shape
 from .render import occluding_contours, render_model
 
-__all__ = ["CUE_NAMES", "FrameResult", "Tracker", "TrackerConfig"]
+__all__ = ["CUE_NAMES", "DEFAULT_CUES", "PAPER_CUES", "FrameResult", "Tracker", "TrackerConfig"]
 
 log = logging.getLogger("handtrack.tracker")
 
-CUE_NAMES = ("edges", "flow", "shading")
+CUE_NAMES = ("edges", "flow", "shading", "silhouette")
+#: The cues of the paper (Sec. 3.2-4): ``--cues edges,flow,shading`` runs its system.
+PAPER_CUES = ("edges", "flow", "shading")
+#: The default: the paper's cues and the colour silhouette (:mod:`handtrack.cues.silhouette`),
+#: which on the synthetic suite lowered the error (35.7 -> 31.7 mm, 9.3 -> 6.5 px, 58 -> 33
+#: of 740 frames lost; docs/benchmarks.md). It needs colour frames; on grey ones it is off.
+DEFAULT_CUES = CUE_NAMES
 
 #: Cue settings of the tracker. The cues' own defaults weight each cue by the inverse
 #: variance of its one-frame residual; over a sequence, though, flow and the intensity
@@ -85,7 +93,8 @@ class TrackerConfig:
     Attributes
     ----------
     cues : tuple of str
-        Any of ``"edges"``, ``"flow"``, ``"shading"``.
+        Any of ``"edges"``, ``"flow"``, ``"shading"`` (the paper's, :data:`PAPER_CUES`)
+        and ``"silhouette"`` (the hand's colour mask, beyond the paper).
     refine_frames : int
         Frames of shape refinement after the first (Sec. 6: "10-20 frames"); 0 for none.
     dynamics : {"second", "first"}
@@ -109,6 +118,16 @@ class TrackerConfig:
         and bend; refining them helped on that sequence (MPJPE 18.5 -> 12.3 mm) but on the
         rounded synthetic hand the tips' edges and the scale-depth ambiguity shrank the
         hand and sent it away (12 -> 40 mm), so they are left to the user to enable.
+    motion_sigma : tuple of 3 floats
+        Spread of one frame's motion about the prediction (mm, rad for the palm's turn,
+        rad for a joint): a Tikhonov term on the step in the units of the cue rows
+        (a pixel). Zeros (default): none, the dynamics' inertia and damping only.
+    init_prior_weight : float
+        ``prior_weight`` of the initial fit (:func:`handtrack.fit.fit_keypoints`).
+    max_depth_step, max_image_step : float
+        The run-away guard (:meth:`Tracker._plausible`): a frame whose wrist depth
+        changes by more than this fraction of itself, or whose keypoints move on average
+        by more than this many hand sizes in the image, is rejected.
     fixed_size : bool
         Hold the mean of the refined factors fixed (the scale gauge exactly): only the
         proportions change. On the sequence rendered with the model and a known 10 %
@@ -146,7 +165,7 @@ class TrackerConfig:
         Default: built from ``dynamics`` and ``fps``.
     """
 
-    cues: tuple = CUE_NAMES
+    cues: tuple = DEFAULT_CUES
     refine_frames: int = 15
     dynamics: str = "second"
     iterations: int = 4
@@ -162,6 +181,10 @@ class TrackerConfig:
     damping_time: float = 1.0
     segmentation: bool = False
     joint_stiffness: float = 0.0
+    motion_sigma: tuple = (0.0, 0.0, 0.0)
+    init_prior_weight: float = 6.0
+    max_depth_step: float = 0.3
+    max_image_step: float = 1.0
     cue: CueConfig = field(default_factory=lambda: TRACKING_CUES)
     dyn: DynamicsConfig | None = None
 
@@ -210,7 +233,9 @@ class FrameResult:
     timings : dict
         Milliseconds per stage: ``render``, ``cues``, ``solve``, ``refine``.
     diverged : bool
-        The dynamics step failed numerically and the pose is the prediction.
+        The dynamics step failed numerically (the pose is then the prediction), or the
+        frame's motion was implausible (:attr:`TrackerConfig.max_depth_step`,
+        :attr:`TrackerConfig.max_image_step`; the pose is then the last frame's, at rest).
     """
 
     index: int
@@ -289,6 +314,8 @@ class Tracker:
         self.light = None
         self.albedo = 1.0
         self.monitor: IntensityMonitor | None = None
+        self.skin: SkinModel | None = None
+        self._color: np.ndarray | None = None
         self._initial_shape = self.shape.copy()
         self._start = 0
         self._reset_shape()
@@ -296,9 +323,24 @@ class Tracker:
     # ------------------------------------------------------------------ images
     def _to_gray(self, image: np.ndarray) -> np.ndarray:
         image = self.camera.undistort_image(np.asarray(image))
+        self._color = image if image.ndim == 3 else None
         if image.ndim == 3:
             image = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
         return image
+
+    def _skin_mask(self) -> np.ndarray | None:
+        """The hand's mask in the frame just read (None without a colour model)."""
+        if self.skin is None or self._color is None:
+            return None
+        pad = self.config.cue.silhouette_window + 20
+        sil = np.asarray(self._render.part) >= 0
+        mask = self.skin.mask(self._color, sil, pad=pad)
+        # A mask that disagrees with the model of the last frame is the background's
+        # colour leaking in (clutter, a skin-coloured surface, a change of light) or a
+        # model already lost; either way its pull would be wrong, so the frame goes
+        # without the cue.
+        iou = np.count_nonzero(mask & sil) / max(np.count_nonzero(mask | sil), 1)
+        return mask if iou >= self.config.cue.silhouette_min_iou else None
 
     def result(self, index: int, q: np.ndarray, **kw) -> FrameResult:
         """A :class:`FrameResult` of pose ``q`` with the current shape."""
@@ -329,7 +371,8 @@ class Tracker:
         """
         self._reset_shape()  # a new sequence starts from the initial shape
         self._start = int(index)
-        fit = fit_keypoints(self.model, self.camera, keypoints2d, self.shape)
+        fit = fit_keypoints(self.model, self.camera, keypoints2d, self.shape,
+                            prior_weight=self.config.init_prior_weight)  # fmt: skip
         gray = self._to_gray(image)
         rr = render_model(self.model, fit.q, self.shape, self.camera)
         cfg = self.config.cue
@@ -339,6 +382,15 @@ class Tracker:
             self.monitor = IntensityMonitor(*choose_patches(rr, self.model, gray, cfg), cfg)
             self.monitor.update(gray, forward_kinematics(self.model, fit.q, self.shape),
                                 self.camera)  # fmt: skip
+        self.skin = None
+        if "silhouette" in self.config.cues:
+            if self._color is None:
+                log.info("grey frames: the silhouette cue (colour) is off")
+            else:
+                try:
+                    self.skin = SkinModel.learn(self._color, np.asarray(rr.part) >= 0)
+                except ValueError as err:  # the fitted hand covers too few pixels
+                    log.warning("silhouette cue off: %s", err)
         self.state = DynState.at_rest(fit.q)
         self._gray, self._render, self.frame = gray, rr, index
         return fit
@@ -381,31 +433,35 @@ class Tracker:
         flow_target = None if flow is None else flow.uv + flow.f2d  # Eq. (2): p_{k+1}
         rows = temporal.rows
 
+        mask = self._skin_mask() if "silhouette" in cfg.cues else None
         q = state_pred.q.copy()
         new_state = state_pred
         self._diverged = False
         it = 0
         blocks = {}
+        frames_i = forward_kinematics(model, q, shape)
         for it in range(1, cfg.iterations + 1):
-            frames_i = forward_kinematics(model, q, shape)
             forces = []
-            if "edges" in cfg.cues:
+            if "edges" in cfg.cues or mask is not None:
                 if it == 1 and np.array_equal(q, q_k):
-                    forces.append(temporal.edge)
-                    if cfg.segmentation:
-                        with clock("cues"):
-                            forces.append(self._outline(gray, self._render, frames_i))
+                    rr, cont = self._render, cont_k
+                    if "edges" in cfg.cues:
+                        forces.append(temporal.edge)
                 else:
                     with clock("render"):
                         rr = render_model(model, q, shape, cam, need_normals=False,
                                           need_local=cfg.segmentation)  # fmt: skip
                         cont = occluding_contours(model, frames_i, cam, rr,
                                                   spacing_px=cfg.contour_spacing_px)  # fmt: skip
-                    with clock("cues"):
-                        forces.append(contour_edge_forces(gray, cont, rr, cc,
-                                                          prev_gray=self._gray))  # fmt: skip
-                        if cfg.segmentation:
-                            forces.append(self._outline(gray, rr, frames_i))
+                    if "edges" in cfg.cues:
+                        with clock("cues"):
+                            forces.append(contour_edge_forces(gray, cont, rr, cc,
+                                                              prev_gray=self._gray))  # fmt: skip
+                with clock("cues"):
+                    if "edges" in cfg.cues and cfg.segmentation:
+                        forces.append(self._outline(gray, rr, frames_i))
+                    if mask is not None:
+                        forces.append(silhouette_forces(mask, cont, rr, cc))
             if flow is not None and len(flow):
                 uv_now = cam.project(points_world(frames_i, flow.link, flow.local))
                 forces.append(replace(flow, uv=uv_now, f2d=flow_target - uv_now))
@@ -416,17 +472,21 @@ class Tracker:
                     blocks["shading"] = (rows.A, rows.b - rows.A @ (q - q_k), rows.weight)
                 new_state = self._solve(blocks, q, state_pred)
             q_new = new_state.q
-            moved = np.abs(cam.project(points_world(
-                forward_kinematics(model, q_new, shape), model.keypoint_link,
-                model.keypoint_local)) - cam.project(points_world(
-                frames_i, model.keypoint_link, model.keypoint_local))).max()  # fmt: skip
-            q = q_new
+            frames_new = forward_kinematics(model, q_new, shape)
+            kl, kp = model.keypoint_link, model.keypoint_local
+            moved = np.abs(cam.project(points_world(frames_new, kl, kp))
+                           - cam.project(points_world(frames_i, kl, kp))).max()  # fmt: skip
+            q, frames_i = q_new, frames_new
             if moved < cfg.converge_px:
                 break
 
+        if not self._plausible(q, q_k):
+            log.warning("frame %d: an implausible jump; keeping the last pose", index)
+            self._diverged = True
+            q, new_state = q_k.copy(), DynState.at_rest(q_k)
         if cfg.refine_frames and index - self._start <= cfg.refine_frames:
             with clock("refine"):
-                q = self._refine_shape(gray, q, flow, flow_target)
+                q = self._refine_shape(gray, q, flow, flow_target, mask)
                 new_state = replace(new_state, q=q)
         self.state = new_state
         with clock("render"):
@@ -463,6 +523,29 @@ class Tracker:
         except (ValueError, IndexError):
             return empty
 
+    def _plausible(self, q: np.ndarray, q_k: np.ndarray) -> bool:
+        """Whether one frame's motion is one a hand can make (the guard against a run-away).
+
+        A cue that fails wholesale (the flow of a fast motion at a low frame rate, every
+        edge on clutter) can send the solve far off in one frame, and the tracker would
+        then chase the background. Rejected: a non-finite pose, the wrist's depth leaving
+        ``[50 mm, 5 m]`` or changing by more than ``max_depth_step`` of itself, or the
+        keypoints moving on average by more than ``max_image_step`` times the hand's size
+        in the image.
+        """
+        if not np.isfinite(q).all():
+            return False
+        cam, kl, kp = self.camera, self.model.keypoint_link, self.model.keypoint_local
+        x = cam.world_to_camera(points_world(forward_kinematics(self.model, q, self.shape), kl, kp))
+        x_k = cam.world_to_camera(
+            points_world(forward_kinematics(self.model, q_k, self.shape), kl, kp))  # fmt: skip
+        z, z_k = x[0, 2], x_k[0, 2]
+        if not 50.0 <= z <= 5000.0 or abs(z - z_k) > self.config.max_depth_step * z_k:
+            return False
+        uv, uv_k = cam.project_camera(x), cam.project_camera(x_k)
+        size = np.ptp(uv_k, axis=0).max()
+        return bool(np.linalg.norm(uv - uv_k, axis=1).mean() <= self.config.max_image_step * size)
+
     def _predict(self) -> DynState:
         """The dynamics' prediction of this frame (Sec. 1); at rest if it failed."""
         if self.config.dynamics != "second":
@@ -488,6 +571,10 @@ class Tracker:
         state = state_pred
         k = self.config.joint_stiffness
         neutral = np.clip(0.15, *self.model.dof_limits.T)
+        st, sr, sj = self.config.motion_sigma
+        prec = None
+        if sj > 0:
+            prec = 1.0 / np.r_[np.full(3, st), np.full(3, sr), np.full(N_DOF - N_GLOBAL, sj)] ** 2
         for r in range(self.config.irls_iters + 1):
             ww = w * rw
             H = A.T @ (ww[:, None] * A)
@@ -495,8 +582,14 @@ class Tracker:
             if k > 0:  # passive joint stiffness toward a relaxed hand
                 H[N_GLOBAL:, N_GLOBAL:] += k * np.eye(N_DOF - N_GLOBAL)
                 g[N_GLOBAL:] -= k * (q[N_GLOBAL:] - neutral)
-            state = self.dyn.implicit_step(self.state, q, H, g)
-            if not (np.all(np.isfinite(state.q)) and np.all(np.isfinite(state.qd))):
+            if prec is not None:
+                H[np.diag_indices(N_DOF)] += prec
+                g += prec * (state_pred.q - q)
+            try:
+                state = self.dyn.implicit_step(self.state, q, H, g)
+            except ValueError:  # non-finite rows reach pinocchio's conversions
+                state = None
+            if state is None or not (np.isfinite(state.q).all() and np.isfinite(state.qd).all()):
                 log.warning("frame %d: the step diverged; keeping the prediction", self.frame + 1)
                 self._diverged = True
                 return state_pred
@@ -505,7 +598,7 @@ class Tracker:
         return state
 
     # ------------------------------------------------------------------ Sec. 6
-    def _refine_shape(self, gray, q, flow, flow_target) -> np.ndarray:
+    def _refine_shape(self, gray, q, flow, flow_target, mask=None) -> np.ndarray:
         """One shape-correction step from the cue residuals at the estimated motion (Sec. 6).
 
         Returns the pose after the joint small pose correction; updates ``self.shape``.
@@ -523,6 +616,8 @@ class Tracker:
             part = model.link_part[fe.link]
             cap = (fe.local[:, 1] > 0.98) & (part > 0) & (part % 3 == 0)
             forces.append(_subset(fe, ~cap))
+        if mask is not None:
+            forces.append(silhouette_forces(mask, cont, rr, cc))
         if flow is not None and len(flow):
             uv_now = cam.project(points_world(frames, flow.link, flow.local))
             forces.append(replace(flow, uv=uv_now, f2d=flow_target - uv_now))

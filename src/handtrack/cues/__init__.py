@@ -102,8 +102,12 @@ from .shading import (
     shading_points,
     shading_rows,
 )
+from .silhouette import SilhouetteForces, SkinModel, silhouette_forces
 
 __all__ = [
+    "SilhouetteForces",
+    "SkinModel",
+    "silhouette_forces",
     "CueConfig",
     "CueResult",
     "CueStage",

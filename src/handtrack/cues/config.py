@@ -105,12 +105,15 @@ class CueConfig:
         Half side of each monitored patch.
     """
 
-    canny_low: float = 10.0
-    canny_high: float = 25.0
+    canny_low: float = 5.0
+    canny_high: float = 20.0
     edge_window: int = 12
     edge_min_cos: float = 0.8
     edge_probe_px: float = 2.0
     edge_polarity_min: float = 0.03
+    silhouette_window: int = 40
+    silhouette_min_iou: float = 0.6
+    w_silhouette: float = 1.0
     edge_roi_pad: int = 4
     flow_window: int = 11
     flow_levels: int = 2

@@ -1,0 +1,253 @@
+"""The silhouette cue: a skin-colour model of the hand and forces toward its outline.
+
+Beyond the paper. Sec. 3.2 matches the model's occluding contours to the nearest Canny
+edge along the contour normal, within a few pixels. Two things defeat that search: a
+shaded side of a finger with the background's grey level has no edge to find, so the
+nearest edge is a neighbour's; and a part that has gone wrong by more than the search
+window (a finger left curled toward the camera while the real one straightens) never
+meets its own edge again. The hand's colour survives shading (chroma changes little
+with the Lambertian factor that darkens the intensity), so a colour segmentation of the
+frame gives the hand's silhouette with both sides of every finger, and a search for the
+silhouette's boundary along the contour normal can reach much further than an edge
+search without locking onto texture.
+
+- :class:`SkinModel`: histograms of the colour (YCrCb: chroma finely, luma coarsely)
+  of the hand and of the background, learnt once, on the first frame, from the fitted
+  model's silhouette (the classic histogram colour model, Jones and Rehg, IJCV 2002);
+  each later frame's probability of skin is their Bayes ratio (OpenCV ``calcHist``).
+- :func:`silhouette_forces`: for each model contour point whose outside is background in
+  the model's own rendering, the nearest place along the normal where the skin mask
+  goes from hand (inside) to background (outside): ``f = s n``, the same form as an edge
+  force (Eq. 1) and the same normal row in the solve. The outward search stops where the
+  model has another part (a neighbouring finger is its own contour's business).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from scipy import ndimage
+
+from .config import CueConfig
+from .forces import EdgeForces
+
+__all__ = ["SilhouetteForces", "SkinModel", "silhouette_forces"]
+
+
+@dataclass(frozen=True)
+class SilhouetteForces(EdgeForces):
+    """Forces from model contour points to the boundary of the skin mask (along the normal)."""
+
+    @property
+    def cue(self) -> str:  # noqa: D102
+        return "silhouette"
+
+    def cue_weight(self, config: CueConfig) -> float:  # noqa: D102
+        return config.w_silhouette
+
+
+def _chroma(bgr: np.ndarray) -> np.ndarray:
+    return cv2.cvtColor(np.ascontiguousarray(bgr), cv2.COLOR_BGR2YCrCb)
+
+
+@dataclass(frozen=True)
+class SkinModel:
+    """Chroma histograms of the hand and of the background around it.
+
+    Attributes
+    ----------
+    ratio : ndarray, shape (ybins, bins, bins), float32
+        ``P(skin | Y, Cr, Cb)`` per histogram cell, from the two class histograms
+        with equal priors and a little smoothing.
+    bins, ybins : int
+        Cells along each chroma axis and along the luma axis. Luma is kept, coarsely:
+        the shaded side of a hand has nearly neutral chroma, like a grey background,
+        and only its darkness tells them apart.
+    """
+
+    ratio: np.ndarray
+    bins: int
+    ybins: int
+
+    @classmethod
+    def learn(
+        cls, bgr: np.ndarray, silhouette: np.ndarray, bins: int = 32, ybins: int = 16,
+        margin: int = 12,
+    ) -> SkinModel:  # fmt: skip
+        """Learn from a colour frame and the model's silhouette in it.
+
+        Parameters
+        ----------
+        bgr : ndarray, shape (H, W, 3), uint8
+        silhouette : ndarray, shape (H, W), bool
+            The fitted model's projection. Pixels well inside it (eroded by 2 px) are
+            taken as hand; pixels farther than ``margin`` px from it, within a box twice
+            the hand's size, as background.
+        """
+        sil = np.asarray(silhouette, np.uint8)
+        if sil.sum() < 50:
+            raise ValueError("the model's silhouette is too small to learn the hand's colour")
+        ycc = _chroma(bgr)
+        fg = cv2.erode(sil, np.ones((5, 5), np.uint8))
+        near = cv2.dilate(sil, np.ones((2 * margin + 1, 2 * margin + 1), np.uint8))
+        ys, xs = np.nonzero(sil)
+        h, w = sil.shape
+        cy, cx = ys.mean(), xs.mean()
+        hy, hx = ys.max() - ys.min() + 1, xs.max() - xs.min() + 1
+        box = np.zeros_like(sil)
+        ya, yb = max(int(cy - hy), 0), min(int(cy + hy), h)
+        xa, xb = max(int(cx - hx), 0), min(int(cx + hx), w)
+        box[ya:yb, xa:xb] = 1
+        bg = ((near == 0) & (box > 0)).astype(np.uint8)
+        size = [ybins, bins, bins]
+        rng = [0, 256, 0, 256, 0, 256]
+        hf = cv2.calcHist([ycc], [0, 1, 2], fg, size, rng)
+        hb = cv2.calcHist([ycc], [0, 1, 2], bg, size, rng)
+        # Smooth the sparse histograms a little: nearby colour, nearby probability.
+        hf = ndimage.gaussian_filter(hf, (1.0, 0.7, 0.7), mode="nearest")
+        hb = ndimage.gaussian_filter(hb, (1.0, 0.7, 0.7), mode="nearest")
+        cells = float(np.prod(size))
+        pf = (hf + 1.0 / cells) / (hf.sum() + 1.0)
+        pb = (hb + 1.0 / cells) / (hb.sum() + 1.0)
+        # Equal priors: a colour seen in neither class (the hand turned into a shade it
+        # did not show in the first frame) is on the decision boundary, not background.
+        ratio = pf / (pf + pb)
+        return cls(ratio=ratio.astype(np.float32), bins=bins, ybins=ybins)
+
+    def _index(self, bgr: np.ndarray) -> np.ndarray:
+        """The flat histogram cell of every pixel."""
+        ycc = _chroma(bgr)
+        sy, sc = 256 // self.ybins, 256 // self.bins
+        # cv2.LUT maps each channel to its bin (uint8), then one integer index.
+        lut = np.stack([np.arange(256) // sy, np.arange(256) // sc, np.arange(256) // sc], -1)
+        b = cv2.LUT(ycc, lut.astype(np.uint8).reshape(256, 1, 3))
+        b = b.astype(np.int32)
+        return (b[..., 0] * self.bins + b[..., 1]) * self.bins + b[..., 2]
+
+    def probability(self, bgr: np.ndarray) -> np.ndarray:
+        """``P(skin)`` of every pixel, float32 in [0, 1]."""
+        return self.ratio.reshape(-1)[self._index(bgr)]
+
+    def mask(
+        self, bgr: np.ndarray, near: np.ndarray | None = None, pad: int = 0
+    ) -> np.ndarray:
+        """The hand's mask: ``P(skin) >= 0.5``, opened, the regions that touch ``near``.
+
+        Parameters
+        ----------
+        bgr : ndarray, shape (H, W, 3), uint8
+        near : ndarray, shape (H, W), bool, optional
+            Where the hand is expected (the model's silhouette); regions that do not
+            overlap it are dropped (skin-coloured background away from the hand), and
+            only its bounding box grown by ``pad`` px is segmented (all else is False).
+        pad : int, px
+
+        Returns
+        -------
+        mask : ndarray, shape (H, W), bool
+        """
+        h, w = bgr.shape[:2]
+        x0, y0, x1, y1 = 0, 0, w, h
+        if near is not None:
+            bx, by, bw, bh = cv2.boundingRect(np.asarray(near, np.uint8))
+            if bw == 0 or bh == 0:
+                return np.zeros((h, w), bool)
+            x0, y0 = max(bx - pad, 0), max(by - pad, 0)
+            x1, y1 = min(bx + bw + pad, w), min(by + bh + pad, h)
+        out = np.zeros((h, w), bool)
+        m = (self.ratio.reshape(-1) >= 0.5).astype(np.uint8)[self._index(bgr[y0:y1, x0:x1])]
+        m = cv2.morphologyEx(m, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
+        if near is not None:
+            n, lab = cv2.connectedComponents(m, connectivity=8)
+            keep = np.unique(lab[np.asarray(near, bool)[y0:y1, x0:x1] & (m > 0)])
+            lut = np.zeros(n, bool)
+            lut[keep[keep > 0]] = True
+            m = lut[lab]
+        out[y0:y1, x0:x1] = m > 0
+        return out
+
+
+def silhouette_forces(
+    mask: np.ndarray,
+    contours,
+    render,
+    config: CueConfig | None = None,
+) -> SilhouetteForces:
+    """Forces from the model's outline to the skin mask's boundary, along the normal.
+
+    Parameters
+    ----------
+    mask : ndarray, shape (H, W), bool
+        The hand's mask in the new frame (:meth:`SkinModel.mask`).
+    contours
+        The model's visible occluding contours at its current pose
+        (``handtrack.render.ContourPoints``: ``link``, ``local``, ``uv``, ``normal2d``,
+        ``part``).
+    render
+        The model's projection the contours came from (``part``).
+    config : CueConfig, optional
+        ``silhouette_window`` (half length of the search, px) and ``edge_probe_px``.
+
+    Returns
+    -------
+    SilhouetteForces
+        Only the points whose outside is background in the model's rendering and that
+        have a boundary within the window; ``weight`` 1.
+    """
+    config = config or CueConfig()
+    uv = np.asarray(contours.uv, float).reshape(-1, 2)
+    nrm = np.asarray(contours.normal2d, float).reshape(-1, 2)
+    part_map = np.asarray(render.part)
+    h, w = part_map.shape
+    probe = int(round(config.edge_probe_px))
+
+    def pixels(points):
+        x = np.clip(np.floor(points[..., 0] + 0.5).astype(np.intp), 0, w - 1)
+        y = np.clip(np.floor(points[..., 1] + 0.5).astype(np.intp), 0, h - 1)
+        return y, x
+
+    # Outline points only: just outside, the model shows background.
+    idx = np.flatnonzero(part_map[pixels(uv + probe * nrm)] < 0)
+    mask = np.asarray(mask, bool)
+
+    def search(sel: np.ndarray, W: int) -> tuple[np.ndarray, np.ndarray]:
+        """Offset of the nearest hand-to-background boundary within +-W (NaN: none)."""
+        s = np.arange(-W, W + 1)
+        pts = uv[sel][:, None, :] + s[None, :, None] * nrm[sel][:, None, :]
+        y, x = pixels(pts)
+        in_img = ((pts[..., 0] >= 0) & (pts[..., 0] <= w - 1)
+                  & (pts[..., 1] >= 0) & (pts[..., 1] <= h - 1))  # fmt: skip
+        m = mask[y, x] & in_img
+        # Outward, the search ends where the model has another part in front.
+        blocked = (part_map[y, x] >= 0) & (s[None, :] > probe)
+        reach = np.where(blocked.any(1), np.argmax(blocked, 1), 2 * W + 1)
+        # A boundary between offsets i and i + 1: hand inside, background outside.
+        trans = m[:, :-1] & ~m[:, 1:]
+        trans &= np.arange(2 * W)[None, :] + 1 < reach[:, None]
+        pos = s[:-1] + 0.5
+        dist = np.where(trans, np.abs(pos)[None, :], np.inf)
+        best = np.argmin(dist, 1)
+        found = np.isfinite(dist[np.arange(len(sel)), best])
+        return np.where(found, pos[best], np.nan), found
+
+    # Most points lie near their boundary: a short search first, the long one for the rest.
+    W = int(config.silhouette_window)
+    off = np.full(len(idx), np.nan)
+    short = min(W, 10)
+    off[:], found = search(idx, short)
+    if W > short and not found.all():
+        rest = ~found
+        off[rest], _ = search(idx[rest], W)
+    ok = np.isfinite(off)
+    sel, off = idx[ok], off[ok]
+    return SilhouetteForces(
+        link=np.asarray(contours.link, int)[sel],
+        local=np.asarray(contours.local, float).reshape(-1, 3)[sel],
+        uv=uv[sel],
+        f2d=off[:, None] * nrm[sel],
+        weight=np.ones(len(sel)),
+        normal=nrm[sel],
+        cos=np.ones(len(sel)),
+    )
