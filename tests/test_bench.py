@@ -41,8 +41,8 @@ def test_quick_matrix_compares_the_cue_sets_and_both_ablations():
     specs = quick_matrix()
     settings = {s.setting for s in specs}
     assert {"+".join(c) + ", refine, 2nd" for c in CUE_SETS} <= settings
-    assert "edges+flow+shading, no refine, 2nd" in settings
-    assert "edges+flow+shading, refine, 1st" in settings
+    assert "edges+flow+shading+silhouette, no refine, 2nd" in settings
+    assert "edges+flow+shading+silhouette, refine, 1st" in settings
 
 
 def test_spec_builds_the_tracker_setting_from_the_defaults():
@@ -130,7 +130,7 @@ def test_bench_command_writes_json_and_markdown(tmp_path, capsys, restore_thread
     assert data["meta"]["threads"]["opencv"] == 1
     assert data["meta"]["machine"]["cores"] >= 1
     runs = data["suite"]["runs"]
-    assert len(runs) == 5  # three cue sets, no refinement, first order
+    assert len(runs) == len(CUE_SETS) + 2  # the cue sets, no refinement, first order
     ev = runs[0]["evaluation"]
     for key in ("mpjpe_mm", "mpjpe_rr_mm", "err2d_px", "pck_auc", "jitter", "lost_frames",
                 "per_joint_mm", "per_frame_mm"):  # fmt: skip

@@ -101,7 +101,9 @@ class TrackerConfig:
         Second-order model (mass, damping; predicts the next frame) or the first-order
         deformable-model law of Eq. (10).
     iterations : int
-        Budget of cue/dynamics iterations per frame.
+        Budget of cue/dynamics iterations per frame. 3: on the synthetic suite (10
+        sequences) 4 gave no lower error (31.8 vs 31.1 mm, 6.7 vs 6.1 px) at a fifth
+        more time.
     converge_px : float
         Stop iterating when no keypoint moved more than this, pixels.
     fps : float
@@ -168,7 +170,7 @@ class TrackerConfig:
     cues: tuple = DEFAULT_CUES
     refine_frames: int = 15
     dynamics: str = "second"
-    iterations: int = 4
+    iterations: int = 3
     converge_px: float = 0.3
     fps: float = 30.0
     contour_spacing_px: float = 3.0
@@ -223,8 +225,8 @@ class FrameResult:
         Whether the shading term of Eq. (9) was used (intensity monitor, Sec. 1).
     iterations : int
     residual_px : dict
-        RMS of each cue's rows (``edge``, ``flow``, ``shading``) at the pose of the last
-        iteration, before its step: pixels, intensity for shading; ``init`` on the first
+        RMS of each cue's rows (``edge``, ``silhouette``, ``flow``, ``shading``) at the
+        pose of the last iteration, before its step: pixels, intensity for shading; ``init`` on the first
         frame (the fit's reprojection error).
     n_rows : dict
         Rows of each cue in the last iteration.

@@ -37,6 +37,7 @@ from .report import (
 )
 from .scaling import length_scaling, resolution_scaling
 from .suite import (
+    CUE_SETS,
     SequenceCache,
     describe_error,
     full_matrix,
@@ -292,7 +293,7 @@ def _plots(folder: Path, results, resolution, length, real, log) -> list[Path]:
         figs.append(P.plot_error_per_frame(ok, folder / "error_per_frame.png"))
         figs.append(P.plot_per_joint(ok, folder / "per_joint.png"))
         full = [r for r in ok if r.spec.refine and r.spec.dynamics == "second"
-                and len(r.spec.cues) == 3]  # fmt: skip
+                and tuple(r.spec.cues) == CUE_SETS[-1]]  # fmt: skip
         for scenario in ("rotate-flex", "flex-occlude"):
             pick = [r for r in full if r.spec.scenario == scenario and r.spec.light == "side"]
             if pick:

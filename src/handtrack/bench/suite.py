@@ -69,7 +69,14 @@ __all__ = [
 ]
 
 #: The cue sets compared: edges; edges + flow; edges + flow + shading.
-CUE_SETS = (("edges",), ("edges", "flow"), ("edges", "flow", "shading"))
+#: Cue sets of the matrix: edges alone, with flow, the paper's three, and the tracker's
+#: default (the paper's and the colour silhouette).
+CUE_SETS = (
+    ("edges",),
+    ("edges", "flow"),
+    ("edges", "flow", "shading"),
+    ("edges", "flow", "shading", "silhouette"),
+)
 LIGHTS = ("top", "side")
 #: (key in :func:`stage_breakdown`, label in the report), in report order.
 STAGES = (
@@ -164,7 +171,7 @@ def full_matrix(
 def quick_matrix(frames: int = 24, size: tuple = (320, 240)) -> list[RunSpec]:
     """The ``--quick`` subset.
 
-    rotate-flex and flex-occlude under the side light: the three cue sets with
+    rotate-flex and flex-occlude under the side light: the cue sets with
     refinement and second-order dynamics, plus every cue without refinement and every
     cue with first-order dynamics.
     """
