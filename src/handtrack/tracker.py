@@ -226,8 +226,8 @@ class FrameResult:
     iterations : int
     residual_px : dict
         RMS of each cue's rows (``edge``, ``silhouette``, ``flow``, ``shading``) at the
-        pose of the last iteration, before its step: pixels, intensity for shading; ``init`` on the first
-        frame (the fit's reprojection error).
+        pose of the last iteration, before its step: pixels, intensity for shading;
+        ``init`` on the first frame (the fit's reprojection error).
     n_rows : dict
         Rows of each cue in the last iteration.
     locked : ndarray, shape (20,), bool
