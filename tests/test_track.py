@@ -1,12 +1,21 @@
 """The tracker end to end (Sec. 3.1, 5, 6), ``handtrack track`` and its bad input."""
 
 import json
+from dataclasses import replace
 
+import cv2
 import numpy as np
 import pytest
 
 from handtrack.cli import main
-from handtrack.io import InitKeypoints, read_camera, read_init, read_poses, write_init
+from handtrack.io import (
+    InitKeypoints,
+    open_frames,
+    read_camera,
+    read_init,
+    read_poses,
+    write_init,
+)
 from handtrack.metrics import evaluate
 from handtrack.model import HandModel
 from handtrack.pipeline import track_sequence
@@ -207,3 +216,41 @@ def test_refinement_runs_for_exactly_the_frames_asked(seq):
     refined = [not np.array_equal(a.shape, b.shape)
                for a, b in zip(out.results, out.results[1:], strict=False)]
     assert refined == [True, True, True, False, False]  # frames 1, 2, 3 refined
+
+
+
+def _first_frames(seq, n):
+    return [img for _, (_, img) in zip(range(n), open_frames(seq / "frames"), strict=False)]
+
+
+def test_the_silhouette_cue_is_on_for_colour_frames_and_off_for_grey(seq):
+    cam = read_camera(seq / "camera.json")
+    init = read_init(seq / "init.json")
+    frames = _first_frames(seq, 4)
+    colour = Tracker(HandModel.default(), cam, TrackerConfig(refine_frames=0))
+    res = list(colour.track(enumerate(frames), init.keypoints2d))
+    assert colour.skin is not None
+    assert all(r.n_rows.get("silhouette", 0) > 50 for r in res[1:])
+    grey = Tracker(HandModel.default(), cam, TrackerConfig(refine_frames=0))
+    g = [cv2.cvtColor(img, cv2.COLOR_BGR2GRAY) for img in frames]
+    res = list(grey.track(enumerate(g), init.keypoints2d))
+    assert grey.skin is None
+    assert all("silhouette" not in r.n_rows and r.n_rows.get("edge", 0) > 20 for r in res[1:])
+
+
+def test_an_implausible_jump_is_rejected_and_flagged(seq):
+    """A solve that throws the hand metres away keeps the last pose and says so."""
+    cam = read_camera(seq / "camera.json")
+    tracker = Tracker(HandModel.default(), cam, TrackerConfig(refine_frames=0))
+    first, second = _first_frames(seq, 2)
+    tracker.initialise(first, read_init(seq / "init.json").keypoints2d)
+    q0 = tracker.state.q.copy()
+    far = q0.copy()
+    far[2] += 2000.0  # 2 m deeper in one frame
+    assert not tracker._plausible(far, q0)
+    assert tracker._plausible(q0 + 1e-3, q0)
+    solve = tracker._solve
+    tracker._solve = lambda blocks, q, pred: replace(solve(blocks, q, pred), q=far.copy())
+    r = tracker.step(second)
+    assert r.diverged
+    np.testing.assert_allclose(r.q, q0)

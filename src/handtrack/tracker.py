@@ -14,7 +14,9 @@ Per frame ``k -> k + 1``:
    contours (Eq. 1), re-linearise the flow targets, stack every cue's rows, and take one
    step of the dynamics with the cue forces ``f_q = (J_p J)^T W f_2d`` (Sec. 3.3) treated
    implicitly (their stiffness ``(J_p J)^T W (J_p J)``), under the joint-limit procedure of
-   Sec. 5 and finger non-penetration; Huber reweighting makes mismatched edges and
+   Sec. 5 and finger non-penetration; with the ``silhouette`` cue (beyond the paper,
+   :mod:`handtrack.cues.silhouette`) the outline is also pulled to the boundary of the
+   hand's colour mask; Huber reweighting makes mismatched edges and
    failed flow vectors count linearly. Stop when the keypoints move less than
    ``converge_px``.
 4. *Shape refinement* (Sec. 6), during the first ``refine_frames`` frames after the initial
@@ -26,6 +28,7 @@ Per frame ``k -> k + 1``:
    farther away projects the same), so a weak prior toward the average hand fixes that
    gauge.
 
+A frame whose solve jumps implausibly far (:meth:`Tracker._plausible`) keeps the last pose.
 Occluded fingers get no rows; their joint angles keep their values, so they follow the
 palm's rigid motion and pick their edges up again when they reappear (Sec. 3.1).
 """
