@@ -433,18 +433,22 @@ class Tracker:
                 model, frames_k, cam, self._render, cont_k, self._gray, gray, config=cc,
                 light=self.light, albedo=self.albedo, use_shading=use_shading,
                 with_rows="shading" in cfg.cues,
+                with_edges="edges" in cfg.cues and np.array_equal(state_pred.q, q_k),
+                with_forces=False,
             )  # fmt: skip
         flow = temporal.flow if "flow" in cfg.cues else None
         flow_target = None if flow is None else flow.uv + flow.f2d  # Eq. (2): p_{k+1}
         rows = temporal.rows
 
-        mask = self._skin_mask() if "silhouette" in cfg.cues else None
+        with clock("cues"):
+            mask = self._skin_mask() if "silhouette" in cfg.cues else None
         q = state_pred.q.copy()
         new_state = state_pred
         self._diverged = False
         it = 0
         blocks = {}
         frames_i = forward_kinematics(model, q, shape)
+        rr, converged = None, False
         for it in range(1, cfg.iterations + 1):
             forces = []
             if "edges" in cfg.cues or mask is not None:
@@ -454,8 +458,7 @@ class Tracker:
                         forces.append(temporal.edge)
                 else:
                     with clock("render"):
-                        rr = render_model(model, q, shape, cam, need_normals=False,
-                                          need_local=cfg.segmentation)  # fmt: skip
+                        rr = render_model(model, q, shape, cam)  # normals, local: lazy
                         cont = occluding_contours(model, frames_i, cam, rr,
                                                   spacing_px=cfg.contour_spacing_px)  # fmt: skip
                     if "edges" in cfg.cues:
@@ -483,19 +486,26 @@ class Tracker:
                            - cam.project(points_world(frames_i, kl, kp))).max()  # fmt: skip
             q, frames_i = q_new, frames_new
             if moved < cfg.converge_px:
+                converged = True
                 break
 
         if not self._plausible(q, q_k):
             log.warning("frame %d: an implausible jump; keeping the last pose", index)
             self._diverged = True
             q, new_state = q_k.copy(), DynState.at_rest(q_k)
-        if cfg.refine_frames and index - self._start <= cfg.refine_frames:
+        refine = bool(cfg.refine_frames) and index - self._start <= cfg.refine_frames
+        if refine:
             with clock("refine"):
                 q = self._refine_shape(gray, q, flow, flow_target, mask)
                 new_state = replace(new_state, q=q)
         self.state = new_state
         with clock("render"):
-            self._render = render_model(model, q, self.shape, cam)
+            if converged and rr is not None and not (refine or self._diverged):
+                # the last step moved no keypoint by converge_px: the rendering it was
+                # linearised at stands for the final pose in the next frame's cues
+                self._render = rr
+            else:
+                self._render = render_model(model, q, self.shape, cam)
         self._gray, self.frame = gray, index
         residual = {k: float(np.sqrt(np.mean(b**2))) for k, (_, b, _) in blocks.items()}
         return self.result(

@@ -12,7 +12,7 @@ import numpy as np
 
 from ..camera import Camera
 from ..kinematics import LinkFrames
-from ..model import HandModel
+from ..model import N_DOF, HandModel
 from ._image import as_u8, bbox, smoothed, stopwatch
 from .config import CueConfig, CueStage
 from .edges import _Contours, contour_polarity, edge_forces, edge_map, occluding_mask
@@ -44,9 +44,10 @@ class CueResult:
         Eq. (9) (or Eq. 7 without the shading term); None if not requested.
     f_q : ndarray, shape (26,)
         Total generalized force: edge and flow forces (Sec. 3.3) plus ``A^T W b`` of
-        the rows.
-    wrenches : SegmentWrenches
-        Per-link force and torque of the edge and flow forces (Sec. 3.3).
+        the rows (zero with ``with_forces=False``).
+    wrenches : SegmentWrenches or None
+        Per-link force and torque of the edge and flow forces (Sec. 3.3); None with
+        ``with_forces=False``.
     stage : CueStage
         Wall time of each stage, ms.
     """
@@ -110,6 +111,8 @@ def cue_iteration(
     albedo=1.0,
     use_shading: bool = True,
     with_rows: bool = True,
+    with_edges: bool = True,
+    with_forces: bool = True,
 ) -> CueResult:
     """Run the edge, flow and shading cues once and reduce them to forces.
 
@@ -135,6 +138,11 @@ def cue_iteration(
         monitor decides (Sec. 1).
     with_rows : bool
         Build the intensity rows at all.
+    with_edges : bool
+        Search the edges (else ``edge`` is empty): the tracker needs them here only when
+        its first iteration starts at this very pose.
+    with_forces : bool
+        Sum the forces into ``f_q`` and ``wrenches`` (the tracker solves with the rows).
 
     Returns
     -------
@@ -156,12 +164,16 @@ def cue_iteration(
             uv=np.asarray(contours.uv, float)[keep] - off,
             normal2d=np.asarray(contours.normal2d, float)[keep],
         )
-        emap = edge_map(gray_u8, config)
+        emap = edge_map(gray_u8, config) if with_edges else None
     with stopwatch(st, "edge_search"):
         g0 = smoothed(prev_u8, config.smooth_sigma)
-        pol = contour_polarity(g0, c.uv, c.normal2d, config, presmoothed=True)
-        fe = edge_forces(emap, c, config, polarity=pol)
-        fe.uv[:] += off  # a fresh array: back to full-frame pixels
+        if with_edges:
+            pol = contour_polarity(g0, c.uv, c.normal2d, config, presmoothed=True)
+            fe = edge_forces(emap, c, config, polarity=pol)
+            fe.uv[:] += off  # a fresh array: back to full-frame pixels
+        else:
+            fe = EdgeForces(link=np.zeros(0, int), local=np.zeros((0, 3)), uv=np.zeros((0, 2)),
+                            f2d=np.zeros((0, 2)), weight=np.zeros(0))  # fmt: skip
     with stopwatch(st, "flow_select"):
         mask = interior_mask(view.part, view.depth, config.flow_margin, config.depth_jump_mm)
         pts = interior_points(view, model, step=config.flow_step, margin=config.flow_margin,
@@ -181,9 +193,11 @@ def cue_iteration(
             rows = shading_rows(g0, g1, sp, model, frames, camera, light, albedo, config,
                                 use_shading=use_shading, presmoothed=True)
             rows.uv[:] += off
-    with stopwatch(st, "forces"):
-        wr = segment_wrenches(model, frames, camera, fe, ff, config=config)
-        f_q = wrench_generalized_forces(model, frames, camera, wr)  # (J_p J)^T f_2d, Sec. 3.3
-        if rows is not None:
-            f_q = f_q + rows_force(rows)
+    wr, f_q = None, np.zeros(N_DOF)
+    if with_forces:
+        with stopwatch(st, "forces"):
+            wr = segment_wrenches(model, frames, camera, fe, ff, config=config)
+            f_q = wrench_generalized_forces(model, frames, camera, wr)  # (J_p J)^T f_2d, Sec. 3.3
+            if rows is not None:
+                f_q = f_q + rows_force(rows)
     return CueResult(edge=fe, flow=ff, rows=rows, f_q=f_q, wrenches=wr, stage=st)
