@@ -1,6 +1,8 @@
 """The tracker end to end (Sec. 3.1, 5, 6), ``handtrack track`` and its bad input."""
 
 import json
+import subprocess
+import sys
 from dataclasses import replace
 
 import cv2
@@ -118,6 +120,14 @@ def test_track_command_writes_poses_and_overlay(seq, tmp_path, cli, capsys):
     assert data["format"] == "handtrack/poses/1" and len(data["model"]["dof_names"]) == 26
     assert (out / "overlay.mp4").stat().st_size > 1000
     assert cli(["eval", out / "poses.json", seq / "groundtruth.json"]) == 0
+    # a reader that goes away (``| head -1``): exit 141, no traceback
+    cmd = [sys.executable, "-m", "handtrack.cli", "eval", str(out / "poses.json"),
+           str(seq / "groundtruth.json")]  # fmt: skip
+    with subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE) as proc:
+        proc.stdout.close()
+        err = proc.stderr.read()
+        assert proc.wait(timeout=60) == 141
+    assert b"Traceback" not in err
 
 
 def test_track_refuses_to_overwrite(seq, tmp_path, cli):
