@@ -103,6 +103,10 @@ def test_config_rejects_bad_values():
         TrackerConfig(cues=("edges", "colour"))
     with pytest.raises(ValueError, match="dynamics"):
         TrackerConfig(dynamics="third")
+    with pytest.raises(ValueError, match="motion_sigma"):
+        TrackerConfig(motion_sigma=(1.0, -0.1, 0.1))
+    with pytest.raises(ValueError, match="max_depth_step"):
+        TrackerConfig(max_depth_step=0.0)
 
 
 # ---------------------------------------------------------------------- the command

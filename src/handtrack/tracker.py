@@ -74,8 +74,9 @@ CUE_NAMES = ("edges", "flow", "shading", "silhouette")
 #: The cues of the paper (Sec. 3.2-4): ``--cues edges,flow,shading`` runs its system.
 PAPER_CUES = ("edges", "flow", "shading")
 #: The default: the paper's cues and the colour silhouette (:mod:`handtrack.cues.silhouette`),
-#: which on the synthetic suite lowered the error (35.7 -> 31.7 mm, 9.3 -> 6.5 px, 58 -> 33
-#: of 740 frames lost; docs/benchmarks.md). It needs colour frames; on grey ones it is off.
+#: which lowered the error on 10 synthetic sequences (seed 1: 35.7 -> 31.7 mm, 9.3 -> 6.5 px,
+#: 58 -> 33 of 740 frames lost; the seed-0 suite of docs/benchmarks.md: 21.9 -> 20.1 mm,
+#: 6.8 -> 5.3 px). It needs colour frames; on grey ones it is off.
 DEFAULT_CUES = CUE_NAMES
 
 #: Cue settings of the tracker. The cues' own defaults weight each cue by the inverse
@@ -201,6 +202,10 @@ class TrackerConfig:
             raise ValueError(f"dynamics must be 'first' or 'second', not {self.dynamics!r}")
         if self.refine_frames < 0 or self.iterations < 1 or self.fps <= 0:
             raise ValueError("refine_frames >= 0, iterations >= 1 and fps > 0 are required")
+        if len(self.motion_sigma) != 3 or min(self.motion_sigma) < 0:
+            raise ValueError(f"motion_sigma must be 3 values >= 0, got {self.motion_sigma}")
+        if self.max_depth_step <= 0 or self.max_image_step <= 0 or self.init_prior_weight < 0:
+            raise ValueError("max_depth_step, max_image_step > 0 and init_prior_weight >= 0")
 
     def dynamics_config(self) -> DynamicsConfig:
         """The dynamics settings in force."""
