@@ -2,11 +2,13 @@
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from handtrack.camera import Camera
-from handtrack.fit import FitError, fit_keypoints
+from handtrack.fit import OPEN_HAND_FACTORS, FitError, fit_keypoints, fit_open_hand
 from handtrack.kinematics import keypoints3d
 from handtrack.model import HandModel
+from handtrack.synth.truehand import true_shape
 
 CAM = Camera.from_fov(640, 480, 60)
 
@@ -70,3 +72,68 @@ def test_degenerate_keypoints_are_refused():
     bad[4] = np.nan
     with pytest.raises(FitError, match="NaN"):
         fit_keypoints(model, CAM, bad)
+
+
+# ---------------------------------------------------------------------- the open hand
+def open_hand_pose(rotvec, extra=None):
+    """An open, flat hand 400 mm away, its palm (or back) parallel to the image."""
+    rot = Rotation.from_rotvec(rotvec) if extra is None else extra * Rotation.from_rotvec(rotvec)
+    q = np.zeros(26)
+    q[3:6] = rot.as_rotvec()
+    q[:3] = np.array([0.0, 0.0, 400.0]) - rot.apply([15.0, 95.0, 0.0])
+    return q
+
+
+def _ratio_error(shape, truth):
+    """RMS error of the measured factors once the overall scale is taken out."""
+    est = np.array([shape[p, c] for p, c in OPEN_HAND_FACTORS])
+    tru = np.array([truth[p, c] for p, c in OPEN_HAND_FACTORS])
+    return float(np.sqrt(np.mean((est / est.mean() - tru / tru.mean()) ** 2)))
+
+
+@pytest.mark.parametrize("rotvec", [(np.pi, 0, 0), (0, 0, np.pi)], ids=["palm", "back"])
+def test_an_open_hand_gives_its_proportions(rotvec):
+    """The clicks of an open hand measure its proportions; the average hand's fit is far off."""
+    model = HandModel.default()
+    rng = np.random.default_rng(4)
+    open_err, avg_err, ratio, default_ratio = [], [], [], []
+    for _ in range(3):
+        shape = true_shape(rng, 0.1)
+        q = open_hand_pose(rotvec)
+        k = CAM.world_to_camera(keypoints3d(model, q, shape))
+        uv = CAM.project(keypoints3d(model, q, shape)) + rng.normal(0, 3, (21, 2))
+        res = fit_open_hand(model, CAM, uv)
+        avg = fit_keypoints(model, CAM, uv)
+        open_err.append(np.linalg.norm(CAM.world_to_camera(keypoints3d(model, res.q, res.shape))
+                                       - k, axis=1).mean())  # fmt: skip
+        avg_err.append(np.linalg.norm(CAM.world_to_camera(keypoints3d(model, avg.q)) - k,
+                                      axis=1).mean())  # fmt: skip
+        ratio.append(_ratio_error(res.shape, shape))
+        default_ratio.append(_ratio_error(np.ones((16, 3)), shape))
+        assert np.all(np.isfinite(res.shape_sigma[[p for p, _ in OPEN_HAND_FACTORS],
+                                                  [c for _, c in OPEN_HAND_FACTORS]]))
+        assert np.isinf(res.shape_sigma[1:, 0]).all()  # phalanx widths: not measured
+    # measured (this test's seeds): keypoints 9.6 vs 39.0 mm (palm toward the camera),
+    # 9.5 vs 30.1 mm (back); proportions 0.055 vs 0.074 and 0.059 vs 0.074 rms: 3 px
+    # clicks on 20-40 px phalanges measure a finger's length better than its phalanges'
+    assert np.mean(open_err) < 0.6 * np.mean(avg_err)
+    assert np.mean(ratio) < 0.9 * np.mean(default_ratio)
+
+
+def test_exact_clicks_of_an_open_average_hand_are_reproduced():
+    model = HandModel.default()
+    uv = CAM.project(keypoints3d(model, open_hand_pose((np.pi, 0, 0))))
+    res = fit_open_hand(model, CAM, uv)
+    assert res.rms_px < 0.05
+    np.testing.assert_allclose(res.shape, 1.0, atol=1e-3)
+
+
+def test_a_fist_or_a_turned_palm_is_not_an_open_hand():
+    model = HandModel.default()
+    fist = open_hand_pose((np.pi, 0, 0))
+    fist[6:] = np.clip(1.2, *model.dof_limits.T)
+    with pytest.raises(FitError, match="not an open hand"):
+        fit_open_hand(model, CAM, CAM.project(keypoints3d(model, fist)))
+    turned = open_hand_pose((np.pi, 0, 0), Rotation.from_rotvec([0, np.deg2rad(50), 0]))
+    with pytest.raises(FitError, match="not an open hand"):
+        fit_open_hand(model, CAM, CAM.project(keypoints3d(model, turned)))

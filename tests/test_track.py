@@ -107,6 +107,61 @@ def test_config_rejects_bad_values():
         TrackerConfig(motion_sigma=(1.0, -0.1, 0.1))
     with pytest.raises(ValueError, match="max_depth_step"):
         TrackerConfig(max_depth_step=0.0)
+    with pytest.raises(ValueError, match="init_shape"):
+        TrackerConfig(init_shape="measured")
+    with pytest.raises(ValueError, match="refine_axes"):
+        TrackerConfig(refine_axes=("girth",))
+    with pytest.raises(ValueError, match="click_sigma_px"):
+        TrackerConfig(click_sigma_px=0.0)
+
+
+@pytest.fixture(scope="module")
+def wrong_shape(tmp_path_factory):
+    """rotate-flex from an open hand, 12 % shape error, 3 px clicks, 320x240."""
+    out = tmp_path_factory.mktemp("track") / "shape"
+    argv = ["synth", "rotate-flex", str(out), "--frames", "60", "--size", "320x240",
+            "--shape-error", "0.12", "--light", "top", "--quiet"]
+    assert main(argv) == 0
+    return out
+
+
+def test_an_open_hand_start_measures_the_proportions(wrong_shape):
+    """From an open hand's clicks the first frame's 3D error falls by half (measured 25.7 vs
+    67.8 mm on this sequence); "average" keeps the paper's start."""
+    seq = wrong_shape
+    cam, init = read_camera(seq / "camera.json"), read_init(seq / "init.json")
+    gt = read_poses(seq / "groundtruth.json")
+    image = _first_frames(seq, 1)[0]
+    err = {}
+    for mode in ("auto", "average"):
+        tracker = Tracker(HandModel.default(init.handedness), cam, TrackerConfig(init_shape=mode))
+        fit = tracker.initialise(image, init.keypoints2d)
+        x = tracker.result(0, fit.q).joints3d
+        err[mode] = np.linalg.norm(x - gt.joints3d[0], axis=1).mean()
+        if mode == "auto":
+            assert "open hand" in tracker.init_shape_source
+            assert not np.allclose(tracker.shape[:, 1], 1.0)  # lengths measured
+            np.testing.assert_array_equal(fit.shape, tracker.shape)
+        else:
+            np.testing.assert_array_equal(tracker.shape, 1.0)
+    assert err["auto"] < 0.5 * err["average"]
+
+
+def test_a_fist_start_falls_back_to_the_average_hand(tmp_path, cli):
+    seq = tmp_path / "count"
+    assert main(["synth", "count", str(seq), "--frames", "3", "--size", "320x240",
+                 "--quiet"]) == 0  # fmt: skip
+    cam, init = read_camera(seq / "camera.json"), read_init(seq / "init.json")
+    image = _first_frames(seq, 1)[0]
+    tracker = Tracker(HandModel.default(init.handedness), cam)
+    tracker.initialise(image, init.keypoints2d)
+    assert "average hand" in tracker.init_shape_source and "not an open hand" in \
+        tracker.init_shape_source  # fmt: skip
+    np.testing.assert_array_equal(tracker.shape, 1.0)
+    argv = ["track", seq / "frames", "--camera", seq / "camera.json", "--init",
+            seq / "init.json", "--out", tmp_path / "run", "--init-shape", "open"]
+    cli.one_line_error(argv, "init.json", "not an open hand")
+    assert not (tmp_path / "run" / "poses.json").exists()
 
 
 # ---------------------------------------------------------------------- the command
@@ -219,7 +274,7 @@ def test_a_tracker_runs_two_sequences_from_scratch(seq):
     second = list(tracker.track(open_frames(seq / "frames"), init.keypoints2d, max_frames=4))
     assert "init" in second[0].residual_px  # re-initialised from the clicks
     np.testing.assert_allclose(second[0].q, first[0].q)
-    np.testing.assert_array_equal(second[0].shape, np.ones((16, 3)))
+    np.testing.assert_array_equal(second[0].shape, first[0].shape)  # the initial shape
     np.testing.assert_allclose(second[-1].q, first[-1].q, atol=1e-9)
 
 

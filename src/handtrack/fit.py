@@ -19,10 +19,17 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from .camera import Camera
-from .kinematics import forward_kinematics, keypoints3d, point_jacobian, points_world
-from .model import N_DOF, N_GLOBAL, HandModel
+from .kinematics import (
+    forward_kinematics,
+    keypoints3d,
+    point_jacobian,
+    points_world,
+    shape_jacobian,
+)
+from .model import N_DOF, N_GLOBAL, N_PARTS, HandModel
 
-__all__ = ["FitError", "FitResult", "PALM_KEYPOINTS", "fit_keypoints"]
+__all__ = ["FitError", "FitResult", "OPEN_HAND_FACTORS", "PALM_KEYPOINTS", "fit_keypoints",
+           "fit_open_hand"]
 
 #: Keypoints fixed to the palm whatever the joint angles: wrist and the four finger MCPs.
 PALM_KEYPOINTS = (0, 5, 9, 13, 17)
@@ -46,12 +53,19 @@ class FitResult:
         Root-mean-square of ``residual_px``.
     candidates : int
         How many starting poses were tried.
+    shape : ndarray, shape (16, 3) or None
+        The shape the fit used (given, or estimated by :func:`fit_open_hand`).
+    shape_sigma : ndarray, shape (16, 3) or None
+        Posterior spread of each estimated factor; ``inf`` where the clicks said nothing
+        (None: the shape was given, not estimated).
     """
 
     q: np.ndarray
     residual_px: np.ndarray
     rms_px: float
     candidates: int
+    shape: np.ndarray | None = None
+    shape_sigma: np.ndarray | None = None
 
     @property
     def median_px(self) -> float:
@@ -173,4 +187,183 @@ def fit_keypoints(
             f"{np.median(err):.1f} px for a {palm_px:.0f} px palm)"
         )
     return FitResult(q=q, residual_px=err, rms_px=float(np.sqrt(np.mean(err**2))),
-                     candidates=len(starts))  # fmt: skip
+                     candidates=len(starts),
+                     shape=None if shape is None else np.asarray(shape, float).copy())  # fmt: skip
+
+
+#: The factors (part, axis) of the shape that an open hand's keypoints measure: the palm's
+#: width and length (the spread and height of its five keypoints) and the length of every
+#: phalanx (the distance between consecutive keypoints of a finger).
+OPEN_HAND_FACTORS = ((0, 0), (0, 1)) + tuple((m, 1) for m in range(1, 16))
+
+
+def _palm_facing(model: HandModel, camera: Camera, q: np.ndarray, shape: np.ndarray):
+    """The palm normal's component in the image plane (camera frame).
+
+    Zero when the palm is parallel to the image, as a hand held up to a camera is.
+    """
+    frames = forward_kinematics(model, q, shape)
+    return (camera.R @ frames.R[0][:, 2])[:2]
+
+
+def fit_open_hand(
+    model: HandModel,
+    camera: Camera,
+    keypoints2d: np.ndarray,
+    *,
+    click_sigma_px: float = 3.0,
+    shape_sigma: float = 0.1,
+    bounds: tuple = (0.7, 1.4),
+    straight_weight: float = 20.0,
+    facing_weight: float = 50.0,
+    max_flexion: float = 0.35,
+    max_tilt_deg: float = 20.0,
+) -> FitResult:
+    """Fit pose *and* the hand's proportions to the keypoints of an open hand (beyond Sec. 2).
+
+    The paper starts from the average hand and leaves its shape to the refinement of Sec. 6.
+    But one view cannot tell a part's size from its pose: a palm narrower than the model
+    looks like the model's palm turned away, a finger shorter than the model like the
+    model's finger bent toward the camera, and the refinement, which sees the same image
+    through the same ambiguity, does not undo it. When the first frame shows the hand open
+    and flat, palm (or back) toward the camera, which is how a user is asked to start, the
+    ambiguity goes the other way: the keypoints then measure the palm's width and length and
+    every phalanx's length directly (:data:`OPEN_HAND_FACTORS`, 17 factors), up to the one
+    scale that a single camera cannot see and the average hand fixes (Sec. 2).
+
+    The fit is :func:`fit_keypoints` with these factors added as unknowns, a prior pulling
+    them toward the average hand (``shape_sigma``), and the open-hand hypothesis as strong
+    priors: the fingers straight (``straight_weight`` pixels per radian of flexion) and the
+    palm parallel to the image (``facing_weight`` pixels per unit of the normal's
+    component in the image plane). The hypothesis is then checked; a first frame that does
+    not show an open hand raises :class:`FitError`, and the caller falls back to
+    :func:`fit_keypoints` with the average hand.
+
+    Parameters
+    ----------
+    model, camera, keypoints2d
+        As for :func:`fit_keypoints`.
+    click_sigma_px : float
+        Expected click error, pixels.
+    shape_sigma : float
+        Prior spread of each factor about the average hand (real hands' proportions vary by
+        a few to ten per cent).
+    bounds : tuple of float
+        Range of the factors; a factor that reaches it is taken as a bent or hidden finger,
+        not a short one, and rejects the hypothesis.
+    straight_weight, facing_weight : float
+        Strength of the open-hand priors (see above).
+    max_flexion : float
+        Largest fitted flexion of any joint, radians, for the hypothesis to hold.
+    max_tilt_deg : float
+        Largest fitted angle between the palm's normal and the optical axis.
+
+    Returns
+    -------
+    FitResult
+        With ``shape`` the estimated proportions and ``shape_sigma`` their posterior spread
+        (``inf`` for the factors the keypoints do not measure).
+
+    Raises
+    ------
+    FitError
+        When the keypoints are not those of an open hand facing the camera.
+    """
+    uv = camera.undistort_points(np.asarray(keypoints2d, float).reshape(21, 2))
+    if not np.all(np.isfinite(uv)):
+        raise FitError("keypoints contain NaN or infinite values")
+    palm_px = float(np.linalg.norm(uv[9] - uv[0]))
+    if palm_px < 5.0:
+        raise FitError(f"wrist and middle MCP are {palm_px:.1f} px apart: no hand that small")
+    parts, axes = np.array(OPEN_HAND_FACTORS).T
+    cols = parts * 3 + axes  # columns of the factors in shape.ravel() order
+    n_f = len(cols)
+    abd = N_GLOBAL + 4 * np.arange(5)  # the first DOF of every finger: its spread
+    flex = np.setdiff1d(np.arange(N_GLOBAL, N_DOF), abd)
+    w_shape = click_sigma_px / shape_sigma
+    lo = np.full(N_DOF + n_f, -np.inf)
+    hi = np.full(N_DOF + n_f, np.inf)
+    lo[N_GLOBAL:N_DOF], hi[N_GLOBAL:N_DOF] = model.dof_limits.T
+    lo[2] = 1.0 if np.allclose(camera.R, np.eye(3)) and not np.any(camera.t) else -np.inf
+    lo[N_DOF:], hi[N_DOF:] = bounds
+    links, local = model.keypoint_link, model.keypoint_local
+
+    def shape_of(x):
+        s = np.ones(N_PARTS * 3)
+        s[cols] = x[N_DOF:]
+        return s.reshape(N_PARTS, 3)
+
+    def residuals(x):
+        q, s = x[:N_DOF], shape_of(x)
+        r = (camera.project(keypoints3d(model, q, s)) - uv).ravel()
+        return np.concatenate([
+            r, straight_weight * q[flex], 6.0 * q[abd],
+            facing_weight * _palm_facing(model, camera, q, s),
+            w_shape * (x[N_DOF:] - 1.0),
+        ])  # fmt: skip
+
+    def jacobian(x):
+        q, s = x[:N_DOF], shape_of(x)
+        frames = forward_kinematics(model, q, s)
+        pts = points_world(frames, links, local)
+        Jp = camera.J_p(pts)
+        Jq = np.einsum("nij,njk->nik", Jp, point_jacobian(model, frames, links, local))
+        Js = np.einsum("nij,njk->nik", Jp, shape_jacobian(model, frames, links, local))[:, :, cols]
+        J_img = np.concatenate([Jq, Js], axis=2).reshape(-1, N_DOF + n_f)
+        J_flex = np.zeros((len(flex), N_DOF + n_f))
+        J_flex[np.arange(len(flex)), flex] = straight_weight
+        J_abd = np.zeros((len(abd), N_DOF + n_f))
+        J_abd[np.arange(len(abd)), abd] = 6.0
+        # The facing term depends on the global rotation only: central differences.
+        J_face = np.zeros((2, N_DOF + n_f))
+        for k in range(3, N_GLOBAL):
+            h = 1e-5
+            dq = np.zeros(N_DOF)
+            dq[k] = h
+            J_face[:, k] = facing_weight * (
+                _palm_facing(model, camera, q + dq, s) - _palm_facing(model, camera, q - dq, s)
+            ) / (2 * h)
+        J_shape = np.zeros((n_f, N_DOF + n_f))
+        J_shape[:, N_DOF:] = w_shape * np.eye(n_f)
+        return np.vstack([J_img, J_flex, J_abd, J_face, J_shape])
+
+    best = None
+    candidates = _palm_pose_candidates(model, camera, uv, None)
+    for t, r in candidates:
+        x0 = np.zeros(N_DOF + n_f)
+        x0[:3], x0[3:6] = t, r
+        x0[N_DOF:] = 1.0
+        x0 = np.clip(x0, np.maximum(lo, -1e9), np.minimum(hi, 1e9))
+        sol = least_squares(
+            residuals, x0, jac=jacobian, bounds=(lo, hi), loss="soft_l1",
+            f_scale=click_sigma_px, method="trf", x_scale="jac", max_nfev=200,
+        )  # fmt: skip
+        if best is None or sol.cost < best.cost:
+            best = sol
+    if best is None:
+        raise FitError("no palm pose in front of the camera fits the wrist and MCPs")
+    x = best.x
+    q, s = model.clip(x[:N_DOF]), shape_of(x)
+    err = np.linalg.norm(camera.project(keypoints3d(model, q, s)) - uv, axis=1)
+    rms = float(np.sqrt(np.mean(err**2)))
+    tilt = np.rad2deg(np.arcsin(min(1.0, np.linalg.norm(_palm_facing(model, camera, q, s)))))
+    margin = 0.02 * (bounds[1] - bounds[0])
+    why = []
+    if rms > 2.0 * click_sigma_px:
+        why.append(f"the keypoints fit to {rms:.1f} px rms")
+    if np.any(x[N_DOF:] < bounds[0] + margin) or np.any(x[N_DOF:] > bounds[1] - margin):
+        why.append("a part would be outside the range of hands")
+    if np.abs(q[flex]).max() > max_flexion:
+        why.append(f"a joint is flexed by {np.rad2deg(np.abs(q[flex]).max()):.0f} deg")
+    if tilt > max_tilt_deg:
+        why.append(f"the palm is turned {tilt:.0f} deg from the camera")
+    if why:
+        raise FitError("not an open hand facing the camera: " + "; ".join(why))
+    # The posterior spread of the factors: the soft-L1 fit's Gauss-Newton information in
+    # units of the click error (the residuals are pixels, the priors pixel-equivalents).
+    J = best.jac
+    cov = np.linalg.pinv(J.T @ J) * click_sigma_px**2
+    sigma = np.full(N_PARTS * 3, np.inf)
+    sigma[cols] = np.sqrt(np.clip(np.diag(cov)[N_DOF:], 0.0, None))
+    return FitResult(q=q, residual_px=err, rms_px=rms, candidates=len(candidates),
+                     shape=s, shape_sigma=sigma.reshape(N_PARTS, 3))  # fmt: skip

@@ -39,6 +39,8 @@ class TrackRun:
         shape in use at that frame) and ``joints2d``; ``shape`` is the final (refined) one.
     init_rms_px : float
         Reprojection error of the initial fit.
+    init_shape : str
+        Where the starting proportions came from (:attr:`Tracker.init_shape_source`).
     seconds : float
         Wall time of tracking (reading and overlay drawing included), the initial fit
         excluded.
@@ -53,6 +55,7 @@ class TrackRun:
     init_rms_px: float
     seconds: float
     stage_ms: dict = field(default_factory=dict)
+    init_shape: str = ""
 
     @property
     def fps(self) -> float:
@@ -193,7 +196,7 @@ def track_sequence(
     n = max(len(results) - 1, 1)
     stage_ms = {k: v / n for k, v in totals.items()}
     init_rms = results[0].residual_px.get("init", float("nan"))
-    return TrackRun(results, sequence, init_rms, seconds, stage_ms)
+    return TrackRun(results, sequence, init_rms, seconds, stage_ms, tracker.init_shape_source)
 
 
 def stderr_progress(total: int | None):

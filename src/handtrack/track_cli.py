@@ -55,6 +55,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "(default all; edges,flow,shading is the paper's system)")
     parser.add_argument("--refine-frames", type=_nonneg, default=15,
                         help="frames of shape refinement, Sec. 6 (default 15; 0 for none)")
+    parser.add_argument("--init-shape", choices=("auto", "open", "average"), default="auto",
+                        help="the hand's proportions at the start: measured from the clicks "
+                             "when the first frame shows an open hand facing the camera "
+                             "(auto, the default; open: require it), or the average hand "
+                             "(the paper's start)")
     parser.add_argument("--dynamics", choices=("first", "second"), default="second",
                         help="second-order model (predicts) or the first-order law of Eq. 10")
     parser.add_argument("--max-frames", type=_positive, default=None,
@@ -88,7 +93,8 @@ def run(args: argparse.Namespace) -> int:
     frames = open_frames(args.input)
     fps = args.fps or frames.fps or 30.0
     config = TrackerConfig(cues=args.cues, refine_frames=args.refine_frames,
-                           dynamics=args.dynamics, fps=fps)  # fmt: skip
+                           dynamics=args.dynamics, fps=fps,
+                           init_shape=args.init_shape)  # fmt: skip
     if not args.quiet:
         logging.basicConfig(level=logging.WARNING, format="%(message)s")
     total = len(frames) - init.frame if frames.kind == "folder" else None
@@ -108,7 +114,8 @@ def run(args: argparse.Namespace) -> int:
         shape = result.poses.shape
         stages = ", ".join(f"{k} {v:.1f}" for k, v in result.stage_ms.items())
         print(f"tracked {len(result.results)} frames of {args.input} ({init.handedness} hand)")
-        print(f"initial fit: {result.init_rms_px:.2f} px rms over the 21 clicks")
+        print(f"initial fit: {result.init_rms_px:.2f} px rms over the 21 clicks; "
+              f"{result.init_shape}")
         print(f"speed: {result.fps:.1f} fps after the initial fit (ms per frame: {stages})")
         refined = min(args.refine_frames, len(result.results) - 1)
         print(f"shape: scale factors {shape.min():.3f} .. {shape.max():.3f} "

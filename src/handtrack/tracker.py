@@ -1,5 +1,10 @@
 """The tracker: the system of Lu et al. (2003) put together (Sec. 3.1, 5 and 6).
 
+At the first frame the model is fitted to the user's 21 clicks (Sec. 3.1). When they show
+an open hand facing the camera, the fit also measures the hand's proportions (the palm's
+width and length, every phalanx's length: :func:`handtrack.fit.fit_open_hand`, beyond the
+paper); otherwise it starts from the average hand (Sec. 2).
+
 Per frame ``k -> k + 1``:
 
 1. *Temporal cues at the pose of frame k* (the model fits frame ``k``): Lucas-Kanade flow
@@ -61,8 +66,13 @@ from .cues import (
     silhouette_forces,
 )
 from .dynamics import DynamicsConfig, DynState, HandDynamics
-from .fit import FitResult, fit_keypoints
-from .kinematics import forward_kinematics, keypoints3d, points_world, shape_jacobian
+from .fit import FitError, FitResult, fit_keypoints, fit_open_hand
+from .kinematics import (
+    forward_kinematics,
+    keypoints3d,
+    points_world,
+    shape_jacobian,
+)
 from .model import N_DOF, N_GLOBAL, N_PARTS, HandModel, default_shape
 from .render import occluding_contours, render_model
 
@@ -130,6 +140,17 @@ class TrackerConfig:
         (a pixel). Zeros (default): none, the dynamics' inertia and damping only.
     init_prior_weight : float
         ``prior_weight`` of the initial fit (:func:`handtrack.fit.fit_keypoints`).
+    init_shape : {"auto", "open", "average"}
+        The starting proportions. "auto": measured from the clicks when the first frame
+        shows an open hand facing the camera (:func:`handtrack.fit.fit_open_hand`), else
+        the average hand; "open": that measurement or an error; "average": the average
+        hand, the paper's start. On 20 synthetic sequences (10 % shape error, seeds 0 and
+        1; the 12 that start open) "auto" gave 21.1 mm, root-relative 14.9 mm, 2D 5.2 px
+        against 25.6, 18.4 and 5.7 for "average"; a single view cannot tell a part's size
+        from a tilt or a bend, and the refinement sees the same ambiguity.
+    click_sigma_px : float
+        The user's click error, pixels: weighs the clicks against the priors of the open-hand
+        fit.
     max_depth_step, max_image_step : float
         The run-away guard (:meth:`Tracker._plausible`): a frame whose wrist depth
         changes by more than this fraction of itself, or whose keypoints move on average
@@ -189,6 +210,8 @@ class TrackerConfig:
     joint_stiffness: float = 0.0
     motion_sigma: tuple = (0.0, 0.0, 0.0)
     init_prior_weight: float = 6.0
+    init_shape: str = "auto"
+    click_sigma_px: float = 3.0
     max_depth_step: float = 0.3
     max_image_step: float = 1.0
     cue: CueConfig = field(default_factory=lambda: TRACKING_CUES)
@@ -204,6 +227,14 @@ class TrackerConfig:
             raise ValueError("refine_frames >= 0, iterations >= 1 and fps > 0 are required")
         if len(self.motion_sigma) != 3 or min(self.motion_sigma) < 0:
             raise ValueError(f"motion_sigma must be 3 values >= 0, got {self.motion_sigma}")
+        if self.init_shape not in ("auto", "open", "average"):
+            raise ValueError(
+                f"init_shape must be 'auto', 'open' or 'average', not {self.init_shape!r}")
+        if self.click_sigma_px <= 0:
+            raise ValueError(f"click_sigma_px must be > 0, got {self.click_sigma_px}")
+        if not self.refine_axes or set(self.refine_axes) - {"width", "length", "thickness"}:
+            raise ValueError(f"refine_axes must name 'width', 'length' or 'thickness', "
+                             f"got {self.refine_axes}")
         if self.max_depth_step <= 0 or self.max_image_step <= 0 or self.init_prior_weight < 0:
             raise ValueError("max_depth_step, max_image_step > 0 and init_prior_weight >= 0")
 
@@ -296,7 +327,8 @@ class Tracker:
     camera : Camera
     config : TrackerConfig, optional
     shape : ndarray, shape (16, 3), optional
-        Starting shape; default the average hand (Sec. 2).
+        Starting shape, known in advance (say from an earlier session); default: measured
+        from an open hand's clicks, else the average hand (Sec. 2; ``init_shape``).
 
     Examples
     --------
@@ -327,7 +359,10 @@ class Tracker:
         self.skin: SkinModel | None = None
         self._color: np.ndarray | None = None
         self._initial_shape = self.shape.copy()
+        self._shape_given = shape is not None
         self._start = 0
+        #: Where the starting proportions came from, after :meth:`initialise`.
+        self.init_shape_source = ""
         self._reset_shape()
 
     # ------------------------------------------------------------------ images
@@ -371,19 +406,53 @@ class Tracker:
     def initialise(self, image: np.ndarray, keypoints2d: np.ndarray, index: int = 0) -> FitResult:
         """Fit the model to the user's 21 keypoints on the first frame (Sec. 3.1).
 
-        Also estimates the light ``l_p`` once from this frame and the fitted model
-        (Sec. 4) and chooses the intensity monitor's patches (Sec. 1).
+        With ``init_shape`` "auto" or "open" and no shape given to the tracker, the hand's
+        proportions are measured from the clicks when they show an open hand facing the
+        camera (:func:`handtrack.fit.fit_open_hand`); otherwise the average hand is fitted
+        (:func:`handtrack.fit.fit_keypoints`, the paper's start). Also estimates the light
+        ``l_p`` once from this frame and the fitted model (Sec. 4) and chooses the
+        intensity monitor's patches (Sec. 1).
 
         Raises
         ------
         handtrack.fit.FitError
-            When no hand within the joint limits fits the keypoints.
+            When no hand within the joint limits fits the keypoints, or (``init_shape``
+            "open") when they are not those of an open hand.
         """
         self._reset_shape()  # a new sequence starts from the initial shape
         self._start = int(index)
-        fit = fit_keypoints(self.model, self.camera, keypoints2d, self.shape,
-                            prior_weight=self.config.init_prior_weight)  # fmt: skip
+        fit = None
+        self.init_shape_source = "the average hand's proportions (--init-shape average)"
+        if self._shape_given:
+            self.init_shape_source = "the proportions given to the tracker"
+        elif self.config.init_shape != "average":
+            try:
+                fit = fit_open_hand(self.model, self.camera, keypoints2d,
+                                    click_sigma_px=self.config.click_sigma_px,
+                                    shape_sigma=self.config.shape_sigma,
+                                    bounds=self.config.shape_bounds)  # fmt: skip
+            except FitError as err:
+                if self.config.init_shape == "open":
+                    raise
+                log.info("%s: starting from the average hand", err)
+                self.init_shape_source = f"the average hand's proportions ({err})"
+        if fit is None:
+            fit = fit_keypoints(self.model, self.camera, keypoints2d, self.shape,
+                                prior_weight=self.config.init_prior_weight)  # fmt: skip
+        else:
+            # The refinement of Sec. 6 starts from the measured proportions: its prior is
+            # centred on them, as firm as the fit's posterior where the clicks measured a
+            # factor, the average hand's spread elsewhere; the axes it does not refine stay.
+            self.shape = fit.shape.copy()
+            self.dyn.set_shape(self.shape)
+            self.init_shape_source = "proportions measured from the open hand's clicks"
+            axes = ("width", "length", "thickness")
+            keep = np.tile([a in self.config.refine_axes for a in axes], N_PARTS)
+            sigma = np.minimum(fit.shape_sigma.ravel(), self.config.shape_sigma)
+            self._shape_info = np.diag(np.where(keep, 1.0 / sigma**2, 1e12))
+            self._shape_mean = self.shape.ravel().copy()
         gray = self._to_gray(image)
+        self._learn_skin(fit.q)
         rr = render_model(self.model, fit.q, self.shape, self.camera)
         cfg = self.config.cue
         if "shading" in self.config.cues:
@@ -392,18 +461,24 @@ class Tracker:
             self.monitor = IntensityMonitor(*choose_patches(rr, self.model, gray, cfg), cfg)
             self.monitor.update(gray, forward_kinematics(self.model, fit.q, self.shape),
                                 self.camera)  # fmt: skip
-        self.skin = None
-        if "silhouette" in self.config.cues:
-            if self._color is None:
-                log.info("grey frames: the silhouette cue (colour) is off")
-            else:
-                try:
-                    self.skin = SkinModel.learn(self._color, np.asarray(rr.part) >= 0)
-                except ValueError as err:  # the fitted hand covers too few pixels
-                    log.warning("silhouette cue off: %s", err)
         self.state = DynState.at_rest(fit.q)
         self._gray, self._render, self.frame = gray, rr, index
         return fit
+
+    def _learn_skin(self, q: np.ndarray) -> None:
+        """The silhouette cue's colour model, from the frame just read and the model at ``q``."""
+        self.skin = None
+        if "silhouette" not in self.config.cues:
+            return
+        if self._color is None:
+            log.info("grey frames: the silhouette cue (colour) is off")
+            return
+        sil = np.asarray(render_model(self.model, q, self.shape, self.camera,
+                                      need_normals=False, need_local=False).part) >= 0  # fmt: skip
+        try:
+            self.skin = SkinModel.learn(self._color, sil)
+        except ValueError as err:  # the fitted hand covers too few pixels
+            log.warning("silhouette cue off: %s", err)
 
     # ------------------------------------------------------------------ per frame
     def step(self, image: np.ndarray, index: int | None = None) -> FrameResult:
@@ -618,10 +693,12 @@ class Tracker:
         return state
 
     # ------------------------------------------------------------------ Sec. 6
-    def _refine_shape(self, gray, q, flow, flow_target, mask=None) -> np.ndarray:
-        """One shape-correction step from the cue residuals at the estimated motion (Sec. 6).
+    def _shape_rows(self, gray, q, flow=None, flow_target=None, mask=None, prev_gray=None):
+        """Rows ``[A_q A_s] (dq, ds) = b`` (weights ``w``) of the cue residuals at pose ``q``.
 
-        Returns the pose after the joint small pose correction; updates ``self.shape``.
+        The edge and silhouette residuals of the model's occluding contours and the flow
+        targets' residuals, differentiated with respect to the pose (``J_p J``) and to the
+        48 shape factors (``J_p dx/ds``, Sec. 6). None when no cue gives a row.
         """
         model, cam, cfg, cc = self.model, self.camera, self.config, self.config.cue
         frames = forward_kinematics(model, q, self.shape)
@@ -629,7 +706,7 @@ class Tracker:
         cont = occluding_contours(model, frames, cam, rr, spacing_px=cfg.contour_spacing_px)
         forces = []
         if "edges" in cfg.cues:
-            fe = contour_edge_forces(gray, cont, rr, cc, prev_gray=self._gray)
+            fe = contour_edge_forces(gray, cont, rr, cc, prev_gray=prev_gray)
             # The flat end of a fingertip cylinder is wider than a real, rounded tip: the
             # image edge found from its rim lies inside and would shorten the finger. The
             # pose step can live with that bias; the shape step would learn it.
@@ -657,7 +734,26 @@ class Tracker:
             b.append(b_i)
             w.append(w_i)
         if not b:
+            return None
+        return np.hstack([np.vstack(Aq), np.vstack(As)]), np.concatenate(b), np.concatenate(w)
+
+    def _pose_prior(self) -> np.ndarray:
+        """Precision of the small pose correction solved with the shape."""
+        cc = self.config.cue
+        return np.diag(1.0 / np.r_[
+            np.full(3, cc.prior_sigma_t), np.full(3, cc.prior_sigma_r),
+            np.full(N_DOF - N_GLOBAL, cc.prior_sigma_joint)] ** 2)  # fmt: skip
+
+    def _refine_shape(self, gray, q, flow, flow_target, mask=None) -> np.ndarray:
+        """One shape-correction step from the cue residuals at the estimated motion (Sec. 6).
+
+        Returns the pose after the joint small pose correction; updates ``self.shape``.
+        """
+        cfg, cc = self.config, self.config.cue
+        rows = self._shape_rows(gray, q, flow, flow_target, mask, prev_gray=self._gray)
+        if rows is None:
             return q
+        A, b, w = rows
         # Sec. 6 step 3: the residuals become a constraint on the shape. The shape is one
         # fixed unknown over the refinement frames, so each frame adds its information to
         # a recursive least-squares estimate (Gauss-Newton in information form): steps
@@ -666,9 +762,6 @@ class Tracker:
         # gauge that fixes the overall size. The pose gets a small correction in the same
         # solve, so that a residual the pose explains is not blamed on the shape.
         n_s = N_PARTS * 3
-        A = np.hstack([np.vstack(Aq), np.vstack(As)])
-        b = np.concatenate(b)
-        w = np.concatenate(w)
         s = self.shape.ravel()
         if self._shape_info is None:
             axes = np.array([a in cfg.refine_axes for a in ("width", "length", "thickness")])
@@ -676,9 +769,7 @@ class Tracker:
             prec = np.where(frozen, 1e12, 1.0 / cfg.shape_sigma**2)  # a frozen axis: no step
             self._shape_info = np.diag(prec)
         prior = np.zeros((N_DOF + n_s, N_DOF + n_s))
-        prior[:N_DOF, :N_DOF] = np.diag(1.0 / np.r_[
-            np.full(3, cc.prior_sigma_t), np.full(3, cc.prior_sigma_r),
-            np.full(N_DOF - N_GLOBAL, cc.prior_sigma_joint)] ** 2)  # fmt: skip
+        prior[:N_DOF, :N_DOF] = self._pose_prior()
         prior[N_DOF:, N_DOF:] = self._shape_info
         rhs_prior = np.zeros(N_DOF + n_s)
         rhs_prior[N_DOF:] = self._shape_info @ (self._shape_mean - s)
