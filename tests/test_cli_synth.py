@@ -83,6 +83,7 @@ def test_synth_prints_a_summary(tmp_path, capsys):
         (["grasp", "OUT", "--init-noise", "-1"], ["--init-noise"]),
         (["grasp", "OUT", "--noise", "-2"], ["--noise"]),
         (["grasp", "OUT", "--seed", "-1"], ["--seed"]),
+        (["grasp", "OUT", "--hold", "-3"], ["--hold"]),
         (["grasp", "OUT", "--light", "front"], ["--light", "'front'"]),
         (["grasp", "OUT", "--background", "sky"], ["--background"]),
         (["grasp"], ["OUT"]),

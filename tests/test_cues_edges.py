@@ -83,3 +83,24 @@ def test_region_of_interest_gives_the_full_frame_edges():
     a = edge_forces(roi, cont, cfg)
     b = edge_forces(edge_map(img, cfg), cont, cfg)
     np.testing.assert_allclose(a.f2d, b.f2d)
+
+
+def test_an_edge_inside_another_finger_is_left_to_that_finger():
+    """A phalanx does not take the edges in a neighbouring finger's projection."""
+    rng = np.random.default_rng(3)
+    img = _rect_image(206, 150, 406, 300, rng)  # the image's rectangle 6 px to the right
+    cont = _rect_contour(200, 150, 400, 300)
+    cfg = CueConfig()
+    emap = edge_map(img, cfg, around=cont.uv)
+    right = cont.normal2d[:, 0] > 0.5  # the right side's points look for the edge at +6
+    part_map = np.full(img.shape, -1)
+    part_map[:, 403:420] = 10  # the model's ring finger (parts 10-12) is there
+    own = np.full(len(cont.uv), 13)  # the points are on the little finger (parts 13-15)
+    fe = edge_forces(emap, cont, cfg)
+    fe_nbr = edge_forces(emap, cont, cfg, parts=(part_map, own))
+    n_right = int(np.sum(fe.normal[:, 0] > 0.5))
+    assert n_right == right.sum()  # matched at +6 px without the part map
+    assert not np.any(fe_nbr.normal[:, 0] > 0.5)  # none inside the other finger
+    assert len(fe_nbr) == len(fe) - n_right  # the other sides are untouched
+    own[:] = 11  # the same finger's next phalanx: its edges stay open to the search
+    assert len(edge_forces(emap, cont, cfg, parts=(part_map, own))) == len(fe)

@@ -197,6 +197,15 @@ def test_init_noise_has_the_requested_std():
     np.testing.assert_array_equal(s0.init.keypoints2d, s0.groundtruth.joints2d[0])
 
 
+def test_hold_keeps_the_last_pose_after_the_same_motion():
+    base = synthesize(SynthConfig(scenario="flex-occlude", frames=8, **SMALL))
+    held = synthesize(SynthConfig(scenario="flex-occlude", frames=8, hold=5, **SMALL))
+    assert len(held.q) == 13
+    np.testing.assert_array_equal(held.q[:8], base.q)
+    np.testing.assert_array_equal(held.q[8:], np.repeat(base.q[-1:], 5, axis=0))
+    np.testing.assert_array_equal(held.init.keypoints2d, base.init.keypoints2d)
+
+
 # ---------------------------------------------------------------------- the true hand
 def test_true_hand_is_not_the_tracking_model(seq):
     """Same skeleton and dimensions, different (rounded) solids: close but not equal."""

@@ -178,6 +178,7 @@ def edge_forces(
     config: CueConfig | None = None,
     *,
     polarity: np.ndarray | None = None,
+    parts: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> EdgeForces:
     """Edge forces of Eq. (1) at the model's contour points.
 
@@ -195,6 +196,12 @@ def edge_forces(
     polarity : ndarray, shape (N,), optional
         Expected sign of ``grad I . n`` (:func:`contour_polarity`); edges of the
         other sign are rejected, 0 accepts both.
+    parts : (part_map, part), optional
+        The model's part map (in the pixels of ``uv``) and each point's part. An edge
+        met inside another finger's projection is left to that finger: a phalanx's
+        search does not stop there. Without it a finger that has lost its own edges
+        (hidden, or just reappearing) is drawn onto its neighbour's, and the two
+        then stay together.
 
     Returns
     -------
@@ -230,6 +237,15 @@ def edge_forces(
         ni = nrm[cand // px.shape[1]]
         signed = (gx * ni[:, 0] + gy * ni[:, 1]) / np.maximum(np.hypot(gx, gy), 1e-9)
         ok = np.abs(signed) >= config.edge_min_cos
+        if parts is not None:
+            pmap, own = parts
+            ph, pw = pmap.shape
+            pp = px.reshape(-1, 2)[cand]
+            there = pmap[np.clip(pp[:, 1], 0, ph - 1), np.clip(pp[:, 0], 0, pw - 1)]
+            mine = np.asarray(own, int)[cand // px.shape[1]]
+            # fingers are parts 1-15, three a finger; the palm (0) and background (-1)
+            other = (there > 0) & (mine > 0) & ((there - 1) // 3 != (mine - 1) // 3)
+            ok &= ~other
         if polarity is not None:
             pol = np.asarray(polarity, float).reshape(-1)[cand // px.shape[1]]
             ok &= (pol == 0) | (np.sign(signed) == pol)
@@ -303,4 +319,7 @@ def contour_edge_forces(
     pol = None if prev_gray is None else contour_polarity(prev_gray, c.uv, c.normal2d, config)
     if emap is None:
         emap = edge_map(gray, config, around=c.uv)
-    return edge_forces(emap, c, config, polarity=pol)
+    parts = None
+    if getattr(contours, "part", None) is not None:
+        parts = (np.asarray(render.part), np.asarray(contours.part)[keep])
+    return edge_forces(emap, c, config, polarity=pol, parts=parts)

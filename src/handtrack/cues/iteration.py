@@ -169,7 +169,10 @@ def cue_iteration(
         g0 = smoothed(prev_u8, config.smooth_sigma)
         if with_edges:
             pol = contour_polarity(g0, c.uv, c.normal2d, config, presmoothed=True)
-            fe = edge_forces(emap, c, config, polarity=pol)
+            parts = None
+            if getattr(contours, "part", None) is not None:
+                parts = (view.part, np.asarray(contours.part)[keep])
+            fe = edge_forces(emap, c, config, polarity=pol, parts=parts)
             fe.uv[:] += off  # a fresh array: back to full-frame pixels
         else:
             fe = EdgeForces(link=np.zeros(0, int), local=np.zeros((0, 3)), uv=np.zeros((0, 2)),

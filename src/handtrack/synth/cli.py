@@ -44,6 +44,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
         help="image size (default 640x480; 60 degree horizontal field of view)",
     )
     parser.add_argument(
+        "--hold",
+        type=int,
+        default=0,
+        metavar="N",
+        help="hold the last pose for N more frames (default 0)",
+    )
+    parser.add_argument(
         "--light",
         choices=tuple(LIGHTS),
         default="top",
@@ -86,6 +93,7 @@ def run(args: argparse.Namespace) -> int:
         scenario=args.scenario,
         seed=args.seed,
         frames=args.frames,
+        hold=args.hold,
         width=width,
         height=height,
         light=args.light,

@@ -62,7 +62,10 @@ class SynthConfig:
     seed : int
         >= 0.
     frames : int or None
-        Frame count; None for the scenario's default.
+        Frame count of the motion; None for the scenario's default.
+    hold : int
+        Frames after the motion that hold its last pose (>= 0): time for the tracker to
+        settle, say to pick up a finger that reappeared at the end (Sec. 3.1).
     width, height : int
         Image size, px; the camera is ``Camera.from_fov(width, height, 60)``.
     light : {"top", "side"}
@@ -80,6 +83,7 @@ class SynthConfig:
     scenario: str = "rotate-flex"
     seed: int = 0
     frames: int | None = None
+    hold: int = 0
     width: int = 640
     height: int = 480
     light: str = "top"
@@ -96,6 +100,7 @@ class SynthConfig:
             ("--seed", self.seed >= 0, "must be >= 0"),
             ("--frames", self.frames is None or 1 <= self.frames <= MAX_FRAMES,
              f"must be between 1 and {MAX_FRAMES}"),
+            ("--hold", 0 <= self.hold <= MAX_FRAMES, f"must be between 0 and {MAX_FRAMES}"),
             ("--size", 16 <= self.width <= MAX_SIDE and 16 <= self.height <= MAX_SIDE,
              f"width and height must be between 16 and {MAX_SIDE} px"),
             ("--light", self.light in LIGHTS, f"must be one of {', '.join(LIGHTS)}"),
@@ -186,6 +191,7 @@ def synthesize(config: SynthConfig) -> SyntheticSequence:
     shape = true_shape(rng("shape"), config.shape_error)
     seed = int(rng("scenario").integers(2**31))
     q = trajectory(config.scenario, config.frames, model, seed=seed)
+    q = np.concatenate([q, np.repeat(q[-1:], config.hold, axis=0)])
     gt = PoseSequence.from_poses(model, camera, q, shape, kind="groundtruth")
     clicks = gt.joints2d[0] + rng("init").normal(0.0, config.init_noise, (21, 2))
     init = InitKeypoints(clicks, config.handedness, 0)
