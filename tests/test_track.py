@@ -98,6 +98,29 @@ def test_an_unseen_finger_follows_the_palm():
     np.testing.assert_allclose(r.q[6:], q[6:], atol=1e-6)
 
 
+def test_an_unseen_finger_loses_its_speed():
+    """With inertia (2nd order) too, a finger no cue sees keeps its angles (Sec. 3.1)."""
+    from handtrack.camera import Camera
+    from handtrack.dynamics import DynState
+    from handtrack.render import render_model
+
+    model = HandModel.default()
+    cam = Camera.from_fov(320, 240, 60)
+    tracker = Tracker(model, cam, TrackerConfig(cues=("edges",), refine_frames=0))
+    q = model.rest_pose(translation=(0, 30, 400), rotvec=(np.pi, 0, 0))
+    q[6:] = np.clip(0.3, *model.dof_limits.T)
+    qd = np.zeros(26)
+    qd[6:] = 2.0  # every joint flexing at 2 rad/s when the image goes blank
+    tracker.state = replace(DynState.at_rest(q), qd=qd)
+    tracker._render = render_model(model, q, tracker.shape, cam)
+    blank = np.zeros((240, 320), np.uint8)
+    tracker._gray = blank
+    for _ in range(3):
+        r = tracker.step(blank)
+    np.testing.assert_allclose(r.q[6:], q[6:], atol=1e-9)
+    np.testing.assert_array_equal(tracker.state.qd[6:], 0.0)
+
+
 def test_config_rejects_bad_values():
     with pytest.raises(ValueError, match="cues"):
         TrackerConfig(cues=("edges", "colour"))

@@ -569,6 +569,18 @@ class Tracker:
                 converged = True
                 break
 
+        # Sec. 3.1: a finger no cue sees follows the palm's rigid motion. Its joint angles
+        # keep frame k's values and lose their speed; without this, the speed it had when
+        # it disappeared carried it on behind the palm (flex-occlude: the hidden little
+        # finger's DIP ran to its limit and the finger turned 30 deg sideways).
+        hidden = self._unobserved_fingers(blocks)
+        if hidden.any():
+            cols = N_GLOBAL + np.flatnonzero(np.repeat(hidden, 4))
+            q = q.copy()
+            q[cols] = q_k[cols]
+            qd = np.array(new_state.qd, float)
+            qd[cols] = 0.0
+            new_state = replace(new_state, q=q, qd=qd)
         if not self._plausible(q, q_k):
             log.warning("frame %d: an implausible jump; keeping the last pose", index)
             self._diverged = True
@@ -594,6 +606,16 @@ class Tracker:
             locked=np.asarray(new_state.locked, bool).copy(), timings=clock.ms,
             diverged=self._diverged,
         )  # fmt: skip
+
+    @staticmethod
+    def _unobserved_fingers(blocks: dict) -> np.ndarray:
+        """Which of the five fingers no row of any cue constrains, shape (5,), bool."""
+        seen = np.zeros(5, bool)
+        for A, _, _ in blocks.values():
+            if len(A):
+                cols = np.abs(np.asarray(A)[:, N_GLOBAL:]).reshape(len(A), 5, 4)
+                seen |= (cols > 0).any(axis=(0, 2))
+        return ~seen
 
     def _outline(self, gray, rr, frames):
         """Edge forces of the Sec. 3.2 finger segmentation (None-safe: may be empty)."""
