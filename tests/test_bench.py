@@ -16,6 +16,7 @@ from handtrack.bench import (
     pingpong_index,
     quick_matrix,
     run_suite,
+    short_matrix,
     summarise,
 )
 from handtrack.bench.report import json_ready, markdown_table
@@ -43,6 +44,14 @@ def test_quick_matrix_compares_the_cue_sets_and_both_ablations():
     assert {"+".join(c) + ", refine, 2nd" for c in CUE_SETS} <= settings
     assert "edges+flow+shading+silhouette, no refine, 2nd" in settings
     assert "edges+flow+shading+silhouette, refine, 1st" in settings
+
+
+def test_short_matrix_is_six_settings_of_every_sequence():
+    specs = short_matrix(seeds=(0, 1))
+    assert len(specs) == len(SCENARIOS) * 2 * 2 * 6 and len(set(specs)) == len(specs)
+    full = set(full_matrix(seeds=(0, 1)))
+    assert set(specs) <= full  # the same runs as the full matrix's, fewer of them
+    assert {s.setting for s in specs} == {s.setting for s in quick_matrix()}
 
 
 def test_spec_builds_the_tracker_setting_from_the_defaults():

@@ -23,6 +23,7 @@ from .suite import (
     quick_matrix,
     run_one,
     run_suite,
+    short_matrix,
     summarise,
 )
 
@@ -39,6 +40,7 @@ __all__ = [
     "length_scaling",
     "pingpong_index",
     "quick_matrix",
+    "short_matrix",
     "real_overall",
     "resolution_scaling",
     "run_clip",

@@ -43,6 +43,7 @@ from .suite import (
     full_matrix,
     quick_matrix,
     run_suite,
+    short_matrix,
     summarise,
 )
 
@@ -130,6 +131,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--seeds", type=_ints, default=None, metavar="0,1",
                         help="suite seeds (default 0,1; --quick 0)")  # fmt: skip
+    parser.add_argument("--matrix", choices=("full", "short"), default="full",
+                        help="the suite's settings: all 16 (cue sets x refinement x "
+                             "dynamics order), or short: each cue set, and the default "
+                             "without refinement and with first-order dynamics (6)")  # fmt: skip
 
 
 def _command(args: argparse.Namespace) -> str:
@@ -137,6 +142,8 @@ def _command(args: argparse.Namespace) -> str:
     for flag in ("quick", "no_real", "no_scaling", "no_plots"):
         if getattr(args, flag):
             parts.append("--" + flag.replace("_", "-"))
+    if getattr(args, "matrix", "full") != "full":
+        parts.append(f"--matrix {args.matrix}")
     for opt in ("out", "cache", "scenarios", "lights", "frames", "seeds", "size"):
         v = getattr(args, opt)
         if v is not None:
@@ -168,7 +175,8 @@ def _specs(args: argparse.Namespace, plan: dict) -> list:
         specs = [sp for sp in specs if (names is None or sp.scenario in names)
                  and (lights is None or sp.light in lights)]  # fmt: skip
         return [type(sp)(**{**sp.__dict__, "seed": seed}) for seed in seeds for sp in specs]
-    return full_matrix(names or SCENARIOS, lights or ("top", "side"), seeds, frames, size)
+    matrix = short_matrix if getattr(args, "matrix", "full") == "short" else full_matrix
+    return matrix(names or SCENARIOS, lights or ("top", "side"), seeds, frames, size)
 
 
 def run(args: argparse.Namespace) -> int:

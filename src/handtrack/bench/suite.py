@@ -52,6 +52,7 @@ from ..tracker import TrackerConfig
 
 __all__ = [
     "CUE_SETS",
+    "short_matrix",
     "LIGHTS",
     "STAGES",
     "RunResult",
@@ -166,6 +167,29 @@ def full_matrix(
         for sc in scenarios for li in lights for seed in seeds for cues in CUE_SETS
         for refine in (True, False) for dyn in ("second", "first")
     ]  # fmt: skip
+
+
+def short_matrix(
+    scenarios: Iterable[str] = SCENARIOS,
+    lights: Iterable[str] = LIGHTS,
+    seeds: Iterable[int] = (0,),
+    frames: int | None = None,
+    size: tuple = (640, 480),
+) -> list[RunSpec]:
+    """Every sequence of the full matrix, with 6 of its 16 settings (``--matrix short``).
+
+    Each cue set with refinement and second-order dynamics, and the default cues without
+    refinement and with first-order dynamics: what the cues, the refinement and the
+    dynamics order each change, at three eighths of the full matrix's runs.
+    """
+    out = []
+    for sc in scenarios:
+        for li in lights:
+            for seed in seeds:
+                base = RunSpec(sc, li, seed=seed, frames=frames, size=tuple(size))
+                out += [replace(base, cues=c) for c in CUE_SETS]
+                out += [replace(base, refine=False), replace(base, dynamics="first")]
+    return out
 
 
 def quick_matrix(frames: int = 24, size: tuple = (320, 240)) -> list[RunSpec]:
