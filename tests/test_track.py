@@ -98,8 +98,9 @@ def test_an_unseen_finger_follows_the_palm():
     np.testing.assert_allclose(r.q[6:], q[6:], atol=1e-6)
 
 
-def test_an_unseen_finger_loses_its_speed():
-    """With inertia (2nd order) too, a finger no cue sees keeps its angles (Sec. 3.1)."""
+def test_a_hidden_finger_loses_its_speed():
+    """With inertia (2nd order) too, a finger hidden behind the palm keeps its angles
+    (Sec. 3.1); a finger in view whose cues found nothing keeps its momentum."""
     from handtrack.camera import Camera
     from handtrack.dynamics import DynState
     from handtrack.render import render_model
@@ -107,18 +108,22 @@ def test_an_unseen_finger_loses_its_speed():
     model = HandModel.default()
     cam = Camera.from_fov(320, 240, 60)
     tracker = Tracker(model, cam, TrackerConfig(cues=("edges",), refine_frames=0))
-    q = model.rest_pose(translation=(0, 30, 400), rotvec=(np.pi, 0, 0))
-    q[6:] = np.clip(0.3, *model.dof_limits.T)
-    qd = np.zeros(26)
-    qd[6:] = 2.0  # every joint flexing at 2 rad/s when the image goes blank
-    tracker.state = replace(DynState.at_rest(q), qd=qd)
+    q = model.rest_pose(translation=(0, 30, 400), rotvec=(0, 0, np.pi))  # back to camera
+    q[18:26] = np.deg2rad([0, 85, 90, 45] * 2)  # ring and little flexed behind the palm
+    q = model.clip(q)
     tracker._render = render_model(model, q, tracker.shape, cam)
+    assert list(Tracker._finger_pixels(tracker._render) < 30) == [False] * 3 + [True] * 2
+    qd = np.zeros(26)
+    qd[6:] = 0.5  # every joint moving at 0.5 rad/s when the image goes blank
+    tracker.state = replace(DynState.at_rest(q), qd=qd)
     blank = np.zeros((240, 320), np.uint8)
     tracker._gray = blank
     for _ in range(3):
         r = tracker.step(blank)
-    np.testing.assert_allclose(r.q[6:], q[6:], atol=1e-9)
-    np.testing.assert_array_equal(tracker.state.qd[6:], 0.0)
+    hidden = slice(18, 26)
+    np.testing.assert_allclose(r.q[hidden], q[hidden], atol=1e-9)
+    np.testing.assert_array_equal(tracker.state.qd[hidden], 0.0)
+    assert np.abs(r.q[6:18] - q[6:18]).max() > 0.02  # the fingers in view went on
 
 
 def test_config_rejects_bad_values():
@@ -136,6 +141,8 @@ def test_config_rejects_bad_values():
         TrackerConfig(refine_axes=("girth",))
     with pytest.raises(ValueError, match="click_sigma_px"):
         TrackerConfig(click_sigma_px=0.0)
+    with pytest.raises(ValueError, match="hidden_px"):
+        TrackerConfig(hidden_px=-1)
 
 
 @pytest.fixture(scope="module")

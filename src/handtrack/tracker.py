@@ -151,6 +151,9 @@ class TrackerConfig:
     click_sigma_px : float
         The user's click error, pixels: weighs the clicks against the priors of the open-hand
         fit.
+    hidden_px : int
+        A finger with fewer visible pixels than this in the model's rendering, and no row
+        of any cue, is hidden: it keeps its angles and loses its speed (Sec. 3.1).
     max_depth_step, max_image_step : float
         The run-away guard (:meth:`Tracker._plausible`): a frame whose wrist depth
         changes by more than this fraction of itself, or whose keypoints move on average
@@ -212,6 +215,7 @@ class TrackerConfig:
     init_prior_weight: float = 6.0
     init_shape: str = "auto"
     click_sigma_px: float = 3.0
+    hidden_px: int = 30
     max_depth_step: float = 0.3
     max_image_step: float = 1.0
     cue: CueConfig = field(default_factory=lambda: TRACKING_CUES)
@@ -230,6 +234,8 @@ class TrackerConfig:
         if self.init_shape not in ("auto", "open", "average"):
             raise ValueError(
                 f"init_shape must be 'auto', 'open' or 'average', not {self.init_shape!r}")
+        if self.hidden_px < 0:
+            raise ValueError(f"hidden_px must be >= 0, got {self.hidden_px}")
         if self.click_sigma_px <= 0:
             raise ValueError(f"click_sigma_px must be > 0, got {self.click_sigma_px}")
         if not self.refine_axes or set(self.refine_axes) - {"width", "length", "thickness"}:
@@ -575,6 +581,12 @@ class Tracker:
         # finger's DIP ran to its limit and the finger turned 30 deg sideways).
         hidden = self._unobserved_fingers(blocks)
         if hidden.any():
+            # ... and that the model shows hidden: a finger in view whose cues failed
+            # this frame (fast motion, a missed edge) keeps its momentum
+            seen = rr if rr is not None else render_model(model, q, shape, cam,
+                                                          need_normals=False, need_local=False)
+            hidden &= self._finger_pixels(seen) < cfg.hidden_px
+        if hidden.any():
             cols = N_GLOBAL + np.flatnonzero(np.repeat(hidden, 4))
             q = q.copy()
             q[cols] = q_k[cols]
@@ -606,6 +618,13 @@ class Tracker:
             locked=np.asarray(new_state.locked, bool).copy(), timings=clock.ms,
             diverged=self._diverged,
         )  # fmt: skip
+
+    @staticmethod
+    def _finger_pixels(render) -> np.ndarray:
+        """Visible pixels of each of the five fingers in a rendering, shape (5,)."""
+        part = np.asarray(render.part).ravel()
+        counts = np.bincount(part[part > 0], minlength=16)[1:16]
+        return counts.reshape(5, 3).sum(axis=1)
 
     @staticmethod
     def _unobserved_fingers(blocks: dict) -> np.ndarray:
