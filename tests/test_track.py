@@ -177,6 +177,29 @@ def test_an_open_hand_start_measures_the_proportions(wrong_shape):
     assert err["auto"] < 0.5 * err["average"]
 
 
+def test_the_palm_length_refinement_finds_the_depth(wrong_shape):
+    """The palm sets the hand's depth; refining its length from the first frames' cues
+    moved it from 1.007 to 1.070 (true 1.086) and the 3D error over 8 frames from 16.7 to
+    8.1 mm on this sequence. Off, the palm keeps the length measured from the clicks."""
+    seq = wrong_shape
+    cam, init = read_camera(seq / "camera.json"), read_init(seq / "init.json")
+    gt = read_poses(seq / "groundtruth.json")
+    true_length = np.asarray(gt.shape)[0, 1]
+    err, length = {}, {}
+    for on in (False, True):
+        out = track_sequence(seq / "frames", cam, init, TrackerConfig(refine_palm_length=on),
+                             max_frames=8)  # fmt: skip
+        lengths = [r.shape[0, 1] for r in out.results]
+        length[on] = (lengths[0], lengths[-1])
+        n = len(out.results)
+        err[on] = evaluate(out.poses.joints3d, gt.joints3d[:n], out.poses.joints2d,
+                           gt.joints2d[:n]).mpjpe_mm  # fmt: skip
+    assert length[False][1] == pytest.approx(length[False][0], abs=1e-6)  # held (1e12 precision)
+    start, end = length[True]
+    assert abs(end - true_length) < 0.5 * abs(start - true_length)
+    assert err[True] < 0.75 * err[False]
+
+
 def test_a_fist_start_falls_back_to_the_average_hand(tmp_path, cli):
     seq = tmp_path / "count"
     assert main(["synth", "count", str(seq), "--frames", "3", "--size", "320x240",
@@ -217,6 +240,22 @@ def test_track_command_writes_poses_and_overlay(seq, tmp_path, cli, capsys):
         err = proc.stderr.read()
         assert proc.wait(timeout=60) == 141
     assert b"Traceback" not in err
+
+
+def test_track_no_refine_palm_length_keeps_the_measured_palm(seq, tmp_path, cli):
+    from handtrack.fit import fit_open_hand
+
+    init = read_init(seq / "init.json")
+    measured = fit_open_hand(HandModel.default(init.handedness), read_camera(seq / "camera.json"),
+                             init.keypoints2d).shape[0, 1]  # fmt: skip
+    length = {}
+    for flag in ("--refine-palm-length", "--no-refine-palm-length"):
+        out = tmp_path / flag
+        assert cli(["track", seq / "frames", "--camera", seq / "camera.json", "--init",
+                    seq / "init.json", "--out", out, "--max-frames", "3", flag, "--quiet"]) == 0
+        length[flag] = read_poses(out / "poses.json").shape[0, 1]
+    assert length["--no-refine-palm-length"] == pytest.approx(measured, abs=1e-6)
+    assert length["--refine-palm-length"] != pytest.approx(measured, abs=1e-4)
 
 
 def test_track_refuses_to_overwrite(seq, tmp_path, cli):

@@ -60,6 +60,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "when the first frame shows an open hand facing the camera "
                              "(auto, the default; open: require it), or the average hand "
                              "(the paper's start)")
+    parser.add_argument("--refine-palm-length", action=argparse.BooleanOptionalAction,
+                        default=True,
+                        help="also refine the palm's length, which sets the hand's depth "
+                             "(default on; --no-refine-palm-length: widths only, Sec. 6)")
     parser.add_argument("--dynamics", choices=("first", "second"), default="second",
                         help="second-order model (predicts) or the first-order law of Eq. 10")
     parser.add_argument("--max-frames", type=_positive, default=None,
@@ -94,7 +98,8 @@ def run(args: argparse.Namespace) -> int:
     fps = args.fps or frames.fps or 30.0
     config = TrackerConfig(cues=args.cues, refine_frames=args.refine_frames,
                            dynamics=args.dynamics, fps=fps,
-                           init_shape=args.init_shape)  # fmt: skip
+                           init_shape=args.init_shape,
+                           refine_palm_length=args.refine_palm_length)  # fmt: skip
     if not args.quiet:
         logging.basicConfig(level=logging.WARNING, format="%(message)s")
     total = len(frames) - init.frame if frames.kind == "folder" else None

@@ -134,6 +134,18 @@ class TrackerConfig:
         and bend; refining them helped on that sequence (MPJPE 18.5 -> 12.3 mm) but on the
         rounded synthetic hand the tips' edges and the scale-depth ambiguity shrank the
         hand and sent it away (12 -> 40 mm), so they are left to the user to enable.
+    refine_palm_length : bool
+        Also refine the palm's length (beyond the paper's widths; the finger lengths stay
+        as ``refine_axes`` says). The palm, rigid and flat, is what sets the hand's depth
+        (a finger too long or short for the image bends or straightens instead), so its
+        length is the largest lever on the absolute error; its edges where the fingers
+        start are left out of the shape rows (the model's square box end against the
+        hand's rounded webs: they lie 0.8 px inside where the colour mask lies outside).
+        On by default: on 20 synthetic sequences (10 % shape error, seeds 0 and 1) MPJPE
+        15.6 mm (median 11.4) instead of 21.3 (19.4), root-relative 11.7 instead of 15.0,
+        2D 4.7 px instead of 5.3, no frame of 1480 lost instead of 41. It does worse where
+        the palm is seen from the back while the fingers start to curl away from the first
+        frames (flex-occlude seed 0: 17.8 -> 31.6 mm, the palm shortened by 8 %).
     motion_sigma : tuple of 3 floats
         Spread of one frame's motion about the prediction (mm, rad for the palm's turn,
         rad for a joint): a Tikhonov term on the step in the units of the cue rows
@@ -204,6 +216,7 @@ class TrackerConfig:
     contour_spacing_px: float = 3.0
     irls_iters: int = 2
     refine_axes: tuple = ("width",)
+    refine_palm_length: bool = True
     fixed_size: bool = False
     shape_sigma: float = 0.1
     shape_bounds: tuple = (0.7, 1.4)
@@ -452,10 +465,8 @@ class Tracker:
             self.shape = fit.shape.copy()
             self.dyn.set_shape(self.shape)
             self.init_shape_source = "proportions measured from the open hand's clicks"
-            axes = ("width", "length", "thickness")
-            keep = np.tile([a in self.config.refine_axes for a in axes], N_PARTS)
             sigma = np.minimum(fit.shape_sigma.ravel(), self.config.shape_sigma)
-            self._shape_info = np.diag(np.where(keep, 1.0 / sigma**2, 1e12))
+            self._shape_info = np.diag(np.where(self._refined(), 1.0 / sigma**2, 1e12))
             self._shape_mean = self.shape.ravel().copy()
         gray = self._to_gray(image)
         self._learn_skin(fit.q)
@@ -734,6 +745,13 @@ class Tracker:
         return state
 
     # ------------------------------------------------------------------ Sec. 6
+    def _refined(self) -> np.ndarray:
+        """Which of the 48 shape factors (part-major, width/length/thickness) Sec. 6 refines."""
+        axes = ("width", "length", "thickness")
+        free = np.tile([a in self.config.refine_axes for a in axes], N_PARTS)
+        free[1] |= self.config.refine_palm_length  # the palm's length
+        return free
+
     def _shape_rows(self, gray, q, flow=None, flow_target=None, mask=None, prev_gray=None):
         """Rows ``[A_q A_s] (dq, ds) = b`` (weights ``w``) of the cue residuals at pose ``q``.
 
@@ -753,6 +771,9 @@ class Tracker:
             # pose step can live with that bias; the shape step would learn it.
             part = model.link_part[fe.link]
             cap = (fe.local[:, 1] > 0.98) & (part > 0) & (part % 3 == 0)
+            if cfg.refine_palm_length:
+                # likewise the palm's end where the fingers start (refine_palm_length)
+                cap |= (part == 0) & (fe.local[:, 1] > 0.8)
             forces.append(_subset(fe, ~cap))
         if mask is not None:
             forces.append(silhouette_forces(mask, cont, rr, cc))
@@ -805,9 +826,7 @@ class Tracker:
         n_s = N_PARTS * 3
         s = self.shape.ravel()
         if self._shape_info is None:
-            axes = np.array([a in cfg.refine_axes for a in ("width", "length", "thickness")])
-            frozen = ~np.tile(axes, N_PARTS)
-            prec = np.where(frozen, 1e12, 1.0 / cfg.shape_sigma**2)  # a frozen axis: no step
+            prec = np.where(self._refined(), 1.0 / cfg.shape_sigma**2, 1e12)  # frozen: no step
             self._shape_info = np.diag(prec)
         prior = np.zeros((N_DOF + n_s, N_DOF + n_s))
         prior[:N_DOF, :N_DOF] = self._pose_prior()
@@ -825,8 +844,7 @@ class Tracker:
         ds = x[N_DOF:]
         if cfg.fixed_size:
             # the gauge exactly: proportions change, the mean refined factor does not
-            free = np.tile([a in cfg.refine_axes for a in ("width", "length", "thickness")],
-                           N_PARTS)  # fmt: skip
+            free = self._refined()
             ds = np.where(free, ds - ds[free].mean(), 0.0)
         new_s = np.clip(s + ds, lo, hi)
         # The information now held about the shape, and the estimate it is centred on: the
