@@ -143,6 +143,8 @@ def test_config_rejects_bad_values():
         TrackerConfig(click_sigma_px=0.0)
     with pytest.raises(ValueError, match="hidden_px"):
         TrackerConfig(hidden_px=-1)
+    with pytest.raises(ValueError, match="palm_flex_rad"):
+        TrackerConfig(palm_flex_rad=-0.1)
 
 
 @pytest.fixture(scope="module")
@@ -179,8 +181,8 @@ def test_an_open_hand_start_measures_the_proportions(wrong_shape):
 
 def test_the_palm_length_refinement_finds_the_depth(wrong_shape):
     """The palm sets the hand's depth; refining its length from the first frames' cues
-    moved it from 1.007 to 1.070 (true 1.086) and the 3D error over 8 frames from 16.7 to
-    8.1 mm on this sequence. Off, the palm keeps the length measured from the clicks."""
+    moved it from 1.007 to 1.091 (true 1.086) and the 3D error over 8 frames from 16.7 to
+    9.8 mm on this sequence. Off, the palm keeps the length measured from the clicks."""
     seq = wrong_shape
     cam, init = read_camera(seq / "camera.json"), read_init(seq / "init.json")
     gt = read_poses(seq / "groundtruth.json")
@@ -198,6 +200,18 @@ def test_the_palm_length_refinement_finds_the_depth(wrong_shape):
     start, end = length[True]
     assert abs(end - true_length) < 0.5 * abs(start - true_length)
     assert err[True] < 0.75 * err[False]
+
+
+def test_the_palm_length_is_held_once_a_finger_bends(wrong_shape):
+    """palm_flex_rad=0: any bend after frame 1 holds the palm's length; the widths go on."""
+    seq = wrong_shape
+    cam, init = read_camera(seq / "camera.json"), read_init(seq / "init.json")
+    out = track_sequence(seq / "frames", cam, init, TrackerConfig(palm_flex_rad=0.0),
+                         max_frames=5)  # fmt: skip
+    shapes = np.stack([r.shape for r in out.results])
+    assert abs(shapes[1, 0, 1] - shapes[0, 0, 1]) > 1e-4  # refined at frame 1
+    np.testing.assert_allclose(shapes[2:, 0, 1], shapes[1, 0, 1], atol=1e-6)  # then held
+    assert np.abs(np.diff(shapes[1:, 0, 0])).min() > 1e-5  # the palm's width still refined
 
 
 def test_a_fist_start_falls_back_to_the_average_hand(tmp_path, cli):

@@ -138,14 +138,23 @@ class TrackerConfig:
         Also refine the palm's length (beyond the paper's widths; the finger lengths stay
         as ``refine_axes`` says). The palm, rigid and flat, is what sets the hand's depth
         (a finger too long or short for the image bends or straightens instead), so its
-        length is the largest lever on the absolute error; its edges where the fingers
+        length is the largest lever on the absolute error. Its edges where the fingers
         start are left out of the shape rows (the model's square box end against the
-        hand's rounded webs: they lie 0.8 px inside where the colour mask lies outside).
-        On by default: on 20 synthetic sequences (10 % shape error, seeds 0 and 1) MPJPE
-        15.6 mm (median 11.4) instead of 21.3 (19.4), root-relative 11.7 instead of 15.0,
-        2D 4.7 px instead of 5.3, no frame of 1480 lost instead of 41. It does worse where
-        the palm is seen from the back while the fingers start to curl away from the first
-        frames (flex-occlude seed 0: 17.8 -> 31.6 mm, the palm shortened by 8 %).
+        hand's rounded webs: at the true pose they lie 0.8-1.1 px inside), and it is
+        refined only until a finger bends (``palm_flex_rad``). On 20 synthetic sequences
+        (10 % shape error, seeds 0 and 1): MPJPE 14.8 mm (median 12.1) instead of 21.3
+        (19.4), root-relative 10.4 instead of 15.0, 2D 4.6 px instead of 5.3, no frame of
+        1480 lost instead of 41.
+    palm_flex_rad : float
+        The palm's length is refined until some finger's flexion (MCP, PIP or DIP of the
+        four fingers) has changed by more than this from the first refined frame's (frame
+        1), radians; then it is held. A finger bending toward or away from the camera
+        shortens in the image as it would if the palm were shorter and the finger's base
+        nearer the wrist: refined
+        through the fingers' bending, the palm of flex-occlude (the fingers curling away
+        from frame 3 on) was shortened by 8 % and the sequence's error went from 15.4 to
+        25.4 mm; held from the first bend, 18.2 mm (rotate-flex, whose fingers bend from
+        frame 18: 8.9 -> 6.6 mm).
     motion_sigma : tuple of 3 floats
         Spread of one frame's motion about the prediction (mm, rad for the palm's turn,
         rad for a joint): a Tikhonov term on the step in the units of the cue rows
@@ -217,6 +226,7 @@ class TrackerConfig:
     irls_iters: int = 2
     refine_axes: tuple = ("width",)
     refine_palm_length: bool = True
+    palm_flex_rad: float = 0.1
     fixed_size: bool = False
     shape_sigma: float = 0.1
     shape_bounds: tuple = (0.7, 1.4)
@@ -254,6 +264,8 @@ class TrackerConfig:
         if not self.refine_axes or set(self.refine_axes) - {"width", "length", "thickness"}:
             raise ValueError(f"refine_axes must name 'width', 'length' or 'thickness', "
                              f"got {self.refine_axes}")
+        if self.palm_flex_rad < 0:
+            raise ValueError(f"palm_flex_rad must be >= 0, got {self.palm_flex_rad}")
         if self.max_depth_step <= 0 or self.max_image_step <= 0 or self.init_prior_weight < 0:
             raise ValueError("max_depth_step, max_image_step > 0 and init_prior_weight >= 0")
 
@@ -468,6 +480,7 @@ class Tracker:
             sigma = np.minimum(fit.shape_sigma.ravel(), self.config.shape_sigma)
             self._shape_info = np.diag(np.where(self._refined(), 1.0 / sigma**2, 1e12))
             self._shape_mean = self.shape.ravel().copy()
+        self._q_start = None  # the pose of the first refined frame (palm_flex_rad)
         gray = self._to_gray(image)
         self._learn_skin(fit.q)
         rr = render_model(self.model, fit.q, self.shape, self.camera)
@@ -828,6 +841,15 @@ class Tracker:
         if self._shape_info is None:
             prec = np.where(self._refined(), 1.0 / cfg.shape_sigma**2, 1e12)  # frozen: no step
             self._shape_info = np.diag(prec)
+        if self._q_start is None:
+            # the reference of the fingers' bending: not the clicks' fit, whose flexions
+            # the first frame's image corrects by more than a tenth of a radian
+            self._q_start = q.copy()
+        if cfg.refine_palm_length and self._shape_info[1, 1] < 1e12:
+            bend = (q - self._q_start)[N_GLOBAL:].reshape(5, 4)[1:, 1:]  # the 4 fingers' flexions
+            if np.abs(bend).max() > cfg.palm_flex_rad:  # a finger bends: hold the palm's length
+                self._shape_info[1, :] = self._shape_info[:, 1] = 0.0
+                self._shape_info[1, 1] = 1e12
         prior = np.zeros((N_DOF + n_s, N_DOF + n_s))
         prior[:N_DOF, :N_DOF] = self._pose_prior()
         prior[N_DOF:, N_DOF:] = self._shape_info
@@ -844,7 +866,7 @@ class Tracker:
         ds = x[N_DOF:]
         if cfg.fixed_size:
             # the gauge exactly: proportions change, the mean refined factor does not
-            free = self._refined()
+            free = self._refined() & (np.diag(self._shape_info) < 1e12)
             ds = np.where(free, ds - ds[free].mean(), 0.0)
         new_s = np.clip(s + ds, lo, hi)
         # The information now held about the shape, and the estimate it is centred on: the
