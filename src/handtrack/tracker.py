@@ -142,19 +142,18 @@ class TrackerConfig:
         start are left out of the shape rows (the model's square box end against the
         hand's rounded webs: at the true pose they lie 0.8-1.1 px inside), and it is
         refined only until a finger bends (``palm_flex_rad``). On 20 synthetic sequences
-        (10 % shape error, seeds 0 and 1): MPJPE 14.8 mm (median 12.1) instead of 21.3
-        (19.4), root-relative 10.4 instead of 15.0, 2D 4.6 px instead of 5.3, no frame of
+        (10 % shape error, seeds 0 and 1): MPJPE 15.0 mm (median 13.3) instead of 21.3
+        (19.4), root-relative 10.3 instead of 15.0, 2D 4.6 px instead of 5.3, no frame of
         1480 lost instead of 41.
     palm_flex_rad : float
         The palm's length is refined until some finger's flexion (MCP, PIP or DIP of the
         four fingers) has changed by more than this from the first refined frame's (frame
         1), radians; then it is held. A finger bending toward or away from the camera
         shortens in the image as it would if the palm were shorter and the finger's base
-        nearer the wrist: refined
-        through the fingers' bending, the palm of flex-occlude (the fingers curling away
-        from frame 3 on) was shortened by 8 % and the sequence's error went from 15.4 to
-        25.4 mm; held from the first bend, 18.2 mm (rotate-flex, whose fingers bend from
-        frame 18: 8.9 -> 6.6 mm).
+        nearer the wrist: refined through the fingers' bending, the palm of flex-occlude
+        (the fingers curling away from frame 3 on) was shortened by 8 % and the sequence's
+        error went from 15.4 to 25.4 mm; held from the first bend, 18.6 mm (rotate-flex,
+        whose fingers bend from frame 18: 8.9 -> 6.6 mm).
     motion_sigma : tuple of 3 floats
         Spread of one frame's motion about the prediction (mm, rad for the palm's turn,
         rad for a joint): a Tikhonov term on the step in the units of the cue rows
