@@ -147,12 +147,14 @@ def test_without_motion_it_is_the_shading_constraint(model):
 # the model fits frame k; the hand turns 0.02-0.04 rad per frame about the camera's y axis,
 # toward or away from the light; 6 seeds; l_p estimated on frame k), solving the 6
 # global DOF: relative error of the rotation rate | gain qdot.dq/|dq|^2 (1 = unbiased)
-#   plain model-based flow, Eq. (7):     0.163 | 1.138
-#   Lucas-Kanade flow forces, Eq. (2):   0.113 |   -
-#   generalized constraint, Eq. (9):     0.053 | 1.009
-# and with all 26 DOF free (the fingers absorb part of the motion): Eq. (7) 0.395,
-# Eq. (9) 0.092.
-FIGURES = {"eq7": 0.163, "lk": 0.113, "eq9": 0.053, "eq7_all": 0.395, "eq9_all": 0.092}
+#   plain model-based flow, Eq. (7):     0.168 | 1.120
+#   Lucas-Kanade flow forces, Eq. (2):   0.127 |   -
+#   generalized constraint, Eq. (9):     0.057 | 1.005
+# and with all 26 DOF free (the fingers absorb part of the motion): Eq. (7) 0.459,
+# Eq. (9) 0.184. (With the paper's flat fingertips, HandModel.rounded_tips=False:
+# 0.163, 0.113, 0.053, 0.395, 0.094: the rounded tips' shading moves with the DIPs,
+# which then take more of the turn when they are free.)
+FIGURES = {"eq7": 0.168, "lk": 0.127, "eq9": 0.057, "eq7_all": 0.459, "eq9_all": 0.184}
 
 
 def test_side_light_shading_aware_constraint_reduces_the_flow_bias(model):

@@ -1,5 +1,7 @@
 """The projected wire frame (Fig. 3-4) and the overlay video."""
 
+from dataclasses import replace
+
 import cv2
 import numpy as np
 import pytest
@@ -36,9 +38,12 @@ def test_wireframe_structure(model, camera):
     assert len(palm) == 12  # box edges
     for part in range(1, 16):
         lines = [p for p in wf.outlines if p.part == part]
-        assert sum(p.closed for p in lines) == 2  # the end ellipses
-        assert sum(not p.closed for p in lines) == 2  # the two silhouette lines
+        tip = part % 3 == 0
+        assert sum(p.closed for p in lines) == 2  # the end ellipses (a tip's: where it rounds)
+        assert sum(not p.closed for p in lines) == 2 + tip  # two silhouette lines, a tip's arc
     assert len(wf.bones) == 21 and wf.keypoint_visible.all()
+    flat = wireframe(replace(model, rounded_tips=False), q, camera)
+    assert len(flat.outlines) == len(wf.outlines) - 5
     np.testing.assert_allclose(wf.keypoints2d, camera.project(keypoints3d(model, q)), atol=1e-9)
 
 
@@ -69,6 +74,22 @@ def test_silhouette_lines_are_tangent_to_the_rendered_cylinder(model, camera):
             pts = line.uv[0] + t * (line.uv[1] - line.uv[0])
             u, v = np.rint(pts).astype(int).T
             assert dist[v, u].max() <= 1.5  # px
+
+
+def test_a_rounded_tip_outline_lies_on_the_rendered_tip(model, camera):
+    """The arc drawn for a rounded fingertip follows the edge of its rendered capsule."""
+    q = palm_view(model, spread=0.2)
+    q[3:6] = [2.6, 0.5, 0.3]  # an oblique view
+    frames = forward_kinematics(model, q)
+    wf = wireframe(model, q, camera)
+    prims = model_primitives(model, frames)
+    for part in (6, 9, 12):
+        mask = render([prims[part]], camera).silhouette.astype(np.uint8)
+        edge = mask - cv2.erode(mask, np.ones((3, 3), np.uint8))
+        dist = cv2.distanceTransform(1 - edge, cv2.DIST_L2, 5)
+        (arc,) = [p for p in wf.outlines if p.part == part and len(p.uv) > 2 and not p.closed]
+        u, v = np.rint(arc.uv).astype(int).T
+        assert len(arc.uv) >= 8 and dist[v, u].max() <= 1.5  # px
 
 
 def test_parts_behind_the_camera_are_left_out(model, camera):

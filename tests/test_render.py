@@ -1,3 +1,5 @@
+from dataclasses import replace
+
 import cv2
 import numpy as np
 import pytest
@@ -395,7 +397,39 @@ def test_model_primitives_layout(model):
     prims = model_primitives(model, frames)
     assert [p.part for p in prims] == list(range(16))
     assert [p.link for p in prims] == list(model.part_link)
-    assert prims[0].kind == "box" and all(p.kind == "cylinder" for p in prims[1:])
+    tips = {3, 6, 9, 12, 15}  # distal phalanges: rounded by default
+    assert prims[0].kind == "box"
+    assert all(p.kind == ("capsule" if p.part in tips else "cylinder") for p in prims[1:])
+    flat = model_primitives(replace(model, rounded_tips=False), frames)
+    assert flat[0].kind == "box" and all(p.kind == "cylinder" for p in flat[1:])
+
+
+def test_a_rounded_fingertip_ends_at_the_tip_keypoint(model, cam):
+    """Face on, the rounded tip's outline reaches the fingertip keypoint along the finger's
+    axis, as the flat end does, and leaves out the flat end's corners."""
+    q = model.rest_pose(translation=(0.0, 95.0, 300.0), rotvec=(np.pi, 0.0, 0.0))
+    frames = forward_kinematics(model, q)
+    part = 9  # the middle finger's distal phalanx
+    link = model.part_link[part]
+    w, length, _ = frames.dims[link]
+    tip = cam.project(points_world(frames, [link], [[0.0, 1.0, 0.0]]))[0]
+    corner = cam.project(points_world(frames, [link], [[0.45, 0.98, 0.0]]))[0]
+    inner = cam.project(points_world(frames, [link], [[0.0, 0.97, 0.0]]))[0]
+    axis = tip - cam.project(points_world(frames, [link], [[0.0, 0.0, 0.0]]))[0]
+    axis /= np.linalg.norm(axis)
+    for rounded in (True, False):
+        m = replace(model, rounded_tips=rounded)
+        part_map = render(model_primitives(m, frames), cam, need_normals=False).part
+
+        def at(uv, part_map=part_map):
+            return part_map[int(round(uv[1])), int(round(uv[0]))]
+
+        assert at(inner) == part and at(tip - axis) == part  # inside, a pixel before the tip
+        # background beyond it (the flat cap's near rim, 7 mm toward the camera, reaches
+        # 2 px further in this view)
+        assert at(tip + (1.5 if rounded else 3.5) * axis) < 0
+        assert (at(corner) == part) != rounded  # the flat end's corner: only the cylinder's
+    assert 0.45 * w < 0.5 * w < length  # the corner point is inside the flat end's width
 
 
 def test_primitive_behind_or_through_camera(cam):

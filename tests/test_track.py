@@ -214,6 +214,26 @@ def test_the_palm_length_is_held_once_a_finger_bends(wrong_shape):
     assert np.abs(np.diff(shapes[1:, 0, 0])).min() > 1e-5  # the palm's width still refined
 
 
+def test_rounded_fingertips_keep_straight_fingers_straight():
+    """flex-occlude from the back of the hand (true shape, exact clicks, 640x480), whose
+    fingers stay straight for its first frames: against the paper's flat-ended cylinders
+    the outline cues find every fingertip short and bend its DIP to shorten it (measured
+    17.6-22.7 deg in 4 frames); with rounded tips the DIPs stay within 3.1 deg."""
+    from handtrack.synth import SynthConfig, synthesize
+
+    seq = synthesize(SynthConfig("flex-occlude", shape_error=0.0, init_noise=0.0))
+    frames = [(i, seq.frame(i)) for i in range(5)]
+    dips = [13, 17, 21, 25]  # index .. little DIP flexion
+    err = {}
+    for rounded in (True, False):
+        tracker = Tracker(HandModel.default(), seq.camera, TrackerConfig(rounded_tips=rounded))
+        assert tracker.model.rounded_tips == rounded
+        q = np.stack([r.q for r in tracker.track(frames, seq.init.keypoints2d)])
+        err[rounded] = np.rad2deg(np.abs(q[:, dips] - seq.q[:5, dips]).max())
+    assert err[True] < 6.0
+    assert err[False] > 2.0 * err[True]
+
+
 def test_a_fist_start_falls_back_to_the_average_hand(tmp_path, cli):
     seq = tmp_path / "count"
     assert main(["synth", "count", str(seq), "--frames", "3", "--size", "320x240",

@@ -109,6 +109,11 @@ class HandModel:
         Keypoint position in its link frame, in units of the part's dimensions
         (multiply by ``part_dims * shape`` of the part for millimetres).
     density : float, g/cm^3
+    rounded_tips : bool
+        Draw each distal phalanx with a rounded end that reaches the fingertip (a capsule,
+        :func:`handtrack.render.model_primitives`) instead of the paper's flat-ended
+        cylinder. Only the rendered solid changes: kinematics, keypoints, shape factors
+        and the dynamics' inertias are those of the cylinder.
     """
 
     handedness: str
@@ -127,6 +132,7 @@ class HandModel:
     dof_names: tuple[str, ...] = field(default=())
     part_names: tuple[str, ...] = field(default=())
     sources: dict = field(default_factory=dict)
+    rounded_tips: bool = True
 
     # ------------------------------------------------------------------ constructors
     @classmethod

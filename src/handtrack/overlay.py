@@ -2,9 +2,10 @@
 
 :func:`wireframe` computes, for one pose, the image polylines of every model part (the
 palm box's 12 edges; each phalanx cylinder's two end ellipses and its two silhouette
-lines) and the 21 keypoints with their bones; :func:`draw_wireframe` draws them, one
-colour per finger; :func:`write_overlay_video` writes a whole sequence as an mp4
-(OpenCV ``VideoWriter``, ``mp4v``) and optionally PNG frames. ``handtrack overlay``
+lines; a rounded fingertip's outline) and the 21 keypoints with their bones;
+:func:`draw_wireframe` draws them, one colour per finger; :func:`write_overlay_video`
+writes a whole sequence as an mp4 (OpenCV ``VideoWriter``, ``mp4v``) and optionally PNG
+frames. ``handtrack overlay``
 (:func:`configure`, :func:`run`) does that for a frames folder or video, a poses file and
 a camera file.
 
@@ -127,24 +128,65 @@ def _project(camera: Camera, x: np.ndarray) -> tuple[np.ndarray, bool]:
     return camera.project_camera(xc, distort=True), True
 
 
-def _cylinder_lines(frames: LinkFrames, link: int, camera: Camera, n: int):
-    """End ellipses and the two silhouette lines of a phalanx, in unit-local coordinates."""
+def _cylinder_lines(frames: LinkFrames, link: int, camera: Camera, n: int, rounded: bool = False):
+    """End ellipses and the two silhouette lines of a phalanx, in unit-local coordinates.
+
+    ``rounded``: a fingertip of :attr:`HandModel.rounded_tips` (see
+    :func:`handtrack.render.model_primitives`): the body ends where its rounded end
+    starts, and the end's outline replaces the far ellipse.
+    """
+    w, length, t = frames.dims[link]
+    rounded = rounded and length > 0.75 * w
+    y_end = 1.0 - w / (2 * length) if rounded else 1.0
     th = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
     ring = np.stack([0.5 * np.cos(th), np.zeros(n), 0.5 * np.sin(th)], 1)
-    lines = [(ring, True), (ring + [0.0, 1.0, 0.0], True)]
+    lines = [(ring, True), (ring + [0.0, y_end, 0.0], True)]
     # Silhouette generators: (o_x/a) cos th + (o_z/b) sin th = 1, with o the camera
     # centre in the link frame and (a, b) the semi-axes (render.contour_points uses the
     # same tangency condition).
-    a, b = frames.dims[link, 0] / 2, frames.dims[link, 2] / 2
+    a, b = w / 2, t / 2
     o = frames.R[link].T @ (camera.T_c - frames.p[link])
     A, B = o[0] / a, o[2] / b
     rho = np.hypot(A, B)
     if rho > 1.0:
         phi = np.arctan2(B, A)
-        for t in (phi + np.arccos(1 / rho), phi - np.arccos(1 / rho)):
-            c, s = 0.5 * np.cos(t), 0.5 * np.sin(t)
-            lines.append((np.array([[c, 0.0, s], [c, 1.0, s]]), False))
+        for tt in (phi + np.arccos(1 / rho), phi - np.arccos(1 / rho)):
+            c, s = 0.5 * np.cos(tt), 0.5 * np.sin(tt)
+            lines.append((np.array([[c, 0.0, s], [c, y_end, s]]), False))
+    if rounded:
+        lines.extend(_tip_outline(o, w, length, t, n))
     return lines
+
+
+def _tip_outline(o: np.ndarray, w: float, length: float, t: float, n: int):
+    """The outline of a rounded fingertip (half a spheroid) seen from ``o`` (link frame, mm).
+
+    With z scaled by ``w / t`` the end is a sphere of radius ``r = w / 2``; its outline
+    from an eye at distance ``d`` is the circle of radius ``r sqrt(1 - r^2 / d^2)``
+    centred ``r^2 / d`` toward the eye (the scaling keeps tangency). The arc beyond the
+    sphere's centre plane is the tip's.
+    """
+    r = w / 2
+    c = np.array([0.0, length - r, 0.0])
+    eye = o * [1.0, 1.0, w / t] - c
+    d = np.linalg.norm(eye)
+    if d <= r * 1.001:
+        return []
+    u = eye / d
+    e1 = np.cross(u, [0.0, 0.0, 1.0] if abs(u[2]) < 0.9 else [1.0, 0.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(u, e1)
+    th = np.linspace(0.0, 2 * np.pi, 2 * n, endpoint=False)[:, None]
+    pts = c + (r * r / d) * u + r * np.sqrt(1 - (r / d) ** 2) * (np.cos(th) * e1 + np.sin(th) * e2)
+    keep = pts[:, 1] >= c[1]
+    if not keep.any():
+        return []
+    if not keep.all():  # one arc: start it just after a dropped sample
+        start = (np.flatnonzero(~keep)[-1] + 1) % len(pts)
+        pts, keep = np.roll(pts, -start, 0), np.roll(keep, -start)
+        pts = pts[keep]
+    unit = pts * [1.0, 1.0, t / w] / [w, length, t]
+    return [(unit, bool(keep.all()))]
 
 
 def wireframe(
@@ -177,7 +219,8 @@ def wireframe(
             outlines.append(Polyline(uv[[i, j]], False, 0, "palm"))
     for part in range(1, len(model.part_link)):
         link = int(model.part_link[part])
-        for u, closed in _cylinder_lines(frames, link, camera, n_ellipse):
+        tip = model.rounded_tips and part % 3 == 0
+        for u, closed in _cylinder_lines(frames, link, camera, n_ellipse, rounded=tip):
             uv, ok = _project(camera, points_world(frames, np.full(len(u), link), u))
             if ok:
                 outlines.append(Polyline(uv, closed, part, _finger_of_part(part)))

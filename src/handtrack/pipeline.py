@@ -168,7 +168,7 @@ def track_sequence(
                 for k, v in r.timings.items():
                     totals[k] = totals.get(k, 0.0) + v
             if writer is not None:
-                writer.write(draw_wireframe(last["image"], model, r.q, camera, r.shape,
+                writer.write(draw_wireframe(last["image"], tracker.model, r.q, camera, r.shape,
                                             text=f"frame {r.index}"), r.index)  # fmt: skip
             t_now = time.perf_counter()
             if first:

@@ -64,6 +64,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         default=True,
                         help="also refine the palm's length, which sets the hand's depth "
                              "(default on; --no-refine-palm-length: widths only, Sec. 6)")
+    parser.add_argument("--rounded-tips", action=argparse.BooleanOptionalAction, default=True,
+                        help="model the fingertips rounded (default on; --no-rounded-tips: "
+                             "the paper's flat-ended cylinders)")
     parser.add_argument("--dynamics", choices=("first", "second"), default="second",
                         help="second-order model (predicts) or the first-order law of Eq. 10")
     parser.add_argument("--max-frames", type=_positive, default=None,
@@ -99,7 +102,8 @@ def run(args: argparse.Namespace) -> int:
     config = TrackerConfig(cues=args.cues, refine_frames=args.refine_frames,
                            dynamics=args.dynamics, fps=fps,
                            init_shape=args.init_shape,
-                           refine_palm_length=args.refine_palm_length)  # fmt: skip
+                           refine_palm_length=args.refine_palm_length,
+                           rounded_tips=args.rounded_tips)  # fmt: skip
     if not args.quiet:
         logging.basicConfig(level=logging.WARNING, format="%(message)s")
     total = len(frames) - init.frame if frames.kind == "folder" else None

@@ -145,6 +145,14 @@ class TrackerConfig:
         (10 % shape error, seeds 0 and 1): MPJPE 15.0 mm (median 13.3) instead of 21.3
         (19.4), root-relative 10.3 instead of 15.0, 2D 4.6 px instead of 5.3, no frame of
         1480 lost instead of 41.
+    rounded_tips : bool
+        Render the fingertips rounded (:attr:`HandModel.rounded_tips`; the tracker's
+        model is set to this). Off: the paper's flat-ended cylinders, whose ends the
+        outline cues find 2-4 px short of a real, rounded tip; the tracker then bends
+        the DIPs to shorten the fingers. On the synthetic suite (20 sequences, 10 %
+        shape error) rounding took the 2D error from 4.6 to 3.3 px and MPJPE from 15.0
+        to 13.3 mm; on the ideal sequence (exact clicks, true proportions) from 3.3 to
+        1.2 px and 10.6 to 3.1 mm.
     palm_flex_rad : float
         The palm's length is refined until some finger's flexion (MCP, PIP or DIP of the
         four fingers) has changed by more than this from the first refined frame's (frame
@@ -225,6 +233,7 @@ class TrackerConfig:
     irls_iters: int = 2
     refine_axes: tuple = ("width",)
     refine_palm_length: bool = True
+    rounded_tips: bool = True
     palm_flex_rad: float = 0.1
     fixed_size: bool = False
     shape_sigma: float = 0.1
@@ -374,9 +383,11 @@ class Tracker:
         config: TrackerConfig | None = None,
         shape: np.ndarray | None = None,
     ):
+        self.config = config or TrackerConfig()
+        if model.rounded_tips != self.config.rounded_tips:
+            model = replace(model, rounded_tips=self.config.rounded_tips)
         self.model = model
         self.camera = camera
-        self.config = config or TrackerConfig()
         self.shape = default_shape() if shape is None else np.asarray(shape, float).copy()
         self.dyn = HandDynamics(model, self.shape, self.config.dynamics_config())
         self.state: DynState | None = None

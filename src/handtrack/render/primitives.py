@@ -151,6 +151,10 @@ class Primitive:
 def model_primitives(model: HandModel, frames: LinkFrames) -> list[Primitive]:
     """The tracking model's solids at one pose: the palm box and 15 elliptic cylinders.
 
+    With ``model.rounded_tips`` (the default) each distal phalanx is instead a capsule of
+    the cylinder's width and thickness whose rounded end reaches the fingertip; a tip
+    shorter than 3/4 of its width stays a cylinder.
+
     Parameters
     ----------
     model : HandModel
@@ -166,7 +170,19 @@ def model_primitives(model: HandModel, frames: LinkFrames) -> list[Primitive]:
     """
     out = []
     for part, link in enumerate(model.part_link):
+        dims = frames.dims[link]
+        w, length, t = dims
+        if model.rounded_tips and part > 0 and part % 3 == 0 and length > 0.75 * w:
+            # A fingertip: the cylinder's body ends in half a spheroid of radius w / 2
+            # (t / 2 along z) that reaches the tip keypoint (y = length). A real tip is
+            # rounded; against a flat end the outline cues find it up to 4 px short and
+            # pull the finger shorter by bending it (flex-occlude: DIPs to 30 deg in one
+            # frame). The capsule's base sphere lies inside the joint, as in the true
+            # hand of the synthetic sequences (synth.truehand).
+            size = np.array([w, length - w / 2, t])
+            out.append(Primitive("capsule", int(link), part, frames.R[link], frames.p[link],
+                                 size, unit=dims))
+            continue
         kind = "box" if part == 0 else "cylinder"
-        out.append(Primitive(kind, int(link), part, frames.R[link], frames.p[link],
-                             frames.dims[link]))
+        out.append(Primitive(kind, int(link), part, frames.R[link], frames.p[link], dims))
     return out
