@@ -234,6 +234,39 @@ def test_rounded_fingertips_keep_straight_fingers_straight():
     assert err[False] > 2.0 * err[True]
 
 
+@pytest.mark.parametrize("palm_length", [True, False])
+def test_the_thumb_does_not_measure_the_palm_length(seq, monkeypatch, palm_length):
+    """The shape rows of the thumb's edges carry no palm length while it is refined (its
+    attachment moves with that length, so a thumb posed wrong would read as a palm too
+    short or long); the other parts' rows do."""
+    import handtrack.tracker as tracker_module
+    from handtrack.model import N_DOF
+
+    links = []
+
+    def spy(model, frames, link, local):
+        links.append(np.asarray(link))
+        return shape_jacobian(model, frames, link, local)
+
+    shape_jacobian = tracker_module.shape_jacobian
+    monkeypatch.setattr(tracker_module, "shape_jacobian", spy)
+    cam, init = read_camera(seq / "camera.json"), read_init(seq / "init.json")
+    image = _first_frames(seq, 1)[0]
+    config = TrackerConfig(cues=("edges",), refine_palm_length=palm_length)
+    tracker = Tracker(HandModel.default(init.handedness), cam, config)
+    tracker.initialise(image, init.keypoints2d)
+    A, _, _ = tracker._shape_rows(tracker._to_gray(image), tracker.state.q)
+    (link,) = links  # edges only: one block, a row per contour point
+    part = tracker.model.link_part[link]
+    thumb = (part >= 1) & (part <= 3)
+    column = A[:, N_DOF + 1]  # the palm's length
+    assert thumb.sum() > 10 and np.abs(column[~thumb]).max() > 0.1
+    if palm_length:
+        assert np.all(column[thumb] == 0.0)
+    else:  # not refined: the rows are left whole (the column is frozen by its precision)
+        assert np.abs(column[thumb]).max() > 0.1
+
+
 def test_a_fist_start_falls_back_to_the_average_hand(tmp_path, cli):
     seq = tmp_path / "count"
     assert main(["synth", "count", str(seq), "--frames", "3", "--size", "320x240",

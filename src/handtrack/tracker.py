@@ -814,6 +814,14 @@ class Tracker:
                 As_i = np.einsum("ni,nij->nj", fs.normal, JpJs)  # n^T J_p dx/ds
             else:
                 As_i = JpJs.reshape(-1, N_PARTS * 3)
+            if cfg.refine_palm_length:
+                # The thumb hangs on the palm at a point its length moves, so a thumb
+                # whose pose is off (its base the least-known joint) reads as a palm too
+                # short or long; the palm's length is taken from the rest of the hand.
+                part = model.link_part[fs.link]
+                if not hasattr(fs, "normal"):
+                    part = np.repeat(part, 2)  # flow: two rows (u, v) per point
+                As_i[(part >= 1) & (part <= 3), 1] = 0.0
             Aq.append(Aq_i)
             As.append(As_i)
             b.append(b_i)
