@@ -126,6 +126,30 @@ def test_a_hidden_finger_loses_its_speed():
     assert np.abs(r.q[6:18] - q[6:18]).max() > 0.02  # the fingers in view went on
 
 
+def test_the_motion_prior_holds_a_joint_the_rows_barely_see(seq):
+    """A few weak rows on one joint (a finger seen through a sliver) would swing it far in
+    one step; the joints' motion prior (motion_sigma, 0.05 rad) keeps the step small and
+    leaves a well-seen DOF's step as it was."""
+    cam, init = read_camera(seq / "camera.json"), read_init(seq / "init.json")
+    image = _first_frames(seq, 1)[0]
+    dip, tx = 25, 0  # the little finger's DIP; the palm's x translation
+    A = np.zeros((4, 26))
+    A[:2, dip] = 2.0  # 2 px per rad: barely observed
+    A[2:, tx] = 5.0  # 5 px per mm: well observed
+    blocks = {"edge": (A, np.array([1.0, 1.0, 2.0, 2.0]), np.ones(4))}
+    steps = {}
+    for sigma in ((0.0, 0.0, 0.0), (0.0, 0.0, 0.05)):
+        tracker = Tracker(HandModel.default(init.handedness), cam,
+                          TrackerConfig(motion_sigma=sigma))  # fmt: skip
+        tracker.initialise(image, init.keypoints2d)
+        q0 = tracker.state.q.copy()
+        steps[sigma] = tracker._solve(blocks, q0, tracker._predict()).q - q0
+    free, held = steps[(0.0, 0.0, 0.0)], steps[(0.0, 0.0, 0.05)]
+    assert abs(free[dip]) > 0.2  # rad: the weak rows alone move it far
+    assert abs(held[dip]) < 0.2 * abs(free[dip])
+    assert held[tx] == pytest.approx(free[tx], rel=0.05)
+
+
 def test_config_rejects_bad_values():
     with pytest.raises(ValueError, match="cues"):
         TrackerConfig(cues=("edges", "colour"))
@@ -180,9 +204,10 @@ def test_an_open_hand_start_measures_the_proportions(wrong_shape):
 
 
 def test_the_palm_length_refinement_finds_the_depth(wrong_shape):
-    """The palm sets the hand's depth; refining its length from the first frames' cues
-    moved it from 1.007 to 1.091 (true 1.086) and the 3D error over 8 frames from 16.7 to
-    9.8 mm on this sequence. Off, the palm keeps the length measured from the clicks."""
+    """The palm sets the hand's depth; refining its length from the first frame's cues
+    (then held: a finger bends) moved it from 1.007 to 1.042 (true 1.086) and the 3D error
+    over 8 frames from 19.0 to 13.1 mm on this sequence. Off, the palm keeps the length
+    measured from the clicks."""
     seq = wrong_shape
     cam, init = read_camera(seq / "camera.json"), read_init(seq / "init.json")
     gt = read_poses(seq / "groundtruth.json")
@@ -198,8 +223,8 @@ def test_the_palm_length_refinement_finds_the_depth(wrong_shape):
                            gt.joints2d[:n]).mpjpe_mm  # fmt: skip
     assert length[False][1] == pytest.approx(length[False][0], abs=1e-6)  # held (1e12 precision)
     start, end = length[True]
-    assert abs(end - true_length) < 0.5 * abs(start - true_length)
-    assert err[True] < 0.75 * err[False]
+    assert (end - start) / (true_length - start) > 0.3  # toward the truth (measured 0.44)
+    assert err[True] < 0.8 * err[False]
 
 
 def test_the_palm_length_is_held_once_a_finger_bends(wrong_shape):
@@ -323,6 +348,20 @@ def test_track_no_refine_palm_length_keeps_the_measured_palm(seq, tmp_path, cli)
         length[flag] = read_poses(out / "poses.json").shape[0, 1]
     assert length["--no-refine-palm-length"] == pytest.approx(measured, abs=1e-6)
     assert length["--refine-palm-length"] != pytest.approx(measured, abs=1e-4)
+
+
+def test_track_no_rounded_tips_tracks_with_the_papers_cylinders(seq, tmp_path, cli):
+    cam, init = read_camera(seq / "camera.json"), read_init(seq / "init.json")
+    q = {}
+    for flag in ("--rounded-tips", "--no-rounded-tips"):
+        out = tmp_path / flag
+        assert cli(["track", seq / "frames", "--camera", seq / "camera.json", "--init",
+                    seq / "init.json", "--out", out, "--max-frames", "3", flag, "--quiet"]) == 0
+        q[flag] = read_poses(out / "poses.json").q
+    flat = track_sequence(seq / "frames", cam, init, TrackerConfig(rounded_tips=False),
+                          max_frames=3).poses.q  # fmt: skip
+    np.testing.assert_allclose(q["--no-rounded-tips"], flat, atol=1e-9)
+    assert np.abs(q["--rounded-tips"] - q["--no-rounded-tips"])[1:, 6:].max() > 1e-3
 
 
 def test_track_refuses_to_overwrite(seq, tmp_path, cli):

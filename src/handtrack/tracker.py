@@ -165,7 +165,13 @@ class TrackerConfig:
     motion_sigma : tuple of 3 floats
         Spread of one frame's motion about the prediction (mm, rad for the palm's turn,
         rad for a joint): a Tikhonov term on the step in the units of the cue rows
-        (a pixel). Zeros (default): none, the dynamics' inertia and damping only.
+        (a pixel); a zero leaves that group to the dynamics' inertia and damping alone.
+        Default: the joints only, 0.05 rad. A finger the cues see through a handful of
+        rows (coming out from behind the palm) otherwise swings by 40-60 deg an
+        iteration: flex-occlude with a 30-frame hold lost its little finger behind the
+        palm and kept it straight (2D error of its tip over frames 60-89: 100 px without
+        the term, 6.2 px with it; MCP, PIP, DIP 3.2, 5.7, 5.4 px). On the synthetic suite
+        MPJPE 12.5 -> 12.0 mm (median 11.2 -> 10.6); 0.03 rad: 12.2 mm (11.7).
     init_prior_weight : float
         ``prior_weight`` of the initial fit (:func:`handtrack.fit.fit_keypoints`).
     init_shape : {"auto", "open", "average"}
@@ -242,7 +248,7 @@ class TrackerConfig:
     damping_time: float = 1.0
     segmentation: bool = False
     joint_stiffness: float = 0.0
-    motion_sigma: tuple = (0.0, 0.0, 0.0)
+    motion_sigma: tuple = (0.0, 0.0, 0.05)
     init_prior_weight: float = 6.0
     init_shape: str = "auto"
     click_sigma_px: float = 3.0
@@ -741,10 +747,10 @@ class Tracker:
         state = state_pred
         k = self.config.joint_stiffness
         neutral = np.clip(0.15, *self.model.dof_limits.T)
-        st, sr, sj = self.config.motion_sigma
+        sigma = np.repeat(np.asarray(self.config.motion_sigma, float), [3, 3, N_DOF - N_GLOBAL])
         prec = None
-        if sj > 0:
-            prec = 1.0 / np.r_[np.full(3, st), np.full(3, sr), np.full(N_DOF - N_GLOBAL, sj)] ** 2
+        if sigma.any():  # per group; a zero sigma: no term
+            prec = np.divide(1.0, sigma**2, out=np.zeros(N_DOF), where=sigma > 0)
         for r in range(self.config.irls_iters + 1):
             ww = w * rw
             H = A.T @ (ww[:, None] * A)
