@@ -140,11 +140,12 @@ class TrackerConfig:
         (a finger too long or short for the image bends or straightens instead), so its
         length is the largest lever on the absolute error. Its edges where the fingers
         start are left out of the shape rows (the model's square box end against the
-        hand's rounded webs: at the true pose they lie 0.8-1.1 px inside), and it is
-        refined only until a finger bends (``palm_flex_rad``). On 20 synthetic sequences
-        (10 % shape error, seeds 0 and 1): MPJPE 15.0 mm (median 13.3) instead of 21.3
-        (19.4), root-relative 10.3 instead of 15.0, 2D 4.6 px instead of 5.3, no frame of
-        1480 lost instead of 41.
+        hand's rounded webs: at the true pose they lie 0.8-1.1 px inside), so are the
+        thumb's rows (it hangs on the palm at a point the length moves: a thumb posed a
+        little wrong read as a palm too short), and it is refined only until a finger
+        bends (``palm_flex_rad``). On 20 synthetic sequences (10 % shape error, seeds 0
+        and 1): MPJPE 12.0 mm (median 10.6) instead of 16.8 (17.7), root-relative 8.4
+        instead of 10.4, 2D 2.8 px instead of 3.1, no frame of 1480 lost either way.
     rounded_tips : bool
         Render the fingertips rounded (:attr:`HandModel.rounded_tips`; the tracker's
         model is set to this). Off: the paper's flat-ended cylinders, whose ends the
@@ -158,10 +159,8 @@ class TrackerConfig:
         four fingers) has changed by more than this from the first refined frame's (frame
         1), radians; then it is held. A finger bending toward or away from the camera
         shortens in the image as it would if the palm were shorter and the finger's base
-        nearer the wrist: refined through the fingers' bending, the palm of flex-occlude
-        (the fingers curling away from frame 3 on) was shortened by 8 % and the sequence's
-        error went from 15.4 to 25.4 mm; held from the first bend, 18.6 mm (rotate-flex,
-        whose fingers bend from frame 18: 8.9 -> 6.6 mm).
+        nearer the wrist. Without the hold the synthetic suite gives 14.3 mm and 11 lost
+        frames instead of 12.5 mm and none (measured before the joints' motion prior).
     motion_sigma : tuple of 3 floats
         Spread of one frame's motion about the prediction (mm, rad for the palm's turn,
         rad for a joint): a Tikhonov term on the step in the units of the cue rows
@@ -170,7 +169,7 @@ class TrackerConfig:
         rows (coming out from behind the palm) otherwise swings by 40-60 deg an
         iteration: flex-occlude with a 30-frame hold lost its little finger behind the
         palm and kept it straight (2D error of its tip over frames 60-89: 100 px without
-        the term, 6.2 px with it; MCP, PIP, DIP 3.2, 5.7, 5.4 px). On the synthetic suite
+        the term, 4.5 px with it; MCP, PIP, DIP 3.4, 2.5, 2.2 px). On the synthetic suite
         MPJPE 12.5 -> 12.0 mm (median 11.2 -> 10.6); 0.03 rad: 12.2 mm (11.7).
     init_prior_weight : float
         ``prior_weight`` of the initial fit (:func:`handtrack.fit.fit_keypoints`).
