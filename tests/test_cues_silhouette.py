@@ -104,3 +104,30 @@ def test_points_with_no_boundary_in_the_window_get_no_force():
     mask = (x - cx) ** 2 + (y - cy) ** 2 <= (r + 60) ** 2  # boundary beyond the window
     cfg = CueConfig(silhouette_window=40)
     assert len(silhouette_forces(mask, _disc_contour(cx, cy, r), _disc_render(cx, cy, r), cfg)) == 0
+
+
+def test_snap_fingertips_moves_tips_to_the_end_of_the_mask():
+    """Clicks 3 px short of or beyond a rounded fingertip land on the mask's end; the
+    lateral offset and the other keypoints stay; a tip with no end in reach is left."""
+    from handtrack.cues import snap_fingertips
+
+    yy, xx = np.mgrid[0:120, 0:200]
+    mask = np.zeros((120, 200), bool)
+    kp = np.zeros((21, 2))
+    ends = []
+    for f in range(5):  # vertical fingers, 10 px wide, rounded ends at y = 30 + 4 f
+        x = 20.0 + 35 * f
+        top = 30.0 + 4 * f
+        mask |= (np.abs(xx - x) <= 5) & (yy >= top + 5) & (yy < 110)
+        mask |= (xx - x) ** 2 + (yy - top - 5) ** 2 <= 25  # the rounded end
+        ends.append(top)
+        kp[3 + 4 * f] = (x, top + 25.0)  # the DIP
+        kp[4 + 4 * f] = (x + 0.4, top + (-3.0, 3.0, 0.0, 2.0, 14.0)[f])  # clicked tip
+    snapped, moved = snap_fingertips(mask, kp, reach_px=10.0)
+    for f in range(4):
+        assert abs(snapped[4 + 4 * f, 1] - ends[f]) < 1.0  # px: on the end
+        assert snapped[4 + 4 * f, 0] == pytest.approx(kp[4 + 4 * f, 0], abs=0.2)  # along the line
+    assert np.sign(moved[:2]).tolist() == [-1.0, 1.0]  # beyond: back in; short: out
+    assert np.isnan(moved[4]) and np.array_equal(snapped[20], kp[20])  # 14 px: out of reach
+    keep = np.setdiff1d(np.arange(21), [4, 8, 12, 16, 20])
+    np.testing.assert_array_equal(snapped[keep], kp[keep])

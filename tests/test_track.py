@@ -155,6 +155,8 @@ def test_config_rejects_bad_values():
         TrackerConfig(cues=("edges", "colour"))
     with pytest.raises(ValueError, match="dynamics"):
         TrackerConfig(dynamics="third")
+    with pytest.raises(ValueError, match="snap_reach_px"):
+        TrackerConfig(snap_reach_px=0.0)
     with pytest.raises(ValueError, match="motion_sigma"):
         TrackerConfig(motion_sigma=(1.0, -0.1, 0.1))
     with pytest.raises(ValueError, match="max_depth_step"):
@@ -201,6 +203,30 @@ def test_an_open_hand_start_measures_the_proportions(wrong_shape):
         else:
             np.testing.assert_array_equal(tracker.shape, 1.0)
     assert err["auto"] < 0.5 * err["average"]
+
+
+def test_snapped_fingertips_give_better_proportions(wrong_shape):
+    """The open hand's fingertip clicks moved to the mask's end: on this sequence the fit's
+    tips went from 3.4 to 2.2 px off (mean of five) and its 3D error from 25.7 to 20.1 mm;
+    grey frames (no colour model) keep the clicks' fit."""
+    seq = wrong_shape
+    cam, init = read_camera(seq / "camera.json"), read_init(seq / "init.json")
+    gt = read_poses(seq / "groundtruth.json")
+    image = _first_frames(seq, 1)[0]
+    tips = [4, 8, 12, 16, 20]
+    err2, err3, shape = {}, {}, {}
+    for snap in (False, True):
+        tracker = Tracker(HandModel.default(init.handedness), cam, TrackerConfig(snap_tips=snap))
+        tracker.initialise(image, init.keypoints2d)
+        r = tracker.result(0, tracker.state.q)
+        err2[snap] = np.linalg.norm(r.joints2d[tips] - gt.joints2d[0, tips], axis=1).mean()
+        err3[snap] = np.linalg.norm(r.joints3d - gt.joints3d[0], axis=1).mean()
+        shape[snap] = tracker.shape.copy()
+    assert err2[True] < 0.8 * err2[False]
+    assert err3[True] < 0.9 * err3[False]
+    grey = Tracker(HandModel.default(init.handedness), cam, TrackerConfig())
+    grey.initialise(cv2.cvtColor(image, cv2.COLOR_BGR2GRAY), init.keypoints2d)
+    np.testing.assert_allclose(grey.shape, shape[False])
 
 
 def test_the_palm_length_refinement_finds_the_depth(wrong_shape):
@@ -335,11 +361,10 @@ def test_track_command_writes_poses_and_overlay(seq, tmp_path, cli, capsys):
 
 
 def test_track_no_refine_palm_length_keeps_the_measured_palm(seq, tmp_path, cli):
-    from handtrack.fit import fit_open_hand
-
     init = read_init(seq / "init.json")
-    measured = fit_open_hand(HandModel.default(init.handedness), read_camera(seq / "camera.json"),
-                             init.keypoints2d).shape[0, 1]  # fmt: skip
+    start = Tracker(HandModel.default(init.handedness), read_camera(seq / "camera.json"))
+    start.initialise(_first_frames(seq, 1)[0], init.keypoints2d)
+    measured = start.shape[0, 1]  # the open-hand start's (its tips snapped to the mask)
     length = {}
     for flag in ("--refine-palm-length", "--no-refine-palm-length"):
         out = tmp_path / flag

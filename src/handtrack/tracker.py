@@ -64,6 +64,7 @@ from .cues import (
     outline_forces,
     segment_fingers,
     silhouette_forces,
+    snap_fingertips,
 )
 from .dynamics import DynamicsConfig, DynState, HandDynamics
 from .fit import FitError, FitResult, fit_keypoints, fit_open_hand
@@ -184,6 +185,13 @@ class TrackerConfig:
     click_sigma_px : float
         The user's click error, pixels: weighs the clicks against the priors of the open-hand
         fit.
+    snap_tips, snap_reach_px : bool, float
+        After the open-hand fit (colour frames, silhouette cue on), move each clicked
+        fingertip along its finger to the end of the skin mask, within ``snap_reach_px``
+        pixels, and fit again (:meth:`_fit_snapped_tips`): the fingers' lengths then come
+        from tips good to about a pixel instead of 3 px clicks. On the synthetic suite
+        MPJPE 12.0 -> 11.2 mm, root-relative 8.4 -> 7.5, 2D 2.8 -> 2.6 px (median 10.6 ->
+        10.8 mm); flex-occlude (8 % shape error) 15.5 -> 12.0 mm.
     hidden_px : int
         A finger with fewer visible pixels than this in the model's rendering, and no row
         of any cue, is hidden: it keeps its angles and loses its speed (Sec. 3.1).
@@ -251,6 +259,8 @@ class TrackerConfig:
     init_prior_weight: float = 6.0
     init_shape: str = "auto"
     click_sigma_px: float = 3.0
+    snap_tips: bool = True
+    snap_reach_px: float = 10.0
     hidden_px: int = 30
     max_depth_step: float = 0.3
     max_image_step: float = 1.0
@@ -270,6 +280,8 @@ class TrackerConfig:
         if self.init_shape not in ("auto", "open", "average"):
             raise ValueError(
                 f"init_shape must be 'auto', 'open' or 'average', not {self.init_shape!r}")
+        if not 0.0 < self.snap_reach_px <= 50.0:
+            raise ValueError(f"snap_reach_px must be in (0, 50], got {self.snap_reach_px}")
         if self.hidden_px < 0:
             raise ValueError(f"hidden_px must be >= 0, got {self.hidden_px}")
         if self.click_sigma_px <= 0:
@@ -482,6 +494,8 @@ class Tracker:
                     raise
                 log.info("%s: starting from the average hand", err)
                 self.init_shape_source = f"the average hand's proportions ({err})"
+        if fit is not None and self.config.snap_tips:
+            fit = self._fit_snapped_tips(image, fit, keypoints2d)
         if fit is None:
             fit = fit_keypoints(self.model, self.camera, keypoints2d, self.shape,
                                 prior_weight=self.config.init_prior_weight)  # fmt: skip
@@ -509,6 +523,39 @@ class Tracker:
         self.state = DynState.at_rest(fit.q)
         self._gray, self._render, self.frame = gray, rr, index
         return fit
+
+    def _fit_snapped_tips(self, image, fit: FitResult, keypoints2d) -> FitResult:
+        """The open-hand fit again, its fingertip clicks moved to the end of the mask.
+
+        The fingers' lengths come from the clicks (:func:`handtrack.fit.fit_open_hand`),
+        and a 3 px click on a 20-30 px phalanx is a 10-15 % error; the tips, where the
+        extended fingers end, the skin mask locates to about a pixel
+        (:func:`handtrack.cues.snap_fingertips`). The colour model is learnt from the
+        first fit, as the silhouette cue's is. Without colour, or when the refit fails,
+        the first fit stands.
+        """
+        img = np.asarray(image)
+        if img.ndim != 3 or "silhouette" not in self.config.cues:
+            return fit
+        color = self.camera.undistort_image(img)
+        sil = np.asarray(render_model(self.model, fit.q, fit.shape, self.camera,
+                                      need_normals=False, need_local=False).part) >= 0  # fmt: skip
+        try:
+            skin = SkinModel.learn(color, sil)
+        except ValueError:
+            return fit
+        mask = skin.mask(color, sil, pad=self.config.cue.silhouette_window + 20)
+        snapped, moved = snap_fingertips(mask, keypoints2d, self.config.snap_reach_px)
+        if not np.isfinite(moved).any():
+            return fit
+        log.info("fingertips moved to the hand's outline by %s px", np.round(moved, 1))
+        try:
+            return fit_open_hand(self.model, self.camera, snapped,
+                                 click_sigma_px=self.config.click_sigma_px,
+                                 shape_sigma=self.config.shape_sigma,
+                                 bounds=self.config.shape_bounds)  # fmt: skip
+        except FitError:
+            return fit
 
     def _learn_skin(self, q: np.ndarray) -> None:
         """The silhouette cue's colour model, from the frame just read and the model at ``q``."""

@@ -102,12 +102,13 @@ from .shading import (
     shading_points,
     shading_rows,
 )
-from .silhouette import SilhouetteForces, SkinModel, silhouette_forces
+from .silhouette import SilhouetteForces, SkinModel, silhouette_forces, snap_fingertips
 
 __all__ = [
     "SilhouetteForces",
     "SkinModel",
     "silhouette_forces",
+    "snap_fingertips",
     "CueConfig",
     "CueResult",
     "CueStage",

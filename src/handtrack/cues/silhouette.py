@@ -20,6 +20,9 @@ search without locking onto texture.
   goes from hand (inside) to background (outside): ``f = s n``, the same form as an edge
   force (Eq. 1) and the same normal row in the solve. The outward search stops where the
   model has another part (a neighbouring finger is its own contour's business).
+- :func:`snap_fingertips`: the open hand's clicked fingertips moved along each finger to
+  where the mask ends (a tip is the best-localised point of an extended finger; a click
+  is 3 px off).
 """
 
 from __future__ import annotations
@@ -33,7 +36,7 @@ from scipy import ndimage
 from .config import CueConfig
 from .forces import EdgeForces
 
-__all__ = ["SilhouetteForces", "SkinModel", "silhouette_forces"]
+__all__ = ["SilhouetteForces", "SkinModel", "silhouette_forces", "snap_fingertips"]
 
 
 @dataclass(frozen=True)
@@ -251,3 +254,59 @@ def silhouette_forces(
         normal=nrm[sel],
         cos=np.ones(len(sel)),
     )
+
+
+def snap_fingertips(
+    mask: np.ndarray, keypoints2d: np.ndarray, reach_px: float = 10.0
+) -> tuple[np.ndarray, np.ndarray]:
+    """Move each clicked fingertip along its finger to the end of the hand's mask.
+
+    For an open hand the five fingertips are where the extended fingers end, the
+    best-localised points of the hand, and a rounded tip ends exactly at its keypoint;
+    a click is a few pixels off, most of it (for the hand's proportions) along the finger.
+    Along the line from each DIP (thumb: IP) click through its tip click, the hand-to-
+    background transition of the mask nearest the tip click within ``reach_px`` becomes
+    the tip. The lateral position stays the click's.
+
+    Parameters
+    ----------
+    mask : ndarray, shape (H, W), bool
+        The hand's mask (:meth:`SkinModel.mask`) in the clicked frame.
+    keypoints2d : ndarray, shape (21, 2), px
+        The clicks, MediaPipe order.
+    reach_px : float
+        How far along the finger, either way, to look for the mask's end.
+
+    Returns
+    -------
+    keypoints : ndarray, shape (21, 2)
+        The clicks with the tips moved.
+    moved : ndarray, shape (5,), px
+        Signed shift of each tip along its finger (outward positive); NaN where no
+        transition was found within the reach (that tip is left as clicked).
+    """
+    mask = np.asarray(mask, bool)
+    h, w = mask.shape
+    kp = np.array(keypoints2d, float, copy=True)
+    moved = np.full(5, np.nan)
+    t = np.arange(-reach_px, reach_px + 1e-9, 0.25)
+    for f in range(5):
+        tip, base = kp[4 + 4 * f], kp[3 + 4 * f]
+        d = tip - base
+        n = np.linalg.norm(d)
+        if not np.isfinite(n) or n < 1.0:
+            continue
+        d /= n
+        pts = tip + t[:, None] * d
+        x = np.floor(pts[:, 0] + 0.5).astype(np.intp)
+        y = np.floor(pts[:, 1] + 0.5).astype(np.intp)
+        inside = (x >= 0) & (x < w) & (y >= 0) & (y < h)
+        m = np.zeros(len(t), bool)
+        m[inside] = mask[y[inside], x[inside]]
+        ends = np.flatnonzero(m[:-1] & ~m[1:])  # hand at t_k, background at t_k+1
+        if len(ends) == 0:
+            continue
+        k = ends[np.argmin(np.abs(t[ends]))]
+        moved[f] = t[k] + 0.125  # the boundary between the two samples
+        kp[4 + 4 * f] = tip + moved[f] * d
+    return kp, moved
