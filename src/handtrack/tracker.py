@@ -145,8 +145,9 @@ class TrackerConfig:
         thumb's rows (it hangs on the palm at a point the length moves: a thumb posed a
         little wrong read as a palm too short), and it is refined only until a finger
         bends (``palm_flex_rad``). On 20 synthetic sequences (10 % shape error, seeds 0
-        and 1): MPJPE 12.0 mm (median 10.6) instead of 16.8 (17.7), root-relative 8.4
-        instead of 10.4, 2D 2.8 px instead of 3.1, no frame of 1480 lost either way.
+        and 1; at 6d20976, before ``snap_tips``): MPJPE 12.0 mm (median 10.6) instead of
+        16.8 (17.7), root-relative 8.4 instead of 10.4, 2D 2.8 px instead of 3.1, no frame
+        of 1480 lost either way.
     rounded_tips : bool
         Render the fingertips rounded (:attr:`HandModel.rounded_tips`; the tracker's
         model is set to this). Off: the paper's flat-ended cylinders, whose ends the
@@ -170,8 +171,9 @@ class TrackerConfig:
         rows (coming out from behind the palm) otherwise swings by 40-60 deg an
         iteration: flex-occlude with a 30-frame hold lost its little finger behind the
         palm and kept it straight (2D error of its tip over frames 60-89: 100 px without
-        the term, 4.5 px with it; MCP, PIP, DIP 3.4, 2.5, 2.2 px). On the synthetic suite
-        MPJPE 12.5 -> 12.0 mm (median 11.2 -> 10.6); 0.03 rad: 12.2 mm (11.7).
+        the term, 4.5 px with it; MCP, PIP, DIP 3.4, 2.5, 2.2 px; with ``snap_tips`` too,
+        7.7 px and 2.8, 5.1, 6.3 px). On the synthetic suite MPJPE 12.5 -> 12.0 mm (median
+        11.2 -> 10.6); 0.03 rad: 12.2 mm (11.7).
     init_prior_weight : float
         ``prior_weight`` of the initial fit (:func:`handtrack.fit.fit_keypoints`).
     init_shape : {"auto", "open", "average"}
