@@ -540,11 +540,8 @@ class Tracker:
         if img.ndim != 3 or "silhouette" not in self.config.cues:
             return fit
         color = self.camera.undistort_image(img)
-        sil = np.asarray(render_model(self.model, fit.q, fit.shape, self.camera,
-                                      need_normals=False, need_local=False).part) >= 0  # fmt: skip
-        try:
-            skin = SkinModel.learn(color, sil)
-        except ValueError:
+        skin, sil = self._skin_from(color, fit.q, fit.shape)
+        if skin is None:
             return fit
         mask = skin.mask(color, sil, pad=self.config.cue.silhouette_window + 20)
         snapped, moved = snap_fingertips(mask, keypoints2d, self.config.snap_reach_px)
@@ -567,12 +564,18 @@ class Tracker:
         if self._color is None:
             log.info("grey frames: the silhouette cue (colour) is off")
             return
-        sil = np.asarray(render_model(self.model, q, self.shape, self.camera,
+        self.skin, _ = self._skin_from(self._color, q, self.shape, warn=True)
+
+    def _skin_from(self, color, q, shape, warn=False) -> tuple[SkinModel | None, np.ndarray]:
+        """A colour model learnt on ``color`` inside the model's silhouette at ``(q, shape)``."""
+        sil = np.asarray(render_model(self.model, q, shape, self.camera,
                                       need_normals=False, need_local=False).part) >= 0  # fmt: skip
         try:
-            self.skin = SkinModel.learn(self._color, sil)
+            return SkinModel.learn(color, sil), sil
         except ValueError as err:  # the fitted hand covers too few pixels
-            log.warning("silhouette cue off: %s", err)
+            if warn:
+                log.warning("silhouette cue off: %s", err)
+            return None, sil
 
     # ------------------------------------------------------------------ per frame
     def step(self, image: np.ndarray, index: int | None = None) -> FrameResult:
