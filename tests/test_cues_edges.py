@@ -5,7 +5,8 @@ from types import SimpleNamespace
 import cv2
 import numpy as np
 
-from handtrack.cues import CueConfig, edge_forces, edge_map
+from handtrack.cues import CueConfig, contour_edge_forces, edge_forces, edge_map
+from handtrack.cues.edges import contrast_mask
 
 
 def _rect_image(x0, y0, x1, y1, rng, noise=2.0):
@@ -104,3 +105,61 @@ def test_an_edge_inside_another_finger_is_left_to_that_finger():
     assert len(fe_nbr) == len(fe) - n_right  # the other sides are untouched
     own[:] = 11  # the same finger's next phalanx: its edges stay open to the search
     assert len(edge_forces(emap, cont, cfg, parts=(part_map, own))) == len(fe)
+
+
+def _finger_over_palm(contrast: float):
+    """A finger over a palm of the same skin, a crease 6 px to the finger's right.
+
+    Returns the frame, its predecessor, the model's projection and the finger's contour
+    samples: its right side (over the palm) and its top end (over the background).
+    """
+    img = np.full((480, 640), 40.0)
+    img[100:400, 150:450] = 150.0  # the palm
+    img[50:300, 280:320] = 150.0 + contrast  # the finger, over the palm from y = 100
+    img[150:300, 326:328] = 90.0  # a crease in the palm
+    img = img.astype(np.uint8)
+    part = np.full(img.shape, -1)
+    depth = np.full(img.shape, np.inf)
+    part[100:400, 150:450], depth[100:400, 150:450] = 0, 400.0
+    part[50:300, 280:320], depth[50:300, 280:320] = 4, 390.0  # 10 mm nearer
+    render = SimpleNamespace(part=part, depth=depth)
+    side = np.stack([np.full(27, 319.5), np.arange(160.0, 295.0, 5.0)], -1)
+    top = np.stack([np.arange(285.0, 316.0, 5.0), np.full(7, 49.5)], -1)
+    uv = np.vstack([side, top])
+    n = len(uv)
+    nrm = np.vstack([np.tile([1.0, 0.0], (len(side), 1)), np.tile([0.0, -1.0], (len(top), 1))])
+    cont = SimpleNamespace(uv=uv, normal2d=nrm, link=np.full(n, 5), local=np.zeros((n, 3)),
+                           points=np.tile([0.0, 0.0, 390.0], (n, 1)), part=np.full(n, 4))
+    return img, img, render, cont, len(side)
+
+
+def test_an_inner_contour_without_contrast_finds_no_edge():
+    """A finger over the palm: its side is matched only where the last frame shows it."""
+    img, prev, render, cont, n_side = _finger_over_palm(contrast=0.0)
+    check = CueConfig(inner_edge_contrast=True)
+    on = contour_edge_forces(img, cont, render, check, prev_gray=prev)
+    off = contour_edge_forces(img, cont, render, CueConfig(), prev_gray=prev)  # the default
+    on_side = on.normal[:, 0] > 0.5
+    off_side = off.normal[:, 0] > 0.5
+    # without the check the side runs to the crease's near edge, 5.5 px off
+    assert off_side.sum() >= n_side - 2
+    assert np.all(np.abs(off.f2d[off_side, 0] - 5.5) <= 1.0)
+    assert not on_side.any()  # with it, the side has no edge to match
+    # the end over the background is matched either way, at its edge (0-1 px)
+    assert (~on_side).sum() == (~off_side).sum() >= 5
+    assert np.abs(on.f2d[~on_side]).max() <= 1.0
+    # a finger that stands out from the palm keeps its side
+    img, prev, render, cont, n_side = _finger_over_palm(contrast=40.0)
+    seen = contour_edge_forces(img, cont, render, check, prev_gray=prev)
+    side = seen.normal[:, 0] > 0.5
+    assert side.sum() >= n_side - 2
+    assert np.abs(seen.f2d[side, 0]).max() <= 1.0
+
+
+def test_contrast_mask_keeps_the_background_contours():
+    inner = np.array([True, True, False, False])
+    pol = np.array([0.0, 1.0, 0.0, -1.0])
+    check = CueConfig(inner_edge_contrast=True)
+    np.testing.assert_array_equal(contrast_mask(inner, pol, check), [False, True, True, True])
+    assert contrast_mask(inner, None, check).all()  # no last frame: all kept
+    assert contrast_mask(inner, pol, CueConfig()).all()  # off by default

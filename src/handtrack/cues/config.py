@@ -29,6 +29,17 @@ class CueConfig:
         what lies outside it.
     edge_polarity_min : float, intensity
         Contrast across a contour below which its polarity is not trusted.
+    inner_edge_contrast : bool
+        Match a contour inside the hand's silhouette (a finger over the palm or another
+        finger) only where frame ``k`` has at least ``edge_polarity_min`` of contrast
+        across it (:func:`handtrack.cues.edges.contrast_mask`); off: every such contour
+        searches for an edge, as on the background. On rotate-flex (side light, 12 %
+        shape error) it keeps the thumb off the palm's skin texture: 2D error 2.69 ->
+        2.03 px (the thumb's MCP 8.2 -> 2.3 px, IP 9.0 -> 4.8). But it also drops the
+        contours of a curled finger that the model has not yet reached, whose probes
+        both fall on the palm: grasp (top light) 2.1 -> 3.2 px and 2.8 -> 3.8 px (seeds
+        0, 1), flex-occlude 8 % 12.0 -> 12.6 mm, the synthetic suite 11.2 -> 11.5 mm,
+        2D 2.6 -> 2.7 px. Off by default.
     edge_roi_pad : int, px
         Extra margin of the region of interest around the contour points in which
         Canny runs (the search window is always included).
@@ -111,6 +122,7 @@ class CueConfig:
     edge_min_cos: float = 0.8
     edge_probe_px: float = 2.0
     edge_polarity_min: float = 0.03
+    inner_edge_contrast: bool = False
     silhouette_window: int = 40
     silhouette_min_iou: float = 0.6
     w_silhouette: float = 1.0

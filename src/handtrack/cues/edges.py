@@ -25,6 +25,7 @@ from .forces import EdgeForces
 __all__ = [
     "EdgeMap",
     "contour_edge_forces",
+    "contrast_mask",
     "contour_polarity",
     "edge_forces",
     "edge_map",
@@ -139,7 +140,9 @@ def contour_polarity(
     return np.where(np.abs(diff) >= config.edge_polarity_min, np.sign(diff), 0.0)
 
 
-def occluding_mask(contours, render, config: CueConfig | None = None) -> np.ndarray:
+def occluding_mask(
+    contours, render, config: CueConfig | None = None, *, with_inner: bool = False
+) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
     """Contour points that are true image edges: background or a depth jump outside.
 
     A contour sample of one segment whose outside neighbour (``edge_probe_px``
@@ -158,6 +161,9 @@ def occluding_mask(contours, render, config: CueConfig | None = None) -> np.ndar
     Returns
     -------
     keep : ndarray, shape (N,), bool
+    inner : ndarray, shape (N,), bool
+        With ``with_inner``: the points whose outside is the hand itself (a finger
+        over the palm or over another finger), not the background.
     """
     config = config or CueConfig()
     uv = np.asarray(contours.uv, float).reshape(-1, 2)
@@ -169,7 +175,34 @@ def occluding_mask(contours, render, config: CueConfig | None = None) -> np.ndar
     z_out = depth[y, x]
     z_in = np.asarray(contours.points, float).reshape(-1, 3)[:, 2]
     bg = np.asarray(render.part)[y, x] < 0
-    return bg | (z_out - z_in > config.depth_jump_mm)
+    keep = bg | (z_out - z_in > config.depth_jump_mm)
+    return (keep, ~bg) if with_inner else keep
+
+
+def contrast_mask(inner: np.ndarray, polarity: np.ndarray | None, config: CueConfig) -> np.ndarray:
+    """Which contour points to match: an inner contour only where frame ``k`` shows one.
+
+    Where a finger lies over the palm or another finger the model puts an occluding
+    contour, but skin meets skin there and the image often has no edge: the search
+    then stops at whatever edge is nearest (a crease, a shading boundary) and drags the
+    finger onto it. On the synthetic rotate-flex sequence under a side light, with the
+    true shape, the thumb over the palm was pulled this way: its MCP 7.5 px off on
+    average, 1.9 px with the inner contours kept only where the last frame's contrast
+    across them reaches ``edge_polarity_min``. The check is off by default
+    (``CueConfig.inner_edge_contrast``): a curled finger the model has not yet reached
+    loses its contours too, its probes both on the palm. A point on the background
+    keeps its search whatever its contrast.
+
+    Parameters
+    ----------
+    inner : ndarray, shape (N,), bool
+        From :func:`occluding_mask` (``with_inner``).
+    polarity : ndarray, shape (N,) or None
+        :func:`contour_polarity` in frame ``k`` (0: no contrast); None keeps every point.
+    """
+    if polarity is None or not config.inner_edge_contrast:
+        return np.ones(len(inner), bool)
+    return ~np.asarray(inner, bool) | (np.asarray(polarity) != 0)
 
 
 def edge_forces(
@@ -309,14 +342,18 @@ def contour_edge_forces(
     EdgeForces
     """
     config = config or CueConfig()
-    keep = occluding_mask(contours, render, config)
+    keep, inner = occluding_mask(contours, render, config, with_inner=True)
+    uv = np.asarray(contours.uv, float).reshape(-1, 2)
+    nrm = np.asarray(contours.normal2d, float).reshape(-1, 2)
+    pol = None if prev_gray is None else contour_polarity(prev_gray, uv, nrm, config)
+    keep &= contrast_mask(inner, pol, config)
     c = _Contours(
         link=np.asarray(contours.link)[keep],
         local=np.asarray(contours.local)[keep],
-        uv=np.asarray(contours.uv, float)[keep],
-        normal2d=np.asarray(contours.normal2d, float)[keep],
+        uv=uv[keep],
+        normal2d=nrm[keep],
     )
-    pol = None if prev_gray is None else contour_polarity(prev_gray, c.uv, c.normal2d, config)
+    pol = None if pol is None else pol[keep]
     if emap is None:
         emap = edge_map(gray, config, around=c.uv)
     parts = None

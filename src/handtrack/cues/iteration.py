@@ -15,7 +15,14 @@ from ..kinematics import LinkFrames
 from ..model import N_DOF, HandModel
 from ._image import as_u8, bbox, smoothed, stopwatch
 from .config import CueConfig, CueStage
-from .edges import _Contours, contour_polarity, edge_forces, edge_map, occluding_mask
+from .edges import (
+    _Contours,
+    contour_polarity,
+    contrast_mask,
+    edge_forces,
+    edge_map,
+    occluding_mask,
+)
 from .flow import flow_forces, interior_mask, interior_points
 from .forces import (
     EdgeForces,
@@ -157,18 +164,19 @@ def cue_iteration(
         prev_u8, gray_u8 = as_u8(prev_gray)[win], as_u8(gray)[win]
         view = _RenderView(part=np.asarray(render.part)[win], depth=np.asarray(render.depth)[win],
                            local=render.local[win], normal=render.normal[win])
-        keep = occluding_mask(contours, render, config)
-        c = _Contours(
-            link=np.asarray(contours.link)[keep],
-            local=np.asarray(contours.local)[keep],
-            uv=np.asarray(contours.uv, float)[keep] - off,
-            normal2d=np.asarray(contours.normal2d, float)[keep],
-        )
+        keep, inner = occluding_mask(contours, render, config, with_inner=True)
         emap = edge_map(gray_u8, config) if with_edges else None
     with stopwatch(st, "edge_search"):
         g0 = smoothed(prev_u8, config.smooth_sigma)
         if with_edges:
-            pol = contour_polarity(g0, c.uv, c.normal2d, config, presmoothed=True)
+            uv = np.asarray(contours.uv, float).reshape(-1, 2) - off
+            nrm = np.asarray(contours.normal2d, float).reshape(-1, 2)
+            pol = contour_polarity(g0, uv, nrm, config, presmoothed=True)
+            keep &= contrast_mask(inner, pol, config)
+            pol = pol[keep]
+            c = _Contours(link=np.asarray(contours.link)[keep],
+                          local=np.asarray(contours.local)[keep],
+                          uv=uv[keep], normal2d=nrm[keep])  # fmt: skip
             parts = None
             if getattr(contours, "part", None) is not None:
                 parts = (view.part, np.asarray(contours.part)[keep])
