@@ -523,3 +523,21 @@ def test_an_implausible_jump_is_rejected_and_flagged(seq):
     r = tracker.step(second)
     assert r.diverged
     np.testing.assert_allclose(r.q, q0)
+
+
+def test_track_inner_edge_contrast_flag_sets_the_cue(seq, tmp_path, cli):
+    from handtrack.tracker import TRACKING_CUES
+
+    cam, init = read_camera(seq / "camera.json"), read_init(seq / "init.json")
+    q = {}
+    for flag in ("--inner-edge-contrast", "--no-inner-edge-contrast"):
+        out = tmp_path / flag
+        assert cli(["track", seq / "frames", "--camera", seq / "camera.json", "--init",
+                    seq / "init.json", "--out", out, "--max-frames", "3", flag, "--quiet"]) == 0
+        q[flag] = read_poses(out / "poses.json").q
+    on = TrackerConfig(cue=replace(TRACKING_CUES, inner_edge_contrast=True))
+    ref = track_sequence(seq / "frames", cam, init, on, max_frames=3).poses.q
+    np.testing.assert_allclose(q["--inner-edge-contrast"], ref, atol=1e-9)
+    default = track_sequence(seq / "frames", cam, init, max_frames=3).poses.q
+    np.testing.assert_allclose(q["--no-inner-edge-contrast"], default, atol=1e-9)
+    assert np.abs(ref - default).max() > 1e-6  # the check drops some of its contours

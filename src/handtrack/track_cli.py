@@ -5,12 +5,13 @@ from __future__ import annotations
 import argparse
 import logging
 import math
+from dataclasses import replace
 from pathlib import Path
 
 from .errors import InputError
 from .io import read_camera, read_init
 from .pipeline import stderr_progress, track_sequence
-from .tracker import CUE_NAMES, DEFAULT_CUES, TrackerConfig
+from .tracker import CUE_NAMES, DEFAULT_CUES, TRACKING_CUES, TrackerConfig
 
 __all__ = ["configure", "run"]
 
@@ -64,6 +65,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         default=True,
                         help="also refine the palm's length, which sets the hand's depth "
                              "(default on; --no-refine-palm-length: widths only, Sec. 6)")
+    parser.add_argument("--inner-edge-contrast", action=argparse.BooleanOptionalAction,
+                        default=False,
+                        help="match a contour inside the hand (a finger over the palm) only "
+                             "where the last frame shows contrast across it (default off)")
     parser.add_argument("--rounded-tips", action=argparse.BooleanOptionalAction, default=True,
                         help="model the fingertips rounded (default on; --no-rounded-tips: "
                              "the paper's flat-ended cylinders)")
@@ -103,7 +108,9 @@ def run(args: argparse.Namespace) -> int:
                            dynamics=args.dynamics, fps=fps,
                            init_shape=args.init_shape,
                            refine_palm_length=args.refine_palm_length,
-                           rounded_tips=args.rounded_tips)  # fmt: skip
+                           rounded_tips=args.rounded_tips,
+                           cue=replace(TRACKING_CUES,
+                                       inner_edge_contrast=args.inner_edge_contrast))  # fmt: skip
     if not args.quiet:
         logging.basicConfig(level=logging.WARNING, format="%(message)s")
     total = len(frames) - init.frame if frames.kind == "folder" else None
