@@ -163,6 +163,10 @@ def test_config_rejects_bad_values():
         TrackerConfig(max_depth_step=0.0)
     with pytest.raises(ValueError, match="init_shape"):
         TrackerConfig(init_shape="measured")
+    with pytest.raises(ValueError, match="coarse_gate_px"):
+        TrackerConfig(coarse_gate_px=0.0)
+    with pytest.raises(ValueError, match="coarse_min_score"):
+        TrackerConfig(coarse_min_score=1.5)
     with pytest.raises(ValueError, match="refine_axes"):
         TrackerConfig(refine_axes=("girth",))
     with pytest.raises(ValueError, match="click_sigma_px"):
@@ -541,3 +545,25 @@ def test_track_inner_edge_contrast_flag_sets_the_cue(seq, tmp_path, cli):
     default = track_sequence(seq / "frames", cam, init, max_frames=3).poses.q
     np.testing.assert_allclose(q["--no-inner-edge-contrast"], default, atol=1e-9)
     assert np.abs(ref - default).max() > 1e-6  # the check drops some of its contours
+
+
+@pytest.mark.parametrize("search", [True, False])
+def test_a_jump_of_the_hand_is_found_by_the_coarse_search(seq, search):
+    """The second frame moved 45 px right and 25 px up, beyond the local cues' reach: the
+    coarse search finds the hand there (measured 2.2 px mean keypoint error); without it
+    the model stays behind (46.9 px)."""
+    cam, init = read_camera(seq / "camera.json"), read_init(seq / "init.json")
+    gt = read_poses(seq / "groundtruth.json")
+    first, second = _first_frames(seq, 2)
+    shift = np.array([45.0, -25.0])
+    moved = cv2.warpAffine(second, np.float32([[1, 0, shift[0]], [0, 1, shift[1]]]),
+                           (second.shape[1], second.shape[0]), borderMode=cv2.BORDER_REPLICATE)
+    tracker = Tracker(HandModel.default(), cam, TrackerConfig(refine_frames=0,
+                                                              coarse_search=search))
+    tracker.initialise(first, init.keypoints2d)
+    r = tracker.step(moved)
+    err = np.linalg.norm(r.joints2d - (gt.joints2d[1] + shift), axis=1).mean()
+    if search:
+        assert err < 3.0
+    else:
+        assert err > 15.0

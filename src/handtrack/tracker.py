@@ -197,6 +197,15 @@ class TrackerConfig:
     hidden_px : int
         A finger with fewer visible pixels than this in the model's rendering, and no row
         of any cue, is hidden: it keeps its angles and loses its speed (Sec. 3.1).
+    coarse_search, coarse_gate_px, coarse_min_score : bool, float, float
+        Look for the hand in the new frame by template matching before the local cues
+        (:meth:`Tracker._hand_jump`); a shift that differs from the prediction's by more
+        than ``coarse_gate_px`` pixels, found with a normalised correlation of at least
+        ``coarse_min_score``, moves the prediction parallel to the image and starts the
+        flow there, and the frame goes without Eq. (9). A 45 px jump at 320x240: 2.2 px
+        mean keypoint error with the search, 46.9 px without. On the synthetic suite the
+        gate is not passed (the same figures); on the 12 TI1K clips (10 fps) lost frames
+        411 -> 400 of 582.
     max_depth_step, max_image_step : float
         The run-away guard (:meth:`Tracker._plausible`): a frame whose wrist depth
         changes by more than this fraction of itself, or whose keypoints move on average
@@ -264,6 +273,9 @@ class TrackerConfig:
     snap_tips: bool = True
     snap_reach_px: float = 10.0
     hidden_px: int = 30
+    coarse_search: bool = True
+    coarse_gate_px: float = 12.0
+    coarse_min_score: float = 0.5
     max_depth_step: float = 0.3
     max_image_step: float = 1.0
     cue: CueConfig = field(default_factory=lambda: TRACKING_CUES)
@@ -284,6 +296,10 @@ class TrackerConfig:
                 f"init_shape must be 'auto', 'open' or 'average', not {self.init_shape!r}")
         if not 0.0 < self.snap_reach_px <= 50.0:
             raise ValueError(f"snap_reach_px must be in (0, 50], got {self.snap_reach_px}")
+        if self.coarse_gate_px <= 0:
+            raise ValueError(f"coarse_gate_px must be > 0, got {self.coarse_gate_px}")
+        if not -1.0 <= self.coarse_min_score <= 1.0:
+            raise ValueError(f"coarse_min_score must be in [-1, 1], got {self.coarse_min_score}")
         if self.hidden_px < 0:
             raise ValueError(f"hidden_px must be >= 0, got {self.hidden_px}")
         if self.click_sigma_px <= 0:
@@ -600,10 +616,18 @@ class Tracker:
             cont_k = occluding_contours(model, frames_k, cam, self._render,
                                         spacing_px=cfg.contour_spacing_px)  # fmt: skip
         state_pred = self._predict()
+        jump = None
+        if cfg.coarse_search:
+            with clock("cues"):
+                jump = self._hand_jump(gray, state_pred.q, q_k)
+            if jump is not None:
+                state_pred = replace(state_pred, q=self._moved_by(state_pred.q, jump[1]))
         use_shading = False
         if self.monitor is not None:
             frames_pred = forward_kinematics(model, state_pred.q, shape)
             use_shading = self.monitor.update(gray, frames_pred, cam).use_shading
+        if jump is not None:
+            use_shading = False  # Eq. (9) linearises a small motion
 
         with clock("cues"):
             temporal = cue_iteration(
@@ -611,7 +635,7 @@ class Tracker:
                 light=self.light, albedo=self.albedo, use_shading=use_shading,
                 with_rows="shading" in cfg.cues,
                 with_edges="edges" in cfg.cues and np.array_equal(state_pred.q, q_k),
-                with_forces=False,
+                with_forces=False, flow_guess=None if jump is None else jump[0],
             )  # fmt: skip
         flow = temporal.flow if "flow" in cfg.cues else None
         flow_target = None if flow is None else flow.uv + flow.f2d  # Eq. (2): p_{k+1}
@@ -684,7 +708,8 @@ class Tracker:
             qd = np.array(new_state.qd, float)
             qd[cols] = 0.0
             new_state = replace(new_state, q=q, qd=qd)
-        if not self._plausible(q, q_k):
+        # a jump the coarse search found is judged from where it put the hand
+        if not self._plausible(q, q_k if jump is None else state_pred.q):
             log.warning("frame %d: an implausible jump; keeping the last pose", index)
             self._diverged = True
             q, new_state = q_k.copy(), DynState.at_rest(q_k)
@@ -709,6 +734,86 @@ class Tracker:
             locked=np.asarray(new_state.locked, bool).copy(), timings=clock.ms,
             diverged=self._diverged,
         )  # fmt: skip
+
+    def _hand_jump(self, gray, q_pred, q_k):
+        """A jump of the hand too large for the local cues, found by template matching.
+
+        At 10 fps a hand can move 60-270 px between frames (the TI1K clips), beyond the
+        reach of the edge search (``edge_window``) and of the flow pyramid, and the
+        prediction does not know it. The model's silhouette in frame ``k`` is a masked
+        template of the hand; ``cv2.matchTemplate`` (normalised correlation) finds it in
+        frame ``k + 1`` within two hand sizes at a coarse scale (the template some 24 px
+        across), then, if that is not where the prediction put it, to the pixel. When
+        the shift found differs from the prediction's by more than ``coarse_gate_px``
+        and the match scores at least ``coarse_min_score``,
+        returns ``(shift, residual)``: the hand's displacement from frame ``k`` (for the
+        flow's start) and what the prediction misses (px); else None.
+        """
+        cfg = self.config
+        sil = np.asarray(self._render.part) >= 0
+        h, w = sil.shape
+        b = getattr(self._render, "bboxes", None)  # per primitive (y0, y1, x0, x1)
+        if b is not None and len(b):
+            b = np.asarray(b)
+            b = b[(b[:, 1] > b[:, 0]) & (b[:, 3] > b[:, 2])]
+        if b is None or not len(b):
+            return None
+        y0, y1 = max(int(b[:, 0].min()), 0), min(int(b[:, 1].max()), h)
+        x0, x1 = max(int(b[:, 2].min()), 0), min(int(b[:, 3].max()), w)
+        size = max(x1 - x0, y1 - y0)
+        if size < 10:
+            return None
+        kl, kp = self.model.keypoint_link, self.model.keypoint_local
+        cam, shape = self.camera, self.shape
+        uv_k = cam.project(points_world(forward_kinematics(self.model, q_k, shape), kl, kp))
+        uv_p = cam.project(points_world(forward_kinematics(self.model, q_pred, shape), kl, kp))
+        predicted = (uv_p - uv_k).mean(axis=0)
+        # coarse: the template about 24 px across, the search two hand sizes around it
+        k = int(np.clip(size // 24, 2, 16))
+        rx0, ry0 = max(x0 - 2 * size, 0), max(y0 - 2 * size, 0)
+        rx1, ry1 = min(x1 + 2 * size, w), min(y1 + 2 * size, h)
+        tw, th = (x1 - x0) // k, (y1 - y0) // k
+        sw, sh = (rx1 - rx0) // k, (ry1 - ry0) // k
+        if min(tw, th) < 4 or sw < tw or sh < th:
+            return None
+        area = cv2.INTER_AREA
+        tmpl = cv2.resize(self._gray[y0:y1, x0:x1], (tw, th), interpolation=area)
+        mask = cv2.resize(sil[y0:y1, x0:x1].astype(np.uint8), (tw, th),
+                          interpolation=cv2.INTER_NEAREST)  # fmt: skip
+        region = cv2.resize(gray[ry0:ry1, rx0:rx1], (sw, sh), interpolation=area)
+        res = cv2.matchTemplate(region, tmpl, cv2.TM_CCOEFF_NORMED, mask=mask)
+        res = np.nan_to_num(res, nan=-1.0, posinf=-1.0, neginf=-1.0)
+        _, _, _, (mx, my) = cv2.minMaxLoc(res)
+        coarse = np.array([rx0 + mx * (rx1 - rx0) / sw - x0, ry0 + my * (ry1 - ry0) / sh - y0])
+        if np.linalg.norm(coarse - predicted) <= cfg.coarse_gate_px:
+            return None  # where the prediction put it (to the coarse step, k px)
+        # to the pixel: the full-resolution template within +-(k + 1) px of the coarse shift
+        r = k + 1
+        c = np.round(coarse).astype(int)
+        cx0, cy0, cx1, cy1 = x0 + c[0] - r, y0 + c[1] - r, x1 + c[0] + r, y1 + c[1] + r
+        if cx0 < 0 or cy0 < 0 or cx1 > w or cy1 > h:
+            return None  # the hand would leave the frame
+        res = cv2.matchTemplate(gray[cy0:cy1, cx0:cx1], self._gray[y0:y1, x0:x1],
+                                cv2.TM_CCOEFF_NORMED, mask=sil[y0:y1, x0:x1].astype(np.uint8))
+        res = np.nan_to_num(res, nan=-1.0, posinf=-1.0, neginf=-1.0)
+        _, score, _, (mx, my) = cv2.minMaxLoc(res)
+        shift = c + np.array([mx - r, my - r], float)
+        missed = shift - predicted
+        if np.linalg.norm(missed) <= cfg.coarse_gate_px or score < cfg.coarse_min_score:
+            return None
+        log.info("frame %d: the hand jumped %s px (match %.2f)", self.frame + 1,
+                 np.round(shift, 1), score)  # fmt: skip
+        return shift, missed
+
+    def _moved_by(self, q: np.ndarray, duv: np.ndarray) -> np.ndarray:
+        """Pose ``q`` translated parallel to the image so the hand moves ``duv`` px."""
+        cam = self.camera
+        xw = keypoints3d(self.model, q, self.shape)
+        xc = cam.world_to_camera(xw).mean(axis=0)
+        d_cam = np.array([duv[0] * xc[2] / cam.fx, duv[1] * xc[2] / cam.fy, 0.0])
+        q = q.copy()
+        q[:3] += cam.R_c @ d_cam
+        return q
 
     @staticmethod
     def _finger_pixels(render) -> np.ndarray:

@@ -210,6 +210,7 @@ def lk_flow(
     gray: np.ndarray,
     uv: np.ndarray,
     config: CueConfig | None = None,
+    guess: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Pyramidal Lucas-Kanade flow with a forward-backward check (Sec. 3.2, Eq. 2).
 
@@ -224,6 +225,9 @@ def lk_flow(
         Points in frame ``k``.
     config : CueConfig, optional
         ``flow_window``, ``flow_levels``, ``flow_iters``, ``flow_eps``, ``flow_fb_max``.
+    guess : ndarray, shape (2,), px, optional
+        A displacement of the whole hand to start from (``OPTFLOW_USE_INITIAL_FLOW``),
+        for a jump beyond the pyramid's reach.
 
     Returns
     -------
@@ -241,14 +245,25 @@ def lk_flow(
     a, b = as_u8(prev_gray), as_u8(gray)
     win = (config.flow_window, config.flow_window)
     reach = (config.flow_window // 2 + 4) * 2**config.flow_levels
-    x0, y0, x1, y1 = bbox(uv, reach, a.shape)
+    d = np.zeros(2) if guess is None else np.asarray(guess, float).reshape(2)
+    x0, y0, x1, y1 = bbox(np.vstack([uv, uv + d]), reach, a.shape)
     a, b = a[y0:y1, x0:x1], b[y0:y1, x0:x1]
     p0 = (uv - [x0, y0]).astype(np.float32).reshape(-1, 1, 2)
     crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, config.flow_iters, config.flow_eps)
     lvl = config.flow_levels
-    p1, st1, _ = cv2.calcOpticalFlowPyrLK(a, b, p0, None, winSize=win, maxLevel=lvl, criteria=crit)
-    p0b, st2, _ = cv2.calcOpticalFlowPyrLK(b, a, p1, None, winSize=win, maxLevel=lvl,
-                                           criteria=crit)
+    if guess is None:
+        p1, st1, _ = cv2.calcOpticalFlowPyrLK(a, b, p0, None, winSize=win, maxLevel=lvl,
+                                              criteria=crit)  # fmt: skip
+        p0b, st2, _ = cv2.calcOpticalFlowPyrLK(b, a, p1, None, winSize=win, maxLevel=lvl,
+                                               criteria=crit)  # fmt: skip
+    else:
+        init = cv2.OPTFLOW_USE_INITIAL_FLOW
+        p1, st1, _ = cv2.calcOpticalFlowPyrLK(a, b, p0, (p0 + d).astype(np.float32),
+                                              winSize=win, maxLevel=lvl, criteria=crit,
+                                              flags=init)  # fmt: skip
+        p0b, st2, _ = cv2.calcOpticalFlowPyrLK(b, a, p1, (p1 - d).astype(np.float32),
+                                               winSize=win, maxLevel=lvl, criteria=crit,
+                                               flags=init)  # fmt: skip
     fb = np.linalg.norm((p0b - p0).reshape(-1, 2), axis=1).astype(float)
     ok = (st1.ravel() == 1) & (st2.ravel() == 1) & (fb <= config.flow_fb_max)
     flow = (p1 - p0).reshape(-1, 2).astype(float)
@@ -260,6 +275,7 @@ def flow_forces(
     gray: np.ndarray,
     points: InteriorPoints,
     config: CueConfig | None = None,
+    guess: np.ndarray | None = None,
 ) -> FlowForces:
     """Optical-flow forces of Eq. (2) at interior model points.
 
@@ -271,13 +287,15 @@ def flow_forces(
         Flow points in frame ``k``, from :func:`interior_points` with
         ``grad_min = config.flow_grad_min``.
     config : CueConfig, optional
+    guess : ndarray, shape (2,), px, optional
+        The hand's displacement to start from (:func:`lk_flow`).
 
     Returns
     -------
     FlowForces
         The vectors that pass the forward-backward check; ``weight`` is 1.
     """
-    flow, ok, fb = lk_flow(prev_gray, gray, points.uv, config)
+    flow, ok, fb = lk_flow(prev_gray, gray, points.uv, config, guess)
     return FlowForces(
         link=points.link[ok],
         local=points.local[ok],

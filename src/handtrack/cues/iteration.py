@@ -120,6 +120,7 @@ def cue_iteration(
     with_rows: bool = True,
     with_edges: bool = True,
     with_forces: bool = True,
+    flow_guess: np.ndarray | None = None,
 ) -> CueResult:
     """Run the edge, flow and shading cues once and reduce them to forces.
 
@@ -148,6 +149,10 @@ def cue_iteration(
     with_edges : bool
         Search the edges (else ``edge`` is empty): the tracker needs them here only when
         its first iteration starts at this very pose.
+    flow_guess : ndarray, shape (2,), px, optional
+        The hand's displacement from frame ``k`` to ``k + 1`` found by a coarse search
+        (a jump beyond the flow pyramid's reach): the flow starts there and the region
+        read in frame ``k + 1`` covers it.
     with_forces : bool
         Sum the forces into ``f_q`` and ``wrenches`` (the tracker solves with the rows).
 
@@ -159,6 +164,11 @@ def cue_iteration(
     st = CueStage()
     with stopwatch(st, "canny"):
         x0, y0, x1, y1 = hand_roi(render, contours, config)
+        if flow_guess is not None:  # the box and its displaced copy
+            dx, dy = np.round(np.asarray(flow_guess, float)).astype(int)
+            h, w = np.asarray(render.part).shape
+            x0, x1 = max(min(x0, x0 + dx), 0), min(max(x1, x1 + dx), w)
+            y0, y1 = max(min(y0, y0 + dy), 0), min(max(y1, y1 + dy), h)
         off = np.array([x0, y0], float)
         win = (slice(y0, y1), slice(x0, x1))
         prev_u8, gray_u8 = as_u8(prev_gray)[win], as_u8(gray)[win]
@@ -192,7 +202,7 @@ def cue_iteration(
                               grad_min=config.flow_grad_min, max_points=config.flow_max_points,
                               mask=mask)
     with stopwatch(st, "flow_lk"):
-        ff = flow_forces(prev_u8, gray_u8, pts, config)
+        ff = flow_forces(prev_u8, gray_u8, pts, config, flow_guess)
         ff.uv[:] += off
     rows = None
     if with_rows:
