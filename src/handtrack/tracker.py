@@ -750,8 +750,8 @@ class Tracker:
         flow's start) and what the prediction misses (px); else None.
         """
         cfg = self.config
-        sil = np.asarray(self._render.part) >= 0
-        h, w = sil.shape
+        part = np.asarray(self._render.part)
+        h, w = part.shape
         b = getattr(self._render, "bboxes", None)  # per primitive (y0, y1, x0, x1)
         if b is not None and len(b):
             b = np.asarray(b)
@@ -763,6 +763,7 @@ class Tracker:
         size = max(x1 - x0, y1 - y0)
         if size < 10:
             return None
+        sil = (part[y0:y1, x0:x1] >= 0).astype(np.uint8)  # the template's mask
         kl, kp = self.model.keypoint_link, self.model.keypoint_local
         cam, shape = self.camera, self.shape
         uv_k = cam.project(points_world(forward_kinematics(self.model, q_k, shape), kl, kp))
@@ -778,8 +779,7 @@ class Tracker:
             return None
         area = cv2.INTER_AREA
         tmpl = cv2.resize(self._gray[y0:y1, x0:x1], (tw, th), interpolation=area)
-        mask = cv2.resize(sil[y0:y1, x0:x1].astype(np.uint8), (tw, th),
-                          interpolation=cv2.INTER_NEAREST)  # fmt: skip
+        mask = cv2.resize(sil, (tw, th), interpolation=cv2.INTER_NEAREST)
         region = cv2.resize(gray[ry0:ry1, rx0:rx1], (sw, sh), interpolation=area)
         res = cv2.matchTemplate(region, tmpl, cv2.TM_CCOEFF_NORMED, mask=mask)
         res = np.nan_to_num(res, nan=-1.0, posinf=-1.0, neginf=-1.0)
@@ -794,7 +794,7 @@ class Tracker:
         if cx0 < 0 or cy0 < 0 or cx1 > w or cy1 > h:
             return None  # the hand would leave the frame
         res = cv2.matchTemplate(gray[cy0:cy1, cx0:cx1], self._gray[y0:y1, x0:x1],
-                                cv2.TM_CCOEFF_NORMED, mask=sil[y0:y1, x0:x1].astype(np.uint8))
+                                cv2.TM_CCOEFF_NORMED, mask=sil)
         res = np.nan_to_num(res, nan=-1.0, posinf=-1.0, neginf=-1.0)
         _, score, _, (mx, my) = cv2.minMaxLoc(res)
         shift = c + np.array([mx - r, my - r], float)
