@@ -6,7 +6,8 @@ import cv2
 import numpy as np
 
 from handtrack.cues import CueConfig, contour_edge_forces, edge_forces, edge_map
-from handtrack.cues.edges import contrast_mask
+from handtrack.cues.edges import contrast_mask, predicted_contrast
+from handtrack.render import Light
 
 
 def _rect_image(x0, y0, x1, y1, rng, noise=2.0):
@@ -107,7 +108,7 @@ def test_an_edge_inside_another_finger_is_left_to_that_finger():
     assert len(edge_forces(emap, cont, cfg, parts=(part_map, own))) == len(fe)
 
 
-def _finger_over_palm(contrast: float):
+def _finger_over_palm(contrast: float, finger_normal=(0.0, 0.0, -1.0)):
     """A finger over a palm of the same skin, a crease 6 px to the finger's right.
 
     Returns the frame, its predecessor, the model's projection and the finger's contour
@@ -122,7 +123,10 @@ def _finger_over_palm(contrast: float):
     depth = np.full(img.shape, np.inf)
     part[100:400, 150:450], depth[100:400, 150:450] = 0, 400.0
     part[50:300, 280:320], depth[50:300, 280:320] = 4, 390.0  # 10 mm nearer
-    render = SimpleNamespace(part=part, depth=depth)
+    normal = np.zeros((*img.shape, 3))
+    normal[part == 0] = (0.0, 0.0, -1.0)  # the palm faces the camera
+    normal[part == 4] = np.asarray(finger_normal) / np.linalg.norm(finger_normal)
+    render = SimpleNamespace(part=part, depth=depth, normal=normal)
     side = np.stack([np.full(27, 319.5), np.arange(160.0, 295.0, 5.0)], -1)
     top = np.stack([np.arange(285.0, 316.0, 5.0), np.full(7, 49.5)], -1)
     uv = np.vstack([side, top])
@@ -136,7 +140,7 @@ def _finger_over_palm(contrast: float):
 def test_an_inner_contour_without_contrast_finds_no_edge():
     """A finger over the palm: its side is matched only where the last frame shows it."""
     img, prev, render, cont, n_side = _finger_over_palm(contrast=0.0)
-    check = CueConfig(inner_edge_contrast=True)
+    check = CueConfig(inner_edge_contrast="image")
     on = contour_edge_forces(img, cont, render, check, prev_gray=prev)
     off = contour_edge_forces(img, cont, render, CueConfig(), prev_gray=prev)  # the default
     on_side = on.normal[:, 0] > 0.5
@@ -159,7 +163,49 @@ def test_an_inner_contour_without_contrast_finds_no_edge():
 def test_contrast_mask_keeps_the_background_contours():
     inner = np.array([True, True, False, False])
     pol = np.array([0.0, 1.0, 0.0, -1.0])
-    check = CueConfig(inner_edge_contrast=True)
+    check = CueConfig(inner_edge_contrast="image")
     np.testing.assert_array_equal(contrast_mask(inner, pol, check), [False, True, True, True])
     assert contrast_mask(inner, None, check).all()  # no last frame: all kept
     assert contrast_mask(inner, pol, CueConfig()).all()  # off by default
+    pred = np.array([0.0, np.nan, 0.5, 0.0])  # NaN: a probe off the model, unknown
+    model = CueConfig(inner_edge_contrast="model")
+    np.testing.assert_array_equal(contrast_mask(inner, pol, model, pred), [False, True, True, True])
+    either = CueConfig(inner_edge_contrast="either")
+    np.testing.assert_array_equal(contrast_mask(inner, pol, either, np.array([0.5, 0, 0, 0])),
+                                  [True, True, True, True])  # fmt: skip
+    assert contrast_mask(inner, pol, model, None).all()  # no light: all kept
+
+
+def test_the_models_shading_predicts_the_contrast():
+    """Lambertian shading (light toward the camera) across the finger's side: none where
+    the finger faces the camera as the palm does, 0.8 (1 - cos 45 deg) ~ 0.23 where it is
+    turned 45 degrees."""
+    light = Light(direction=(0.0, 0.0, -1.0), ambient=0.2, intensity=0.8)
+    for normal, expected in (((0, 0, -1), 0.0), ((1, 0, -1), 0.8 * (1 - np.sqrt(0.5)))):
+        _, _, render, cont, n_side = _finger_over_palm(0.0, normal)
+        c = predicted_contrast(render, cont.uv, cont.normal2d, light)
+        np.testing.assert_allclose(c[:n_side], expected, atol=1e-9)
+        assert np.isnan(c[n_side:]).all()  # the top end: its outside is the background
+
+
+def test_the_model_decides_which_inner_contours_are_matched():
+    """``"model"``: the finger's side over the palm is matched when the model's shading
+    predicts an edge there, whatever the last frame showed; ``"either"`` also keeps it
+    where only the last frame shows one."""
+    light = Light(direction=(0.0, 0.0, -1.0))
+    model, either = CueConfig(inner_edge_contrast="model"), CueConfig(inner_edge_contrast="either")
+
+    def side(contrast, normal, cfg):
+        img, prev, render, cont, n_side = _finger_over_palm(contrast, normal)
+        fe = contour_edge_forces(img, cont, render, cfg, prev_gray=prev, light=light)
+        return fe.f2d[fe.normal[:, 0] > 0.5], n_side
+
+    flat, turned = (0, 0, -1), (1, 0, -1)
+    f, _ = side(0.0, flat, model)
+    assert len(f) == 0  # no edge predicted, none searched (not the crease 5.5 px off)
+    f, n_side = side(40.0, turned, model)
+    assert len(f) >= n_side - 2 and np.abs(f[:, 0]).max() <= 1.0  # predicted and found
+    f, _ = side(40.0, flat, model)
+    assert len(f) == 0  # the model alone decides
+    f, n_side = side(40.0, flat, either)
+    assert len(f) >= n_side - 2 and np.abs(f[:, 0]).max() <= 1.0  # the image shows it

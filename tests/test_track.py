@@ -534,17 +534,19 @@ def test_track_inner_edge_contrast_flag_sets_the_cue(seq, tmp_path, cli):
 
     cam, init = read_camera(seq / "camera.json"), read_init(seq / "init.json")
     q = {}
-    for flag in ("--inner-edge-contrast", "--no-inner-edge-contrast"):
-        out = tmp_path / flag
+    for mode in ("off", "image"):
+        out = tmp_path / mode
         assert cli(["track", seq / "frames", "--camera", seq / "camera.json", "--init",
-                    seq / "init.json", "--out", out, "--max-frames", "3", flag, "--quiet"]) == 0
-        q[flag] = read_poses(out / "poses.json").q
-    on = TrackerConfig(cue=replace(TRACKING_CUES, inner_edge_contrast=True))
-    ref = track_sequence(seq / "frames", cam, init, on, max_frames=3).poses.q
-    np.testing.assert_allclose(q["--inner-edge-contrast"], ref, atol=1e-9)
-    default = track_sequence(seq / "frames", cam, init, max_frames=3).poses.q
-    np.testing.assert_allclose(q["--no-inner-edge-contrast"], default, atol=1e-9)
-    assert np.abs(ref - default).max() > 1e-6  # the check drops some of its contours
+                    seq / "init.json", "--out", out, "--max-frames", "3",
+                    "--inner-edge-contrast", mode, "--quiet"]) == 0  # fmt: skip
+        q[mode] = read_poses(out / "poses.json").q
+        config = TrackerConfig(cue=replace(TRACKING_CUES, inner_edge_contrast=mode))
+        ref = track_sequence(seq / "frames", cam, init, config, max_frames=3).poses.q
+        np.testing.assert_allclose(q[mode], ref, atol=1e-9)
+    assert np.abs(q["image"] - q["off"]).max() > 1e-6  # the check drops some of its contours
+    cli.one_line_error(["track", seq / "frames", "--camera", seq / "camera.json", "--init",
+                        seq / "init.json", "--out", tmp_path / "x", "--inner-edge-contrast",
+                        "sometimes"], "inner-edge-contrast")  # fmt: skip
 
 
 @pytest.mark.parametrize("search", [True, False])

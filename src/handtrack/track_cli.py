@@ -8,6 +8,7 @@ import math
 from dataclasses import replace
 from pathlib import Path
 
+from .cues.config import INNER_EDGE_CONTRAST
 from .errors import InputError
 from .io import read_camera, read_init
 from .pipeline import stderr_progress, track_sequence
@@ -65,10 +66,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         default=True,
                         help="also refine the palm's length, which sets the hand's depth "
                              "(default on; --no-refine-palm-length: widths only, Sec. 6)")
-    parser.add_argument("--inner-edge-contrast", action=argparse.BooleanOptionalAction,
-                        default=False,
+    parser.add_argument("--inner-edge-contrast", choices=INNER_EDGE_CONTRAST,
+                        default=TRACKING_CUES.inner_edge_contrast,
                         help="match a contour inside the hand (a finger over the palm) only "
-                             "where the last frame shows contrast across it (default off)")
+                             "where an edge is expected: 'model', from the model's shading "
+                             "under the fitted light; 'image', from the last frame's "
+                             "contrast; 'either'; 'off', always "
+                             f"(default {TRACKING_CUES.inner_edge_contrast})")
     parser.add_argument("--rounded-tips", action=argparse.BooleanOptionalAction, default=True,
                         help="model the fingertips rounded (default on; --no-rounded-tips: "
                              "the paper's flat-ended cylinders)")

@@ -665,7 +665,9 @@ class Tracker:
                     if "edges" in cfg.cues:
                         with clock("cues"):
                             forces.append(contour_edge_forces(gray, cont, rr, cc,
-                                                              prev_gray=self._gray))  # fmt: skip
+                                                              prev_gray=self._gray,
+                                                              light=self.light,
+                                                              albedo=self.albedo))  # fmt: skip
                 with clock("cues"):
                     if "edges" in cfg.cues and cfg.segmentation:
                         forces.append(self._outline(gray, rr, frames_i))
@@ -946,11 +948,13 @@ class Tracker:
         """
         model, cam, cfg, cc = self.model, self.camera, self.config, self.config.cue
         frames = forward_kinematics(model, q, self.shape)
-        rr = render_model(model, q, self.shape, cam, need_normals=False, need_local=False)
+        shaded = cc.inner_edge_contrast in ("model", "either")  # normals are lazy: cheap
+        rr = render_model(model, q, self.shape, cam, need_normals=shaded, need_local=False)
         cont = occluding_contours(model, frames, cam, rr, spacing_px=cfg.contour_spacing_px)
         forces = []
         if "edges" in cfg.cues:
-            fe = contour_edge_forces(gray, cont, rr, cc, prev_gray=prev_gray)
+            fe = contour_edge_forces(gray, cont, rr, cc, prev_gray=prev_gray,
+                                     light=self.light if shaded else None, albedo=self.albedo)
             # The flat end of a fingertip cylinder is wider than a real, rounded tip: the
             # image edge found from its rim lies inside and would shorten the finger. The
             # pose step can live with that bias; the shape step would learn it.

@@ -7,6 +7,11 @@ from dataclasses import dataclass, fields
 __all__ = ["CueConfig", "CueStage"]
 
 
+#: What decides whether a contour inside the hand's outline is matched
+#: (:func:`handtrack.cues.edges.contrast_mask`).
+INNER_EDGE_CONTRAST = ("off", "image", "model", "either")
+
+
 @dataclass(frozen=True)
 class CueConfig:
     """Every tunable of the edge, optical-flow and shading cues.
@@ -29,17 +34,22 @@ class CueConfig:
         what lies outside it.
     edge_polarity_min : float, intensity
         Contrast across a contour below which its polarity is not trusted.
-    inner_edge_contrast : bool
-        Match a contour inside the hand's silhouette (a finger over the palm or another
-        finger) only where frame ``k`` has at least ``edge_polarity_min`` of contrast
-        across it (:func:`handtrack.cues.edges.contrast_mask`); off: every such contour
-        searches for an edge, as on the background. On rotate-flex (side light, 12 %
-        shape error) it keeps the thumb off the palm's skin texture: 2D error 2.69 ->
-        2.03 px (the thumb's MCP 8.2 -> 2.3 px, IP 9.0 -> 4.8). But it also drops the
-        contours of a curled finger that the model has not yet reached, whose probes
-        both fall on the palm: grasp (top light) 2.1 -> 3.2 px and 2.8 -> 3.8 px (seeds
-        0, 1), flex-occlude 8 % 12.0 -> 12.6 mm, the synthetic suite 11.2 -> 11.5 mm,
-        2D 2.6 -> 2.7 px. Off by default.
+    inner_edge_contrast : {"off", "image", "model", "either"}
+        Which contours inside the hand's silhouette (a finger over the palm or another
+        finger) search for an edge (:func:`handtrack.cues.edges.contrast_mask`): "off",
+        all, as on the background; "image", only where frame ``k`` has at least
+        ``edge_polarity_min`` of contrast across them; "model", only where the model's
+        Lambertian shading under the fitted light predicts that much
+        (:func:`handtrack.cues.edges.predicted_contrast`); "either", where one of the two
+        does. On rotate-flex (side light, 12 % shape error) a check keeps the thumb off
+        the palm's skin texture: 2D error 2.69 px off, 2.03 image, 2.12 model, 2.10
+        either. But "image" also drops the contours of a curled finger the model has not
+        yet reached, whose probes both fall on the palm, and "model" those its light and
+        normals call flat: on the synthetic suite (20 sequences) 11.2 mm and 2.62 px
+        off, 11.5 mm / 2.7 px image, 11.3 / 2.70 model (median 10.8 -> 9.7 mm; side light
+        better, top light worse: random top seed 1 3.2 -> 4.2 px), 11.2 / 2.60 either
+        (flex-occlude 8 % 12.0 -> 12.2 mm); on 16 other hands off 9.07 mm / 2.72 px,
+        model 9.21 / 2.74. Off by default.
     edge_roi_pad : int, px
         Extra margin of the region of interest around the contour points in which
         Canny runs (the search window is always included).
@@ -122,7 +132,7 @@ class CueConfig:
     edge_min_cos: float = 0.8
     edge_probe_px: float = 2.0
     edge_polarity_min: float = 0.03
-    inner_edge_contrast: bool = False
+    inner_edge_contrast: str = "off"
     silhouette_window: int = 40
     silhouette_min_iou: float = 0.6
     w_silhouette: float = 1.0
@@ -158,7 +168,11 @@ class CueConfig:
     def __post_init__(self):
         for f in fields(self):
             v = getattr(self, f.name)
-            if v < 0:
+            if f.name == "inner_edge_contrast":
+                if v not in INNER_EDGE_CONTRAST:
+                    raise ValueError(f"CueConfig.inner_edge_contrast must be one of "
+                                     f"{', '.join(INNER_EDGE_CONTRAST)}, got {v!r}")
+            elif v < 0:
                 raise ValueError(f"CueConfig.{f.name} must be >= 0, got {v}")
         if self.flow_window % 2 != 1:
             raise ValueError(f"CueConfig.flow_window must be odd, got {self.flow_window}")

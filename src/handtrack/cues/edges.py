@@ -18,6 +18,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from ..render.raycast import nearest_pixels
+from ..render.shading import lambertian_intensity
 from ._image import as_u8, bbox, sample_bilinear, smoothed
 from .config import CueConfig
 from .forces import EdgeForces
@@ -30,6 +32,7 @@ __all__ = [
     "edge_forces",
     "edge_map",
     "occluding_mask",
+    "predicted_contrast",
 ]
 
 
@@ -179,8 +182,49 @@ def occluding_mask(
     return (keep, ~bg) if with_inner else keep
 
 
-def contrast_mask(inner: np.ndarray, polarity: np.ndarray | None, config: CueConfig) -> np.ndarray:
-    """Which contour points to match: an inner contour only where frame ``k`` shows one.
+def predicted_contrast(render, uv: np.ndarray, normal: np.ndarray, light, albedo=1.0,
+                       config: CueConfig | None = None) -> np.ndarray:
+    """The contrast the model's own shading predicts across its contour points.
+
+    The Lambertian intensity ``L(l_p, q)`` of Eq. (5) (the light fitted in the first
+    frame, the rendering's normals) read ``edge_probe_px`` inside and outside each
+    point: a finger over the palm whose side faces the light as the palm does is
+    predicted to show no edge there.
+
+    Parameters
+    ----------
+    render
+        The model's projection the points came from (``part``, ``normal``).
+    uv : ndarray, shape (N, 2), px
+    normal : ndarray, shape (N, 2)
+        Outward unit image normals.
+    light : handtrack.render.Light
+    albedo : float or ndarray, shape (n_parts,)
+    config : CueConfig, optional
+
+    Returns
+    -------
+    contrast : ndarray, shape (N,)
+        ``|L_out - L_in|``; NaN where a probe falls on the background.
+    """
+    config = config or CueConfig()
+    uv = np.asarray(uv, float).reshape(-1, 2)
+    d = config.edge_probe_px * np.asarray(normal, float).reshape(-1, 2)
+    part = np.asarray(render.part)
+    a = np.asarray(albedo, float)
+    side = []
+    for p in (uv + d, uv - d):
+        r, c, ok = nearest_pixels(p, part.shape)
+        pid = np.where(ok, part[r, c], -1)
+        n = np.asarray(render.normal[r, c], float).reshape(-1, 3)
+        rho = a[np.maximum(pid, 0)] if a.ndim == 1 else a
+        side.append(np.where(pid >= 0, lambertian_intensity(n, rho, light), np.nan))
+    return np.abs(side[0] - side[1])
+
+
+def contrast_mask(inner: np.ndarray, polarity: np.ndarray | None, config: CueConfig,
+                  predicted: np.ndarray | None = None) -> np.ndarray:
+    """Which contour points to match: an inner contour only where an edge is expected.
 
     Where a finger lies over the palm or another finger the model puts an occluding
     contour, but skin meets skin there and the image often has no edge: the search
@@ -188,21 +232,36 @@ def contrast_mask(inner: np.ndarray, polarity: np.ndarray | None, config: CueCon
     finger onto it. On the synthetic rotate-flex sequence under a side light, with the
     true shape, the thumb over the palm was pulled this way: its MCP 7.5 px off on
     average, 1.9 px with the inner contours kept only where the last frame's contrast
-    across them reaches ``edge_polarity_min``. The check is off by default
-    (``CueConfig.inner_edge_contrast``): a curled finger the model has not yet reached
-    loses its contours too, its probes both on the palm. A point on the background
-    keeps its search whatever its contrast.
+    across them reaches ``edge_polarity_min``. ``CueConfig.inner_edge_contrast`` says
+    which contrast decides: ``"image"``, frame ``k``'s (a curled finger the model has
+    not yet reached loses its contours too, its probes both on the palm); ``"model"``,
+    the model's predicted shading (:func:`predicted_contrast`); ``"either"``; ``"off"``
+    keeps all. A point on the background keeps its search whatever its contrast.
 
     Parameters
     ----------
     inner : ndarray, shape (N,), bool
         From :func:`occluding_mask` (``with_inner``).
     polarity : ndarray, shape (N,) or None
-        :func:`contour_polarity` in frame ``k`` (0: no contrast); None keeps every point.
+        :func:`contour_polarity` in frame ``k`` (0: no contrast); None: unknown.
+    config : CueConfig
+    predicted : ndarray, shape (N,), optional
+        :func:`predicted_contrast` (NaN: unknown); None: unknown.
     """
-    if polarity is None or not config.inner_edge_contrast:
+    mode = config.inner_edge_contrast
+    img = None if polarity is None else np.asarray(polarity) != 0
+    mod = None if predicted is None else ~(np.asarray(predicted) < config.edge_polarity_min)
+    if mode == "image":
+        seen = img
+    elif mode == "model":
+        seen = mod
+    elif mode == "either":
+        seen = mod if img is None else img if mod is None else img | mod
+    else:
+        seen = None
+    if seen is None:
         return np.ones(len(inner), bool)
-    return ~np.asarray(inner, bool) | (np.asarray(polarity) != 0)
+    return ~np.asarray(inner, bool) | seen
 
 
 def edge_forces(
@@ -320,6 +379,8 @@ def contour_edge_forces(
     *,
     prev_gray: np.ndarray | None = None,
     emap: EdgeMap | None = None,
+    light=None,
+    albedo=1.0,
 ) -> EdgeForces:
     """The whole edge cue: true-edge contour samples, Canny near them, Eq. (1) forces.
 
@@ -336,6 +397,9 @@ def contour_edge_forces(
         Frame ``k``: if given, matched edges must have the contour's polarity in it.
     emap : EdgeMap, optional
         Precomputed edges of ``gray`` (otherwise computed around the contours).
+    light : handtrack.render.Light, optional
+        With ``albedo``, for the model's predicted contrast (:func:`contrast_mask`).
+    albedo : float or ndarray, shape (n_parts,)
 
     Returns
     -------
@@ -346,7 +410,10 @@ def contour_edge_forces(
     uv = np.asarray(contours.uv, float).reshape(-1, 2)
     nrm = np.asarray(contours.normal2d, float).reshape(-1, 2)
     pol = None if prev_gray is None else contour_polarity(prev_gray, uv, nrm, config)
-    keep &= contrast_mask(inner, pol, config)
+    pred = None
+    if light is not None and config.inner_edge_contrast in ("model", "either"):
+        pred = predicted_contrast(render, uv, nrm, light, albedo, config)
+    keep &= contrast_mask(inner, pol, config, pred)
     c = _Contours(
         link=np.asarray(contours.link)[keep],
         local=np.asarray(contours.local)[keep],

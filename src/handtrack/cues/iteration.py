@@ -22,6 +22,7 @@ from .edges import (
     edge_forces,
     edge_map,
     occluding_mask,
+    predicted_contrast,
 )
 from .flow import flow_forces, interior_mask, interior_points
 from .forces import (
@@ -182,7 +183,10 @@ def cue_iteration(
             uv = np.asarray(contours.uv, float).reshape(-1, 2) - off
             nrm = np.asarray(contours.normal2d, float).reshape(-1, 2)
             pol = contour_polarity(g0, uv, nrm, config, presmoothed=True)
-            keep &= contrast_mask(inner, pol, config)
+            pred = None
+            if light is not None and config.inner_edge_contrast in ("model", "either"):
+                pred = predicted_contrast(render, uv + off, nrm, light, albedo, config)
+            keep &= contrast_mask(inner, pol, config, pred)
             pol = pol[keep]
             c = _Contours(link=np.asarray(contours.link)[keep],
                           local=np.asarray(contours.local)[keep],
