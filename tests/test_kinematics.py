@@ -5,6 +5,7 @@ import pytest
 
 from handtrack.kinematics import (
     forward_kinematics,
+    hand_length,
     keypoints3d,
     left_jacobian_so3,
     point_jacobian,
@@ -150,3 +151,18 @@ def test_fk_rejects_a_wrong_pose_length():
     model = HandModel.default()
     with pytest.raises(ValueError, match="26"):
         forward_kinematics(model, np.zeros(25))
+
+
+def test_hand_length_is_the_wrist_to_the_middle_tip_and_scales(model):
+    """194 mm for the default hand (ANSUR's male mean, the default shape's source); the
+    whole shape scaled by c is c times as long, one part longer only adds to it."""
+    assert hand_length(model) == pytest.approx(194.0, abs=0.5)
+    assert hand_length(model, 1.1 * default_shape()) == pytest.approx(1.1 * hand_length(model))
+    longer = default_shape()
+    longer[model.part_names.index("middle_proximal"), 1] = 1.2  # its length, 45 mm
+    assert hand_length(model, longer) == pytest.approx(hand_length(model) + 9.0, abs=0.5)
+    longer = default_shape()
+    longer[model.part_names.index("ring_proximal"), 1] = 1.2  # not on the way
+    assert hand_length(model, longer) == pytest.approx(hand_length(model))
+    k = keypoints3d(model, np.zeros(N_DOF))
+    assert hand_length(model) == pytest.approx(np.linalg.norm(k[12] - k[0]))

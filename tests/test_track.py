@@ -18,6 +18,7 @@ from handtrack.io import (
     read_poses,
     write_init,
 )
+from handtrack.kinematics import hand_length
 from handtrack.metrics import evaluate
 from handtrack.model import HandModel
 from handtrack.pipeline import track_sequence
@@ -175,6 +176,8 @@ def test_config_rejects_bad_values():
         TrackerConfig(hidden_px=-1)
     with pytest.raises(ValueError, match="palm_flex_rad"):
         TrackerConfig(palm_flex_rad=-0.1)
+    with pytest.raises(ValueError, match="hand_length_mm"):
+        TrackerConfig(hand_length_mm=50.0)
 
 
 @pytest.fixture(scope="module")
@@ -255,6 +258,38 @@ def test_the_palm_length_refinement_finds_the_depth(wrong_shape):
     start, end = length[True]
     assert (end - start) / (true_length - start) > 0.3  # toward the truth (measured 0.44)
     assert err[True] < 0.8 * err[False]
+
+
+def test_a_given_hand_length_sets_the_size_not_the_image(wrong_shape):
+    """The hand's length given: the start is the same fit scaled about the camera (same
+    pixels, every point ``c`` times as far), every refined shape keeps the length, and the
+    3D error over 8 frames falls (measured 8.6 -> 6.0 mm on this sequence)."""
+    seq = wrong_shape
+    cam, init = read_camera(seq / "camera.json"), read_init(seq / "init.json")
+    gt = read_poses(seq / "groundtruth.json")
+    model = HandModel.default(init.handedness)
+    length = hand_length(model, gt.shape)
+    image = _first_frames(seq, 1)[0]
+    fits = {}
+    for given in (None, length):
+        tracker = Tracker(model, cam, TrackerConfig(hand_length_mm=given))
+        fit = tracker.initialise(image, init.keypoints2d)
+        fits[given] = tracker.result(0, fit.q), hand_length(model, tracker.shape)
+    (free, free_length), (scaled, scaled_length) = fits[None], fits[length]
+    assert scaled_length == pytest.approx(length, rel=1e-9)
+    np.testing.assert_allclose(scaled.joints2d, free.joints2d, atol=1e-6)
+    np.testing.assert_allclose(scaled.joints3d, free.joints3d * length / free_length, rtol=1e-9)
+    err = {}
+    for given in (None, length):
+        out = track_sequence(seq / "frames", cam, init, TrackerConfig(hand_length_mm=given),
+                             max_frames=8)  # fmt: skip
+        if given is not None:
+            for r in out.results:
+                assert hand_length(model, r.shape) == pytest.approx(length, rel=1e-6)
+        n = len(out.results)
+        err[given] = evaluate(out.poses.joints3d, gt.joints3d[:n], out.poses.joints2d,
+                              gt.joints2d[:n]).mpjpe_mm  # fmt: skip
+    assert err[length] < 0.8 * err[None]
 
 
 def test_the_palm_length_is_held_once_a_finger_bends(wrong_shape):
@@ -364,6 +399,18 @@ def test_track_command_writes_poses_and_overlay(seq, tmp_path, cli, capsys):
     assert b"Traceback" not in err
 
 
+def test_track_hand_length_sets_the_size(seq, tmp_path, cli, capsys):
+    out = tmp_path / "run"
+    argv = ["track", seq / "frames", "--camera", seq / "camera.json", "--init",
+            seq / "init.json", "--out", out, "--max-frames", "3", "--hand-length", "180"]
+    capsys.readouterr()
+    assert cli(argv) == 0
+    assert "hand length 180.0 mm (given)" in capsys.readouterr().out
+    poses = read_poses(out / "poses.json")
+    model = HandModel.default(read_init(seq / "init.json").handedness)
+    assert hand_length(model, poses.shape) == pytest.approx(180.0, rel=1e-6)
+
+
 def test_track_no_refine_palm_length_keeps_the_measured_palm(seq, tmp_path, cli):
     init = read_init(seq / "init.json")
     start = Tracker(HandModel.default(init.handedness), read_camera(seq / "camera.json"))
@@ -412,6 +459,8 @@ def test_track_refuses_to_overwrite(seq, tmp_path, cli):
         ({"extra": ["--refine-frames", "-1"]}, ["refine-frames"]),
         ({"extra": ["--max-frames", "0"]}, ["max-frames"]),
         ({"extra": ["--dynamics", "third"]}, ["dynamics"]),
+        ({"extra": ["--hand-length", "50"]}, ["--hand-length", "[100, 300]"]),
+        ({"extra": ["--hand-length", "nan"]}, ["--hand-length"]),
     ],
 )
 def test_track_bad_input_is_one_line(seq, tmp_path, cli, change, fragments):

@@ -22,6 +22,7 @@ from .model import N_DOF, N_GLOBAL, N_JOINTS, N_LINKS, N_PARTS, HandModel, defau
 __all__ = [
     "LinkFrames",
     "forward_kinematics",
+    "hand_length",
     "keypoints3d",
     "left_jacobian_so3",
     "point_jacobian",
@@ -189,6 +190,18 @@ def keypoints3d(model: HandModel, q: np.ndarray, shape: np.ndarray | None = None
     """The 21 keypoints (MediaPipe order) in the world frame, shape (21, 3), mm."""
     frames = forward_kinematics(model, q, shape)
     return points_world(frames, model.keypoint_link, model.keypoint_local)
+
+
+def hand_length(model: HandModel, shape: np.ndarray | None = None) -> float:
+    """The hand's length: its wrist keypoint to the middle fingertip, the hand flat, mm.
+
+    The anthropometric hand length (wrist crease to the tip of the middle finger, the
+    hand straight, as measured with a ruler); 194 mm for the default shape. Every
+    length of the model scales with its shape factors, so ``c * shape`` is ``c`` times
+    as long.
+    """
+    k = keypoints3d(model, np.zeros(N_DOF), shape)
+    return float(np.linalg.norm(k[12] - k[0]))
 
 
 def point_jacobian(

@@ -11,6 +11,8 @@ from pathlib import Path
 from .cues.config import INNER_EDGE_CONTRAST
 from .errors import InputError
 from .io import read_camera, read_init
+from .kinematics import hand_length
+from .model import HandModel
 from .pipeline import stderr_progress, track_sequence
 from .tracker import CUE_NAMES, DEFAULT_CUES, TRACKING_CUES, TrackerConfig
 
@@ -73,6 +75,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "under the fitted light; 'image', from the last frame's "
                              "contrast; 'either'; 'off', always "
                              f"(default {TRACKING_CUES.inner_edge_contrast})")
+    parser.add_argument("--hand-length", type=float, default=None, metavar="MM",
+                        help="the hand's length in mm, wrist crease to the tip of the middle "
+                             "finger, hand flat: sets the size (and so the distance) one "
+                             "camera cannot see (default: the average hand's size)")
     parser.add_argument("--rounded-tips", action=argparse.BooleanOptionalAction, default=True,
                         help="model the fingertips rounded (default on; --no-rounded-tips: "
                              "the paper's flat-ended cylinders)")
@@ -102,6 +108,10 @@ def run(args: argparse.Namespace) -> int:
             raise InputError(target, "is a folder, not a file to overwrite")
     if args.fps is not None and not (math.isfinite(args.fps) and 1.0 <= args.fps <= 1000.0):
         raise InputError("--fps", f"must be a frame rate in [1, 1000], got {args.fps}")
+    if args.hand_length is not None and not (math.isfinite(args.hand_length)
+                                             and 100.0 <= args.hand_length <= 300.0):
+        raise InputError("--hand-length", f"must be a hand's length in [100, 300] mm, "
+                                          f"got {args.hand_length}")  # fmt: skip
     camera = read_camera(args.camera)
     init = read_init(args.init)
     from .io import open_frames
@@ -112,7 +122,7 @@ def run(args: argparse.Namespace) -> int:
                            dynamics=args.dynamics, fps=fps,
                            init_shape=args.init_shape,
                            refine_palm_length=args.refine_palm_length,
-                           rounded_tips=args.rounded_tips,
+                           rounded_tips=args.rounded_tips, hand_length_mm=args.hand_length,
                            cue=replace(TRACKING_CUES,
                                        inner_edge_contrast=args.inner_edge_contrast))  # fmt: skip
     if not args.quiet:
@@ -138,7 +148,10 @@ def run(args: argparse.Namespace) -> int:
               f"{result.init_shape}")
         print(f"speed: {result.fps:.1f} fps after the initial fit (ms per frame: {stages})")
         refined = min(args.refine_frames, len(result.results) - 1)
+        length = hand_length(HandModel.default(init.handedness), shape)
+        size = "given" if args.hand_length is not None else "from the average hand's size"
         print(f"shape: scale factors {shape.min():.3f} .. {shape.max():.3f} "
-              f"(mean {shape.mean():.3f}) after {refined} frames of refinement")
+              f"(mean {shape.mean():.3f}) after {refined} frames of refinement; "
+              f"hand length {length:.1f} mm ({size})")
         print(f"wrote {out / 'poses.json'} and {out / 'overlay.mp4'}")
     return 0

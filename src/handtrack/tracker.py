@@ -70,6 +70,7 @@ from .dynamics import DynamicsConfig, DynState, HandDynamics
 from .fit import FitError, FitResult, fit_keypoints, fit_open_hand
 from .kinematics import (
     forward_kinematics,
+    hand_length,
     keypoints3d,
     points_world,
     shape_jacobian,
@@ -210,6 +211,14 @@ class TrackerConfig:
         The run-away guard (:meth:`Tracker._plausible`): a frame whose wrist depth
         changes by more than this fraction of itself, or whose keypoints move on average
         by more than this many hand sizes in the image, is rejected.
+    hand_length_mm : float or None
+        The hand's length measured by the user (wrist crease to the tip of the middle
+        finger, the hand flat: :func:`handtrack.kinematics.hand_length`), mm. One camera
+        sees the hand's proportions, not its size, which otherwise comes from the average
+        hand's (the prior of ``shape_sigma``): a hand 5 % longer than the model takes is
+        seen 5 % too near, about 20 mm at 400 mm. Given, the start and every refinement
+        step scale the whole hand and its distance to this length (the image does not
+        change), so that the refinement moves the proportions only. None: the prior.
     fixed_size : bool
         Hold the mean of the refined factors fixed (the scale gauge exactly): only the
         proportions change. On the sequence rendered with the model and a known 10 %
@@ -259,6 +268,7 @@ class TrackerConfig:
     refine_palm_length: bool = True
     rounded_tips: bool = True
     palm_flex_rad: float = 0.1
+    hand_length_mm: float | None = None
     fixed_size: bool = False
     shape_sigma: float = 0.1
     shape_bounds: tuple = (0.7, 1.4)
@@ -302,6 +312,8 @@ class TrackerConfig:
             raise ValueError(f"coarse_min_score must be in [-1, 1], got {self.coarse_min_score}")
         if self.hidden_px < 0:
             raise ValueError(f"hidden_px must be >= 0, got {self.hidden_px}")
+        if self.hand_length_mm is not None and not 100.0 <= self.hand_length_mm <= 300.0:
+            raise ValueError(f"hand_length_mm must be in [100, 300] mm, got {self.hand_length_mm}")
         if self.click_sigma_px <= 0:
             raise ValueError(f"click_sigma_px must be > 0, got {self.click_sigma_px}")
         if not self.refine_axes or set(self.refine_axes) - {"width", "length", "thickness"}:
@@ -527,6 +539,8 @@ class Tracker:
             sigma = np.minimum(fit.shape_sigma.ravel(), self.config.shape_sigma)
             self._shape_info = np.diag(np.where(self._refined(), 1.0 / sigma**2, 1e12))
             self._shape_mean = self.shape.ravel().copy()
+        if self.config.hand_length_mm is not None:
+            fit = replace(fit, q=self._to_hand_length(fit.q), shape=self.shape.copy())
         self._q_start = None  # the pose of the first refined frame (palm_flex_rad)
         gray = self._to_gray(image)
         self._learn_skin(fit.q)
@@ -931,6 +945,25 @@ class Tracker:
                 rw = huber_weights(A @ (state.q - q) - b, w, self.config.cue.huber_k)
         return state
 
+    def _to_hand_length(self, q: np.ndarray) -> np.ndarray:
+        """Scale the shape to ``hand_length_mm`` and the pose ``q`` with it, about the camera.
+
+        The hand ``c`` times as large and ``c`` times as far projects to the same image;
+        the refinement's prior scales with it. Returns the scaled pose.
+        """
+        c = self.config.hand_length_mm / hand_length(self.model, self.shape)
+        self.shape = self.shape * c
+        self.dyn.set_shape(self.shape)
+        self._shape_mean = self._shape_mean * c
+        if self._shape_info is not None:
+            held = np.diag(self._shape_info) >= 1e12
+            self._shape_info = self._shape_info / c**2
+            self._shape_info[held, held] = 1e12
+        centre = self.camera.T_c  # the camera centre, world frame
+        q = np.array(q, float)
+        q[:3] = centre + c * (q[:3] - centre)
+        return q
+
     # ------------------------------------------------------------------ Sec. 6
     def _refined(self) -> np.ndarray:
         """Which of the 48 shape factors (part-major, width/length/thickness) Sec. 6 refines."""
@@ -1061,7 +1094,10 @@ class Tracker:
         self._shape_mean = new_s
         self.shape = new_s.reshape(N_PARTS, 3)
         self.dyn.set_shape(self.shape)
-        return self.model.clip(q + x[:N_DOF])
+        q_new = self.model.clip(q + x[:N_DOF])
+        if cfg.hand_length_mm is not None:  # a longer palm: the same length, the hand nearer
+            q_new = self._to_hand_length(q_new)
+        return q_new
 
     # ------------------------------------------------------------------ a sequence
     def track(

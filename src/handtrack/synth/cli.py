@@ -7,6 +7,7 @@ import re
 import sys
 import time
 
+from ..kinematics import hand_length
 from .images import BACKGROUNDS, LIGHTS
 from .scenarios import DEFAULT_FRAMES, SCENARIOS
 from .sequence import SynthConfig, synthesize, write_sequence
@@ -119,6 +120,7 @@ def run(args: argparse.Namespace) -> int:
         print(
             f"wrote {len(seq)} frames of {config.scenario} ({width}x{height}, seed {config.seed}, "
             f"shape error {config.shape_error:g}) to {out} in {elapsed:.1f} s "
-            f"({1000 * elapsed / len(seq):.0f} ms/frame)"
+            f"({1000 * elapsed / len(seq):.0f} ms/frame); the hand's length is "
+            f"{hand_length(seq.model, seq.true_shape):.1f} mm (handtrack track --hand-length)"
         )
     return 0
