@@ -4,6 +4,7 @@ No timing is asserted (speed is what the benchmark prints, never a test).
 """
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -22,6 +23,7 @@ from handtrack.bench import (
 from handtrack.bench.report import json_ready, markdown_table
 from handtrack.cli import main
 from handtrack.datasets import find_ti1k, ti1k_clips
+from handtrack.kinematics import hand_length
 from handtrack.synth import SCENARIOS
 
 TI1K = find_ti1k()
@@ -29,8 +31,12 @@ TI1K = find_ti1k()
 
 def test_full_matrix_covers_every_factor_once():
     specs = full_matrix()
-    assert len(specs) == len(SCENARIOS) * 2 * len(CUE_SETS) * 2 * 2
+    # 16 settings, and the default given the true hand's length
+    assert len(specs) == len(SCENARIOS) * 2 * (len(CUE_SETS) * 2 * 2 + 1)
     assert len(set(specs)) == len(specs)
+    given = [s for s in specs if s.hand_length]
+    assert len(given) == len(SCENARIOS) * 2
+    assert {s.setting for s in given} == {"edges+flow+shading+silhouette, refine, 2nd, hand length"}
     assert {s.light for s in specs} == {"top", "side"}
     assert {tuple(s.cues) for s in specs} == set(CUE_SETS)
     assert {(s.refine, s.dynamics) for s in specs} == {
@@ -44,11 +50,31 @@ def test_quick_matrix_compares_the_cue_sets_and_both_ablations():
     assert {"+".join(c) + ", refine, 2nd" for c in CUE_SETS} <= settings
     assert "edges+flow+shading+silhouette, no refine, 2nd" in settings
     assert "edges+flow+shading+silhouette, refine, 1st" in settings
+    assert "edges+flow+shading+silhouette, refine, 2nd, hand length" in settings
 
 
-def test_short_matrix_is_six_settings_of_every_sequence():
+def test_a_hand_length_run_gives_the_tracker_the_true_length(tmp_path, monkeypatch):
+    import handtrack.bench.suite as suite
+
+    seen = []
+    track = suite.track_sequence
+
+    def spy(frames, camera, init, config, **kwargs):
+        seen.append(config.hand_length_mm)
+        return track(frames, camera, init, config, **kwargs)
+
+    monkeypatch.setattr(suite, "track_sequence", spy)
+    cache = SequenceCache(tmp_path / "seq")
+    spec = RunSpec("rotate-flex", "side", frames=3, size=(160, 120))
+    given, free = run_suite([replace(spec, hand_length=True), spec], cache, warmup=False)
+    seq, _ = cache.get(spec.synth_config())
+    assert seen == [pytest.approx(hand_length(seq.model, seq.true_shape)), None]
+    assert given.error is None and free.error is None
+
+
+def test_short_matrix_is_seven_settings_of_every_sequence():
     specs = short_matrix(seeds=(0, 1))
-    assert len(specs) == len(SCENARIOS) * 2 * 2 * 6 and len(set(specs)) == len(specs)
+    assert len(specs) == len(SCENARIOS) * 2 * 2 * 7 and len(set(specs)) == len(specs)
     full = set(full_matrix(seeds=(0, 1)))
     assert set(specs) <= full  # the same runs as the full matrix's, fewer of them
     assert {s.setting for s in specs} == {s.setting for s in quick_matrix()}
@@ -139,7 +165,7 @@ def test_bench_command_writes_json_and_markdown(tmp_path, capsys, restore_thread
     assert data["meta"]["threads"]["opencv"] == 1
     assert data["meta"]["machine"]["cores"] >= 1
     runs = data["suite"]["runs"]
-    assert len(runs) == len(CUE_SETS) + 2  # the cue sets, no refinement, first order
+    assert len(runs) == len(CUE_SETS) + 3  # the cue sets, no refinement, 1st order, hand length
     ev = runs[0]["evaluation"]
     for key in ("mpjpe_mm", "mpjpe_rr_mm", "err2d_px", "pck_auc", "jitter", "lost_frames",
                 "per_joint_mm", "per_frame_mm"):  # fmt: skip

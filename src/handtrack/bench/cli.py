@@ -301,7 +301,7 @@ def _plots(folder: Path, results, resolution, length, real, log) -> list[Path]:
         figs.append(P.plot_error_per_frame(ok, folder / "error_per_frame.png"))
         figs.append(P.plot_per_joint(ok, folder / "per_joint.png"))
         full = [r for r in ok if r.spec.refine and r.spec.dynamics == "second"
-                and tuple(r.spec.cues) == CUE_SETS[-1]]  # fmt: skip
+                and tuple(r.spec.cues) == CUE_SETS[-1] and not r.spec.hand_length]  # fmt: skip
         for scenario in ("rotate-flex", "flex-occlude"):
             pick = [r for r in full if r.spec.scenario == scenario and r.spec.light == "side"]
             if pick:

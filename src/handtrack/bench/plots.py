@@ -55,7 +55,7 @@ def _save(fig, path: Path) -> Path:
 def _headline(results: list[RunResult]) -> list[RunResult]:
     """Runs with refinement and second-order dynamics (the cue-set comparison)."""
     sel = [r for r in results if r.spec.refine and r.spec.dynamics == "second"
-           and r.evaluation is not None]  # fmt: skip
+           and not r.spec.hand_length and r.evaluation is not None]  # fmt: skip
     return sel or [r for r in results if r.evaluation is not None]
 
 

@@ -240,7 +240,7 @@ ERROR_PARTS_NOTE = (
 
 
 def _headline(spec: RunSpec) -> bool:
-    return spec.refine and spec.dynamics == "second"
+    return spec.refine and spec.dynamics == "second" and not spec.hand_length
 
 
 def suite_sections(results: list[RunResult]) -> list[tuple[str, str]]:

@@ -45,6 +45,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ..io import FrameSource, open_frames
+from ..kinematics import hand_length
 from ..metrics import Evaluation, evaluate
 from ..pipeline import TrackRun, track_sequence
 from ..synth import SCENARIOS, SynthConfig, SyntheticSequence, synthesize, write_sequence
@@ -110,6 +111,9 @@ class RunSpec:
         Image (width, height), px.
     shape_error : float
         Fraction by which the true hand differs from the model (SynthConfig).
+    hand_length : bool
+        Give the tracker the true hand's length (``--hand-length``: what a user measures
+        with a ruler), which fixes the size one camera cannot see.
     """
 
     scenario: str
@@ -121,6 +125,7 @@ class RunSpec:
     frames: int | None = None
     size: tuple = (640, 480)
     shape_error: float = 0.1
+    hand_length: bool = False
 
     def synth_config(self) -> SynthConfig:
         """The sequence's :class:`SynthConfig` (every other option at its default)."""
@@ -139,7 +144,8 @@ class RunSpec:
     def setting(self) -> str:
         """The tracker setting, e.g. ``"edges+flow+shading, refine, 2nd"``."""
         order = "2nd" if self.dynamics == "second" else "1st"
-        return f"{'+'.join(self.cues)}, {'refine' if self.refine else 'no refine'}, {order}"
+        length = ", hand length" if self.hand_length else ""
+        return f"{'+'.join(self.cues)}, {'refine' if self.refine else 'no refine'}, {order}{length}"
 
     @property
     def sequence(self) -> str:
@@ -161,11 +167,17 @@ def full_matrix(
     frames: int | None = None,
     size: tuple = (640, 480),
 ) -> list[RunSpec]:
-    """Every scenario x light x seed x cue set x refinement x dynamics order."""
+    """Every scenario x light x seed x cue set x refinement x dynamics order (16 settings).
+
+    And a seventeenth: the default given the true hand's length (:attr:`RunSpec.hand_length`).
+    """
     return [
         RunSpec(sc, li, cues, refine, dyn, seed, frames, tuple(size))
         for sc in scenarios for li in lights for seed in seeds for cues in CUE_SETS
         for refine in (True, False) for dyn in ("second", "first")
+    ] + [
+        RunSpec(sc, li, seed=seed, frames=frames, size=tuple(size), hand_length=True)
+        for sc in scenarios for li in lights for seed in seeds
     ]  # fmt: skip
 
 
@@ -176,11 +188,11 @@ def short_matrix(
     frames: int | None = None,
     size: tuple = (640, 480),
 ) -> list[RunSpec]:
-    """Every sequence of the full matrix, with 6 of its 16 settings (``--matrix short``).
+    """Every sequence of the full matrix, with 7 of its 17 settings (``--matrix short``).
 
-    Each cue set with refinement and second-order dynamics, and the default cues without
-    refinement and with first-order dynamics: what the cues, the refinement and the
-    dynamics order each change, at three eighths of the full matrix's runs.
+    Each cue set with refinement and second-order dynamics, the default cues without
+    refinement and with first-order dynamics, and the default given the true hand's length:
+    what the cues, the refinement, the dynamics order and the size prior each change.
     """
     out = []
     for sc in scenarios:
@@ -188,7 +200,8 @@ def short_matrix(
             for seed in seeds:
                 base = RunSpec(sc, li, seed=seed, frames=frames, size=tuple(size))
                 out += [replace(base, cues=c) for c in CUE_SETS]
-                out += [replace(base, refine=False), replace(base, dynamics="first")]
+                out += [replace(base, refine=False), replace(base, dynamics="first"),
+                        replace(base, hand_length=True)]  # fmt: skip
     return out
 
 
@@ -196,14 +209,15 @@ def quick_matrix(frames: int = 24, size: tuple = (320, 240)) -> list[RunSpec]:
     """The ``--quick`` subset.
 
     rotate-flex and flex-occlude under the side light: the cue sets with
-    refinement and second-order dynamics, plus every cue without refinement and every
-    cue with first-order dynamics.
+    refinement and second-order dynamics, plus every cue without refinement, every
+    cue with first-order dynamics and every cue given the true hand's length.
     """
     specs = []
     for sc in ("rotate-flex", "flex-occlude"):
         base = RunSpec(sc, "side", frames=frames, size=tuple(size))
         specs += [replace(base, cues=c) for c in CUE_SETS]
-        specs += [replace(base, refine=False), replace(base, dynamics="first")]
+        specs += [replace(base, refine=False), replace(base, dynamics="first"),
+                  replace(base, hand_length=True)]  # fmt: skip
     return specs
 
 
@@ -399,7 +413,10 @@ def run_one(spec: RunSpec, cache: SequenceCache, base: TrackerConfig | None = No
     seq, folder = cache.get(spec.synth_config())
     frames = TimedFrames(open_frames(folder / "frames"))
     try:
-        run = track_sequence(frames, seq.camera, seq.init, spec.tracker_config(base))
+        config = spec.tracker_config(base)
+        if spec.hand_length:
+            config = replace(config, hand_length_mm=hand_length(seq.model, seq.true_shape))
+        run = track_sequence(frames, seq.camera, seq.init, config)
     except Exception as err:  # noqa: BLE001 - a benchmark reports a failed run and goes on
         at = frames.read_ms[-1][0] if frames.read_ms else None
         return RunResult(spec, None, error=describe_error(err), frames=len(seq), failed_at=at)
