@@ -35,6 +35,17 @@ __all__ = [
 _EPS = np.finfo(float).eps
 
 
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a x b`` over the last axis (broadcasting).
+
+    Written out because ``np.cross`` spends ~18 us per call moving axes: the tracker
+    takes hundreds of cross products of single vectors and small stacks a frame.
+    """
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], -1)
+
+
 def skew(v: np.ndarray) -> np.ndarray:
     """Cross-product matrices ``[v]x`` of vectors ``v`` (shape (..., 3)) -> (..., 3, 3)."""
     v = np.asarray(v, float)
@@ -224,7 +235,7 @@ def point_jacobian(
     J[:, :, :3] = np.eye(3)
     J[:, :, 3:6] = -skew(x - frames.translation) @ left_jacobian_so3(frames.rotvec)
     anc = model.ancestors[links]  # (N, 20)
-    cols = np.cross(frames.joint_axis[None, :, :], x[:, None, :] - frames.joint_origin[None])
+    cols = cross(frames.joint_axis[None, :, :], x[:, None, :] - frames.joint_origin[None])
     J[:, :, N_GLOBAL:] = np.transpose(cols * anc[..., None], (0, 2, 1))
     return J
 

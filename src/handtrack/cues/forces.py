@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..camera import Camera
-from ..kinematics import LinkFrames, left_jacobian_so3, points_world
+from ..kinematics import LinkFrames, cross, left_jacobian_so3, points_world
 from ..model import N_DOF, N_GLOBAL, N_LINKS, HandModel
 from .config import CueConfig
 
@@ -205,13 +205,6 @@ def ancestor_table(model: HandModel) -> np.ndarray:
         table[link, : len(js)] = js
     _TABLES[id(model)] = (model, table)
     return table
-
-
-def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``a x b`` over the last axis (broadcasting), faster than ``np.cross`` for small stacks."""
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], -1)
 
 
 def projected_jacobian(

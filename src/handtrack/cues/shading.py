@@ -28,13 +28,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..camera import Camera
-from ..kinematics import LinkFrames, left_jacobian_so3, skew
+from ..kinematics import LinkFrames, cross, left_jacobian_so3, skew
 from ..model import N_DOF, N_GLOBAL, HandModel
 from ..render import Light, lambertian_intensity, lambertian_jacobian
 from ._image import as_float, sample_bilinear, smoothed
 from .config import CueConfig
 from .flow import InteriorPoints, interior_points
-from .forces import Rows, ancestor_table, cross, projected_rows
+from .forces import Rows, ancestor_table, projected_rows
 
 __all__ = [
     "LightEstimate",

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..camera import Camera
-from ..kinematics import LinkFrames
+from ..kinematics import LinkFrames, cross
 from ..model import HandModel
 from .primitives import model_primitives
 from .raycast import RenderResult, camera_poses, nearest_pixels
@@ -136,9 +136,9 @@ def _sphere(i, eye, q, r, sc, pcs: _Pieces, cap=None):
     if dist <= r:
         return
     vh = v / dist
-    e1 = np.cross(vh, _I3[np.argmin(np.abs(vh))])
+    e1 = cross(vh, _I3[np.argmin(np.abs(vh))])
     e1 /= np.linalg.norm(e1)
-    e2 = np.cross(vh, e1)
+    e2 = cross(vh, e1)
     cos_a = r / dist
     sin_a = np.sqrt(1 - cos_a * cos_a)
     if cap is None:
