@@ -173,6 +173,9 @@ def test_contrast_mask_keeps_the_background_contours():
     either = CueConfig(inner_edge_contrast="either")
     np.testing.assert_array_equal(contrast_mask(inner, pol, either, np.array([0.5, 0, 0, 0])),
                                   [True, True, True, True])  # fmt: skip
+    # where the model cannot tell (NaN), the image decides
+    np.testing.assert_array_equal(contrast_mask(inner, pol, either, np.array([np.nan] * 4)),
+                                  [False, True, True, True])  # fmt: skip
     assert contrast_mask(inner, pol, model, None).all()  # no light: all kept
 
 

@@ -292,6 +292,45 @@ def test_a_given_hand_length_sets_the_size_not_the_image(wrong_shape):
     assert err[length] < 0.8 * err[None]
 
 
+def test_the_hand_length_scales_about_a_posed_camera():
+    """With extrinsics the scaling is about the camera's centre, not the world's origin: the
+    image stays, the camera-frame keypoints scale."""
+    from scipy.spatial.transform import Rotation
+
+    from handtrack.camera import Camera
+
+    model = HandModel.default("right")
+    turn = Rotation.from_rotvec([0.2, -0.3, 0.1]).as_matrix()
+    cam = replace(Camera.from_fov(640, 480, 60), R=turn, t=np.array([30.0, -20.0, 50.0]))
+    tracker = Tracker(model, cam, TrackerConfig(hand_length_mm=170.0))
+    q = model.rest_pose(translation=cam.T_c + cam.R.T @ [0.0, 0.0, 400.0], rotvec=(3.0, 0.2, 0.0))
+    before = tracker.result(0, q)
+    q2 = tracker._to_hand_length(q)
+    after = tracker.result(0, q2)
+    assert hand_length(model, tracker.shape) == pytest.approx(170.0)
+    np.testing.assert_allclose(after.joints2d, before.joints2d, atol=1e-9)
+    c = 170.0 / hand_length(model)
+    np.testing.assert_allclose(after.joints3d, before.joints3d * c, rtol=1e-9, atol=1e-9)
+
+
+@pytest.mark.parametrize("length", [120.0, 280.0])
+def test_a_hand_far_from_the_average_keeps_its_proportions(wrong_shape, length):
+    """The factors' bounds hold the proportions, not the size: a child's or a large hand is
+    the default scaled, its refined factors free within the scaled bounds."""
+    seq = wrong_shape
+    cam, init = read_camera(seq / "camera.json"), read_init(seq / "init.json")
+    model = HandModel.default(init.handedness)
+    out = track_sequence(seq / "frames", cam, init, TrackerConfig(hand_length_mm=length),
+                         max_frames=4)  # fmt: skip
+    free = track_sequence(seq / "frames", cam, init, max_frames=4)
+    k = length / hand_length(model)
+    for r, f in zip(out.results, free.results, strict=True):
+        assert hand_length(model, r.shape) == pytest.approx(length, rel=1e-6)
+        ratio = r.shape / f.shape / k  # the proportions: as without the length, to a few %
+        assert np.abs(ratio - ratio.mean()).max() < 0.05
+        assert np.linalg.norm(r.joints2d - f.joints2d, axis=1).mean() < 2.0  # the same image
+
+
 def test_the_palm_length_is_held_once_a_finger_bends(wrong_shape):
     """palm_flex_rad=0: any bend after frame 1 holds the palm's length; the widths go on."""
     seq = wrong_shape
@@ -583,7 +622,7 @@ def test_track_inner_edge_contrast_flag_sets_the_cue(seq, tmp_path, cli):
 
     cam, init = read_camera(seq / "camera.json"), read_init(seq / "init.json")
     q = {}
-    for mode in ("off", "image"):
+    for mode in ("off", "image", "model"):
         out = tmp_path / mode
         assert cli(["track", seq / "frames", "--camera", seq / "camera.json", "--init",
                     seq / "init.json", "--out", out, "--max-frames", "3",
@@ -593,6 +632,7 @@ def test_track_inner_edge_contrast_flag_sets_the_cue(seq, tmp_path, cli):
         ref = track_sequence(seq / "frames", cam, init, config, max_frames=3).poses.q
         np.testing.assert_allclose(q[mode], ref, atol=1e-9)
     assert np.abs(q["image"] - q["off"]).max() > 1e-6  # the check drops some of its contours
+    assert np.abs(q["model"] - q["off"]).max() > 1e-6
     cli.one_line_error(["track", seq / "frames", "--camera", seq / "camera.json", "--init",
                         seq / "init.json", "--out", tmp_path / "x", "--inner-edge-contrast",
                         "sometimes"], "inner-edge-contrast")  # fmt: skip

@@ -540,7 +540,10 @@ class Tracker:
             self._shape_info = np.diag(np.where(self._refined(), 1.0 / sigma**2, 1e12))
             self._shape_mean = self.shape.ravel().copy()
         if self.config.hand_length_mm is not None:
-            fit = replace(fit, q=self._to_hand_length(fit.q), shape=self.shape.copy())
+            c = self.config.hand_length_mm / hand_length(self.model, self.shape)
+            sigma = None if fit.shape_sigma is None else fit.shape_sigma * c
+            fit = replace(fit, q=self._to_hand_length(fit.q), shape=self.shape.copy(),
+                          shape_sigma=sigma)  # fmt: skip
         self._q_start = None  # the pose of the first refined frame (palm_flex_rad)
         gray = self._to_gray(image)
         self._learn_skin(fit.q)
@@ -955,10 +958,12 @@ class Tracker:
         self.shape = self.shape * c
         self.dyn.set_shape(self.shape)
         self._shape_mean = self._shape_mean * c
-        if self._shape_info is not None:
-            held = np.diag(self._shape_info) >= 1e12
-            self._shape_info = self._shape_info / c**2
-            self._shape_info[held, held] = 1e12
+        if self._shape_info is None:  # the average hand's spread, in the scaled units
+            self._shape_info = np.diag(np.where(self._refined(),
+                                                1.0 / self.config.shape_sigma**2, 1e12))
+        held = np.diag(self._shape_info) >= 1e12
+        self._shape_info = self._shape_info / c**2
+        self._shape_info[held, held] = 1e12
         centre = self.camera.T_c  # the camera centre, world frame
         q = np.array(q, float)
         q[:3] = centre + c * (q[:3] - centre)
@@ -1080,6 +1085,8 @@ class Tracker:
             if r < cfg.irls_iters:
                 rw = huber_weights(A @ x - b, w, cc.huber_k)
         lo, hi = cfg.shape_bounds
+        if cfg.hand_length_mm is not None:  # the bounds are on proportions: in scaled units
+            lo, hi = np.array([lo, hi]) * cfg.hand_length_mm / hand_length(self.model)
         ds = x[N_DOF:]
         if cfg.fixed_size:
             # the gauge exactly: proportions change, the mean refined factor does not
@@ -1093,10 +1100,10 @@ class Tracker:
         self._shape_info = H[N_DOF:, N_DOF:] - Hqs.T @ np.linalg.solve(Hqq, Hqs)
         self._shape_mean = new_s
         self.shape = new_s.reshape(N_PARTS, 3)
-        self.dyn.set_shape(self.shape)
         q_new = self.model.clip(q + x[:N_DOF])
         if cfg.hand_length_mm is not None:  # a longer palm: the same length, the hand nearer
-            q_new = self._to_hand_length(q_new)
+            return self._to_hand_length(q_new)
+        self.dyn.set_shape(self.shape)
         return q_new
 
     # ------------------------------------------------------------------ a sequence

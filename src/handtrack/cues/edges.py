@@ -250,13 +250,16 @@ def contrast_mask(inner: np.ndarray, polarity: np.ndarray | None, config: CueCon
     """
     mode = config.inner_edge_contrast
     img = None if polarity is None else np.asarray(polarity) != 0
-    mod = None if predicted is None else ~(np.asarray(predicted) < config.edge_polarity_min)
+    pred = None if predicted is None else np.asarray(predicted, float)
     if mode == "image":
         seen = img
     elif mode == "model":
-        seen = mod
+        seen = None if pred is None else ~(pred < config.edge_polarity_min)  # NaN: keep
     elif mode == "either":
-        seen = mod if img is None else img if mod is None else img | mod
+        if pred is None or img is None:
+            seen = img if pred is None else ~(pred < config.edge_polarity_min)
+        else:  # where the model cannot tell (NaN), the image decides
+            seen = img | (pred >= config.edge_polarity_min)
     else:
         seen = None
     if seen is None:
