@@ -959,8 +959,7 @@ class Tracker:
         self.dyn.set_shape(self.shape)
         self._shape_mean = self._shape_mean * c
         if self._shape_info is None:  # the average hand's spread, in the scaled units
-            self._shape_info = np.diag(np.where(self._refined(),
-                                                1.0 / self.config.shape_sigma**2, 1e12))
+            self._shape_info = self._average_shape_info()
         held = np.diag(self._shape_info) >= 1e12
         self._shape_info = self._shape_info / c**2
         self._shape_info[held, held] = 1e12
@@ -970,6 +969,13 @@ class Tracker:
         return q
 
     # ------------------------------------------------------------------ Sec. 6
+    def _average_shape_info(self) -> np.ndarray:
+        """The refinement's prior from the average hand (the precision of the 48 factors).
+
+        ``shape_sigma`` on every refined factor, the others frozen (1e12: no step).
+        """
+        return np.diag(np.where(self._refined(), 1.0 / self.config.shape_sigma**2, 1e12))
+
     def _refined(self) -> np.ndarray:
         """Which of the 48 shape factors (part-major, width/length/thickness) Sec. 6 refines."""
         axes = ("width", "length", "thickness")
@@ -1061,8 +1067,7 @@ class Tracker:
         n_s = N_PARTS * 3
         s = self.shape.ravel()
         if self._shape_info is None:
-            prec = np.where(self._refined(), 1.0 / cfg.shape_sigma**2, 1e12)  # frozen: no step
-            self._shape_info = np.diag(prec)
+            self._shape_info = self._average_shape_info()
         if self._q_start is None:
             # the reference of the fingers' bending: not the clicks' fit, whose flexions
             # the first frame's image corrects by more than a tenth of a radian
