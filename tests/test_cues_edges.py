@@ -4,9 +4,11 @@ from types import SimpleNamespace
 
 import cv2
 import numpy as np
+import pytest
 
 from handtrack.cues import CueConfig, contour_edge_forces, edge_forces, edge_map
 from handtrack.cues.edges import contrast_mask, predicted_contrast
+from handtrack.model import THUMB_PARTS, HandModel
 from handtrack.render import Light
 
 
@@ -177,6 +179,29 @@ def test_contrast_mask_keeps_the_background_contours():
     np.testing.assert_array_equal(contrast_mask(inner, pol, either, np.array([np.nan] * 4)),
                                   [False, True, True, True])  # fmt: skip
     assert contrast_mask(inner, pol, model, None).all()  # no light: all kept
+
+
+def test_the_thumb_scope_checks_only_the_thumbs_inner_contours():
+    """Two inner points without contrast, one on the thumb's proximal phalanx (part 1)
+    and one on the index's (part 4): with ``inner_edge_scope="thumb"`` only the thumb's
+    loses its search; the background point keeps it either way."""
+    inner = np.array([True, True, False])
+    pol = np.zeros(3)
+    part = np.array([THUMB_PARTS[0], 4, THUMB_PARTS[0]])
+    hand = CueConfig(inner_edge_contrast="image")
+    thumb = CueConfig(inner_edge_contrast="image", inner_edge_scope="thumb")
+    np.testing.assert_array_equal(contrast_mask(inner, pol, hand, part=part), [False, False, True])
+    np.testing.assert_array_equal(contrast_mask(inner, pol, thumb, part=part), [False, True, True])
+    # without the parts the scope cannot tell the thumb: every inner point is checked
+    np.testing.assert_array_equal(contrast_mask(inner, pol, thumb), [False, False, True])
+    with pytest.raises(ValueError, match="inner_edge_scope"):
+        CueConfig(inner_edge_scope="fingers")
+
+
+def test_the_thumb_parts_are_the_thumbs_phalanges():
+    names = HandModel.default().part_names
+    assert [names[p] for p in THUMB_PARTS] == [n for n in names if n.startswith("thumb")]
+    assert len(THUMB_PARTS) == 3
 
 
 def test_the_models_shading_predicts_the_contrast():

@@ -622,20 +622,24 @@ def test_track_inner_edge_contrast_flag_sets_the_cue(seq, tmp_path, cli):
 
     cam, init = read_camera(seq / "camera.json"), read_init(seq / "init.json")
     q = {}
-    for mode in ("off", "image", "model"):
-        out = tmp_path / mode
+    for mode, scope in (("off", "thumb"), ("image", "hand"), ("model", "hand"),
+                        ("either", "thumb")):
+        out = tmp_path / f"{mode}-{scope}"
         assert cli(["track", seq / "frames", "--camera", seq / "camera.json", "--init",
                     seq / "init.json", "--out", out, "--max-frames", "3",
-                    "--inner-edge-contrast", mode, "--quiet"]) == 0  # fmt: skip
+                    "--inner-edge-contrast", mode, "--inner-edge-scope", scope,
+                    "--quiet"]) == 0  # fmt: skip
         q[mode] = read_poses(out / "poses.json").q
-        config = TrackerConfig(cue=replace(TRACKING_CUES, inner_edge_contrast=mode))
+        config = TrackerConfig(cue=replace(TRACKING_CUES, inner_edge_contrast=mode,
+                                           inner_edge_scope=scope))  # fmt: skip
         ref = track_sequence(seq / "frames", cam, init, config, max_frames=3).poses.q
         np.testing.assert_allclose(q[mode], ref, atol=1e-9)
     assert np.abs(q["image"] - q["off"]).max() > 1e-6  # the check drops some of its contours
     assert np.abs(q["model"] - q["off"]).max() > 1e-6
-    cli.one_line_error(["track", seq / "frames", "--camera", seq / "camera.json", "--init",
-                        seq / "init.json", "--out", tmp_path / "x", "--inner-edge-contrast",
-                        "sometimes"], "inner-edge-contrast")  # fmt: skip
+    for flag in ("--inner-edge-contrast", "--inner-edge-scope"):
+        cli.one_line_error(["track", seq / "frames", "--camera", seq / "camera.json", "--init",
+                            seq / "init.json", "--out", tmp_path / "x", flag, "sometimes"],
+                           flag[2:])  # fmt: skip
 
 
 @pytest.mark.parametrize("search", [True, False])

@@ -27,6 +27,7 @@ __all__ = [
     "N_JOINTS",
     "N_LINKS",
     "N_PARTS",
+    "THUMB_PARTS",
     "HandModel",
     "default_shape",
 ]
@@ -49,6 +50,8 @@ N_DOF = N_GLOBAL + N_JOINTS
 N_LINKS = 21
 #: Parts with geometry (and shape parameters): the palm and 15 phalanges.
 N_PARTS = 16
+#: Part ids of the thumb's phalanges: part 0 is the palm, finger ``f`` has parts ``1 + 3 f`` on.
+THUMB_PARTS = (1, 2, 3)
 
 GLOBAL_DOF_NAMES = ("global_tx", "global_ty", "global_tz", "global_rx", "global_ry", "global_rz")
 _JOINT_DOF = {

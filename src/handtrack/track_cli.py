@@ -8,7 +8,7 @@ import math
 from dataclasses import replace
 from pathlib import Path
 
-from .cues.config import INNER_EDGE_CONTRAST
+from .cues.config import INNER_EDGE_CONTRAST, INNER_EDGE_SCOPE
 from .errors import InputError
 from .io import read_camera, read_init
 from .kinematics import hand_length
@@ -75,6 +75,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "under the fitted light; 'image', from the last frame's "
                              "contrast; 'either'; 'off', always "
                              f"(default {TRACKING_CUES.inner_edge_contrast})")
+    parser.add_argument("--inner-edge-scope", choices=INNER_EDGE_SCOPE,
+                        default=TRACKING_CUES.inner_edge_scope,
+                        help="whose inner contours --inner-edge-contrast checks: the thumb's, "
+                             "the finger that crosses the palm, or every part's (hand) "
+                             f"(default {TRACKING_CUES.inner_edge_scope})")
     parser.add_argument("--hand-length", type=float, default=None, metavar="MM",
                         help="the hand's length in mm, wrist crease to the tip of the middle "
                              "finger, hand flat: sets the size (and so the distance) one "
@@ -124,7 +129,8 @@ def run(args: argparse.Namespace) -> int:
                            refine_palm_length=args.refine_palm_length,
                            rounded_tips=args.rounded_tips, hand_length_mm=args.hand_length,
                            cue=replace(TRACKING_CUES,
-                                       inner_edge_contrast=args.inner_edge_contrast))  # fmt: skip
+                                       inner_edge_contrast=args.inner_edge_contrast,
+                                       inner_edge_scope=args.inner_edge_scope))  # fmt: skip
     if not args.quiet:
         logging.basicConfig(level=logging.WARNING, format="%(message)s")
     total = len(frames) - init.frame if frames.kind == "folder" else None

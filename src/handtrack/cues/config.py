@@ -10,6 +10,8 @@ __all__ = ["CueConfig", "CueStage"]
 #: What decides whether a contour inside the hand's outline is matched
 #: (:func:`handtrack.cues.edges.contrast_mask`).
 INNER_EDGE_CONTRAST = ("off", "image", "model", "either")
+#: Whose inner contours that check applies to: every part's, or the thumb's only.
+INNER_EDGE_SCOPE = ("hand", "thumb")
 
 
 @dataclass(frozen=True)
@@ -49,7 +51,15 @@ class CueConfig:
         off, 11.5 mm / 2.7 px image, 11.3 / 2.70 model (median 10.8 -> 9.7 mm; side light
         better, top light worse: random top seed 1 3.2 -> 4.2 px), 11.2 / 2.60 either
         (flex-occlude 8 % 12.0 -> 12.2 mm); on 16 other hands off 9.07 mm / 2.72 px,
-        model 9.21 / 2.74. Off by default.
+        model 9.21 / 2.74. Off here; the tracker's default is "either" on the thumb
+        (``inner_edge_scope``, :data:`handtrack.tracker.TRACKING_CUES`).
+    inner_edge_scope : {"hand", "thumb"}
+        Whose inner contours that check applies to: every part's, or only the thumb's,
+        the finger that crosses the palm (a curled finger's keep their search). With
+        "thumb" the regressions above vanish: suite 11.22 mm / 2.62 px off, 11.27 /
+        2.57 either (median 10.85 -> 10.53 mm), 11.33 / 2.57 model, 11.47 / 2.62 image;
+        16 other hands 9.09 / 2.73 off, 9.09 / 2.76 either; rotate-flex 12 % 2.71 ->
+        2.11 px (either), 2.06 (image).
     edge_roi_pad : int, px
         Extra margin of the region of interest around the contour points in which
         Canny runs (the search window is always included).
@@ -133,6 +143,7 @@ class CueConfig:
     edge_probe_px: float = 2.0
     edge_polarity_min: float = 0.03
     inner_edge_contrast: str = "off"
+    inner_edge_scope: str = "hand"
     silhouette_window: int = 40
     silhouette_min_iou: float = 0.6
     w_silhouette: float = 1.0
@@ -168,10 +179,13 @@ class CueConfig:
     def __post_init__(self):
         for f in fields(self):
             v = getattr(self, f.name)
-            if f.name == "inner_edge_contrast":
-                if v not in INNER_EDGE_CONTRAST:
-                    raise ValueError(f"CueConfig.inner_edge_contrast must be one of "
-                                     f"{', '.join(INNER_EDGE_CONTRAST)}, got {v!r}")
+            choices = {"inner_edge_contrast": INNER_EDGE_CONTRAST,
+                       "inner_edge_scope": INNER_EDGE_SCOPE}
+            if f.name in choices:
+                allowed = choices[f.name]
+                if v not in allowed:
+                    raise ValueError(f"CueConfig.{f.name} must be one of "
+                                     f"{', '.join(allowed)}, got {v!r}")
             elif v < 0:
                 raise ValueError(f"CueConfig.{f.name} must be >= 0, got {v}")
         if self.flow_window % 2 != 1:

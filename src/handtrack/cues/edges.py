@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from ..model import THUMB_PARTS
 from ..render.raycast import nearest_pixels
 from ..render.shading import lambertian_intensity
 from ._image import as_u8, bbox, sample_bilinear, smoothed
@@ -223,7 +224,8 @@ def predicted_contrast(render, uv: np.ndarray, normal: np.ndarray, light, albedo
 
 
 def contrast_mask(inner: np.ndarray, polarity: np.ndarray | None, config: CueConfig,
-                  predicted: np.ndarray | None = None) -> np.ndarray:
+                  predicted: np.ndarray | None = None,
+                  part: np.ndarray | None = None) -> np.ndarray:
     """Which contour points to match: an inner contour only where an edge is expected.
 
     Where a finger lies over the palm or another finger the model puts an occluding
@@ -237,6 +239,9 @@ def contrast_mask(inner: np.ndarray, polarity: np.ndarray | None, config: CueCon
     not yet reached loses its contours too, its probes both on the palm); ``"model"``,
     the model's predicted shading (:func:`predicted_contrast`); ``"either"``; ``"off"``
     keeps all. A point on the background keeps its search whatever its contrast.
+    ``CueConfig.inner_edge_scope`` ``"thumb"`` checks the thumb's contours only: the
+    thumb is the finger that lies over the palm, while the other fingers' inner
+    contours are mostly a curled finger's, which the check drops when the model lags.
 
     Parameters
     ----------
@@ -247,6 +252,9 @@ def contrast_mask(inner: np.ndarray, polarity: np.ndarray | None, config: CueCon
     config : CueConfig
     predicted : ndarray, shape (N,), optional
         :func:`predicted_contrast` (NaN: unknown); None: unknown.
+    part : ndarray, shape (N,), int, optional
+        Each point's model part (``ContourPoints.part``); needed by the ``"thumb"``
+        scope, without it every point is checked.
     """
     mode = config.inner_edge_contrast
     img = None if polarity is None else np.asarray(polarity) != 0
@@ -264,7 +272,10 @@ def contrast_mask(inner: np.ndarray, polarity: np.ndarray | None, config: CueCon
         seen = None
     if seen is None:
         return np.ones(len(inner), bool)
-    return ~np.asarray(inner, bool) | seen
+    checked = np.asarray(inner, bool)
+    if config.inner_edge_scope == "thumb" and part is not None:
+        checked = checked & np.isin(part, THUMB_PARTS)
+    return ~checked | seen
 
 
 def edge_forces(
@@ -416,7 +427,7 @@ def contour_edge_forces(
     pred = None
     if light is not None and config.inner_edge_contrast in ("model", "either"):
         pred = predicted_contrast(render, uv, nrm, light, albedo, config)
-    keep &= contrast_mask(inner, pol, config, pred)
+    keep &= contrast_mask(inner, pol, config, pred, getattr(contours, "part", None))
     c = _Contours(
         link=np.asarray(contours.link)[keep],
         local=np.asarray(contours.local)[keep],

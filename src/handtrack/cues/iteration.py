@@ -186,7 +186,7 @@ def cue_iteration(
             pred = None
             if light is not None and config.inner_edge_contrast in ("model", "either"):
                 pred = predicted_contrast(render, uv + off, nrm, light, albedo, config)
-            keep &= contrast_mask(inner, pol, config, pred)
+            keep &= contrast_mask(inner, pol, config, pred, getattr(contours, "part", None))
             pol = pol[keep]
             c = _Contours(link=np.asarray(contours.link)[keep],
                           local=np.asarray(contours.local)[keep],
