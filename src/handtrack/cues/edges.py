@@ -272,10 +272,27 @@ def contrast_mask(inner: np.ndarray, polarity: np.ndarray | None, config: CueCon
         seen = None
     if seen is None:
         return np.ones(len(inner), bool)
+    return ~checked_points(inner, config, part) | seen
+
+
+def checked_points(inner: np.ndarray, config: CueConfig, part: np.ndarray | None = None):
+    """Which contour points :func:`contrast_mask` checks: the inner ones in the scope.
+
+    (The callers predict the contrast of these only.)
+    """
     checked = np.asarray(inner, bool)
     if config.inner_edge_scope == "thumb" and part is not None:
         checked = checked & np.isin(part, THUMB_PARTS)
-    return ~checked | seen
+    return checked
+
+
+def _predicted_where(checked, render, uv, normal, light, albedo, config) -> np.ndarray:
+    """:func:`predicted_contrast` at the ``checked`` points, NaN at the others."""
+    pred = np.full(len(checked), np.nan)
+    if checked.any():
+        pred[checked] = predicted_contrast(render, uv[checked], normal[checked], light, albedo,
+                                           config)  # fmt: skip
+    return pred
 
 
 def edge_forces(
@@ -424,10 +441,11 @@ def contour_edge_forces(
     uv = np.asarray(contours.uv, float).reshape(-1, 2)
     nrm = np.asarray(contours.normal2d, float).reshape(-1, 2)
     pol = None if prev_gray is None else contour_polarity(prev_gray, uv, nrm, config)
-    pred = None
+    pred, part = None, getattr(contours, "part", None)
     if light is not None and config.inner_edge_contrast in ("model", "either"):
-        pred = predicted_contrast(render, uv, nrm, light, albedo, config)
-    keep &= contrast_mask(inner, pol, config, pred, getattr(contours, "part", None))
+        pred = _predicted_where(checked_points(inner, config, part), render, uv, nrm, light,
+                                albedo, config)  # fmt: skip
+    keep &= contrast_mask(inner, pol, config, pred, part)
     c = _Contours(
         link=np.asarray(contours.link)[keep],
         local=np.asarray(contours.local)[keep],

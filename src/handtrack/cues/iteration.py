@@ -17,12 +17,13 @@ from ._image import as_u8, bbox, smoothed, stopwatch
 from .config import CueConfig, CueStage
 from .edges import (
     _Contours,
+    _predicted_where,
+    checked_points,
     contour_polarity,
     contrast_mask,
     edge_forces,
     edge_map,
     occluding_mask,
-    predicted_contrast,
 )
 from .flow import flow_forces, interior_mask, interior_points
 from .forces import (
@@ -183,10 +184,11 @@ def cue_iteration(
             uv = np.asarray(contours.uv, float).reshape(-1, 2) - off
             nrm = np.asarray(contours.normal2d, float).reshape(-1, 2)
             pol = contour_polarity(g0, uv, nrm, config, presmoothed=True)
-            pred = None
+            pred, part = None, getattr(contours, "part", None)
             if light is not None and config.inner_edge_contrast in ("model", "either"):
-                pred = predicted_contrast(render, uv + off, nrm, light, albedo, config)
-            keep &= contrast_mask(inner, pol, config, pred, getattr(contours, "part", None))
+                pred = _predicted_where(checked_points(inner, config, part), render, uv + off,
+                                        nrm, light, albedo, config)  # fmt: skip
+            keep &= contrast_mask(inner, pol, config, pred, part)
             pol = pol[keep]
             c = _Contours(link=np.asarray(contours.link)[keep],
                           local=np.asarray(contours.local)[keep],
