@@ -98,14 +98,14 @@ DEFAULT_CUES = CUE_NAMES
 #: (rotate-flex, 30 frames, top light) the 2D error falls from 3.6 px at the per-frame
 #: weights (w_flow 11) to 0.87 px at w_flow 1, and w_shading 300 (from 3200) keeps the
 #: rows from pulling the same way (2.7 px -> 1.0 px); under a side light the shading
-#: term then lowers the error (5.6 -> 5.0 px). The thumb's contours over the palm are
-#: matched only where the model's shading or the last frame shows contrast across them
-#: (``inner_edge_contrast="either"``, ``inner_edge_scope="thumb"``): rotate-flex under a
-#: side light with a 12 % shape error 2.71 -> 2.11 px, the 20-sequence suite 2.62 ->
-#: 2.57 px and 11.22 -> 11.27 mm (median 10.85 -> 10.53), 16 other hands 2.73 -> 2.76 px,
-#: 9.09 mm both (docs/benchmarks.md).
-TRACKING_CUES = CueConfig(w_edge=2.0, w_flow=1.0, w_shading=300.0,
-                          inner_edge_contrast="either", inner_edge_scope="thumb")
+#: term then lowers the error (5.6 -> 5.0 px). Every inner contour is matched
+#: (``inner_edge_contrast="off"``): checking the thumb's against the contrast across them
+#: (``"either"``, ``inner_edge_scope="thumb"``) helps the synthetic hands (rotate-flex
+#: under a side light, 12 % shape error, 2.71 -> 2.11 px; the 20-sequence suite 2.62 ->
+#: 2.57 px, 11.22 -> 11.27 mm) but loses real video, where the model lags the hand and
+#: the check then drops the thumb's contours: TI1K 400 -> 428 of 582 frames lost
+#: (docs/benchmarks.md).
+TRACKING_CUES = CueConfig(w_edge=2.0, w_flow=1.0, w_shading=300.0)
 
 
 @dataclass(frozen=True)

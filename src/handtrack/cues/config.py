@@ -51,15 +51,16 @@ class CueConfig:
         off, 11.5 mm / 2.7 px image, 11.3 / 2.70 model (median 10.8 -> 9.7 mm; side light
         better, top light worse: random top seed 1 3.2 -> 4.2 px), 11.2 / 2.60 either
         (flex-occlude 8 % 12.0 -> 12.2 mm); on 16 other hands off 9.07 mm / 2.72 px,
-        model 9.21 / 2.74. Off here; the tracker's default is "either" on the thumb
-        (``inner_edge_scope``, :data:`handtrack.tracker.TRACKING_CUES`).
+        model 9.21 / 2.74. Off by default (here and in the tracker).
     inner_edge_scope : {"hand", "thumb"}
         Whose inner contours that check applies to: every part's, or only the thumb's,
         the finger that crosses the palm (a curled finger's keep their search). With
-        "thumb" the regressions above vanish: suite 11.22 mm / 2.62 px off, 11.27 /
-        2.57 either (median 10.85 -> 10.53 mm), 11.33 / 2.57 model, 11.47 / 2.62 image;
-        16 other hands 9.09 / 2.73 off, 9.09 / 2.76 either; rotate-flex 12 % 2.71 ->
-        2.11 px (either), 2.06 (image).
+        "thumb" the synthetic regressions above vanish: suite 11.22 mm / 2.62 px off,
+        11.27 / 2.57 either (median 10.85 -> 10.53 mm), 11.33 / 2.57 model, 11.47 / 2.62
+        image; 16 other hands 9.09 / 2.73 off, 9.09 / 2.76 either; rotate-flex 12 % 2.71
+        -> 2.11 px (either), 2.06 (image). But on the 12 real TI1K clips, where the model
+        often lags the hand, it loses frames: 400 of 582 lost off, 428 either, 425 image,
+        435 model (rotation/1 9 -> 21-29, scale/4 35 -> 48).
     edge_roi_pad : int, px
         Extra margin of the region of interest around the contour points in which
         Canny runs (the search window is always included).
