@@ -198,6 +198,25 @@ def test_the_thumb_scope_checks_only_the_thumbs_inner_contours():
         CueConfig(inner_edge_scope="fingers")
 
 
+def test_the_thumb_scope_reaches_the_edge_search():
+    """The finger over the palm without contrast, under the model's light: checked on
+    every part its side finds no edge; with the thumb scope an index phalanx (part 4)
+    keeps its side, and the same contour on the thumb's (part 1) loses it."""
+    light = Light(direction=(0.0, 0.0, -1.0))
+    img, prev, render, cont, n_side = _finger_over_palm(contrast=0.0)
+    hand = CueConfig(inner_edge_contrast="either")
+    thumb = CueConfig(inner_edge_contrast="either", inner_edge_scope="thumb")
+
+    def n_matched_side(contours, cfg):
+        fe = contour_edge_forces(img, contours, render, cfg, prev_gray=prev, light=light)
+        return int((fe.normal[:, 0] > 0.5).sum())
+
+    assert n_matched_side(cont, hand) == 0
+    assert n_matched_side(cont, thumb) >= n_side - 2
+    on_thumb = SimpleNamespace(**{**vars(cont), "part": np.full(len(cont.uv), THUMB_PARTS[0])})
+    assert n_matched_side(on_thumb, thumb) == 0
+
+
 def test_the_thumb_parts_are_the_thumbs_phalanges():
     names = HandModel.default().part_names
     assert [names[p] for p in THUMB_PARTS] == [n for n in names if n.startswith("thumb")]

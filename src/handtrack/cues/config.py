@@ -12,6 +12,7 @@ __all__ = ["CueConfig", "CueStage"]
 INNER_EDGE_CONTRAST = ("off", "image", "model", "either")
 #: Whose inner contours that check applies to: every part's, or the thumb's only.
 INNER_EDGE_SCOPE = ("hand", "thumb")
+_CHOICES = {"inner_edge_contrast": INNER_EDGE_CONTRAST, "inner_edge_scope": INNER_EDGE_SCOPE}
 
 
 @dataclass(frozen=True)
@@ -180,10 +181,8 @@ class CueConfig:
     def __post_init__(self):
         for f in fields(self):
             v = getattr(self, f.name)
-            choices = {"inner_edge_contrast": INNER_EDGE_CONTRAST,
-                       "inner_edge_scope": INNER_EDGE_SCOPE}
-            if f.name in choices:
-                allowed = choices[f.name]
+            if f.name in _CHOICES:
+                allowed = _CHOICES[f.name]
                 if v not in allowed:
                     raise ValueError(f"CueConfig.{f.name} must be one of "
                                      f"{', '.join(allowed)}, got {v!r}")

@@ -272,13 +272,13 @@ def contrast_mask(inner: np.ndarray, polarity: np.ndarray | None, config: CueCon
         seen = None
     if seen is None:
         return np.ones(len(inner), bool)
-    return ~checked_points(inner, config, part) | seen
+    return ~_checked_points(inner, config, part) | seen
 
 
-def checked_points(inner: np.ndarray, config: CueConfig, part: np.ndarray | None = None):
+def _checked_points(inner: np.ndarray, config: CueConfig, part: np.ndarray | None = None):
     """Which contour points :func:`contrast_mask` checks: the inner ones in the scope.
 
-    (The callers predict the contrast of these only.)
+    The callers predict the contrast of these only.
     """
     checked = np.asarray(inner, bool)
     if config.inner_edge_scope == "thumb" and part is not None:
@@ -443,7 +443,7 @@ def contour_edge_forces(
     pol = None if prev_gray is None else contour_polarity(prev_gray, uv, nrm, config)
     pred, part = None, getattr(contours, "part", None)
     if light is not None and config.inner_edge_contrast in ("model", "either"):
-        pred = _predicted_where(checked_points(inner, config, part), render, uv, nrm, light,
+        pred = _predicted_where(_checked_points(inner, config, part), render, uv, nrm, light,
                                 albedo, config)  # fmt: skip
     keep &= contrast_mask(inner, pol, config, pred, part)
     c = _Contours(

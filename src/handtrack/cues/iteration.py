@@ -16,9 +16,9 @@ from ..model import N_DOF, HandModel
 from ._image import as_u8, bbox, smoothed, stopwatch
 from .config import CueConfig, CueStage
 from .edges import (
+    _checked_points,
     _Contours,
     _predicted_where,
-    checked_points,
     contour_polarity,
     contrast_mask,
     edge_forces,
@@ -186,7 +186,7 @@ def cue_iteration(
             pol = contour_polarity(g0, uv, nrm, config, presmoothed=True)
             pred, part = None, getattr(contours, "part", None)
             if light is not None and config.inner_edge_contrast in ("model", "either"):
-                pred = _predicted_where(checked_points(inner, config, part), render, uv + off,
+                pred = _predicted_where(_checked_points(inner, config, part), render, uv + off,
                                         nrm, light, albedo, config)  # fmt: skip
             keep &= contrast_mask(inner, pol, config, pred, part)
             pol = pol[keep]
