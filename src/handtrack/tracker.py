@@ -635,9 +635,6 @@ class Tracker:
         model, cam, shape = self.model, self.camera, self.shape
         q_k = self.state.q
         frames_k = forward_kinematics(model, q_k, shape)
-        with clock("render"):
-            cont_k = occluding_contours(model, frames_k, cam, self._render,
-                                        spacing_px=cfg.contour_spacing_px)  # fmt: skip
         state_pred = self._predict()
         jump = None
         if cfg.coarse_search:
@@ -652,12 +649,19 @@ class Tracker:
         if jump is not None:
             use_shading = False  # Eq. (9) linearises a small motion
 
+        # The last pose's contours serve only a first iteration that starts there (a hand
+        # at rest); a prediction that moves renders its own, so they are not traced then.
+        still = np.array_equal(state_pred.q, q_k)
+        cont_k = None
+        if still:
+            with clock("render"):
+                cont_k = occluding_contours(model, frames_k, cam, self._render,
+                                            spacing_px=cfg.contour_spacing_px)  # fmt: skip
         with clock("cues"):
             temporal = cue_iteration(
                 model, frames_k, cam, self._render, cont_k, self._gray, gray, config=cc,
                 light=self.light, albedo=self.albedo, use_shading=use_shading,
-                with_rows="shading" in cfg.cues,
-                with_edges="edges" in cfg.cues and np.array_equal(state_pred.q, q_k),
+                with_rows="shading" in cfg.cues, with_edges="edges" in cfg.cues and still,
                 with_forces=False, flow_guess=None if jump is None else jump[0],
             )  # fmt: skip
         flow = temporal.flow if "flow" in cfg.cues else None
@@ -676,7 +680,7 @@ class Tracker:
         for it in range(1, cfg.iterations + 1):
             forces = []
             if "edges" in cfg.cues or mask is not None:
-                if it == 1 and np.array_equal(q, q_k):
+                if it == 1 and still:
                     rr, cont = self._render, cont_k
                     if "edges" in cfg.cues:
                         forces.append(temporal.edge)

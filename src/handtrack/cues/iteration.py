@@ -99,7 +99,7 @@ def hand_roi(render, contours, config: CueConfig) -> tuple[int, int, int, int]:
         ys, xs = np.nonzero(part >= 0)
         lo = np.array([xs.min(), ys.min()], float) if len(xs) else np.zeros(2)
         hi = np.array([xs.max(), ys.max()], float) if len(xs) else np.zeros(2)
-    uv = np.asarray(contours.uv, float).reshape(-1, 2)
+    uv = np.zeros((0, 2)) if contours is None else np.asarray(contours.uv, float).reshape(-1, 2)
     pts = np.vstack([lo, hi, uv]) if len(uv) else np.vstack([lo, hi])
     reach = (config.flow_window // 2 + 4) * 2**config.flow_levels
     pad = max(config.edge_window + config.edge_roi_pad + 2, reach) + 2
@@ -136,7 +136,8 @@ def cue_iteration(
     render
         ``handtrack.render.RenderResult`` of the model at that pose.
     contours
-        ``handtrack.render.ContourPoints`` of that rendering.
+        ``handtrack.render.ContourPoints`` of that rendering; may be None without
+        ``with_edges``.
     prev_gray, gray : ndarray, shape (H, W), uint8 or float in [0, 1]
         Frames ``k`` and ``k + 1``.
     config : CueConfig, optional
@@ -176,8 +177,10 @@ def cue_iteration(
         prev_u8, gray_u8 = as_u8(prev_gray)[win], as_u8(gray)[win]
         view = _RenderView(part=np.asarray(render.part)[win], depth=np.asarray(render.depth)[win],
                            local=render.local[win], normal=render.normal[win])
-        keep, inner = occluding_mask(contours, render, config, with_inner=True)
-        emap = edge_map(gray_u8, config) if with_edges else None
+        emap = None
+        if with_edges:
+            keep, inner = occluding_mask(contours, render, config, with_inner=True)
+            emap = edge_map(gray_u8, config)
     with stopwatch(st, "edge_search"):
         g0 = smoothed(prev_u8, config.smooth_sigma)
         if with_edges:
