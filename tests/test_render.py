@@ -16,10 +16,12 @@ from handtrack.render import (
     lambertian_jacobian,
     model_primitives,
     occluding_contours,
+    raycast,
     render,
     render_model,
     visible,
 )
+from handtrack.render import _kernels as render_kernels
 
 I3 = np.eye(3)
 
@@ -466,3 +468,41 @@ def test_local_coordinates_with_a_primitive_frame_and_a_skewed_camera():
     np.testing.assert_allclose(p + (cp.local * unit) @ R.T, cp.points, atol=1e-9)
     np.testing.assert_allclose(cam.project_camera(cp.points), cp.uv, atol=1e-9)
     _check_contours(res, cp)
+
+
+@pytest.mark.skipif(not render_kernels.HAVE_NUMBA, reason="numba is not installed")
+@pytest.mark.parametrize("skew", [0.0, 2.5])
+def test_compiled_zbuffer_matches_the_array_version(model, skew):
+    # render() casts with the compiled loop; the array version is its reference and
+    # what runs without numba. The two write the same buffers, bit for bit.
+    rng = np.random.default_rng(11)
+    K = np.array([[300.0, skew, 160.0], [0.0, 310.0, 120.0], [0.0, 0.0, 1.0]])
+    cam = Camera(320, 240, K)
+    xu, yv, k = raycast.pixel_rays(cam)
+    for _ in range(6):
+        prims = model_primitives(model, forward_kinematics(model, hand_pose(model, rng)))
+        p = np.array([0.0, 60.0, 330.0]) + rng.normal(0, 10, 3)  # in front of the hand
+        prims += [
+            Primitive.capsule(0, 16, rand_rot(rng), p - [70, 0, 0], 30.0, 8.0, 5.0, z_ratio=0.7),
+            Primitive.ellipsoid(0, 17, rand_rot(rng), p + [70, 0, 0], (15.0, 9.0, 6.0)),
+            Primitive.box(0, 18, rand_rot(rng), p - [0, 60, 0], (30.0, 20.0, 12.0)),
+        ]
+        Rc, pc = raycast.camera_poses(prims, cam)
+        bb = raycast._bboxes(prims, Rc, pc, cam, 1.0)
+        bufs = []
+        for compiled in (False, True):
+            z = np.full((240, 320), np.inf, np.float32)
+            pb, qb = np.full((240, 320), -1, np.int16), np.full((240, 320), -1, np.int16)
+            if compiled:
+                kinds, par, M, o = raycast._kernel_params(prims, Rc, pc)
+                parts = np.array([pr.part for pr in prims], np.int64)
+                render_kernels.cast(kinds, par, M, o, bb.astype(np.int64), parts, xu, yv,
+                                    float(k), 1.0, z, pb, qb)  # fmt: skip
+            else:
+                raycast._cast_arrays(prims, Rc, pc, bb, xu, yv, k, 1.0, z, pb, qb)
+            bufs.append((z, pb, qb))
+        (z0, p0, q0), (z1, p1, q1) = bufs
+        assert set(np.unique(p0)) >= {-1, 0, 16, 17, 18}  # every kind is seen
+        np.testing.assert_array_equal(p1, p0)
+        np.testing.assert_array_equal(q1, q0)
+        np.testing.assert_array_equal(z1, z0)

@@ -19,6 +19,7 @@ import numpy as np
 from ..camera import Camera
 from ..kinematics import forward_kinematics
 from ..model import HandModel
+from . import _kernels
 from .primitives import Primitive, model_primitives
 
 __all__ = ["RenderResult", "SurfaceBuffer", "render", "render_model", "visible"]
@@ -353,6 +354,65 @@ def _normals_local(prim: Primitive, X: np.ndarray) -> np.ndarray:
     return n / np.sqrt(np.einsum("ij,ij->i", n, n))[:, None]
 
 
+# ---------------------------------------------------------------------- z-buffer
+def _cast_arrays(primitives, Rc, pc, bboxes, xu, yv, kskew, near_mm, zbuf, pbuf, qbuf):
+    """Cast each primitive's pixel window with whole-window array operations.
+
+    The reference for the compiled loop :func:`._kernels.cast` (which writes the same
+    buffers) and what runs without numba. Updates ``zbuf``, ``pbuf``, ``qbuf`` in place.
+    """
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        for i, prim in enumerate(primitives):
+            v0, v1, u0, u1 = bboxes[i]
+            if v1 <= v0 or u1 <= u0:
+                continue
+            M = Rc[i].T  # camera -> primitive frame
+            o = -M @ pc[i]  # the camera centre in the primitive frame
+            xs = xu[None, u0:u1]
+            ys = yv[v0:v1, None]
+            d = [(M[k, 0] * xs + M[k, 2]) + (M[k, 1] + M[k, 0] * kskew) * ys for k in range(3)]
+            t, hit = _HIT[prim.kind](prim, o, d)
+            reg = zbuf[v0:v1, u0:u1]
+            win = hit & (t > near_mm) & (t < reg)
+            np.putmask(reg, win, t.astype(np.float32))
+            np.putmask(pbuf[v0:v1, u0:u1], win, np.int16(i))
+            np.putmask(qbuf[v0:v1, u0:u1], win, np.int16(prim.part))
+
+
+def _kernel_params(primitives, Rc, pc):
+    """Per-primitive constants of :func:`._kernels.cast`, computed as the array version does.
+
+    Returns ``kinds`` (P,), ``par`` (P, 8), ``M`` (P, 3, 3) and ``o`` (P, 3); see the
+    kernel for what ``par`` and ``o`` hold for each kind.
+    """
+    P = len(primitives)
+    kinds = np.zeros(P, np.int64)
+    par = np.zeros((P, 8))
+    M = np.ascontiguousarray(np.transpose(Rc, (0, 2, 1)))
+    o = np.zeros((P, 3))
+    for i, prim in enumerate(primitives):
+        oi = -Rc[i].T @ pc[i]  # as _cast_arrays computes it, to the last bit
+        if prim.kind == "box":
+            lo, hi = prim.local_bounds()
+            kinds[i], par[i, :6], o[i] = _kernels.BOX, np.r_[lo, hi], oi
+        elif prim.kind == "cylinder":
+            a, length, b = prim.size[0] / 2, prim.size[1], prim.size[2] / 2
+            kinds[i], par[i, :3] = _kernels.CYLINDER, (1 / a, 1 / b, length)
+            o[i] = (oi[0] / a, oi[1], oi[2] / b)
+        elif prim.kind == "capsule":
+            r0, r1, length, zr, s = prim.capsule_params()
+            oc = np.array([oi[0], oi[1], oi[2] / zr])
+            c2 = 1.0 - s * s
+            m5 = float(oc @ oc)
+            k0 = c2 * m5 - oc[1] * oc[1] + 2 * r0 * s * oc[1] - r0 * r0
+            kinds[i], o[i] = _kernels.CAPSULE, oc
+            par[i] = (r0, r1, length, 1 / zr, c2, r0 * s, k0, r1 * s)
+        else:
+            e = prim.size / 2
+            kinds[i], par[i, :3], o[i] = _kernels.ELLIPSOID, [1 / e[k] for k in range(3)], oi / e
+    return kinds, par, M, o
+
+
 # ---------------------------------------------------------------------- render
 def render(
     primitives, camera: Camera, *, need_normals: bool = True, need_local: bool = True,
@@ -391,22 +451,13 @@ def render(
     xu, yv, kskew = pixel_rays(camera)
     Rc, pc = camera_poses(primitives, camera)
     bboxes = _bboxes(primitives, Rc, pc, camera, near_mm)
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        for i, prim in enumerate(primitives):
-            v0, v1, u0, u1 = bboxes[i]
-            if v1 <= v0 or u1 <= u0:
-                continue
-            M = Rc[i].T  # camera -> primitive frame
-            o = -M @ pc[i]  # the camera centre in the primitive frame
-            xs = xu[None, u0:u1]
-            ys = yv[v0:v1, None]
-            d = [(M[k, 0] * xs + M[k, 2]) + (M[k, 1] + M[k, 0] * kskew) * ys for k in range(3)]
-            t, hit = _HIT[prim.kind](prim, o, d)
-            reg = zbuf[v0:v1, u0:u1]
-            win = hit & (t > near_mm) & (t < reg)
-            np.putmask(reg, win, t.astype(np.float32))
-            np.putmask(pbuf[v0:v1, u0:u1], win, np.int16(i))
-            np.putmask(qbuf[v0:v1, u0:u1], win, np.int16(prim.part))
+    if _kernels.HAVE_NUMBA:
+        kinds, par, M, o = _kernel_params(primitives, Rc, pc)
+        parts = np.array([pr.part for pr in primitives], np.int64)
+        _kernels.cast(kinds, par, M, o, bboxes.astype(np.int64), parts, xu, yv, float(kskew),
+                      float(near_mm), zbuf, pbuf, qbuf)  # fmt: skip
+    else:  # pragma: no cover - exercised only where numba is missing
+        _cast_arrays(primitives, Rc, pc, bboxes, xu, yv, kskew, near_mm, zbuf, pbuf, qbuf)
     depth = zbuf
     ctx = {"pbuf": pbuf, "zbuf": zbuf, "primitives": primitives, "Rc": Rc, "pc": pc,
            "xu": xu, "yv": yv, "kskew": kskew}  # fmt: skip
