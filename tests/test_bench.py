@@ -219,3 +219,17 @@ def test_real_clip_fingertips_are_measured_beside_mediapipe():
     assert s["frames"] == 3 and s["expected"] == 3
     assert np.isfinite(s["mp_index_median_px"]) and np.isfinite(s["track_index_median_px"])
     assert s["track_index_median_px"] < 50  # the first frames after the fit stay on the hand
+
+
+@pytest.mark.skipif(TI1K is None, reason="../shared/data/ti1k is not present")
+def test_per_frame_keypoints_hold_a_clip_the_local_cues_lose():
+    """scale/4 moves some 60 px between its first frames (10 fps): the local cues lose the
+    hand; MediaPipe's landmarks of every frame as a cue keep it."""
+    from handtrack.bench import run_clip
+
+    clip = next(c for c in ti1k_clips(TI1K) if c.name == "scale/4")
+    plain = run_clip(clip, max_frames=10)
+    with_kp = run_clip(clip, max_frames=10, keypoints=True)
+    assert plain.lost >= 5
+    assert with_kp.lost == 0
+    assert np.median(with_kp.err_px) < 15.0

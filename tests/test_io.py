@@ -11,15 +11,18 @@ from handtrack.camera import Camera
 from handtrack.errors import InputError
 from handtrack.io import (
     InitKeypoints,
+    KeypointDetections,
     PoseSequence,
     format_tag,
     open_frames,
     read_camera,
     read_init,
+    read_keypoints,
     read_poses,
     write_camera,
     write_init,
     write_json,
+    write_keypoints,
     write_poses,
 )
 from handtrack.kinematics import rotvec_to_matrix
@@ -169,6 +172,48 @@ def test_init_bad_content(tmp_path, data, fragment):
     path = tmp_path / "init.json"
     path.write_text(json.dumps(data))
     expect_error(read_init, path, fragment)
+
+
+# ---------------------------------------------------------------------- keypoints.json
+def test_keypoints_round_trip_with_a_missing_frame(tmp_path):
+    rng = np.random.default_rng(2)
+    kp = rng.uniform(0, 640, (3, 21, 2))
+    kp[1] = np.nan  # no hand found
+    det = KeypointDetections(np.array([4, 5, 9]), kp, np.array([0.9, 0.0, 1.0]))
+    back = read_keypoints(write_keypoints(tmp_path / "keypoints.json", det))
+    np.testing.assert_array_equal(back.index, det.index)
+    np.testing.assert_array_equal(back.keypoints2d, det.keypoints2d)  # nan where null
+    np.testing.assert_array_equal(back.score, det.score)
+    np.testing.assert_array_equal(back.at(9), kp[2])
+    assert back.at(5) is None and back.at(6) is None and back.at(100) is None
+
+
+def test_keypoints_read_a_mediapipe_style_file(tmp_path):
+    # no format tag, no indices (the list position is the frame), null frames
+    path = tmp_path / "mp.json"
+    frame = {"keypoints2d": [[1.0, 2.0]] * 21, "handedness": "left", "score": 0.99}
+    path.write_text(json.dumps({"source": "a detector", "frames": [frame, None, frame]}))
+    det = read_keypoints(path)
+    np.testing.assert_array_equal(det.index, [0, 1, 2])
+    assert det.at(1) is None and det.at(2) is not None
+
+
+@pytest.mark.parametrize(
+    "data, fragment",
+    [
+        ({"frames": [{"keypoints2d": [[1, 2]] * 20}]}, "frames[0].keypoints2d must be 21"),
+        ({"frames": []}, "frames must be a non-empty list"),
+        ({}, "missing 'frames'"),
+        ({"frames": [{"index": 3}, {"index": 2}]}, "strictly increasing"),
+        ({"frames": [{"keypoints2d": None, "score": 2}]}, "score must be a number in [0, 1]"),
+        ({"frames": [[1, 2]]}, "frames[0] must be an object or null"),
+        ({"format": "handtrack/init/1", "frames": []}, "format is"),
+    ],
+)
+def test_keypoints_bad_content(tmp_path, data, fragment):
+    path = tmp_path / "keypoints.json"
+    path.write_text(json.dumps(data))
+    expect_error(read_keypoints, path, fragment)
 
 
 # ---------------------------------------------------------------------- poses.json

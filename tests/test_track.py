@@ -384,7 +384,7 @@ def test_the_thumb_does_not_measure_the_palm_length(seq, monkeypatch, palm_lengt
     config = TrackerConfig(cues=("edges",), refine_palm_length=palm_length)
     tracker = Tracker(HandModel.default(init.handedness), cam, config)
     tracker.initialise(image, init.keypoints2d)
-    A, _, _ = tracker._shape_rows(tracker._to_gray(image), tracker.state.q)
+    A, _, _, _ = tracker._shape_rows(tracker._to_gray(image), tracker.state.q)
     (link,) = links  # edges only: one block, a row per contour point
     part = tracker.model.link_part[link]
     thumb = (part >= 1) & (part <= 3)
@@ -662,3 +662,102 @@ def test_a_jump_of_the_hand_is_found_by_the_coarse_search(seq, search):
         assert err < 3.0
     else:
         assert err > 15.0
+
+
+# ---------------------------------------------------------------------- keypoint detections
+def _detections(gt, shift=(0.0, 0.0), sigma=2.0, seed=3):
+    from handtrack.io import KeypointDetections
+
+    rng = np.random.default_rng(seed)
+    kp = gt.joints2d + np.asarray(shift) + rng.normal(0, sigma, gt.joints2d.shape)
+    return KeypointDetections(gt.index.copy(), kp, np.ones(len(gt.index)))
+
+
+def test_detections_carry_the_hand_through_a_jump_the_local_cues_miss(seq):
+    """Frame 1 moved 80 px right and 40 px down, the coarse search off: the local cues
+    alone leave the model behind (as without the search above); the detections (2 px
+    noise) move the prediction onto the hand (:meth:`Tracker._keypoint_jump`)."""
+    cam, init = read_camera(seq / "camera.json"), read_init(seq / "init.json")
+    gt = read_poses(seq / "groundtruth.json")
+    first, second = _first_frames(seq, 2)
+    shift = np.array([80.0, 40.0])
+    moved = cv2.warpAffine(second, np.float32([[1, 0, shift[0]], [0, 1, shift[1]]]),
+                           (second.shape[1], second.shape[0]), borderMode=cv2.BORDER_REPLICATE)
+    errs = {}
+    for with_kp in (False, True):
+        tracker = Tracker(HandModel.default(), cam,
+                          TrackerConfig(refine_frames=0, coarse_search=False))
+        tracker.initialise(first, init.keypoints2d)
+        kp = _detections(gt, shift).keypoints2d[1] if with_kp else None
+        r = tracker.step(moved, 1, kp)
+        errs[with_kp] = np.linalg.norm(r.joints2d - (gt.joints2d[1] + shift), axis=1).mean()
+    assert errs[False] > 30.0  # measured 93 px
+    assert errs[True] < 6.0  # measured 3.8 px
+
+
+def test_a_lost_hand_is_fitted_to_the_detections_again(seq):
+    """A tracker whose hand was turned upside down (lost: the solve's linearisation cannot
+    turn it back) is put back on the hand by a fresh fit to the detections
+    (:meth:`Tracker._reacquire`), and restarts at rest."""
+    from scipy.spatial.transform import Rotation
+
+    cam, init = read_camera(seq / "camera.json"), read_init(seq / "init.json")
+    gt = read_poses(seq / "groundtruth.json")
+    first, second = _first_frames(seq, 2)
+    det = _detections(gt)
+    errs = {}
+    for miss in (0.0, 0.25):
+        tracker = Tracker(HandModel.default(), cam, TrackerConfig(
+            refine_frames=0, coarse_search=False, reacquire_miss=miss))  # fmt: skip
+        tracker.initialise(first, init.keypoints2d)
+        q = tracker.state.q.copy()
+        q[3:6] = (Rotation.from_rotvec([0, 0, np.pi]) * Rotation.from_rotvec(q[3:6])).as_rotvec()
+        tracker.state = replace(tracker.state, q=q)
+        r = tracker.step(second, 1, det.keypoints2d[1])
+        errs[miss] = np.linalg.norm(r.joints2d - gt.joints2d[1], axis=1).mean()
+        if miss:
+            assert not np.any(tracker.state.qd)  # restarted at rest
+    assert errs[0.0] > 20.0
+    assert errs[0.25] < 4.0  # measured 1.6 px
+
+
+def test_nan_detections_and_a_wrong_shape_are_handled(seq):
+    cam, init = read_camera(seq / "camera.json"), read_init(seq / "init.json")
+    first, second = _first_frames(seq, 2)
+    ref = Tracker(HandModel.default(), cam, TrackerConfig(refine_frames=0))
+    ref.initialise(first, init.keypoints2d)
+    tracker = Tracker(HandModel.default(), cam, TrackerConfig(refine_frames=0))
+    tracker.initialise(first, init.keypoints2d)
+    # a frame without a detection is tracked as without the cue
+    np.testing.assert_array_equal(tracker.step(second, 1, np.full((21, 2), np.nan)).q,
+                                  ref.step(second, 1).q)
+    with pytest.raises(ValueError, match="21, 2"):
+        tracker.step(second, 2, np.zeros((20, 2)))
+
+
+def test_track_keypoints_flag_gives_the_apis_poses(seq, tmp_path, cli):
+    from handtrack.io import write_keypoints
+
+    cam, init = read_camera(seq / "camera.json"), read_init(seq / "init.json")
+    det = _detections(read_poses(seq / "groundtruth.json"))
+    kp_path = write_keypoints(tmp_path / "keypoints.json", det)
+    out = tmp_path / "kp"
+    assert cli(["track", seq / "frames", "--camera", seq / "camera.json", "--init",
+                seq / "init.json", "--out", out, "--max-frames", "4", "--keypoints", kp_path,
+                "--keypoint-weight", "2", "--quiet"]) == 0  # fmt: skip
+    from handtrack.tracker import TRACKING_CUES
+
+    config = TrackerConfig(cue=replace(TRACKING_CUES, w_keypoint=2.0))
+    ref = track_sequence(seq / "frames", cam, init, config, max_frames=4, detections=det)
+    np.testing.assert_allclose(read_poses(out / "poses.json").q, ref.poses.q, atol=1e-9)
+    plain = track_sequence(seq / "frames", cam, init, config, max_frames=4)
+    assert np.abs(plain.poses.q - ref.poses.q).max() > 1e-6  # the detections were used
+    base = ["track", seq / "frames", "--camera", seq / "camera.json", "--init",
+            seq / "init.json", "--out", tmp_path / "x"]  # fmt: skip
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"frames": [{"keypoints2d": [[1, 2]] * 20}]}))
+    cli.one_line_error(base + ["--keypoints", bad], "bad.json: frames[0].keypoints2d must be 21")
+    cli.one_line_error(base + ["--keypoints", tmp_path / "none.json"], "none.json: no such file")
+    cli.one_line_error(base + ["--keypoints", kp_path, "--keypoint-weight", "0"],
+                       "--keypoint-weight")
+    assert not (tmp_path / "x" / "poses.json").exists()

@@ -39,6 +39,7 @@ __all__ = [
     "IMAGE_SUFFIXES",
     "FrameSource",
     "InitKeypoints",
+    "KeypointDetections",
     "PoseSequence",
     "camera_from_dict",
     "format_tag",
@@ -46,10 +47,12 @@ __all__ = [
     "read_camera",
     "read_init",
     "read_json",
+    "read_keypoints",
     "read_poses",
     "write_camera",
     "write_init",
     "write_json",
+    "write_keypoints",
     "write_poses",
 ]
 
@@ -278,6 +281,82 @@ def read_init(path: str | Path) -> InitKeypoints:
 def write_init(path: str | Path, init: InitKeypoints) -> Path:
     """Write an ``init.json``."""
     return write_json(path, init.to_dict())
+
+
+# ---------------------------------------------------------------------- keypoints.json
+@dataclass(frozen=True)
+class KeypointDetections:
+    """Per-frame 2-D keypoints from a detector: the content of a ``keypoints.json``.
+
+    Attributes
+    ----------
+    index : ndarray, shape (F,), int
+        Frame index of each entry, strictly increasing.
+    keypoints2d : ndarray, shape (F, 21, 2), pixels
+        The 21 keypoints (MediaPipe order); nan where the detector found no hand.
+    score : ndarray, shape (F,)
+        The detector's confidence in [0, 1] (1 where the file gives none).
+    """
+
+    index: np.ndarray
+    keypoints2d: np.ndarray
+    score: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.index)
+
+    def at(self, index: int) -> np.ndarray | None:
+        """Frame ``index``'s keypoints (21, 2), or None where there are none."""
+        i = int(np.searchsorted(self.index, index))
+        if i == len(self.index) or self.index[i] != index:
+            return None
+        kp = self.keypoints2d[i]
+        return kp if np.isfinite(kp).all() else None
+
+    def to_dict(self) -> dict:
+        """The ``keypoints.json`` content."""
+        frames = []
+        for i, kp, sc in zip(self.index, self.keypoints2d, self.score, strict=True):
+            ok = np.isfinite(kp).all()
+            frames.append({"index": int(i), "keypoints2d": kp.tolist() if ok else None,
+                           "score": float(sc)})  # fmt: skip
+        return {"format": format_tag("keypoints"), "frames": frames}
+
+    @classmethod
+    def from_dict(cls, data: dict, source: str | Path | None = None) -> KeypointDetections:
+        """Validate a ``keypoints.json`` content (also MediaPipe-style files without ``index``)."""
+        frames = _require(data, "frames", source)
+        if not isinstance(frames, list) or not frames:
+            raise InputError(source, "frames must be a non-empty list")
+        index, kps, scores = [], [], []
+        for n, fr in enumerate(frames):
+            fr = {} if fr is None else fr  # a frame without a hand
+            if not isinstance(fr, dict):
+                raise InputError(source, f"frames[{n}] must be an object or null")
+            index.append(_int(fr.get("index", n), f"frames[{n}].index", source, minimum=0))
+            kp = fr.get("keypoints2d")
+            kps.append(np.full((21, 2), np.nan) if kp is None else _array(
+                kp, (21, 2), f"frames[{n}].keypoints2d", source, "21 x [u, v] or null"))
+            score = fr.get("score", 1.0)
+            score = 1.0 if score is None else score
+            if isinstance(score, bool) or not isinstance(score, (int, float)) \
+                    or not 0.0 <= score <= 1.0:
+                raise InputError(source, f"frames[{n}].score must be a number in [0, 1]")
+            scores.append(float(score))
+        index = np.asarray(index, int)
+        if np.any(np.diff(index) <= 0):
+            raise InputError(source, "frame indices must be strictly increasing")
+        return cls(index, np.stack(kps), np.asarray(scores))
+
+
+def read_keypoints(path: str | Path) -> KeypointDetections:
+    """Read and validate a ``keypoints.json`` (per-frame detections, e.g. MediaPipe's)."""
+    return KeypointDetections.from_dict(read_json(path, "keypoints"), path)
+
+
+def write_keypoints(path: str | Path, detections: KeypointDetections) -> Path:
+    """Write a ``keypoints.json``."""
+    return write_json(path, detections.to_dict())
 
 
 # ---------------------------------------------------------------------- poses.json

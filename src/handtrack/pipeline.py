@@ -18,7 +18,14 @@ import numpy as np
 from .camera import Camera
 from .errors import InputError
 from .fit import FitError
-from .io import FrameSource, InitKeypoints, PoseSequence, open_frames, write_poses
+from .io import (
+    FrameSource,
+    InitKeypoints,
+    KeypointDetections,
+    PoseSequence,
+    open_frames,
+    write_poses,
+)
 from .model import HandModel
 from .overlay import OverlayWriter, draw_wireframe
 from .tracker import FrameResult, Tracker, TrackerConfig
@@ -101,6 +108,7 @@ def track_sequence(
     max_frames: int | None = None,
     progress: Callable[[int, float], None] | None = None,
     sources: dict | None = None,
+    detections: KeypointDetections | None = None,
 ) -> TrackRun:
     """Track the hand through a sequence.
 
@@ -125,6 +133,9 @@ def track_sequence(
         ``progress(frames_done, fps)`` after each frame.
     sources : dict, optional
         File names for error messages: ``{"camera": ..., "init": ..., "frames": ...}``.
+    detections : KeypointDetections, optional
+        Per-frame keypoints of a detector (``keypoints.json``), an extra cue in the frames
+        they cover.
 
     Returns
     -------
@@ -153,7 +164,7 @@ def track_sequence(
                 yield index, image
 
         stream = tracker.track(keep_last(), init.keypoints2d, start=init.frame,
-                               max_frames=max_frames)  # fmt: skip
+                               max_frames=max_frames, detections=detections)  # fmt: skip
         t_io = time.perf_counter()
         while True:
             try:

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from .cues.config import INNER_EDGE_CONTRAST, INNER_EDGE_SCOPE
 from .errors import InputError
-from .io import read_camera, read_init
+from .io import read_camera, read_init, read_keypoints
 from .kinematics import hand_length
 from .model import HandModel
 from .pipeline import stderr_progress, track_sequence
@@ -80,6 +80,14 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="whose inner contours --inner-edge-contrast checks: the thumb's, "
                              "the finger that crosses the palm, or every part's (hand) "
                              f"(default {TRACKING_CUES.inner_edge_scope})")
+    parser.add_argument("--keypoints", default=None, metavar="JSON",
+                        help="keypoints.json: a detector's 21 keypoints in every frame (e.g. "
+                             "MediaPipe Hands', docs/formats.md), an extra cue that also "
+                             "re-finds a hand the local cues lost (default: none)")
+    parser.add_argument("--keypoint-weight", type=float, default=TRACKING_CUES.w_keypoint,
+                        metavar="W",
+                        help="weight of the detections, 1 / sigma^2 in px^-2 "
+                             f"(default {TRACKING_CUES.w_keypoint:g})")
     parser.add_argument("--hand-length", type=float, default=None, metavar="MM",
                         help="the hand's length in mm, wrist crease to the tip of the middle "
                              "finger, hand flat: sets the size (and so the distance) one "
@@ -117,8 +125,11 @@ def run(args: argparse.Namespace) -> int:
                                              and 100.0 <= args.hand_length <= 300.0):
         raise InputError("--hand-length", f"must be a hand's length in [100, 300] mm, "
                                           f"got {args.hand_length}")  # fmt: skip
+    if not (math.isfinite(args.keypoint_weight) and 0.0 < args.keypoint_weight <= 1e4):
+        raise InputError("--keypoint-weight", f"must be in (0, 10000], got {args.keypoint_weight}")
     camera = read_camera(args.camera)
     init = read_init(args.init)
+    detections = None if args.keypoints is None else read_keypoints(args.keypoints)
     from .io import open_frames
 
     frames = open_frames(args.input)
@@ -130,7 +141,8 @@ def run(args: argparse.Namespace) -> int:
                            rounded_tips=args.rounded_tips, hand_length_mm=args.hand_length,
                            cue=replace(TRACKING_CUES,
                                        inner_edge_contrast=args.inner_edge_contrast,
-                                       inner_edge_scope=args.inner_edge_scope))  # fmt: skip
+                                       inner_edge_scope=args.inner_edge_scope,
+                                       w_keypoint=args.keypoint_weight))  # fmt: skip
     if not args.quiet:
         logging.basicConfig(level=logging.WARNING, format="%(message)s")
     total = len(frames) - init.frame if frames.kind == "folder" else None
@@ -143,6 +155,7 @@ def run(args: argparse.Namespace) -> int:
             overlay=out / "overlay.mp4", overlay_png=(out / "overlay") if args.png else None,
             max_frames=args.max_frames, progress=update,
             sources={"camera": args.camera, "init": args.init, "frames": args.input},
+            detections=detections,
         )  # fmt: skip
     finally:
         close()

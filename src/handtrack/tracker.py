@@ -52,6 +52,7 @@ from .camera import Camera
 from .cues import (
     CueConfig,
     IntensityMonitor,
+    KeypointForces,
     SkinModel,
     choose_patches,
     contour_edge_forces,
@@ -81,6 +82,11 @@ from .render import occluding_contours, render_model
 __all__ = ["CUE_NAMES", "DEFAULT_CUES", "PAPER_CUES", "FrameResult", "Tracker", "TrackerConfig"]
 
 log = logging.getLogger("handtrack.tracker")
+
+#: Factor on the detections' weight in :meth:`Tracker._keypoint_jump`: stiff enough that
+#: the hand's inertia and damping do not hold the step back. On an 80 px jump (320x240,
+#: detections with 2 px noise) the prediction moved 55 px at 1, 81 px at 100.
+_JUMP_STIFFNESS = 100.0
 
 CUE_NAMES = ("edges", "flow", "shading", "silhouette")
 #: The cues of the paper (Sec. 3.2-4): ``--cues edges,flow,shading`` runs its system.
@@ -217,6 +223,10 @@ class TrackerConfig:
         The run-away guard (:meth:`Tracker._plausible`): a frame whose wrist depth
         changes by more than this fraction of itself, or whose keypoints move on average
         by more than this many hand sizes in the image, is rejected.
+    reacquire_miss : float
+        With per-frame keypoint detections: a frame whose tracked keypoints miss them by
+        more than this fraction of their extent (median) is fitted to them afresh
+        (:meth:`Tracker._reacquire`); 0 switches it off.
     hand_length_mm : float or None
         The hand's length measured by the user (wrist crease to the tip of the middle
         finger, the hand flat: :func:`handtrack.kinematics.hand_length`), mm. One camera
@@ -294,6 +304,7 @@ class TrackerConfig:
     coarse_min_score: float = 0.5
     max_depth_step: float = 0.3
     max_image_step: float = 1.0
+    reacquire_miss: float = 0.25
     cue: CueConfig = field(default_factory=lambda: TRACKING_CUES)
     dyn: DynamicsConfig | None = None
 
@@ -617,7 +628,9 @@ class Tracker:
             return None, sil
 
     # ------------------------------------------------------------------ per frame
-    def step(self, image: np.ndarray, index: int | None = None) -> FrameResult:
+    def step(
+        self, image: np.ndarray, index: int | None = None, keypoints2d: np.ndarray | None = None
+    ) -> FrameResult:
         """Track the next frame.
 
         Parameters
@@ -625,9 +638,21 @@ class Tracker:
         image : ndarray, shape (H, W, 3) BGR or (H, W), uint8
         index : int, optional
             Its frame index (default: one after the last).
+        keypoints2d : ndarray, shape (21, 2), px, optional
+            A detector's keypoints in this frame (MediaPipe order; rows of nan where a
+            keypoint was not found): an extra cue (:class:`~handtrack.cues.KeypointForces`,
+            weight ``CueConfig.w_keypoint``), beyond the paper.
         """
         if self.state is None:
             raise RuntimeError("call initialise() first")
+        detected = None
+        if keypoints2d is not None:
+            kp2 = np.asarray(keypoints2d, float)
+            if kp2.shape != (21, 2):
+                raise ValueError(f"keypoints2d must have shape (21, 2), got {kp2.shape}")
+            ok = np.isfinite(kp2).all(1)
+            if ok.any():
+                detected = (np.flatnonzero(ok), kp2[ok])
         cfg, cc = self.config, self.config.cue
         clock = _Clock()
         index = self.frame + 1 if index is None else int(index)
@@ -642,6 +667,11 @@ class Tracker:
                 jump = self._hand_jump(gray, state_pred.q, q_k)
             if jump is not None:
                 state_pred = replace(state_pred, q=self._moved_by(state_pred.q, jump[1]))
+        if detected is not None:
+            with clock("solve"):
+                moved = self._keypoint_jump(state_pred, q_k, detected)
+            if moved is not None:
+                state_pred, jump = moved
         use_shading = False
         if self.monitor is not None:
             frames_pred = forward_kinematics(model, state_pred.q, shape)
@@ -703,6 +733,8 @@ class Tracker:
             if flow is not None and len(flow):
                 uv_now = cam.project(points_world(frames_i, flow.link, flow.local))
                 forces.append(replace(flow, uv=uv_now, f2d=flow_target - uv_now))
+            if detected is not None:
+                forces.append(self._keypoint_forces(frames_i, *detected))
             with clock("solve"):
                 blocks = cue_rows(model, frames_i, cam, forces, None, cc)
                 if rows is not None and len(rows):
@@ -742,14 +774,19 @@ class Tracker:
             log.warning("frame %d: an implausible jump; keeping the last pose", index)
             self._diverged = True
             q, new_state = q_k.copy(), DynState.at_rest(q_k)
+        refit = False
+        if detected is not None and cfg.reacquire_miss > 0:
+            refit = self._reacquire(q, detected)
+            if refit is not None:
+                q, new_state, refit = refit, DynState.at_rest(refit), True
         refine = bool(cfg.refine_frames) and index - self._start <= cfg.refine_frames
         if refine:
             with clock("refine"):
-                q = self._refine_shape(gray, q, flow, flow_target, mask)
+                q = self._refine_shape(gray, q, flow, flow_target, mask, detected)
                 new_state = replace(new_state, q=q)
         self.state = new_state
         with clock("render"):
-            if converged and rr is not None and not (refine or self._diverged):
+            if converged and rr is not None and not (refine or refit or self._diverged):
                 # the last step moved no keypoint by converge_px: the rendering it was
                 # linearised at stands for the final pose in the next frame's cues
                 self._render = rr
@@ -763,6 +800,85 @@ class Tracker:
             locked=np.asarray(new_state.locked, bool).copy(), timings=clock.ms,
             diverged=self._diverged,
         )  # fmt: skip
+
+    def _keypoint_forces(self, frames, which, uv) -> KeypointForces:
+        """Forces toward detected keypoints ``uv`` (N, 2) of keypoints ``which`` (N,)."""
+        link, local = self.model.keypoint_link[which], self.model.keypoint_local[which]
+        uv_now = self.camera.project(points_world(frames, link, local))
+        return KeypointForces(link=link, local=local, uv=uv_now, f2d=uv - uv_now,
+                              weight=np.ones(len(which)))  # fmt: skip
+
+    def _reacquire(self, q: np.ndarray, detected) -> np.ndarray | None:
+        """A pose fitted afresh to the detections when the tracked one has lost them.
+
+        Tracking by detection's recovery, beyond the paper: when the tracked keypoints of
+        a finger miss its detections by more than ``reacquire_miss`` of the detections'
+        extent (their mean; all 21 detected), the pose is fitted to them as the first frame
+        is (:func:`~handtrack.fit.fit_keypoints`, the current shape), and returned if it
+        fits them better (mean error); else None. The caller restarts the dynamics at rest.
+        """
+        which, uv = detected
+        if len(which) < 21:
+            return None
+        d = np.linalg.norm(self.camera.project(keypoints3d(self.model, q, self.shape)) - uv,
+                           axis=1)  # fmt: skip
+        worst = d[1:].reshape(5, 4).mean(axis=1).max()  # a finger lost on its own counts
+        if worst <= self.config.reacquire_miss * np.ptp(uv, axis=0).max():
+            return None
+        miss = d.mean()
+        try:
+            fit = fit_keypoints(self.model, self.camera, uv, self.shape,
+                                click_sigma_px=self.config.click_sigma_px,
+                                prior_weight=self.config.init_prior_weight)  # fmt: skip
+        except FitError:
+            return None
+        if fit.residual_px.mean() >= miss:
+            return None
+        log.info("frame %d: lost the detections (a finger by %.0f px); fitted to them again",
+                 self.frame + 1, worst)  # fmt: skip
+        return fit.q
+
+    def _keypoint_jump(self, state_pred: DynState, q_k: np.ndarray, detected):
+        """Move the prediction onto detected keypoints that it misses (beyond the paper).
+
+        The keypoint analogue of :meth:`_hand_jump`: when the predicted keypoints miss the
+        detections by more than ``coarse_gate_px`` (median), the edge and flow searches
+        would start too far from the hand, so the prediction is first solved to the
+        detections alone (up to ``iterations`` Gauss-Newton steps). Returns
+        ``(state, (shift, missed))`` as :meth:`_hand_jump` does (the mean keypoint shift
+        from frame ``k``, for the flow's start), or None.
+        """
+        which, uv = detected
+        model, cam, shape = self.model, self.camera, self.shape
+        kl, kp = model.keypoint_link[which], model.keypoint_local[which]
+        frames = forward_kinematics(model, state_pred.q, shape)
+        uv_p = cam.project(points_world(frames, kl, kp))
+        miss = np.median(np.linalg.norm(uv - uv_p, axis=1))
+        if miss <= self.config.coarse_gate_px:
+            return None
+        state, best = state_pred, (state_pred, frames)
+        for _ in range(self.config.iterations):
+            blocks = cue_rows(model, frames, cam, [self._keypoint_forces(frames, which, uv)],
+                              None, self.config.cue)  # fmt: skip
+            # stiff enough that the implicit step is the Gauss-Newton step of the rows
+            A, b, w = blocks["keypoint"]
+            state = self._solve({"keypoint": (A, b, _JUMP_STIFFNESS * w)}, state.q, state_pred)
+            frames = forward_kinematics(model, state.q, shape)
+            # a step of a linearisation far from the solution can overshoot (a large turn):
+            # keep the best pose so far and stop when a step makes the fit worse
+            m = np.median(np.linalg.norm(uv - cam.project(points_world(frames, kl, kp)), axis=1))
+            if not np.isfinite(m) or m >= miss:
+                break
+            miss, best = m, (state, frames)
+        state, frames = best
+        if state is state_pred:
+            return None
+        uv_k = cam.project(points_world(forward_kinematics(model, q_k, shape), kl, kp))
+        uv_j = cam.project(points_world(frames, kl, kp))
+        shift = (uv_j - uv_k).mean(axis=0)
+        log.info("frame %d: the keypoints moved the prediction %s px", self.frame + 1,
+                 np.round((uv_j - uv_p).mean(axis=0), 1))  # fmt: skip
+        return state, (shift, (uv_j - uv_p).mean(axis=0))
 
     def _hand_jump(self, gray, q_pred, q_k):
         """A jump of the hand too large for the local cues, found by template matching.
@@ -936,6 +1052,8 @@ class Tracker:
         prec = None
         if sigma.any():  # per group; a zero sigma: no term
             prec = np.divide(1.0, sigma**2, out=np.zeros(N_DOF), where=sigma > 0)
+        k_rows = np.concatenate([np.full(len(bb), self._huber_k(name))
+                                 for name, (_, bb, _) in blocks.items()])  # fmt: skip
         for r in range(self.config.irls_iters + 1):
             ww = w * rw
             H = A.T @ (ww[:, None] * A)
@@ -955,7 +1073,7 @@ class Tracker:
                 self._diverged = True
                 return state_pred
             if r < self.config.irls_iters:
-                rw = huber_weights(A @ (state.q - q) - b, w, self.config.cue.huber_k)
+                rw = huber_weights(A @ (state.q - q) - b, w, k_rows)
         return state
 
     def _to_hand_length(self, q: np.ndarray) -> np.ndarray:
@@ -993,12 +1111,16 @@ class Tracker:
         free[1] |= self.config.refine_palm_length  # the palm's length
         return free
 
-    def _shape_rows(self, gray, q, flow=None, flow_target=None, mask=None, prev_gray=None):
+    def _shape_rows(self, gray, q, flow=None, flow_target=None, mask=None, prev_gray=None,
+                    detected=None):
         """Rows ``[A_q A_s] (dq, ds) = b`` (weights ``w``) of the cue residuals at pose ``q``.
 
         The edge and silhouette residuals of the model's occluding contours and the flow
         targets' residuals, differentiated with respect to the pose (``J_p J``) and to the
-        48 shape factors (``J_p dx/ds``, Sec. 6). None when no cue gives a row.
+        48 shape factors (``J_p dx/ds``, Sec. 6), and each row's Huber threshold: ``(A, b,
+        w, k)``. Detected keypoints (``detected``) add rows on the pose only: a detector's
+        landmarks sit where it learnt joints to be, not where this model's joint centres
+        are, and the shape would learn that difference. None when no cue gives a row.
         """
         model, cam, cfg, cc = self.model, self.camera, self.config, self.config.cue
         frames = forward_kinematics(model, q, self.shape)
@@ -1023,7 +1145,9 @@ class Tracker:
         if flow is not None and len(flow):
             uv_now = cam.project(points_world(frames, flow.link, flow.local))
             forces.append(replace(flow, uv=uv_now, f2d=flow_target - uv_now))
-        Aq, As, b, w = [], [], [], []
+        if detected is not None:
+            forces.append(self._keypoint_forces(frames, *detected))
+        Aq, As, b, w, k = [], [], [], [], []
         for fs in forces:
             if not len(fs):
                 continue
@@ -1042,13 +1166,24 @@ class Tracker:
                 if not hasattr(fs, "normal"):
                     part = np.repeat(part, 2)  # flow: two rows (u, v) per point
                 As_i[(part >= 1) & (part <= 3), 1] = 0.0
+            if fs.cue == "keypoint":
+                As_i[:] = 0.0
             Aq.append(Aq_i)
             As.append(As_i)
             b.append(b_i)
             w.append(w_i)
+            k.append(np.full(len(b_i), self._huber_k(fs.cue)))
         if not b:
             return None
-        return np.hstack([np.vstack(Aq), np.vstack(As)]), np.concatenate(b), np.concatenate(w)
+        return (np.hstack([np.vstack(Aq), np.vstack(As)]), np.concatenate(b), np.concatenate(w),
+                np.concatenate(k))
+
+    def _huber_k(self, cue: str) -> float:
+        """Huber threshold of a cue's rows, in the rows' sigmas (``CueConfig.huber_k``)."""
+        cc = self.config.cue
+        if cue == "keypoint":  # set in pixels: a fast motion puts every keypoint far off
+            return cc.keypoint_huber_px * np.sqrt(cc.w_keypoint)
+        return cc.huber_k
 
     def _pose_prior(self) -> np.ndarray:
         """Precision of the small pose correction solved with the shape."""
@@ -1057,16 +1192,17 @@ class Tracker:
             np.full(3, cc.prior_sigma_t), np.full(3, cc.prior_sigma_r),
             np.full(N_DOF - N_GLOBAL, cc.prior_sigma_joint)] ** 2)  # fmt: skip
 
-    def _refine_shape(self, gray, q, flow, flow_target, mask=None) -> np.ndarray:
+    def _refine_shape(self, gray, q, flow, flow_target, mask=None, detected=None) -> np.ndarray:
         """One shape-correction step from the cue residuals at the estimated motion (Sec. 6).
 
         Returns the pose after the joint small pose correction; updates ``self.shape``.
         """
-        cfg, cc = self.config, self.config.cue
-        rows = self._shape_rows(gray, q, flow, flow_target, mask, prev_gray=self._gray)
+        cfg = self.config
+        rows = self._shape_rows(gray, q, flow, flow_target, mask, prev_gray=self._gray,
+                                detected=detected)  # fmt: skip
         if rows is None:
             return q
-        A, b, w = rows
+        A, b, w, k_rows = rows
         # Sec. 6 step 3: the residuals become a constraint on the shape. The shape is one
         # fixed unknown over the refinement frames, so each frame adds its information to
         # a recursive least-squares estimate (Gauss-Newton in information form): steps
@@ -1098,7 +1234,7 @@ class Tracker:
             H = A.T @ (ww[:, None] * A) + prior
             x = np.linalg.solve(H, A.T @ (ww * b) + rhs_prior)
             if r < cfg.irls_iters:
-                rw = huber_weights(A @ x - b, w, cc.huber_k)
+                rw = huber_weights(A @ x - b, w, k_rows)
         lo, hi = cfg.shape_bounds
         if cfg.hand_length_mm is not None:  # the bounds are on proportions: in scaled units
             lo, hi = np.array([lo, hi]) * cfg.hand_length_mm / hand_length(self.model)
@@ -1124,7 +1260,7 @@ class Tracker:
     # ------------------------------------------------------------------ a sequence
     def track(
         self, frames: Iterable[tuple[int, np.ndarray]], keypoints2d: np.ndarray, start: int = 0,
-        max_frames: int | None = None,
+        max_frames: int | None = None, detections=None,
     ) -> Iterator[FrameResult]:
         """Initialise on frame ``start`` and track the frames after it.
 
@@ -1137,6 +1273,9 @@ class Tracker:
             The user's joint locations in frame ``start``.
         max_frames : int, optional
             Stop after this many frames (the initial one included).
+        detections : handtrack.io.KeypointDetections, optional
+            Per-frame keypoints of a detector, a cue of every frame they cover
+            (:meth:`step`).
 
         Yields
         ------
@@ -1157,5 +1296,6 @@ class Tracker:
                 yield self.result(index, fit.q, residual_px={"init": fit.rms_px},
                                   timings={"init": ms})  # fmt: skip
             else:
-                yield self.step(image, index)
+                kp = None if detections is None else detections.at(index)
+                yield self.step(image, index, kp)
             n += 1

@@ -229,7 +229,7 @@ def run(args: argparse.Namespace) -> int:
             log(f"  FAILED: {length['error']}")
         wall["length"] = time.perf_counter() - t
 
-    real, real_skip = None, None
+    real, real_kp, real_skip = None, None, None
     if args.no_real:
         real_skip = "--no-real"
     else:
@@ -244,6 +244,11 @@ def run(args: argparse.Namespace) -> int:
             t = time.perf_counter()
             real = run_real(clips, max_frames=plan["real"]["max_frames"], log=log)
             wall["real"] = time.perf_counter() - t
+            log("real video with MediaPipe's landmarks of every frame as a cue (--keypoints)")
+            t = time.perf_counter()
+            real_kp = run_real(clips, max_frames=plan["real"]["max_frames"], log=log,
+                               keypoints=True)  # fmt: skip
+            wall["real_keypoints"] = time.perf_counter() - t
     if real_skip:
         log(f"real video skipped: {real_skip}")
 
@@ -255,7 +260,8 @@ def run(args: argparse.Namespace) -> int:
         wall["plots"] = time.perf_counter() - t
     wall["total"] = time.perf_counter() - t_start
 
-    sections = _sections(meta, results, resolution, length, real, real_skip, figures, out)
+    sections = _sections(meta, results, resolution, length, real, real_skip, figures, out,
+                         real_kp)  # fmt: skip
     payload = {
         "meta": meta,
         "suite": {"runs": [r.to_dict() for r in results],
@@ -264,6 +270,9 @@ def run(args: argparse.Namespace) -> int:
         "real": None if real is None else {
             "lost_px": LOST_PX, "clips": [r.to_dict() for r in real],
             "overall": _real_overall_rows(real)},
+        "real_keypoints": None if real_kp is None else {
+            "lost_px": LOST_PX, "clips": [r.to_dict() for r in real_kp],
+            "overall": _real_overall_rows(real_kp)},
         "real_skipped": real_skip,
         "plots": [str(f.relative_to(out)) for f in figures],
     }  # fmt: skip
@@ -273,7 +282,7 @@ def run(args: argparse.Namespace) -> int:
     print()
     log(f"report: {md_path} and {json_path} ({wall['total']:.0f} s wall)")
     failed = sum(r.evaluation is None for r in results) + sum(
-        r.error is not None for r in real or ()
+        r.error is not None for r in (real or []) + (real_kp or [])
     )
     failed += int(bool(length and "error" in length))
     failed += sum(r.get("error") is not None for r in resolution or ())
@@ -326,7 +335,7 @@ def _plots(folder: Path, results, resolution, length, real, log) -> list[Path]:
     return figs
 
 
-def _sections(meta, results, resolution, length, real, real_skip, figures, out):
+def _sections(meta, results, resolution, length, real, real_skip, figures, out, real_kp=None):
     m, c, w = meta["machine"], meta["code"], meta["wall_seconds"]
     modified = ", ".join(c["modified"]) if c.get("modified") else "none"
     walls = ", ".join(f"{k} {v:.0f} s" for k, v in w.items())
@@ -359,7 +368,12 @@ def _sections(meta, results, resolution, length, real, real_skip, figures, out):
         summaries = [r.summary() for r in real]
         sections.append(("Real video: TI1K fingertips against the data set's labels",
                          real_table(summaries, _real_overall_rows(real))))  # fmt: skip
-    elif real_skip:
+    if real_kp is not None:
+        summaries = [r.summary() for r in real_kp]
+        sections.append(("Real video with MediaPipe's landmarks of every frame as a cue "
+                         "(`handtrack track --keypoints`)",
+                         real_table(summaries, _real_overall_rows(real_kp))))  # fmt: skip
+    if real is None and real_skip:
         sections.append(("Real video", f"Skipped: {real_skip}."))
     if figures:
         sections.append(("Figures", "\n".join(f"![{f.stem}]({f.relative_to(out)})"

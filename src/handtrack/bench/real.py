@@ -132,7 +132,8 @@ def _tips(points: np.ndarray) -> np.ndarray:
 
 
 def run_clip(
-    clip: Ti1kClip, config: TrackerConfig | None = None, max_frames: int | None = None
+    clip: Ti1kClip, config: TrackerConfig | None = None, max_frames: int | None = None,
+    keypoints: bool = False,
 ) -> RealClipResult:
     """Track one clip from its first frame's MediaPipe landmarks and measure its tips.
 
@@ -143,6 +144,9 @@ def run_clip(
         Default: the tracker's defaults (every cue, refinement, second order).
     max_frames : int, optional
         Track at most this many frames (the initial one included).
+    keypoints : bool
+        Also give the tracker MediaPipe's landmarks of every frame as a cue
+        (``handtrack track --keypoints``).
     """
     start = clip.first_frame
     n_total = len(clip.labels_px)
@@ -152,7 +156,8 @@ def run_clip(
     t0 = time.perf_counter()
     frames = TimedFrames(open_frames(clip.video))
     try:
-        run = track_sequence(frames, clip.camera, init, config, max_frames=last - start)
+        run = track_sequence(frames, clip.camera, init, config, max_frames=last - start,
+                             detections=clip.detections() if keypoints else None)  # fmt: skip
     except Exception as err:  # noqa: BLE001 - a benchmark reports a failed clip and goes on
         empty = np.zeros((0, 2))
         at = frames.read_ms[-1][0] if frames.read_ms else None
@@ -176,12 +181,13 @@ def run_real(
     config: TrackerConfig | None = None,
     max_frames: int | None = None,
     log: Callable[[str], None] | None = None,
+    keypoints: bool = False,
 ) -> list[RealClipResult]:
-    """Track every clip (:func:`run_clip`), logging one line per clip."""
+    """Track every clip (:func:`run_clip`, ``keypoints`` as there), one log line per clip."""
     log = log or (lambda msg: None)
     out = []
     for i, clip in enumerate(clips, 1):
-        r = run_clip(clip, config, max_frames)
+        r = run_clip(clip, config, max_frames, keypoints=keypoints)
         out.append(r)
         s = r.summary()
         if r.error:

@@ -66,6 +66,7 @@ from .flow import InteriorPoints, flow_forces, interior_mask, interior_points, l
 from .forces import (
     EdgeForces,
     FlowForces,
+    KeypointForces,
     PointForces,
     QdotSolution,
     Rows,
@@ -116,6 +117,7 @@ __all__ = [
     "EdgeMap",
     "FingerSegmentation",
     "FlowForces",
+    "KeypointForces",
     "IntensityMonitor",
     "InteriorPoints",
     "LightEstimate",

@@ -115,6 +115,17 @@ class CueConfig:
         the same frames a sweep of the weights (edges x1/4/1/8, Eq. 9 x0.5..4) gave
         a mean keypoint error after one solve of 0.49 (edges x1/4) against 0.62 at
         the plain inverse variance.
+    w_keypoint : float
+        Weight of per-frame keypoint detections (``Tracker.step(..., keypoints2d=)``,
+        ``handtrack track --keypoints``), px^-2, against the edges' 2 and the flow's 1 a
+        point. On the 12 TI1K clips with MediaPipe's landmarks, 0.5, 1, 2 and 4 lost 80,
+        62, 69 and 75 of 582 frames (fingertip medians 15.9/12.6, 14.1/9.6, 12.7/8.8,
+        11.8/8.1 px): a heavier weight follows the detector closer, also where it is
+        wrong (``scale/3``, where MediaPipe's tip is over 50 px off in 16 frames).
+    keypoint_huber_px : float, px
+        A detected keypoint farther than this from the model's counts linearly (Huber).
+        Not in sigmas like ``huber_k``: after a fast motion every keypoint is tens of
+        pixels off, and they are what should move the hand.
     damping : float
         Levenberg-Marquardt damping of :func:`~handtrack.cues.forces.solve_qdot`,
         relative to the diagonal of the normal matrix.
@@ -168,6 +179,8 @@ class CueConfig:
     w_edge: float = 0.5
     w_flow: float = 11.0
     w_shading: float = 3200.0
+    w_keypoint: float = 1.0
+    keypoint_huber_px: float = 30.0
     damping: float = 1e-3
     irls_iters: int = 3
     huber_k: float = 2.0

@@ -30,6 +30,7 @@ __all__ = [
     "ancestor_table",
     "EdgeForces",
     "FlowForces",
+    "KeypointForces",
     "PointForces",
     "QdotSolution",
     "Rows",
@@ -81,7 +82,8 @@ class PointForces:
 
     def cue_weight(self, config: CueConfig) -> float:
         """The cue weight of this kind of force in ``config``."""
-        return {"edge": config.w_edge, "flow": config.w_flow}.get(self.cue, 1.0)
+        weights = {"edge": config.w_edge, "flow": config.w_flow, "keypoint": config.w_keypoint}
+        return weights.get(self.cue, 1.0)
 
 
 @dataclass(frozen=True)
@@ -121,6 +123,21 @@ class FlowForces(PointForces):
     @property
     def cue(self) -> str:  # noqa: D102
         return "flow"
+
+
+@dataclass(frozen=True)
+class KeypointForces(PointForces):
+    """Forces toward per-frame 2-D keypoint detections (beyond the paper).
+
+    A detector's landmark (e.g. MediaPipe Hands') pulls the model's keypoint toward it:
+    ``f2d = detection - projection``, two rows per keypoint like a flow vector, weighted
+    by ``CueConfig.w_keypoint``. Unlike the local cues it reaches as far as the hand
+    moved, which is what a fast motion at a low frame rate needs.
+    """
+
+    @property
+    def cue(self) -> str:  # noqa: D102
+        return "keypoint"
 
 
 @dataclass(frozen=True)

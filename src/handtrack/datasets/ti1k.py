@@ -18,6 +18,7 @@ import numpy as np
 
 from ..camera import Camera
 from ..errors import InputError
+from ..io import KeypointDetections
 
 __all__ = ["KINDS", "Ti1kClip", "find_ti1k", "load_clip", "ti1k_clips"]
 
@@ -76,6 +77,11 @@ class Ti1kClip:
     def camera(self) -> Camera:
         """The intrinsics the data set's README suggests: 60 degrees horizontal FOV."""
         return Camera.from_fov(self.width, self.height, 60.0)
+
+    def detections(self) -> KeypointDetections:
+        """MediaPipe's landmarks of every frame as per-frame detections (a tracker cue)."""
+        T = len(self.mediapipe)
+        return KeypointDetections(np.arange(T), self.mediapipe, np.ones(T))
 
     @property
     def init_keypoints(self) -> np.ndarray:
