@@ -186,6 +186,10 @@ def test_keypoints_round_trip_with_a_missing_frame(tmp_path):
     np.testing.assert_array_equal(back.score, det.score)
     np.testing.assert_array_equal(back.at(9), kp[2])
     assert back.at(5) is None and back.at(6) is None and back.at(100) is None
+    assert back.handedness is None and back.first() == 4
+    labelled = read_keypoints(write_keypoints(tmp_path / "k2.json",
+                                              dataclasses.replace(det, handedness="right")))
+    assert labelled.handedness == "right"
 
 
 def test_keypoints_read_a_mediapipe_style_file(tmp_path):
@@ -196,6 +200,7 @@ def test_keypoints_read_a_mediapipe_style_file(tmp_path):
     det = read_keypoints(path)
     np.testing.assert_array_equal(det.index, [0, 1, 2])
     assert det.at(1) is None and det.at(2) is not None
+    assert det.handedness == "left" and det.first() == 0
 
 
 @pytest.mark.parametrize(
@@ -207,6 +212,7 @@ def test_keypoints_read_a_mediapipe_style_file(tmp_path):
         ({"frames": [{"index": 3}, {"index": 2}]}, "strictly increasing"),
         ({"frames": [{"keypoints2d": None, "score": 2}]}, "score must be a number in [0, 1]"),
         ({"frames": [[1, 2]]}, "frames[0] must be an object or null"),
+        ({"frames": [{"keypoints2d": [[1, 2]] * 21, "handedness": "Left"}]}, "handedness must"),
         ({"format": "handtrack/init/1", "frames": []}, "format is"),
     ],
 )

@@ -761,3 +761,24 @@ def test_track_keypoints_flag_gives_the_apis_poses(seq, tmp_path, cli):
     cli.one_line_error(base + ["--keypoints", kp_path, "--keypoint-weight", "0"],
                        "--keypoint-weight")
     assert not (tmp_path / "x" / "poses.json").exists()
+
+
+def test_track_starts_from_the_keypoints_without_an_init(seq, tmp_path, cli):
+    from handtrack.io import write_keypoints
+
+    cam = read_camera(seq / "camera.json")
+    det = replace(_detections(read_poses(seq / "groundtruth.json")), handedness="right")
+    kp_path = write_keypoints(tmp_path / "keypoints.json", det)
+    out = tmp_path / "run"
+    assert cli(["track", seq / "frames", "--camera", seq / "camera.json", "--out", out,
+                "--max-frames", "3", "--keypoints", kp_path, "--quiet"]) == 0  # fmt: skip
+    init = InitKeypoints(det.keypoints2d[0], "right", 0)  # the first detected frame
+    ref = track_sequence(seq / "frames", cam, init, max_frames=3, detections=det)
+    np.testing.assert_allclose(read_poses(out / "poses.json").q, ref.poses.q, atol=1e-9)
+    base = ["track", seq / "frames", "--camera", seq / "camera.json", "--out", tmp_path / "x"]
+    cli.one_line_error(base, "--init", "is required")
+    unlabelled = write_keypoints(tmp_path / "unlabelled.json", replace(det, handedness=None))
+    cli.one_line_error(base + ["--keypoints", unlabelled], "unlabelled.json", "--handedness")
+    cli.one_line_error(base + ["--keypoints", kp_path, "--init", seq / "init.json",
+                               "--handedness", "left"], "--handedness")  # fmt: skip
+    assert not (tmp_path / "x").exists()

@@ -296,11 +296,15 @@ class KeypointDetections:
         The 21 keypoints (MediaPipe order); nan where the detector found no hand.
     score : ndarray, shape (F,)
         The detector's confidence in [0, 1] (1 where the file gives none).
+    handedness : {"right", "left"} or None
+        The hand's own (anatomical) side, the most frequent of the frames' labels; None
+        where the file gives none.
     """
 
     index: np.ndarray
     keypoints2d: np.ndarray
     score: np.ndarray
+    handedness: str | None = None
 
     def __len__(self) -> int:
         return len(self.index)
@@ -313,13 +317,21 @@ class KeypointDetections:
         kp = self.keypoints2d[i]
         return kp if np.isfinite(kp).all() else None
 
+    def first(self) -> int | None:
+        """Index of the first frame with a detection, or None."""
+        ok = np.isfinite(self.keypoints2d).all(axis=(1, 2))
+        return int(self.index[np.argmax(ok)]) if ok.any() else None
+
     def to_dict(self) -> dict:
         """The ``keypoints.json`` content."""
         frames = []
         for i, kp, sc in zip(self.index, self.keypoints2d, self.score, strict=True):
             ok = np.isfinite(kp).all()
-            frames.append({"index": int(i), "keypoints2d": kp.tolist() if ok else None,
-                           "score": float(sc)})  # fmt: skip
+            entry = {"index": int(i), "keypoints2d": kp.tolist() if ok else None,
+                     "score": float(sc)}  # fmt: skip
+            if self.handedness is not None and ok:
+                entry["handedness"] = self.handedness
+            frames.append(entry)
         return {"format": format_tag("keypoints"), "frames": frames}
 
     @classmethod
@@ -328,7 +340,7 @@ class KeypointDetections:
         frames = _require(data, "frames", source)
         if not isinstance(frames, list) or not frames:
             raise InputError(source, "frames must be a non-empty list")
-        index, kps, scores = [], [], []
+        index, kps, scores, hands = [], [], [], []
         for n, fr in enumerate(frames):
             fr = {} if fr is None else fr  # a frame without a hand
             if not isinstance(fr, dict):
@@ -343,10 +355,13 @@ class KeypointDetections:
                     or not 0.0 <= score <= 1.0:
                 raise InputError(source, f"frames[{n}].score must be a number in [0, 1]")
             scores.append(float(score))
+            if fr.get("handedness") is not None and kp is not None:
+                hands.append(_handedness(fr["handedness"], source))
         index = np.asarray(index, int)
         if np.any(np.diff(index) <= 0):
             raise InputError(source, "frame indices must be strictly increasing")
-        return cls(index, np.stack(kps), np.asarray(scores))
+        hand = max(("right", "left"), key=hands.count) if hands else None
+        return cls(index, np.stack(kps), np.asarray(scores), hand)
 
 
 def read_keypoints(path: str | Path) -> KeypointDetections:

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from .cues.config import INNER_EDGE_CONTRAST, INNER_EDGE_SCOPE
 from .errors import InputError
-from .io import read_camera, read_init, read_keypoints
+from .io import InitKeypoints, read_camera, read_init, read_keypoints
 from .kinematics import hand_length
 from .model import HandModel
 from .pipeline import stderr_progress, track_sequence
@@ -52,7 +52,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     """Add the arguments of ``handtrack track``."""
     parser.add_argument("input", help="a video file (what OpenCV reads) or a folder of images")
     parser.add_argument("--camera", required=True, help="camera.json (docs/formats.md)")
-    parser.add_argument("--init", required=True, help="init.json: the 21 clicked joints")
+    parser.add_argument("--init", default=None,
+                        help="init.json: the 21 clicked joints (may be left out with "
+                             "--keypoints: the start is then their first detected frame)")
     parser.add_argument("--out", required=True, help="output folder")
     parser.add_argument("--cues", type=_cues, default=DEFAULT_CUES,
                         help="comma-separated subset of edges,flow,shading,silhouette "
@@ -84,6 +86,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="keypoints.json: a detector's 21 keypoints in every frame (e.g. "
                              "MediaPipe Hands', docs/formats.md), an extra cue that also "
                              "re-finds a hand the local cues lost (default: none)")
+    parser.add_argument("--handedness", choices=("right", "left"), default=None,
+                        help="the hand's own side, for a start from --keypoints without "
+                             "--init (default: the keypoints file's label)")
     parser.add_argument("--keypoint-weight", type=float, default=TRACKING_CUES.w_keypoint,
                         metavar="W",
                         help="weight of the detections, 1 / sigma^2 in px^-2 "
@@ -107,6 +112,17 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
 
 
+def _init_from(detections, args) -> InitKeypoints:
+    """The start from the first detected frame of ``--keypoints`` (no ``--init`` given)."""
+    first = detections.first()
+    if first is None:
+        raise InputError(args.keypoints, "no frame has keypoints to start from")
+    hand = args.handedness or detections.handedness
+    if hand is None:
+        raise InputError(args.keypoints, "gives no handedness: add --handedness right|left")
+    return InitKeypoints(detections.at(first), hand, first)
+
+
 def run(args: argparse.Namespace) -> int:
     """Track, write DIR/poses.json and DIR/overlay.mp4, print a summary."""
     out = Path(args.out)
@@ -127,9 +143,15 @@ def run(args: argparse.Namespace) -> int:
                                           f"got {args.hand_length}")  # fmt: skip
     if not (math.isfinite(args.keypoint_weight) and 0.0 < args.keypoint_weight <= 1e4):
         raise InputError("--keypoint-weight", f"must be in (0, 10000], got {args.keypoint_weight}")
+    if args.init is not None and args.handedness is not None:
+        raise InputError("--handedness", "is for a start from --keypoints; with --init, "
+                                         "init.json gives the handedness")  # fmt: skip
+    if args.init is None and args.keypoints is None:
+        raise InputError("--init", "is required (or give --keypoints and start from their "
+                                   "first detected frame)")  # fmt: skip
     camera = read_camera(args.camera)
-    init = read_init(args.init)
     detections = None if args.keypoints is None else read_keypoints(args.keypoints)
+    init = read_init(args.init) if args.init is not None else _init_from(detections, args)
     from .io import open_frames
 
     frames = open_frames(args.input)
@@ -154,7 +176,8 @@ def run(args: argparse.Namespace) -> int:
             frames, camera, init, config, poses=out / "poses.json",
             overlay=out / "overlay.mp4", overlay_png=(out / "overlay") if args.png else None,
             max_frames=args.max_frames, progress=update,
-            sources={"camera": args.camera, "init": args.init, "frames": args.input},
+            sources={"camera": args.camera, "init": args.init or args.keypoints,
+                     "frames": args.input},
             detections=detections,
         )  # fmt: skip
     finally:

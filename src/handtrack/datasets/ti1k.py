@@ -81,7 +81,7 @@ class Ti1kClip:
     def detections(self) -> KeypointDetections:
         """MediaPipe's landmarks of every frame as per-frame detections (a tracker cue)."""
         T = len(self.mediapipe)
-        return KeypointDetections(np.arange(T), self.mediapipe, np.ones(T))
+        return KeypointDetections(np.arange(T), self.mediapipe, np.ones(T), self.handedness)
 
     @property
     def init_keypoints(self) -> np.ndarray:
