@@ -223,11 +223,12 @@ def test_real_clip_fingertips_are_measured_beside_mediapipe():
 
 @pytest.mark.skipif(TI1K is None, reason="../shared/data/ti1k is not present")
 def test_per_frame_keypoints_hold_a_clip_the_local_cues_lose():
-    """scale/4 moves some 60 px between its first frames (10 fps): the local cues lose the
-    hand; MediaPipe's landmarks of every frame as a cue keep it."""
+    """rotation/2 turns fast at 10 fps: the local cues lose the hand within its first
+    frames (7 of 9 lost, measured); MediaPipe's landmarks of every frame as a cue keep it
+    (none lost, fingertips 11 px median)."""
     from handtrack.bench import run_clip
 
-    clip = next(c for c in ti1k_clips(TI1K) if c.name == "scale/4")
+    clip = next(c for c in ti1k_clips(TI1K) if c.name == "rotation/2")
     plain = run_clip(clip, max_frames=10)
     with_kp = run_clip(clip, max_frames=10, keypoints=True)
     assert plain.lost >= 5

@@ -1064,8 +1064,9 @@ class Tracker:
             if prec is not None:
                 H[np.diag_indices(N_DOF)] += prec
                 g += prec * (state_pred.q - q)
-            try:
-                state = self.dyn.implicit_step(self.state, q, H, g)
+            try:  # a step that diverges is caught below: numpy need not warn of it
+                with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+                    state = self.dyn.implicit_step(self.state, q, H, g)
             except ValueError:  # non-finite rows reach pinocchio's conversions
                 state = None
             if state is None or not (np.isfinite(state.q).all() and np.isfinite(state.qd).all()):

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -141,7 +141,8 @@ def run_clip(
     ----------
     clip : Ti1kClip
     config : TrackerConfig, optional
-        Default: the tracker's defaults (every cue, refinement, second order).
+        Default: the tracker's defaults (every cue, refinement, second order). Its
+        ``fps`` is replaced by the video's (10 for TI1K), as ``handtrack track`` does.
     max_frames : int, optional
         Track at most this many frames (the initial one included).
     keypoints : bool
@@ -155,6 +156,8 @@ def run_clip(
     init = InitKeypoints(clip.init_keypoints, clip.handedness, start)
     t0 = time.perf_counter()
     frames = TimedFrames(open_frames(clip.video))
+    # the dynamics' time step is the video's, as `handtrack track` takes it
+    config = replace(config or TrackerConfig(), fps=frames.fps or 30.0)
     try:
         run = track_sequence(frames, clip.camera, init, config, max_frames=last - start,
                              detections=clip.detections() if keypoints else None)  # fmt: skip

@@ -118,10 +118,12 @@ class CueConfig:
     w_keypoint : float
         Weight of per-frame keypoint detections (``Tracker.step(..., keypoints2d=)``,
         ``handtrack track --keypoints``), px^-2, against the edges' 2 and the flow's 1 a
-        point. On the 12 TI1K clips with MediaPipe's landmarks, 0.5, 1, 2 and 4 lost 80,
-        62, 69 and 75 of 582 frames (fingertip medians 15.9/12.6, 14.1/9.6, 12.7/8.8,
-        11.8/8.1 px): a heavier weight follows the detector closer, also where it is
-        wrong (``scale/3``, where MediaPipe's tip is over 50 px off in 16 frames).
+        point. On the 12 TI1K clips with MediaPipe's landmarks (10 fps, one thread), 0.5,
+        1, 2 and 4 lost 74, 83, 72 and 74 of 582 frames, fingertip medians 15.1/10.9,
+        15.2/9.9, 13.1/8.5 and 12.3/7.8 px: a heavier weight follows the detector closer,
+        also where it is wrong (``scale/3``, MediaPipe's tip over 50 px off in 16 frames).
+        The lost counts move by about 10 frames with rounding alone (two BLAS threads
+        instead of one), so only the medians' trend is read from them.
     keypoint_huber_px : float, px
         A detected keypoint farther than this from the model's counts linearly (Huber).
         Not in sigmas like ``huber_k``: after a fast motion every keypoint is tens of
@@ -179,7 +181,7 @@ class CueConfig:
     w_edge: float = 0.5
     w_flow: float = 11.0
     w_shading: float = 3200.0
-    w_keypoint: float = 1.0
+    w_keypoint: float = 2.0
     keypoint_huber_px: float = 30.0
     damping: float = 1e-3
     irls_iters: int = 3
