@@ -35,6 +35,25 @@ def test_exact_clicks_give_the_pose_back(hand):
         assert np.all(res.q[6:] >= lo) and np.all(res.q[6:] <= hi)
 
 
+def test_a_given_start_is_descended_from_alone():
+    """From a start near the hand (the tracker's re-fit) one descent finds the pose."""
+    model = HandModel.default()
+    rng = np.random.default_rng(4)
+    q = true_pose(model, rng)
+    uv = CAM.project(keypoints3d(model, q))
+    near = q.copy()
+    near[:3] += [15.0, -10.0, 20.0]
+    near[6:] = 0.15  # the fingers relaxed
+    res = fit_keypoints(model, CAM, uv, starts=[near])
+    assert res.candidates == 1
+    assert res.rms_px < 0.5
+    far = q.copy()
+    far[3:6] = (Rotation.from_rotvec([0, 0, np.pi]) * Rotation.from_rotvec(q[3:6])).as_rotvec()
+    assert fit_keypoints(model, CAM, uv).rms_px < 0.5  # the palm's own candidates
+    with pytest.raises(FitError):  # upside down, one descent does not turn it back
+        fit_keypoints(model, CAM, uv, starts=[far])
+
+
 def test_noisy_clicks_are_robust():
     model = HandModel.default()
     rng = np.random.default_rng(1)

@@ -101,6 +101,7 @@ def fit_keypoints(
     click_sigma_px: float = 3.0,
     prior_weight: float = 6.0,
     max_error: float = 0.12,
+    starts: list[np.ndarray] | None = None,
 ) -> FitResult:
     """Fit all 26 DOF of the model to 21 image keypoints.
 
@@ -125,6 +126,10 @@ def fit_keypoints(
         Largest acceptable median keypoint error, as a fraction of the hand's image size
         (wrist to middle MCP); beyond it no hand fits the clicks and :class:`FitError` is
         raised rather than starting the tracker from a bad pose.
+    starts : list of ndarray (26,), optional
+        Starting poses to descend from, as given, instead of the palm's two (IPPE)
+        candidates with relaxed and with curled fingers: one start where the tracker
+        knows roughly where the hand is costs about a quarter of those four.
 
     Returns
     -------
@@ -161,8 +166,10 @@ def fit_keypoints(
         prior[:, N_GLOBAL:] = prior_weight * np.eye(N_DOF - N_GLOBAL)
         return np.vstack([J.reshape(-1, N_DOF), prior])
 
-    starts = []
-    for t, r in _palm_pose_candidates(model, camera, uv, shape):
+    given = starts is not None
+    starts = [np.clip(np.asarray(q0, float), np.maximum(lo, -1e9), np.minimum(hi, 1e9))
+              for q0 in starts or ()]  # fmt: skip
+    for t, r in () if given else _palm_pose_candidates(model, camera, uv, shape):
         for flex in (0.15, 0.8):  # relaxed, and curled fingers
             q0 = np.zeros(N_DOF)
             q0[:3], q0[3:6] = t, r

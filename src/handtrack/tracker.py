@@ -826,13 +826,22 @@ class Tracker:
         if worst <= self.config.reacquire_miss * np.ptp(uv, axis=0).max():
             return None
         miss = d.mean()
-        try:
-            fit = fit_keypoints(self.model, self.camera, uv, self.shape,
-                                click_sigma_px=self.config.click_sigma_px,
-                                prior_weight=self.config.init_prior_weight)  # fmt: skip
-        except FitError:
-            return None
-        if fit.residual_px.mean() >= miss:
+        kw = dict(click_sigma_px=self.config.click_sigma_px,
+                  prior_weight=self.config.init_prior_weight)  # fmt: skip
+        # first from where the hand is, its fingers relaxed (one descent); if a finger is
+        # still off, from the palm's own candidates as at the start (four)
+        relaxed = q.copy()
+        relaxed[N_GLOBAL:] = np.clip(0.15, *self.model.dof_limits.T)
+        fit = None
+        for starts in ([relaxed], None):
+            try:
+                fit = fit_keypoints(self.model, self.camera, uv, self.shape, starts=starts, **kw)
+            except FitError:
+                continue
+            off = fit.residual_px[1:].reshape(5, 4).mean(axis=1).max()
+            if off <= self.config.reacquire_miss * np.ptp(uv, axis=0).max():
+                break
+        if fit is None or fit.residual_px.mean() >= miss:
             return None
         log.info("frame %d: lost the detections (a finger by %.0f px); fitted to them again",
                  self.frame + 1, worst)  # fmt: skip

@@ -118,7 +118,8 @@ class CueConfig:
     w_keypoint : float
         Weight of per-frame keypoint detections (``Tracker.step(..., keypoints2d=)``,
         ``handtrack track --keypoints``), px^-2, against the edges' 2 and the flow's 1 a
-        point. On the 12 TI1K clips with MediaPipe's landmarks (10 fps, one thread), 0.5,
+        point. On the 12 TI1K clips with MediaPipe's landmarks (10 fps, one thread, at
+        ``a3dfb43``, before the re-fit's warm start, which then gave 63 lost at 2), 0.5,
         1, 2 and 4 lost 74, 83, 72 and 74 of 582 frames, fingertip medians 15.1/10.9,
         15.2/9.9, 13.1/8.5 and 12.3/7.8 px: a heavier weight follows the detector closer,
         also where it is wrong (``scale/3``, MediaPipe's tip over 50 px off in 16 frames).
