@@ -190,6 +190,8 @@ def test_keypoints_round_trip_with_a_missing_frame(tmp_path):
     labelled = read_keypoints(write_keypoints(tmp_path / "k2.json",
                                               dataclasses.replace(det, handedness="right")))
     assert labelled.handedness == "right"
+    sized = write_keypoints(tmp_path / "k3.json", dataclasses.replace(det, image_size=(64, 48)))
+    assert read_keypoints(sized).image_size == (64, 48)
 
 
 def test_keypoints_read_a_mediapipe_style_file(tmp_path):
@@ -212,6 +214,7 @@ def test_keypoints_read_a_mediapipe_style_file(tmp_path):
         ({"frames": [{"index": 3}, {"index": 2}]}, "strictly increasing"),
         ({"frames": [{"keypoints2d": None, "score": 2}]}, "score must be a number in [0, 1]"),
         ({"frames": [[1, 2]]}, "frames[0] must be an object or null"),
+        ({"frames": [{}], "image_size": [640]}, "image_size must be [width, height]"),
         ({"frames": [{"keypoints2d": [[1, 2]] * 21, "handedness": "Left"}]}, "handedness must"),
         ({"format": "handtrack/init/1", "frames": []}, "format is"),
     ],

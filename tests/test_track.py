@@ -760,6 +760,8 @@ def test_track_keypoints_flag_gives_the_apis_poses(seq, tmp_path, cli):
     cli.one_line_error(base + ["--keypoints", tmp_path / "none.json"], "none.json: no such file")
     cli.one_line_error(base + ["--keypoints", kp_path, "--keypoint-weight", "0"],
                        "--keypoint-weight")
+    other = write_keypoints(tmp_path / "hd.json", replace(det, image_size=(1280, 720)))
+    cli.one_line_error(base + ["--keypoints", other], "hd.json", "image_size is 1280x720")
     assert not (tmp_path / "x" / "poses.json").exists()
 
 

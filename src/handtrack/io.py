@@ -299,12 +299,15 @@ class KeypointDetections:
     handedness : {"right", "left"} or None
         The hand's own (anatomical) side, the most frequent of the frames' labels; None
         where the file gives none.
+    image_size : tuple (width, height) or None
+        The size of the images the keypoints are in, where the file says.
     """
 
     index: np.ndarray
     keypoints2d: np.ndarray
     score: np.ndarray
     handedness: str | None = None
+    image_size: tuple[int, int] | None = None
 
     def __len__(self) -> int:
         return len(self.index)
@@ -332,7 +335,10 @@ class KeypointDetections:
             if self.handedness is not None and ok:
                 entry["handedness"] = self.handedness
             frames.append(entry)
-        return {"format": format_tag("keypoints"), "frames": frames}
+        out = {"format": format_tag("keypoints"), "frames": frames}
+        if self.image_size is not None:
+            out["image_size"] = [int(v) for v in self.image_size]
+        return out
 
     @classmethod
     def from_dict(cls, data: dict, source: str | Path | None = None) -> KeypointDetections:
@@ -361,7 +367,11 @@ class KeypointDetections:
         if np.any(np.diff(index) <= 0):
             raise InputError(source, "frame indices must be strictly increasing")
         hand = max(("right", "left"), key=hands.count) if hands else None
-        return cls(index, np.stack(kps), np.asarray(scores), hand)
+        size = None
+        if data.get("image_size") is not None:
+            wh = _array(data["image_size"], (2,), "image_size", source, "[width, height]")
+            size = (_int(wh[0], "image_size", source, 1), _int(wh[1], "image_size", source, 1))
+        return cls(index, np.stack(kps), np.asarray(scores), hand, size)
 
 
 def read_keypoints(path: str | Path) -> KeypointDetections:

@@ -81,7 +81,8 @@ class Ti1kClip:
     def detections(self) -> KeypointDetections:
         """MediaPipe's landmarks of every frame as per-frame detections (a tracker cue)."""
         T = len(self.mediapipe)
-        return KeypointDetections(np.arange(T), self.mediapipe, np.ones(T), self.handedness)
+        return KeypointDetections(np.arange(T), self.mediapipe, np.ones(T), self.handedness,
+                                  (self.width, self.height))
 
     @property
     def init_keypoints(self) -> np.ndarray:
