@@ -215,6 +215,8 @@ def test_keypoints_read_a_mediapipe_style_file(tmp_path):
         ({"frames": [{"keypoints2d": None, "score": 2}]}, "score must be a number in [0, 1]"),
         ({"frames": [[1, 2]]}, "frames[0] must be an object or null"),
         ({"frames": [{}], "image_size": [640]}, "image_size must be [width, height]"),
+        ({"frames": [{"index": 1e20}]}, "frames[0].index must be an integer"),
+        ({"frames": [{"index": float("nan")}]}, "frames[0].index must be an integer"),
         ({"frames": [{"keypoints2d": [[1, 2]] * 21, "handedness": "Left"}]}, "handedness must"),
         ({"format": "handtrack/init/1", "frames": []}, "format is"),
     ],

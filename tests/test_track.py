@@ -685,8 +685,8 @@ def test_detections_carry_the_hand_through_a_jump_the_local_cues_miss(seq):
                            (second.shape[1], second.shape[0]), borderMode=cv2.BORDER_REPLICATE)
     errs = {}
     for with_kp in (False, True):
-        tracker = Tracker(HandModel.default(), cam,
-                          TrackerConfig(refine_frames=0, coarse_search=False))
+        tracker = Tracker(HandModel.default(), cam,  # the re-fit off: the jump alone
+                          TrackerConfig(refine_frames=0, coarse_search=False, reacquire_miss=0))
         tracker.initialise(first, init.keypoints2d)
         kp = _detections(gt, shift).keypoints2d[1] if with_kp else None
         r = tracker.step(moved, 1, kp)
@@ -784,3 +784,25 @@ def test_track_starts_from_the_keypoints_without_an_init(seq, tmp_path, cli):
     cli.one_line_error(base + ["--keypoints", kp_path, "--init", seq / "init.json",
                                "--handedness", "left"], "--handedness")  # fmt: skip
     assert not (tmp_path / "x").exists()
+
+
+def test_detections_are_undistorted_like_the_image(seq):
+    """Detections are pixels of the image as recorded: with lens distortion, detections of
+    the model's own keypoints hold it where it is (the tracker works in the ideal pinhole
+    image; taken as ideal pixels they would pull it off by the distortion)."""
+    from handtrack.camera import Camera
+    from handtrack.kinematics import keypoints3d
+
+    cam0 = read_camera(seq / "camera.json")
+    K = cam0.K.copy()
+    K[0, 2] = K[1, 2] = 40.0  # the hand far from the centre: the distortion moves it ~35 px
+    cam = Camera(cam0.width, cam0.height, K, np.array([-0.25, 0.05, 0.0, 0.0, 0.0]))
+    first, _ = _first_frames(seq, 2)
+    model = HandModel.default()
+    tracker = Tracker(model, cam, TrackerConfig(cues=("flow",), refine_frames=0,
+                                                coarse_search=False))  # fmt: skip
+    tracker.initialise(first, read_init(seq / "init.json").keypoints2d)
+    det = cam.project(keypoints3d(model, tracker.state.q, tracker.shape), distort=True)
+    blank = np.full_like(first, 128)  # no texture: no flow, the detections alone
+    r = tracker.step(blank, 1, det)
+    assert np.linalg.norm(r.joints2d - det, axis=1).max() < 1.0

@@ -175,7 +175,8 @@ def _array(value, shape: tuple, name: str, source, what: str | None = None) -> n
 
 
 def _int(value, name: str, source, minimum: int | None = None) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or value != int(value):
+    if (isinstance(value, bool) or not isinstance(value, (int, float))
+            or not math.isfinite(value) or abs(value) > 2**53 or value != int(value)):
         raise InputError(source, f"{name} must be an integer, got {value!r}")
     value = int(value)
     if minimum is not None and value < minimum:

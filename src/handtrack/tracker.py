@@ -87,6 +87,10 @@ log = logging.getLogger("handtrack.tracker")
 #: the hand's inertia and damping do not hold the step back. On an 80 px jump (320x240,
 #: detections with 2 px noise) the prediction moved 55 px at 1, 81 px at 100.
 _JUMP_STIFFNESS = 100.0
+#: Huber threshold of the detections in that solve, px: nearly an L1 fit, which a wrong
+#: landmark or two does not drag (TI1K with detections: 63 of 582 frames lost, fingertip
+#: medians 12.2 / 8.5 px; the cue's own 30 px there: 67 lost, 13.5 / 9.4 px).
+_JUMP_HUBER_PX = 3.0
 
 CUE_NAMES = ("edges", "flow", "shading", "silhouette")
 #: The cues of the paper (Sec. 3.2-4): ``--cues edges,flow,shading`` runs its system.
@@ -224,9 +228,11 @@ class TrackerConfig:
         changes by more than this fraction of itself, or whose keypoints move on average
         by more than this many hand sizes in the image, is rejected.
     reacquire_miss : float
-        With per-frame keypoint detections: a frame whose tracked keypoints miss them by
-        more than this fraction of their extent (median) is fitted to them afresh
-        (:meth:`Tracker._reacquire`); 0 switches it off.
+        With per-frame keypoint detections of all 21 keypoints: a frame in which a
+        finger's tracked keypoints miss its detections by more than this fraction of the
+        detections' extent (the larger side of their box; the finger's mean) is fitted to
+        them afresh, and keeps that fit if it fits better (:meth:`Tracker._reacquire`); 0
+        switches it off.
     hand_length_mm : float or None
         The hand's length measured by the user (wrist crease to the tip of the middle
         finger, the hand flat: :func:`handtrack.kinematics.hand_length`), mm. One camera
@@ -651,8 +657,8 @@ class Tracker:
             if kp2.shape != (21, 2):
                 raise ValueError(f"keypoints2d must have shape (21, 2), got {kp2.shape}")
             ok = np.isfinite(kp2).all(1)
-            if ok.any():
-                detected = (np.flatnonzero(ok), kp2[ok])
+            if ok.any():  # the cues work in the ideal pinhole image: undistort them
+                detected = (np.flatnonzero(ok), self.camera.undistort_points(kp2[ok]), kp2[ok])
         cfg, cc = self.config, self.config.cue
         clock = _Clock()
         index = self.frame + 1 if index is None else int(index)
@@ -734,7 +740,7 @@ class Tracker:
                 uv_now = cam.project(points_world(frames_i, flow.link, flow.local))
                 forces.append(replace(flow, uv=uv_now, f2d=flow_target - uv_now))
             if detected is not None:
-                forces.append(self._keypoint_forces(frames_i, *detected))
+                forces.append(self._keypoint_forces(frames_i, *detected[:2]))
             with clock("solve"):
                 blocks = cue_rows(model, frames_i, cam, forces, None, cc)
                 if rows is not None and len(rows):
@@ -817,7 +823,7 @@ class Tracker:
         is (:func:`~handtrack.fit.fit_keypoints`, the current shape), and returned if it
         fits them better (mean error); else None. The caller restarts the dynamics at rest.
         """
-        which, uv = detected
+        which, uv, raw = detected  # ideal pinhole pixels, and the image's own for the fit
         if len(which) < 21:
             return None
         d = np.linalg.norm(self.camera.project(keypoints3d(self.model, q, self.shape)) - uv,
@@ -835,7 +841,7 @@ class Tracker:
         fit = None
         for starts in ([relaxed], None):
             try:
-                fit = fit_keypoints(self.model, self.camera, uv, self.shape, starts=starts, **kw)
+                fit = fit_keypoints(self.model, self.camera, raw, self.shape, starts=starts, **kw)
             except FitError:
                 continue
             off = fit.residual_px[1:].reshape(5, 4).mean(axis=1).max()
@@ -857,7 +863,7 @@ class Tracker:
         ``(state, (shift, missed))`` as :meth:`_hand_jump` does (the mean keypoint shift
         from frame ``k``, for the flow's start), or None.
         """
-        which, uv = detected
+        which, uv, _ = detected
         model, cam, shape = self.model, self.camera, self.shape
         kl, kp = model.keypoint_link[which], model.keypoint_local[which]
         frames = forward_kinematics(model, state_pred.q, shape)
@@ -871,7 +877,8 @@ class Tracker:
                               None, self.config.cue)  # fmt: skip
             # stiff enough that the implicit step is the Gauss-Newton step of the rows
             A, b, w = blocks["keypoint"]
-            state = self._solve({"keypoint": (A, b, _JUMP_STIFFNESS * w)}, state.q, state_pred)
+            state = self._solve({"keypoint-jump": (A, b, _JUMP_STIFFNESS * w)}, state.q,
+                                state_pred)  # fmt: skip
             frames = forward_kinematics(model, state.q, shape)
             # a step of a linearisation far from the solution can overshoot (a large turn):
             # keep the best pose so far and stop when a step makes the fit worse
@@ -1156,7 +1163,7 @@ class Tracker:
             uv_now = cam.project(points_world(frames, flow.link, flow.local))
             forces.append(replace(flow, uv=uv_now, f2d=flow_target - uv_now))
         if detected is not None:
-            forces.append(self._keypoint_forces(frames, *detected))
+            forces.append(self._keypoint_forces(frames, *detected[:2]))
         Aq, As, b, w, k = [], [], [], [], []
         for fs in forces:
             if not len(fs):
@@ -1193,6 +1200,8 @@ class Tracker:
         cc = self.config.cue
         if cue == "keypoint":  # set in pixels: a fast motion puts every keypoint far off
             return cc.keypoint_huber_px * np.sqrt(cc.w_keypoint)
+        if cue == "keypoint-jump":  # a robust alignment: a few landmarks may be wrong
+            return _JUMP_HUBER_PX * np.sqrt(cc.w_keypoint * _JUMP_STIFFNESS)
         return cc.huber_k
 
     def _pose_prior(self) -> np.ndarray:
