@@ -71,8 +71,14 @@ class TrackRun:
         return n / self.seconds if self.seconds > 0 and n > 0 else float("nan")
 
 
-def check_inputs(frames: FrameSource, camera: Camera, init: InitKeypoints, sources: dict) -> None:
+def check_inputs(frames: FrameSource, camera: Camera, init: InitKeypoints, sources: dict,
+                 detections: KeypointDetections | None = None) -> None:
     """Refuse inputs that disagree with each other, naming the file at fault."""
+    if detections is not None and detections.image_size not in (None, (camera.width,
+                                                                       camera.height)):
+        w, h = detections.image_size
+        raise InputError(sources.get("keypoints", "keypoints.json"),
+                         f"image_size is {w}x{h}, the camera's {camera.width}x{camera.height}")
     if (frames.width, frames.height) != (camera.width, camera.height):
         raise InputError(
             sources.get("camera"),
@@ -132,7 +138,8 @@ def track_sequence(
     progress : callable, optional
         ``progress(frames_done, fps)`` after each frame.
     sources : dict, optional
-        File names for error messages: ``{"camera": ..., "init": ..., "frames": ...}``.
+        File names for error messages: ``{"camera": ..., "init": ..., "frames": ...,
+        "keypoints": ...}``.
     detections : KeypointDetections, optional
         Per-frame keypoints of a detector (``keypoints.json``), an extra cue in the frames
         they cover.
@@ -148,7 +155,7 @@ def track_sequence(
     """
     sources = sources or {}
     src = frames if isinstance(frames, FrameSource) else open_frames(frames)
-    check_inputs(src, camera, init, sources)
+    check_inputs(src, camera, init, sources, detections)
     model = HandModel.default(init.handedness)
     tracker = Tracker(model, camera, config)
     results: list[FrameResult] = []

@@ -151,11 +151,6 @@ def run(args: argparse.Namespace) -> int:
                                    "first detected frame)")  # fmt: skip
     camera = read_camera(args.camera)
     detections = None if args.keypoints is None else read_keypoints(args.keypoints)
-    if detections is not None and detections.image_size not in (None, (camera.width,
-                                                                         camera.height)):
-        w, h = detections.image_size
-        raise InputError(args.keypoints, f"image_size is {w}x{h}, the camera's "
-                                         f"{camera.width}x{camera.height}")  # fmt: skip
     init = read_init(args.init) if args.init is not None else _init_from(detections, args)
     from .io import open_frames
 
@@ -182,7 +177,7 @@ def run(args: argparse.Namespace) -> int:
             overlay=out / "overlay.mp4", overlay_png=(out / "overlay") if args.png else None,
             max_frames=args.max_frames, progress=update,
             sources={"camera": args.camera, "init": args.init or args.keypoints,
-                     "frames": args.input},
+                     "frames": args.input, "keypoints": args.keypoints},
             detections=detections,
         )  # fmt: skip
     finally:
