@@ -780,11 +780,11 @@ class Tracker:
             log.warning("frame %d: an implausible jump; keeping the last pose", index)
             self._diverged = True
             q, new_state = q_k.copy(), DynState.at_rest(q_k)
-        refit = False
+        refit = None
         if detected is not None and cfg.reacquire_miss > 0:
             refit = self._reacquire(q, detected)
-            if refit is not None:
-                q, new_state, refit = refit, DynState.at_rest(refit), True
+        if refit is not None:  # the detections' fresh fit: the dynamics restart there
+            q, new_state = refit, DynState.at_rest(refit)
         refine = bool(cfg.refine_frames) and index - self._start <= cfg.refine_frames
         if refine:
             with clock("refine"):
@@ -792,7 +792,8 @@ class Tracker:
                 new_state = replace(new_state, q=q)
         self.state = new_state
         with clock("render"):
-            if converged and rr is not None and not (refine or refit or self._diverged):
+            if (converged and rr is not None and refit is None
+                    and not (refine or self._diverged)):
                 # the last step moved no keypoint by converge_px: the rendering it was
                 # linearised at stands for the final pose in the next frame's cues
                 self._render = rr
