@@ -692,7 +692,7 @@ def test_detections_carry_the_hand_through_a_jump_the_local_cues_miss(seq):
         r = tracker.step(moved, 1, kp)
         errs[with_kp] = np.linalg.norm(r.joints2d - (gt.joints2d[1] + shift), axis=1).mean()
     assert errs[False] > 30.0  # measured 93 px
-    assert errs[True] < 6.0  # measured 3.8 px
+    assert errs[True] < 6.0  # measured 3.6 px
 
 
 def test_a_lost_hand_is_fitted_to_the_detections_again(seq):
@@ -718,7 +718,7 @@ def test_a_lost_hand_is_fitted_to_the_detections_again(seq):
         if miss:
             assert not np.any(tracker.state.qd)  # restarted at rest
     assert errs[0.0] > 20.0
-    assert errs[0.25] < 4.0  # measured 1.6 px
+    assert errs[0.25] < 4.0  # measured 1.4 px (107 px without)
 
 
 def test_nan_detections_and_a_wrong_shape_are_handled(seq):
