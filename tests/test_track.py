@@ -806,3 +806,13 @@ def test_detections_are_undistorted_like_the_image(seq):
     blank = np.full_like(first, 128)  # no texture: no flow, the detections alone
     r = tracker.step(blank, 1, det)
     assert np.linalg.norm(r.joints2d - det, axis=1).max() < 1.0
+
+
+def test_detections_of_the_other_hand_are_warned_of(seq, caplog):
+    cam, init = read_camera(seq / "camera.json"), read_init(seq / "init.json")
+    det = replace(_detections(read_poses(seq / "groundtruth.json")), handedness="left")
+    with caplog.at_level("WARNING", logger="handtrack.pipeline"):
+        run = track_sequence(seq / "frames", cam, init, max_frames=2, detections=det,
+                             sources={"keypoints": "kp.json", "init": "init.json"})
+    assert "kp.json: the detections are labelled a left hand, init.json says right" in caplog.text
+    assert run.poses.handedness == "right"  # the clicks' hand is tracked

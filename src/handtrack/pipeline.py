@@ -7,6 +7,7 @@ frame as it goes (Fig. 3-4) and returns the poses in the ``poses.json`` format.
 
 from __future__ import annotations
 
+import logging
 import sys
 import time
 from collections.abc import Callable
@@ -29,6 +30,8 @@ from .io import (
 from .model import HandModel
 from .overlay import OverlayWriter, draw_wireframe
 from .tracker import FrameResult, Tracker, TrackerConfig
+
+log = logging.getLogger("handtrack.pipeline")
 
 __all__ = ["TrackRun", "check_inputs", "stderr_progress", "track_sequence"]
 
@@ -88,6 +91,11 @@ def check_inputs(frames: FrameSource, camera: Camera, init: InitKeypoints, sourc
     if frames.kind == "folder" and init.frame >= len(frames):
         problem = f"frame {init.frame} is past the last of {len(frames)} frames"
         raise InputError(sources.get("init"), problem)
+    if detections is not None and detections.handedness not in (None, init.handedness):
+        # not refused: the detector's label may be the wrong one (a mirrored-selfie label)
+        log.warning("%s: the detections are labelled a %s hand, %s says %s; tracking a %s "
+                    "hand", sources.get("keypoints", "keypoints.json"), detections.handedness,
+                    sources.get("init", "init.json"), init.handedness, init.handedness)
 
 
 def _poses(model: HandModel, results: list[FrameResult], shape: np.ndarray) -> PoseSequence:
