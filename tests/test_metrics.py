@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from handtrack.metrics import evaluate, jitter, pck_auc
+from handtrack.metrics import evaluate, jitter, pck_auc, size_ratio
 
 
 def test_pck_auc_limits_and_a_known_value():
@@ -35,6 +35,34 @@ def test_evaluate_absolute_vs_root_relative():
     assert evaluate(far, gt).lost_frames == 10
     assert set(ev.per_joint_mm) >= {"wrist", "index_tip"}
     assert "MPJPE" in ev.table()
+
+
+def test_a_hand_scaled_about_the_camera_is_wrong_in_size_only():
+    """The image of a hand c times as large at c times the distance is the same: the
+    size-aligned MPJPE removes exactly that, and the ratio is c."""
+    rng = np.random.default_rng(2)
+    gt = rng.normal(0, 50, (12, 21, 3)) + [10, -20, 400]
+    big = 1.04 * gt
+    ev = evaluate(big, gt)
+    assert ev.size_ratio == pytest.approx(1.04)
+    assert ev.mpjpe_size_mm == pytest.approx(0.0, abs=1e-9)
+    assert ev.mpjpe_mm > 15.0  # ~4 % of 400 mm
+    # a pose error stays after the alignment, a depth shift mostly too (not a scaling)
+    noisy = big + rng.normal(0, 3.0, gt.shape)
+    assert evaluate(noisy, gt).mpjpe_size_mm == pytest.approx(np.sqrt(8 / np.pi) * 3 / 1.04,
+                                                             rel=0.1)  # fmt: skip
+    assert evaluate(gt + [40.0, 0, 0], gt).mpjpe_size_mm > 35.0
+    assert "size-aligned" in ev.table()
+
+
+def test_size_ratio_skips_lost_frames_and_refuses_opposite_hands():
+    rng = np.random.default_rng(3)
+    gt = rng.normal(0, 50, (6, 21, 3)) + [0, 0, 400]
+    p = 0.9 * gt
+    p[2, 5] = np.nan
+    assert size_ratio(p, gt) == pytest.approx(0.9)
+    assert np.isnan(size_ratio(-gt, gt))
+    assert np.isnan(size_ratio(np.full_like(gt, np.nan), gt))
 
 
 def test_evaluate_rejects_mismatched_shapes():

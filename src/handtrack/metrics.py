@@ -12,7 +12,7 @@ import numpy as np
 
 from .model import JOINT_NAMES
 
-__all__ = ["Evaluation", "evaluate", "jitter", "pck_auc"]
+__all__ = ["Evaluation", "evaluate", "jitter", "pck_auc", "size_ratio"]
 
 #: A frame whose camera-space MPJPE exceeds this is counted as lost, mm.
 LOST_MM = 50.0
@@ -66,6 +66,13 @@ class Evaluation:
         Mean per-joint position error in the camera frame, absolute, mm.
     mpjpe_rr_mm : float
         Root-relative MPJPE (wrist subtracted from both), mm.
+    mpjpe_size_mm : float
+        Camera-space MPJPE after the tracked sequence is scaled about the camera centre by
+        the one factor that best fits the ground truth (:func:`size_ratio`): the error
+        that remains once the hand's size, which one camera cannot see, is set right.
+    size_ratio : float
+        The tracked hand's size over the true hand's (:func:`size_ratio`); 1.04 means it
+        was taken 4 % too large, and placed 4 % too far.
     err2d_px : float
         Mean 2D keypoint error, pixels.
     pck_auc : float
@@ -85,6 +92,8 @@ class Evaluation:
     frames: int
     mpjpe_mm: float
     mpjpe_rr_mm: float
+    mpjpe_size_mm: float
+    size_ratio: float
     err2d_px: float
     pck_auc: float
     jitter: float
@@ -103,6 +112,8 @@ class Evaluation:
             ("frames", f"{self.frames}"),
             ("MPJPE, camera space (mm)", f"{self.mpjpe_mm:.2f}"),
             ("MPJPE, root-relative (mm)", f"{self.mpjpe_rr_mm:.2f}"),
+            ("MPJPE, size-aligned (mm)", f"{self.mpjpe_size_mm:.2f} "
+                                         f"(tracked / true size {self.size_ratio:.3f})"),
             ("2D error (px)", f"{self.err2d_px:.2f}"),
             ("3D PCK AUC 20-50 mm", f"{self.pck_auc:.3f}"),
             ("jitter (mm/frame^2)", f"{self.jitter:.2f} (ground truth {self.jitter_gt:.2f})"),
@@ -115,6 +126,35 @@ class Evaluation:
         lines.append("")
         lines.append("worst joints: " + ", ".join(f"{k} {v:.1f} mm" for k, v in worst))
         return "\n".join(lines)
+
+
+def size_ratio(joints3d: np.ndarray, gt3d: np.ndarray) -> float:
+    """The tracked hand's size over the true hand's, seen from the camera centre.
+
+    One camera cannot tell a hand from one ``c`` times as large at ``c`` times the
+    distance: scaling the whole scene about the camera centre leaves every image as it
+    was. The tracker takes the size from the average hand (or ``--hand-length``); this
+    is the factor ``c`` by which its camera-space joints ``p`` exceed the truth ``g``,
+    the least-squares ``c = sum |p|^2 / sum p . g`` over every joint of every frame (one
+    factor for the sequence: the hand does not change size). Frames with a non-finite
+    joint are left out.
+
+    Parameters
+    ----------
+    joints3d, gt3d : ndarray, shape (T, 21, 3), mm, camera frame
+
+    Returns
+    -------
+    float
+        NaN if no frame is finite or the two do not face the same way (``p . g <= 0``).
+    """
+    p = np.asarray(joints3d, float)
+    g = np.asarray(gt3d, float)
+    ok = np.isfinite(p).all(axis=(1, 2)) & np.isfinite(g).all(axis=(1, 2))
+    dot = float(np.sum(p[ok] * g[ok]))
+    if not ok.any() or dot <= 0:
+        return float("nan")
+    return float(np.sum(p[ok] ** 2) / dot)
 
 
 def evaluate(
@@ -141,6 +181,7 @@ def evaluate(
     err = np.linalg.norm(p - g, axis=-1)  # (T, 21)
     rr = np.linalg.norm((p - p[:, :1]) - (g - g[:, :1]), axis=-1)[:, 1:]
     per_frame = err.mean(axis=1)
+    c = size_ratio(p, g)
     e2d = float("nan")
     if joints2d is not None and gt2d is not None:
         e2d = float(np.linalg.norm(np.asarray(joints2d) - np.asarray(gt2d), axis=-1).mean())
@@ -148,6 +189,8 @@ def evaluate(
         frames=len(p),
         mpjpe_mm=float(err.mean()),
         mpjpe_rr_mm=float(rr.mean()),
+        mpjpe_size_mm=float(np.linalg.norm(p / c - g, axis=-1).mean()),
+        size_ratio=c,
         err2d_px=e2d,
         pck_auc=pck_auc(err),
         jitter=jitter(p),

@@ -62,8 +62,8 @@ def accuracy_table(rows: list[dict], key_name: str = "tracker setting") -> str:
     frames); the rest are means, and lost frames a sum.
     """
     header = [key_name, "runs", "MPJPE cam mm (mean / median)", "root-rel mm (mean / median)",
-              "2D px (mean / median)", "PCK AUC 20-50", "jitter (GT) mm/f^2",
-              f"lost (>{LOST_MM:.0f} mm)"]  # fmt: skip
+              "size-aligned mm (mean / median)", "2D px (mean / median)", "PCK AUC 20-50",
+              "jitter (GT) mm/f^2", f"lost (>{LOST_MM:.0f} mm)"]  # fmt: skip
     body = []
 
     def both(r, m):
@@ -72,7 +72,7 @@ def accuracy_table(rows: list[dict], key_name: str = "tracker setting") -> str:
     for r in rows:
         runs = f"{r['runs']}" + (f" ({r['failed']} failed)" if r["failed"] else "")
         body.append([r["key"], runs, both(r, "mpjpe_mm"), both(r, "mpjpe_rr_mm"),
-                     both(r, "err2d_px"), _f(r["pck_auc"], 3),
+                     both(r, "mpjpe_size_mm"), both(r, "err2d_px"), _f(r["pck_auc"], 3),
                      f"{_f(r['jitter'], 2)} ({_f(r['jitter_gt'], 2)})",
                      f"{r['lost_frames']}/{r['frames']}"])  # fmt: skip
     return markdown_table(header, body)

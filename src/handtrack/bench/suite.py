@@ -511,10 +511,11 @@ def run_suite(
 
 
 # ---------------------------------------------------------------------- summary
-_METRICS = ("mpjpe_mm", "mpjpe_rr_mm", "err2d_px", "pck_auc", "jitter", "jitter_gt")
+_METRICS = ("mpjpe_mm", "mpjpe_rr_mm", "mpjpe_size_mm", "size_ratio", "err2d_px", "pck_auc",
+            "jitter", "jitter_gt")
 #: Metrics also given as the median over the group's runs (one diverged run, its hand
 #: metres away, would otherwise decide the mean).
-_MEDIANS = ("mpjpe_mm", "mpjpe_rr_mm", "err2d_px")
+_MEDIANS = ("mpjpe_mm", "mpjpe_rr_mm", "mpjpe_size_mm", "err2d_px")
 
 
 def summarise(results: list[RunResult], by: Callable[[RunSpec], object]) -> list[dict]:
@@ -531,8 +532,8 @@ def summarise(results: list[RunResult], by: Callable[[RunSpec], object]) -> list
     list of dict
         One per group in first-seen order: ``key``, ``runs``, ``failed``, the mean over
         the group's successful runs of each metric (every sequence counts once, whatever
-        its length), the median of MPJPE, root-relative MPJPE and 2D error as
-        ``<metric>_median``, the median of each :func:`error_parts` figure as
+        its length), the median of MPJPE, root-relative and size-aligned MPJPE and 2D
+        error as ``<metric>_median``, the median of each :func:`error_parts` figure as
         ``<part>_median``, ``lost_frames`` and ``frames`` (sums; every frame of a failed run
         counts as lost), ``fps`` (frames over seconds of the successful runs) and
         ``stage_ms`` (frame-weighted means).
