@@ -1,6 +1,7 @@
 """The pinhole camera of Sec. 3.3: Eq. (3) and the projection Jacobian of Eq. (4)."""
 
 import numpy as np
+import pytest
 
 from handtrack.camera import Camera
 from handtrack.kinematics import rotvec_to_matrix
@@ -66,3 +67,17 @@ def test_scaled_camera_projects_to_scaled_pixels():
     xc = np.array([[30.0, -20.0, 400.0]])
     np.testing.assert_allclose(half.project_camera(xc), (cam.project_camera(xc) + 0.5) / 2 - 0.5,
                                atol=0.3)
+
+
+def test_a_camera_takes_lists_and_refuses_wrong_shapes():
+    K = [[500.0, 0, 320], [0, 500.0, 240], [0, 0, 1]]
+    cam = Camera(640, 480, K, [-0.2, 0.05, 0.0, 0.0, 0.0], t=[0, 0, 10])
+    arr = Camera(640, 480, np.array(K), np.array([-0.2, 0.05, 0.0, 0.0, 0.0]),
+                 t=np.array([0, 0, 10.0]))
+    xc = np.array([[30.0, -20.0, 400.0]])
+    np.testing.assert_allclose(cam.project_camera(xc, distort=True),
+                               arr.project_camera(xc, distort=True))  # fmt: skip
+    with pytest.raises(ValueError, match="Camera.K"):
+        Camera(640, 480, np.eye(2))
+    with pytest.raises(ValueError, match="Camera.dist"):
+        Camera(640, 480, K, [0.1, 0.2, 0.3])

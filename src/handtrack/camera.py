@@ -40,6 +40,18 @@ class Camera:
     R: np.ndarray = field(default_factory=lambda: np.eye(3))
     t: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
+    def __post_init__(self):
+        # lists are taken too: OpenCV's projection refuses anything but float arrays
+        for name, shape in (("K", (3, 3)), ("R", (3, 3)), ("t", (3,))):
+            value = np.asarray(getattr(self, name), float)
+            if value.shape != shape:
+                raise ValueError(f"Camera.{name} must have shape {shape}, got {value.shape}")
+            object.__setattr__(self, name, value)
+        dist = np.asarray(self.dist, float).reshape(-1)
+        if len(dist) not in (4, 5, 8, 12, 14):  # the lengths OpenCV takes
+            raise ValueError(f"Camera.dist must hold 4, 5, 8, 12 or 14 values, got {len(dist)}")
+        object.__setattr__(self, "dist", dist)
+
     # -------------------------------------------------------------- constructors
     @classmethod
     def from_fov(cls, width: int, height: int, hfov_deg: float = 60.0) -> Camera:
