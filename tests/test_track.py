@@ -1,6 +1,7 @@
 """The tracker end to end (Sec. 3.1, 5, 6), ``handtrack track`` and its bad input."""
 
 import json
+import logging
 import subprocess
 import sys
 from dataclasses import replace
@@ -816,3 +817,18 @@ def test_detections_of_the_other_hand_are_warned_of(seq, caplog):
                              sources={"keypoints": "kp.json", "init": "init.json"})
     assert "kp.json: the detections are labelled a left hand, init.json says right" in caplog.text
     assert run.poses.handedness == "right"  # the clicks' hand is tracked
+
+
+def test_track_quiet_hides_the_warnings(seq, tmp_path, cli, caplog):
+    """``--quiet`` leaves errors only; without it the same run warns of the other hand."""
+    from handtrack.io import write_keypoints
+
+    det = replace(_detections(read_poses(seq / "groundtruth.json")), handedness="left")
+    kp_path = write_keypoints(tmp_path / "kp.json", det)
+    base = ["track", seq / "frames", "--camera", seq / "camera.json", "--init",
+            seq / "init.json", "--max-frames", "2", "--keypoints", kp_path]  # fmt: skip
+    assert cli(base + ["--out", tmp_path / "a", "--quiet"]) == 0
+    assert "labelled a left hand" not in caplog.text
+    assert logging.getLogger("handtrack").level == logging.NOTSET  # restored
+    assert cli(base + ["--out", tmp_path / "b"]) == 0
+    assert "labelled a left hand" in caplog.text

@@ -165,7 +165,11 @@ def run(args: argparse.Namespace) -> int:
                                        inner_edge_contrast=args.inner_edge_contrast,
                                        inner_edge_scope=args.inner_edge_scope,
                                        w_keypoint=args.keypoint_weight))  # fmt: skip
-    if not args.quiet:
+    pkg_log = logging.getLogger("handtrack")
+    level = pkg_log.level
+    if args.quiet:  # errors only: Python's last-resort handler would print the warnings
+        pkg_log.setLevel(logging.ERROR)
+    else:
         logging.basicConfig(level=logging.WARNING, format="%(message)s")
     total = len(frames) - init.frame if frames.kind == "folder" else None
     if args.max_frames is not None and total is not None:
@@ -182,6 +186,7 @@ def run(args: argparse.Namespace) -> int:
         )  # fmt: skip
     finally:
         close()
+        pkg_log.setLevel(level)
     if not args.quiet:
         shape = result.poses.shape
         stages = ", ".join(f"{k} {v:.1f}" for k, v in result.stage_ms.items())
