@@ -462,6 +462,7 @@ class Tracker:
         self.dyn = HandDynamics(model, self.shape, self.config.dynamics_config())
         self.state: DynState | None = None
         self.frame = -1
+        self._index = -1  # the frame being stepped, for log lines
         self._gray: np.ndarray | None = None
         self._render = None
         self.light = None
@@ -662,6 +663,7 @@ class Tracker:
         cfg, cc = self.config, self.config.cue
         clock = _Clock()
         index = self.frame + 1 if index is None else int(index)
+        self._index = index
         gray = self._to_gray(image)
         model, cam, shape = self.model, self.camera, self.shape
         q_k = self.state.q
@@ -851,7 +853,7 @@ class Tracker:
         if fit is None or fit.residual_px.mean() >= miss:
             return None
         log.info("frame %d: lost the detections (a finger by %.0f px); fitted to them again",
-                 self.frame + 1, worst)  # fmt: skip
+                 self._index, worst)  # fmt: skip
         return fit.q
 
     def _keypoint_jump(self, state_pred: DynState, q_k: np.ndarray, detected):
@@ -893,7 +895,7 @@ class Tracker:
         uv_k = cam.project(points_world(forward_kinematics(model, q_k, shape), kl, kp))
         uv_j = cam.project(points_world(frames, kl, kp))
         shift = (uv_j - uv_k).mean(axis=0)
-        log.info("frame %d: the keypoints moved the prediction %s px", self.frame + 1,
+        log.info("frame %d: the keypoints moved the prediction %s px", self._index,
                  np.round((uv_j - uv_p).mean(axis=0), 1))  # fmt: skip
         return state, (shift, (uv_j - uv_p).mean(axis=0))
 
@@ -963,7 +965,7 @@ class Tracker:
         missed = shift - predicted
         if np.linalg.norm(missed) <= cfg.coarse_gate_px or score < cfg.coarse_min_score:
             return None
-        log.info("frame %d: the hand jumped %s px (match %.2f)", self.frame + 1,
+        log.info("frame %d: the hand jumped %s px (match %.2f)", self._index,
                  np.round(shift, 1), score)  # fmt: skip
         return shift, missed
 
@@ -1049,7 +1051,7 @@ class Tracker:
         except ValueError:  # a non-finite state inside pinocchio's conversions
             pred = None
         if pred is None or not (np.all(np.isfinite(pred.q)) and np.all(np.isfinite(pred.qd))):
-            log.warning("frame %d: the prediction failed; starting from rest", self.frame + 1)
+            log.warning("frame %d: the prediction failed; starting from rest", self._index)
             return DynState.at_rest(self.state.q)
         return pred
 
@@ -1087,7 +1089,7 @@ class Tracker:
             except ValueError:  # non-finite rows reach pinocchio's conversions
                 state = None
             if state is None or not (np.isfinite(state.q).all() and np.isfinite(state.qd).all()):
-                log.warning("frame %d: the step diverged; keeping the prediction", self.frame + 1)
+                log.warning("frame %d: the step diverged; keeping the prediction", self._index)
                 self._diverged = True
                 return state_pred
             if r < self.config.irls_iters:
