@@ -386,6 +386,12 @@ class FrameResult:
         The dynamics step failed numerically (the pose is then the prediction), or the
         frame's motion was implausible (:attr:`TrackerConfig.max_depth_step`,
         :attr:`TrackerConfig.max_image_step`; the pose is then the last frame's, at rest).
+    restarted : bool
+        The pose did not follow from the last one by the frame's local cues: a coarse
+        search moved the hand (:meth:`Tracker._hand_jump`), the detections did
+        (:meth:`Tracker._keypoint_jump`) or it was fitted to them afresh
+        (:meth:`Tracker._reacquire`), or the step was rejected (``diverged``). Smoothing
+        over time (:mod:`handtrack.smoothing`) does not reach across such a frame.
     """
 
     index: int
@@ -400,6 +406,7 @@ class FrameResult:
     locked: np.ndarray = field(default_factory=lambda: np.zeros(20, bool))
     timings: dict = field(default_factory=dict)
     diverged: bool = False
+    restarted: bool = False
 
 
 def _subset(forces, keep):
@@ -808,6 +815,7 @@ class Tracker:
             n_rows={k: len(b) for k, (_, b, _) in blocks.items()},
             locked=np.asarray(new_state.locked, bool).copy(), timings=clock.ms,
             diverged=self._diverged,
+            restarted=bool(self._diverged or jump is not None or refit is not None),
         )  # fmt: skip
 
     def _keypoint_forces(self, frames, which, uv) -> KeypointForces:
