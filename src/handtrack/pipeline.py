@@ -1,8 +1,10 @@
 """Track a whole sequence from files: what ``handtrack track``, the demo and the benchmark run.
 
 Reads the frames (a video or a folder of images), the camera and the user's clicks, runs
-:class:`handtrack.tracker.Tracker` over them, draws the projected wireframe over every
-frame as it goes (Fig. 3-4) and returns the poses in the ``poses.json`` format.
+:class:`handtrack.tracker.Tracker` over them, smooths the poses over time
+(:mod:`handtrack.smoothing`, a few frames behind the tracker), draws the projected
+wireframe over every frame as it goes (Fig. 3-4) and returns the poses in the
+``poses.json`` format.
 """
 
 from __future__ import annotations
@@ -11,7 +13,7 @@ import logging
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -27,11 +29,24 @@ from .io import (
     open_frames,
     write_poses,
 )
+from .kinematics import keypoints3d
 from .model import HandModel
 from .overlay import OverlayWriter, draw_wireframe
+from .smoothing import LagSmoother
 from .tracker import FrameResult, Tracker, TrackerConfig
 
 log = logging.getLogger("handtrack.pipeline")
+
+#: Standard deviation of the temporal smoothing window, frames (``--smooth``). On the
+#: synthetic suite (20 sequences, the true motion's jitter 0.25 mm/frame^2) 0 / 0.7 / 1 /
+#: 1.5 / 2 frames give a jitter of 1.09 / 0.65 / 0.52 / 0.42 / 0.36 mm/frame^2, MPJPE
+#: 11.22 / 11.22 / 11.22 / 11.23 / 11.24 mm and 2D error 2.62 / 2.62 / 2.62 / 2.66 / 2.71
+#: px: past one frame the window starts to round off the motion itself. On the 12 TI1K
+#: clips (10 fps) one frame moved the fingertip medians 57.8 / 74.3 -> 56.9 / 73.6 px, and
+#: with ``--keypoints`` 12.2 / 8.5 px both ways.
+DEFAULT_SMOOTH = 1.0
+#: The largest ``--smooth`` taken, frames.
+MAX_SMOOTH = 10.0
 
 __all__ = ["TrackRun", "check_inputs", "stderr_progress", "track_sequence"]
 
@@ -43,7 +58,8 @@ class TrackRun:
     Attributes
     ----------
     results : list of FrameResult
-        One per tracked frame, the initial one first.
+        One per tracked frame, the initial one first; their ``q``, ``joints3d`` and
+        ``joints2d`` are the smoothed ones (``smooth``), the rest the tracker's.
     poses : PoseSequence
         The ``poses.json`` content: per-frame ``q``, ``joints3d`` (camera frame, with the
         shape in use at that frame) and ``joints2d``; ``shape`` is the final (refined) one.
@@ -98,6 +114,14 @@ def check_inputs(frames: FrameSource, camera: Camera, init: InitKeypoints, sourc
                     sources.get("init", "init.json"), init.handedness, init.handedness)
 
 
+def _with_pose(tracker: Tracker, r: FrameResult, q: np.ndarray) -> FrameResult:
+    """``r`` with the pose ``q`` and its joints (the shape that frame was tracked with)."""
+    xw = keypoints3d(tracker.model, q, r.shape)
+    xc = tracker.camera.world_to_camera(xw)
+    uv = tracker.camera.project_camera(xc, distort=True)
+    return replace(r, q=np.array(q, float), joints3d=xc, joints2d=uv)
+
+
 def _poses(model: HandModel, results: list[FrameResult], shape: np.ndarray) -> PoseSequence:
     return PoseSequence(
         index=np.array([r.index for r in results], int),
@@ -123,6 +147,7 @@ def track_sequence(
     progress: Callable[[int, float], None] | None = None,
     sources: dict | None = None,
     detections: KeypointDetections | None = None,
+    smooth: float = DEFAULT_SMOOTH,
 ) -> TrackRun:
     """Track the hand through a sequence.
 
@@ -151,6 +176,11 @@ def track_sequence(
     detections : KeypointDetections, optional
         Per-frame keypoints of a detector (``keypoints.json``), an extra cue in the frames
         they cover.
+    smooth : float
+        Smooth the poses over time with a Gaussian window of this standard deviation,
+        frames (:mod:`handtrack.smoothing`); 0 keeps the tracker's causal poses. The
+        poses written, returned and drawn are the smoothed ones, each frame drawn
+        ``window_radius(smooth)`` frames after it was tracked.
 
     Returns
     -------
@@ -162,6 +192,8 @@ def track_sequence(
         Unreadable frames, inputs that disagree, or clicks no hand fits.
     """
     sources = sources or {}
+    if not 0 <= smooth <= MAX_SMOOTH:
+        raise InputError("--smooth", f"must be 0 to {MAX_SMOOTH:g} frames, got {smooth:g}")
     src = frames if isinstance(frames, FrameSource) else open_frames(frames)
     check_inputs(src, camera, init, sources, detections)
     model = HandModel.default(init.handedness)
@@ -180,7 +212,18 @@ def track_sequence(
 
         stream = tracker.track(keep_last(), init.keypoints2d, start=init.frame,
                                max_frames=max_frames, detections=detections)  # fmt: skip
+        smoother = LagSmoother(smooth)
+
+        def give_out(ready):
+            for (r, image), q in ready:
+                r = _with_pose(tracker, r, q) if smooth > 0 else r
+                results.append(r)
+                if writer is not None:
+                    writer.write(draw_wireframe(image, tracker.model, r.q, camera, r.shape,
+                                                text=f"frame {r.index}"), r.index)  # fmt: skip
+
         t_io = time.perf_counter()
+        n_tracked = 0
         while True:
             try:
                 r = next(stream)
@@ -188,14 +231,13 @@ def track_sequence(
                 break
             except FitError as err:
                 raise InputError(sources.get("init", "init.json"), str(err)) from None
-            results.append(r)
+            n_tracked += 1
             first = t_start is None
             if not first:
                 for k, v in r.timings.items():
                     totals[k] = totals.get(k, 0.0) + v
-            if writer is not None:
-                writer.write(draw_wireframe(last["image"], tracker.model, r.q, camera, r.shape,
-                                            text=f"frame {r.index}"), r.index)  # fmt: skip
+            give_out(smoother.push((r, last["image"] if writer is not None else None), r.q,
+                                   r.restarted))  # fmt: skip
             t_now = time.perf_counter()
             if first:
                 t_start = t_now  # the clock starts after the initial fit and its frame
@@ -204,9 +246,10 @@ def track_sequence(
                 totals["io+overlay"] = totals.get("io+overlay", 0.0) + rest
             t_io = t_now
             if progress is not None and t_start is not None:
-                n = len(results) - 1
+                n = n_tracked - 1
                 dt = t_now - t_start
-                progress(len(results), n / dt if dt > 0 and n else 0.0)
+                progress(n_tracked, n / dt if dt > 0 and n else 0.0)
+        give_out(smoother.flush())
         if not results:
             raise InputError(sources.get("frames", src.path), f"no frame at or after {init.frame}")
         seconds = time.perf_counter() - t_start

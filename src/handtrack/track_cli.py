@@ -13,7 +13,7 @@ from .errors import InputError
 from .io import InitKeypoints, read_camera, read_init, read_keypoints
 from .kinematics import hand_length
 from .model import HandModel
-from .pipeline import stderr_progress, track_sequence
+from .pipeline import DEFAULT_SMOOTH, MAX_SMOOTH, stderr_progress, track_sequence
 from .tracker import CUE_NAMES, DEFAULT_CUES, TRACKING_CUES, TrackerConfig
 
 __all__ = ["configure", "run"]
@@ -102,6 +102,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "the paper's flat-ended cylinders)")
     parser.add_argument("--dynamics", choices=("first", "second"), default="second",
                         help="second-order model (predicts) or the first-order law of Eq. 10")
+    parser.add_argument("--smooth", type=float, default=DEFAULT_SMOOTH, metavar="FRAMES",
+                        help="smooth the poses over time, a Gaussian window of this standard "
+                             "deviation in frames; 0: the tracker's own, frame by frame "
+                             f"(default {DEFAULT_SMOOTH:g})")
     parser.add_argument("--max-frames", type=_positive, default=None,
                         help="track at most this many frames")
     parser.add_argument("--fps", type=float, default=None,
@@ -141,6 +145,8 @@ def run(args: argparse.Namespace) -> int:
                                              and 100.0 <= args.hand_length <= 300.0):
         raise InputError("--hand-length", f"must be a hand's length in [100, 300] mm, "
                                           f"got {args.hand_length}")  # fmt: skip
+    if not (math.isfinite(args.smooth) and 0.0 <= args.smooth <= MAX_SMOOTH):
+        raise InputError("--smooth", f"must be 0 to {MAX_SMOOTH:g} frames, got {args.smooth}")
     if not (math.isfinite(args.keypoint_weight) and 0.0 < args.keypoint_weight <= 1e4):
         raise InputError("--keypoint-weight", f"must be in (0, 10000], got {args.keypoint_weight}")
     if args.init is not None and args.handedness is not None:
@@ -182,7 +188,7 @@ def run(args: argparse.Namespace) -> int:
             max_frames=args.max_frames, progress=update,
             sources={"camera": args.camera, "init": args.init or args.keypoints,
                      "frames": args.input, "keypoints": args.keypoints},
-            detections=detections,
+            detections=detections, smooth=args.smooth,
         )  # fmt: skip
     finally:
         close()
@@ -200,5 +206,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"shape: scale factors {shape.min():.3f} .. {shape.max():.3f} "
               f"(mean {shape.mean():.3f}) after {refined} frames of refinement; "
               f"hand length {length:.1f} mm ({size})")
+        if args.smooth > 0:
+            print(f"poses smoothed over time: a Gaussian window of {args.smooth:g} frames "
+                  "(--smooth 0: the tracker's own)")
         print(f"wrote {out / 'poses.json'} and {out / 'overlay.mp4'}")
     return 0
