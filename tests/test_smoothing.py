@@ -87,6 +87,46 @@ def test_the_stream_gives_the_same_poses_a_few_frames_late():
     assert max(lags) == window_radius(1.5) == 5
 
 
+def test_the_stream_agrees_with_numpy_over_long_segments():
+    """An independent reference for the translation and joints: ``numpy.pad``'s odd
+    reflection and a convolution, segment by segment; 300 frames, so the stream drops
+    its old frames many times over."""
+    rng = np.random.default_rng(4)
+    n, sigma = 300, 1.7
+    q = np.cumsum(rng.normal(0, 1.0, (n, 26)), axis=0)
+    q[:, 3:6] = 0.0
+    restarts = np.zeros(n, bool)
+    restarts[[90, 91, 200]] = True
+    r = window_radius(sigma)
+    w = np.exp(-0.5 * (np.arange(-r, r + 1) / sigma) ** 2)
+    w /= w.sum()
+    ref = np.empty_like(q)
+    for a, b in ((0, 90), (90, 91), (91, 200), (200, n)):
+        if b - a == 1:
+            ref[a] = q[a]
+            continue
+        pad = np.pad(q[a:b], ((r, r), (0, 0)), mode="reflect", reflect_type="odd")
+        ref[a:b] = np.stack([w @ pad[t:t + 2 * r + 1] for t in range(b - a)])
+    got = smooth_poses(q, sigma, restarts)
+    lin = np.r_[0:3, 6:26]
+    np.testing.assert_allclose(got[:, lin], ref[:, lin], atol=1e-9)
+
+
+def test_short_segments_keep_a_steady_motion_and_the_limits():
+    for n in (2, 3, 5):
+        q = np.zeros((n, 26))
+        q[:, 0] = 10.0 * np.arange(n)
+        q[:, 3:6] = Rotation.from_rotvec(np.outer(0.1 * np.arange(n), [0, 1, 0])).as_rotvec()
+        for sigma in (1.0, 3.0):
+            np.testing.assert_allclose(smooth_poses(q, sigma), q, atol=1e-9)
+    limits = np.tile([-0.3, 1.2], (20, 1))
+    q = np.zeros((3, 26))
+    q[:, 6:] = [[-0.3], [1.2], [-0.3]]  # at the lower limit, the upper, the lower
+    s = smooth_poses(q, 5.0, limits=limits)
+    assert s[:, 6:].min() >= -0.3 and s[:, 6:].max() <= 1.2
+    assert smooth_poses(q, 5.0)[:, 6:].min() < -0.3  # the reflections overshoot unclipped
+
+
 def test_zero_is_off_and_negative_is_refused():
     q = _trajectory(10)
     np.testing.assert_array_equal(smooth_poses(q, 0.0), q)

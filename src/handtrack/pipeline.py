@@ -212,7 +212,7 @@ def track_sequence(
 
         stream = tracker.track(keep_last(), init.keypoints2d, start=init.frame,
                                max_frames=max_frames, detections=detections)  # fmt: skip
-        smoother = LagSmoother(smooth)
+        smoother = LagSmoother(smooth, tracker.model.dof_limits)
 
         def give_out(ready):
             for (r, image), q in ready:
