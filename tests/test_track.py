@@ -50,12 +50,13 @@ def test_tracks_a_short_synthetic_sequence(seq, run):
     assert list(run.poses.index) == list(range(FRAMES))
     n = FRAMES
     ev = evaluate(run.poses.joints3d, gt.joints3d[:n], run.poses.joints2d, gt.joints2d[:n])
-    # measured: 1.6 px, 15.8 mm absolute, 6.8 mm root-relative (the rounded true hand is
-    # not the model, and depth is the weakest DOF from one camera: it drifts a few mm per
-    # frame during the turn); the bounds leave room for platform differences
-    assert ev.err2d_px < 2.5
-    assert ev.mpjpe_rr_mm < 12.0
-    assert ev.mpjpe_mm < 25.0
+    # measured at 1003c6b: 0.63 px, 8.5 mm absolute, 5.6 mm root-relative (0.64, 8.6, 5.8
+    # with --smooth 0; at the first tracker, 1.6 px and 15.8 mm: the rounded true hand is
+    # not the model, and depth is the weakest DOF from one camera); the bounds leave room
+    # for platform differences
+    assert ev.err2d_px < 1.5
+    assert ev.mpjpe_rr_mm < 10.0
+    assert ev.mpjpe_mm < 15.0
     assert ev.lost_frames == 0
     lo, hi = HandModel.default().dof_limits.T
     assert np.all(run.poses.q[:, 6:] >= lo - 1e-9) and np.all(run.poses.q[:, 6:] <= hi + 1e-9)
