@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from handtrack.metrics import evaluate, jitter, pck_auc, size_ratio
+from handtrack.metrics import average_size_mpjpe, evaluate, jitter, pck_auc, size_ratio
 
 
 def test_pck_auc_limits_and_a_known_value():
@@ -63,6 +63,18 @@ def test_size_ratio_skips_lost_frames_and_refuses_opposite_hands():
     assert size_ratio(p, gt) == pytest.approx(0.9)
     assert np.isnan(size_ratio(-gt, gt))
     assert np.isnan(size_ratio(np.full_like(gt, np.nan), gt))
+
+
+def test_the_average_size_costs_the_size_ratio_of_the_distance():
+    """A hand 4 % longer than the average, taken at the average size, is placed 4 % too
+    near: every joint off by 4 % of its distance from the camera."""
+    gt = np.zeros((3, 21, 3)) + [0.0, 0.0, 400.0]
+    assert average_size_mpjpe(gt, 202.0, 194.0) == pytest.approx(400.0 * 8 / 202)
+    assert average_size_mpjpe(gt, 194.0, 194.0) == 0.0
+    # the scaled ground truth itself, evaluated: the same figure, and size-aligned zero
+    ev = evaluate(gt * 194 / 202, gt)
+    assert ev.mpjpe_mm == pytest.approx(average_size_mpjpe(gt, 202.0, 194.0))
+    assert ev.mpjpe_size_mm == pytest.approx(0.0, abs=1e-9)
 
 
 def test_evaluate_rejects_mismatched_shapes():

@@ -430,6 +430,13 @@ def test_track_command_writes_poses_and_overlay(seq, tmp_path, cli, capsys):
     assert data["format"] == "handtrack/poses/1" and len(data["model"]["dof_names"]) == 26
     assert (out / "overlay.mp4").stat().st_size > 1000
     assert cli(["eval", out / "poses.json", seq / "groundtruth.json"]) == 0
+    assert "a perfect tracker taking the average hand's size" in capsys.readouterr().out
+    assert cli(["eval", out / "poses.json", seq / "groundtruth.json", "--json"]) == 0
+    figures = json.loads(capsys.readouterr().out)
+    assert 0.8 < figures["size_ratio"] < 1.2 and figures["mpjpe_size_mm"] > 0
+    assert figures["true_hand_length_mm"] == pytest.approx(
+        hand_length(HandModel.default(), read_poses(seq / "groundtruth.json").shape))
+    assert figures["average_size_mpjpe_mm"] >= 0.0
     # a reader that goes away (``| head -1``): exit 141, no traceback
     cmd = [sys.executable, "-m", "handtrack.cli", "eval", str(out / "poses.json"),
            str(seq / "groundtruth.json")]  # fmt: skip

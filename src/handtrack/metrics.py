@@ -12,7 +12,7 @@ import numpy as np
 
 from .model import JOINT_NAMES
 
-__all__ = ["Evaluation", "evaluate", "jitter", "pck_auc", "size_ratio"]
+__all__ = ["Evaluation", "average_size_mpjpe", "evaluate", "jitter", "pck_auc", "size_ratio"]
 
 #: A frame whose camera-space MPJPE exceeds this is counted as lost, mm.
 LOST_MM = 50.0
@@ -155,6 +155,28 @@ def size_ratio(joints3d: np.ndarray, gt3d: np.ndarray) -> float:
     if not ok.any() or dot <= 0:
         return float("nan")
     return float(np.sum(p[ok] ** 2) / dot)
+
+
+def average_size_mpjpe(gt3d: np.ndarray, true_length_mm: float,
+                       average_length_mm: float) -> float:
+    """The MPJPE of a perfect tracker that takes the average hand's size, mm.
+
+    The ground truth scaled about the camera centre to the average hand's length has
+    every image of the true hand, pixel for pixel, and the true pose and proportions: it
+    is what a tracker that fits the images exactly, but takes its size from the average
+    hand (as one camera must, without ``--hand-length``), would score. A camera-space
+    MPJPE bound below this is out of reach for such a tracker except by erring in size
+    the right way.
+
+    Parameters
+    ----------
+    gt3d : ndarray, shape (T, 21, 3), mm, camera frame
+    true_length_mm, average_length_mm : float
+        :func:`handtrack.kinematics.hand_length` of the true shape and of the average.
+    """
+    g = np.asarray(gt3d, float)
+    c = average_length_mm / true_length_mm
+    return float(np.linalg.norm((c - 1.0) * g, axis=-1).mean())
 
 
 def evaluate(
