@@ -207,7 +207,8 @@ def run(args: argparse.Namespace) -> int:
               f"(mean {shape.mean():.3f}) after {refined} frames of refinement; "
               f"hand length {length:.1f} mm ({size})")
         if args.smooth > 0:
-            print(f"poses smoothed over time: a Gaussian window of {args.smooth:g} frames "
+            unit = "frame" if args.smooth == 1 else "frames"
+            print(f"poses smoothed over time: a Gaussian window, sigma {args.smooth:g} {unit} "
                   "(--smooth 0: the tracker's own)")
         print(f"wrote {out / 'poses.json'} and {out / 'overlay.mp4'}")
     return 0
