@@ -29,7 +29,6 @@ from .io import (
     open_frames,
     write_poses,
 )
-from .kinematics import keypoints3d
 from .model import HandModel
 from .overlay import OverlayWriter, draw_wireframe
 from .smoothing import LagSmoother
@@ -116,9 +115,7 @@ def check_inputs(frames: FrameSource, camera: Camera, init: InitKeypoints, sourc
 
 def _with_pose(tracker: Tracker, r: FrameResult, q: np.ndarray) -> FrameResult:
     """``r`` with the pose ``q`` and its joints (the shape that frame was tracked with)."""
-    xw = keypoints3d(tracker.model, q, r.shape)
-    xc = tracker.camera.world_to_camera(xw)
-    uv = tracker.camera.project_camera(xc, distort=True)
+    xc, uv = tracker.keypoints(q, r.shape)
     return replace(r, q=np.array(q, float), joints3d=xc, joints2d=uv)
 
 
@@ -190,10 +187,12 @@ def track_sequence(
     ------
     InputError
         Unreadable frames, inputs that disagree, or clicks no hand fits.
+    ValueError
+        ``smooth`` outside 0 to :data:`MAX_SMOOTH`.
     """
     sources = sources or {}
     if not 0 <= smooth <= MAX_SMOOTH:
-        raise InputError("--smooth", f"must be 0 to {MAX_SMOOTH:g} frames, got {smooth:g}")
+        raise ValueError(f"smooth must be 0 to {MAX_SMOOTH:g} frames, got {smooth}")
     src = frames if isinstance(frames, FrameSource) else open_frames(frames)
     check_inputs(src, camera, init, sources, detections)
     model = HandModel.default(init.handedness)

@@ -506,11 +506,18 @@ class Tracker:
         iou = np.count_nonzero(mask & sil) / max(np.count_nonzero(mask | sil), 1)
         return mask if iou >= self.config.cue.silhouette_min_iou else None
 
+    def keypoints(self, q: np.ndarray, shape: np.ndarray | None = None):
+        """The 21 keypoints of pose ``q``: camera frame (mm) and pixels (distorted).
+
+        ``shape`` defaults to the current one.
+        """
+        xw = keypoints3d(self.model, q, self.shape if shape is None else shape)
+        xc = self.camera.world_to_camera(xw)
+        return xc, self.camera.project_camera(xc, distort=True)
+
     def result(self, index: int, q: np.ndarray, **kw) -> FrameResult:
         """A :class:`FrameResult` of pose ``q`` with the current shape."""
-        xw = keypoints3d(self.model, q, self.shape)
-        xc = self.camera.world_to_camera(xw)
-        uv = self.camera.project_camera(xc, distort=True)
+        xc, uv = self.keypoints(q)
         return FrameResult(index=index, q=q.copy(), joints3d=xc, joints2d=uv,
                            shape=self.shape.copy(), **kw)  # fmt: skip
 
