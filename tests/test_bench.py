@@ -181,6 +181,23 @@ def test_bench_command_writes_json_and_markdown(tmp_path, capsys, restore_thread
 def test_bad_options_are_one_line_errors(tmp_path, capsys):
     assert main(["bench", "--out", str(tmp_path), "--scenarios", "juggle"]) == 2
     assert "juggle" in capsys.readouterr().err
+    assert main(["bench", "--out", str(tmp_path / "b"), "--smooth", "-1"]) == 2
+    err = capsys.readouterr().err
+    assert "--smooth" in err and err.count("\n") == 1
+    assert not (tmp_path / "b").exists()
+
+
+def test_the_suite_smooths_as_track_does(tmp_path):
+    """``smooth`` reaches track_sequence: 0 gives the tracker's own poses, and the default
+    the same poses smoothed (handtrack.smoothing), with less jitter."""
+    from handtrack.smoothing import smooth_poses
+
+    spec = RunSpec("rotate-flex", "side", frames=8, size=(160, 120))
+    cache = SequenceCache(tmp_path / "seq")
+    (raw,) = run_suite([spec], cache, warmup=False, smooth=0.0)
+    (smoothed,) = run_suite([spec], cache, warmup=False)
+    np.testing.assert_allclose(smoothed.q, smooth_poses(raw.q, 1.0), atol=1e-9)
+    assert smoothed.evaluation.jitter < raw.evaluation.jitter
 
 
 def test_plots_are_written(tmp_path):

@@ -16,6 +16,7 @@ subset that finishes in about a minute on a 2-core machine (``make bench-quick``
 from __future__ import annotations
 
 import argparse
+import math
 import platform
 import time
 from datetime import UTC, datetime
@@ -23,6 +24,7 @@ from pathlib import Path
 
 from ..datasets import find_ti1k, ti1k_clips
 from ..errors import InputError
+from ..pipeline import DEFAULT_SMOOTH, MAX_SMOOTH
 from ..synth import SCENARIOS
 from . import plots as P
 from .machine import code_version, machine_info, single_thread
@@ -131,6 +133,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--seeds", type=_ints, default=None, metavar="0,1",
                         help="suite seeds (default 0,1; --quick 0)")  # fmt: skip
+    parser.add_argument("--smooth", type=float, default=DEFAULT_SMOOTH, metavar="FRAMES",
+                        help="smooth the tracked poses over time, as handtrack track "
+                             f"--smooth does (default {DEFAULT_SMOOTH:g}; 0: the tracker's "
+                             "frame-by-frame poses)")  # fmt: skip
     parser.add_argument("--matrix", choices=("full", "short"), default="full",
                         help="the suite's settings: all 16 (cue sets x refinement x "
                              "dynamics order), or short: each cue set, and the default "
@@ -185,6 +191,8 @@ def run(args: argparse.Namespace) -> int:
     threads = single_thread()
     plan = QUICK if args.quick else FULL
     specs = _specs(args, plan)
+    if not (math.isfinite(args.smooth) and 0.0 <= args.smooth <= MAX_SMOOTH):
+        raise InputError("--smooth", f"must be 0 to {MAX_SMOOTH:g} frames, got {args.smooth}")
     out = Path(args.out or ("out/bench-quick" if args.quick else "out/bench"))
     if out.exists() and not out.is_dir():
         raise InputError(out, "exists and is not a folder")
@@ -198,6 +206,7 @@ def run(args: argparse.Namespace) -> int:
         "command": _command(args),
         "started": datetime.now(UTC).isoformat(timespec="seconds"),
         "quick": bool(args.quick),
+        "smooth": args.smooth,
         "plan": plan,
         "code": code_version(),
         "machine": machine_info(),
@@ -209,7 +218,7 @@ def run(args: argparse.Namespace) -> int:
     log(f"handtrack bench: {len(specs)} suite runs -> {out}")
 
     t = time.perf_counter()
-    results = run_suite(specs, cache, log=log)
+    results = run_suite(specs, cache, log=log, smooth=args.smooth)
     wall["suite"] = time.perf_counter() - t
 
     resolution, length = None, None
@@ -242,12 +251,13 @@ def run(args: argparse.Namespace) -> int:
             clips = [c for c in clips if want is None or c.name in want]
             log(f"real video: {len(clips)} TI1K clips")
             t = time.perf_counter()
-            real = run_real(clips, max_frames=plan["real"]["max_frames"], log=log)
+            real = run_real(clips, max_frames=plan["real"]["max_frames"], log=log,
+                            smooth=args.smooth)  # fmt: skip
             wall["real"] = time.perf_counter() - t
             log("real video with MediaPipe's landmarks of every frame as a cue (--keypoints)")
             t = time.perf_counter()
             real_kp = run_real(clips, max_frames=plan["real"]["max_frames"], log=log,
-                               keypoints=True)  # fmt: skip
+                               keypoints=True, smooth=args.smooth)  # fmt: skip
             wall["real_keypoints"] = time.perf_counter() - t
     if real_skip:
         log(f"real video skipped: {real_skip}")

@@ -22,7 +22,7 @@ import numpy as np
 
 from ..datasets import Ti1kClip
 from ..io import InitKeypoints, open_frames
-from ..pipeline import track_sequence
+from ..pipeline import DEFAULT_SMOOTH, track_sequence
 from ..tracker import TrackerConfig
 from .suite import TimedFrames, describe_error
 
@@ -134,6 +134,7 @@ def _tips(points: np.ndarray) -> np.ndarray:
 def run_clip(
     clip: Ti1kClip, config: TrackerConfig | None = None, max_frames: int | None = None,
     keypoints: bool = False,
+    smooth: float = DEFAULT_SMOOTH,
 ) -> RealClipResult:
     """Track one clip from its first frame's MediaPipe landmarks and measure its tips.
 
@@ -148,6 +149,8 @@ def run_clip(
     keypoints : bool
         Also give the tracker MediaPipe's landmarks of every frame as a cue
         (``handtrack track --keypoints``).
+    smooth : float
+        Temporal smoothing of the poses, frames (``handtrack track --smooth``).
     """
     start = clip.first_frame
     n_total = len(clip.labels_px)
@@ -160,7 +163,8 @@ def run_clip(
     config = replace(config or TrackerConfig(), fps=frames.fps or 30.0)
     try:
         run = track_sequence(frames, clip.camera, init, config, max_frames=last - start,
-                             detections=clip.detections() if keypoints else None)  # fmt: skip
+                             detections=clip.detections() if keypoints else None,
+                             smooth=smooth)  # fmt: skip
     except Exception as err:  # noqa: BLE001 - a benchmark reports a failed clip and goes on
         empty = np.zeros((0, 2))
         at = frames.read_ms[-1][0] if frames.read_ms else None
@@ -185,12 +189,13 @@ def run_real(
     max_frames: int | None = None,
     log: Callable[[str], None] | None = None,
     keypoints: bool = False,
+    smooth: float = DEFAULT_SMOOTH,
 ) -> list[RealClipResult]:
-    """Track every clip (:func:`run_clip`, ``keypoints`` as there), one log line per clip."""
+    """Track every clip (:func:`run_clip`; ``keypoints``, ``smooth`` as there), a line each."""
     log = log or (lambda msg: None)
     out = []
     for i, clip in enumerate(clips, 1):
-        r = run_clip(clip, config, max_frames, keypoints=keypoints)
+        r = run_clip(clip, config, max_frames, keypoints=keypoints, smooth=smooth)
         out.append(r)
         s = r.summary()
         if r.error:

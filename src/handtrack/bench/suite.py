@@ -47,7 +47,7 @@ from scipy.spatial.transform import Rotation
 from ..io import FrameSource, open_frames
 from ..kinematics import hand_length
 from ..metrics import Evaluation, evaluate
-from ..pipeline import TrackRun, track_sequence
+from ..pipeline import DEFAULT_SMOOTH, TrackRun, track_sequence
 from ..synth import SCENARIOS, SynthConfig, SyntheticSequence, synthesize, write_sequence
 from ..tracker import TrackerConfig
 
@@ -405,10 +405,12 @@ class RunResult:
         }
 
 
-def run_one(spec: RunSpec, cache: SequenceCache, base: TrackerConfig | None = None) -> RunResult:
+def run_one(spec: RunSpec, cache: SequenceCache, base: TrackerConfig | None = None,
+            smooth: float = DEFAULT_SMOOTH) -> RunResult:
     """Synthesise (or reuse) the sequence of ``spec``, track it and evaluate.
 
-    A run that raises is returned with ``error`` set rather than stopping the suite.
+    ``smooth`` is :func:`~handtrack.pipeline.track_sequence`'s. A run that raises is
+    returned with ``error`` set rather than stopping the suite.
     """
     seq, folder = cache.get(spec.synth_config())
     frames = TimedFrames(open_frames(folder / "frames"))
@@ -416,7 +418,7 @@ def run_one(spec: RunSpec, cache: SequenceCache, base: TrackerConfig | None = No
         config = spec.tracker_config(base)
         if spec.hand_length:
             config = replace(config, hand_length_mm=hand_length(seq.model, seq.true_shape))
-        run = track_sequence(frames, seq.camera, seq.init, config)
+        run = track_sequence(frames, seq.camera, seq.init, config, smooth=smooth)
     except Exception as err:  # noqa: BLE001 - a benchmark reports a failed run and goes on
         at = frames.read_ms[-1][0] if frames.read_ms else None
         return RunResult(spec, None, error=describe_error(err), frames=len(seq), failed_at=at)
@@ -474,6 +476,7 @@ def run_suite(
     base: TrackerConfig | None = None,
     log: Callable[[str], None] | None = None,
     warmup: bool = True,
+    smooth: float = DEFAULT_SMOOTH,
 ) -> list[RunResult]:
     """Run every spec in order.
 
@@ -489,6 +492,8 @@ def run_suite(
         First track 3 frames of the first sequence untimed (loads numba's compiled
         kernels and the OpenCV/FFmpeg code paths, which would otherwise count against
         the first run's speed).
+    smooth : float
+        Temporal smoothing of the poses, frames (:func:`~handtrack.pipeline.track_sequence`).
     """
     log = log or (lambda msg: None)
     if warmup and specs:
@@ -497,7 +502,7 @@ def run_suite(
                        specs[0].tracker_config(base), max_frames=3)  # fmt: skip
     results = []
     for i, spec in enumerate(specs, 1):
-        r = run_one(spec, cache, base)
+        r = run_one(spec, cache, base, smooth)
         results.append(r)
         if r.evaluation is None:
             log(f"[{i}/{len(specs)}] {spec.sequence:26s} {spec.setting:36s} FAILED at frame "
