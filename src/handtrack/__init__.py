@@ -9,6 +9,7 @@ from importlib.metadata import PackageNotFoundError, version
 from .camera import Camera
 from .kinematics import forward_kinematics, keypoints3d, point_jacobian, shape_jacobian
 from .model import DOF_NAMES, JOINT_NAMES, HandModel, default_shape
+from .tracking import FrameResult, Tracker, TrackerConfig
 
 try:
     __version__ = version("handtrack")
@@ -19,7 +20,10 @@ __all__ = [
     "DOF_NAMES",
     "JOINT_NAMES",
     "Camera",
+    "FrameResult",
     "HandModel",
+    "Tracker",
+    "TrackerConfig",
     "__version__",
     "default_shape",
     "forward_kinematics",

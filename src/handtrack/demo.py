@@ -19,7 +19,7 @@ from .io import read_poses
 from .metrics import evaluate
 from .pipeline import stderr_progress, track_sequence
 from .synth import SynthConfig, synthesize, write_sequence
-from .tracker import TrackerConfig
+from .tracking import TrackerConfig
 
 __all__ = ["configure", "run"]
 

@@ -1,7 +1,7 @@
 """Track a whole sequence from files: what ``handtrack track``, the demo and the benchmark run.
 
 Reads the frames (a video or a folder of images), the camera and the user's clicks, runs
-:class:`handtrack.tracker.Tracker` over them, smooths the poses over time
+:class:`handtrack.Tracker` over them, smooths the poses over time
 (:mod:`handtrack.smoothing`, a few frames behind the tracker), draws the projected
 wireframe over every frame as it goes (Fig. 3-4) and returns the poses in the
 ``poses.json`` format.
@@ -32,7 +32,7 @@ from .io import (
 from .model import HandModel
 from .overlay import OverlayWriter, draw_wireframe
 from .smoothing import LagSmoother
-from .tracker import FrameResult, Tracker, TrackerConfig
+from .tracking import FrameResult, Tracker, TrackerConfig
 
 log = logging.getLogger("handtrack.pipeline")
 
@@ -145,6 +145,7 @@ def track_sequence(
     sources: dict | None = None,
     detections: KeypointDetections | None = None,
     smooth: float = DEFAULT_SMOOTH,
+    fps: float | None = None,
 ) -> TrackRun:
     """Track the hand through a sequence.
 
@@ -178,6 +179,9 @@ def track_sequence(
         frames (:mod:`handtrack.smoothing`); 0 keeps the tracker's causal poses. The
         poses written, returned and drawn are the smoothed ones, each frame drawn
         ``window_radius(smooth)`` frames after it was tracked.
+    fps : float, optional
+        The frame rate, for the dynamics' time step and the overlay video; default the
+        video's, else 30.
 
     Returns
     -------
@@ -196,11 +200,12 @@ def track_sequence(
     src = frames if isinstance(frames, FrameSource) else open_frames(frames)
     check_inputs(src, camera, init, sources, detections)
     model = HandModel.default(init.handedness)
-    tracker = Tracker(model, camera, config)
+    fps = fps or src.fps or 30.0
+    tracker = Tracker(model, camera, config, fps=fps)
     results: list[FrameResult] = []
     totals: dict[str, float] = {}
     t_start = None
-    writer = OverlayWriter(overlay, src.fps or tracker.config.fps, overlay_png) if overlay else None
+    writer = OverlayWriter(overlay, fps, overlay_png) if overlay else None
     try:
         last: dict = {}
 

@@ -8,13 +8,15 @@ import math
 from dataclasses import replace
 from pathlib import Path
 
-from .cues.config import INNER_EDGE_CONTRAST, INNER_EDGE_SCOPE
 from .errors import InputError
 from .io import InitKeypoints, read_camera, read_init, read_keypoints
 from .kinematics import hand_length
 from .model import HandModel
 from .pipeline import DEFAULT_SMOOTH, MAX_SMOOTH, stderr_progress, track_sequence
-from .tracker import CUE_NAMES, DEFAULT_CUES, TRACKING_CUES, TrackerConfig
+from .tracking import CUE_TYPES, TrackerConfig, cues_named
+
+CUE_NAMES = tuple(CUE_TYPES)
+DEFAULT_CUES = TrackerConfig().cue_names
 
 __all__ = ["configure", "run"]
 
@@ -70,18 +72,6 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         default=True,
                         help="also refine the palm's length, which sets the hand's depth "
                              "(default on; --no-refine-palm-length: widths only, Sec. 6)")
-    parser.add_argument("--inner-edge-contrast", choices=INNER_EDGE_CONTRAST,
-                        default=TRACKING_CUES.inner_edge_contrast,
-                        help="match a contour inside the hand (a finger over the palm) only "
-                             "where an edge is expected: 'model', from the model's shading "
-                             "under the fitted light; 'image', from the last frame's "
-                             "contrast; 'either'; 'off', always "
-                             f"(default {TRACKING_CUES.inner_edge_contrast})")
-    parser.add_argument("--inner-edge-scope", choices=INNER_EDGE_SCOPE,
-                        default=TRACKING_CUES.inner_edge_scope,
-                        help="whose inner contours --inner-edge-contrast checks: the thumb's, "
-                             "the finger that crosses the palm, or every part's (hand) "
-                             f"(default {TRACKING_CUES.inner_edge_scope})")
     parser.add_argument("--keypoints", default=None, metavar="JSON",
                         help="keypoints.json: a detector's 21 keypoints in every frame (e.g. "
                              "MediaPipe Hands', docs/formats.md), an extra cue that also "
@@ -89,10 +79,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--handedness", choices=("right", "left"), default=None,
                         help="the hand's own side, for a start from --keypoints without "
                              "--init (default: the keypoints file's label)")
-    parser.add_argument("--keypoint-weight", type=float, default=TRACKING_CUES.w_keypoint,
+    parser.add_argument("--keypoint-weight", type=float, default=TrackerConfig().keypoints.weight,
                         metavar="W",
                         help="weight of the detections, 1 / sigma^2 in px^-2 "
-                             f"(default {TRACKING_CUES.w_keypoint:g})")
+                             f"(default {TrackerConfig().keypoints.weight:g})")
     parser.add_argument("--hand-length", type=float, default=None, metavar="MM",
                         help="the hand's length in mm, wrist crease to the tip of the middle "
                              "finger, hand flat: sets the size (and so the distance) one "
@@ -162,15 +152,14 @@ def run(args: argparse.Namespace) -> int:
 
     frames = open_frames(args.input)
     fps = args.fps or frames.fps or 30.0
-    config = TrackerConfig(cues=args.cues, refine_frames=args.refine_frames,
-                           dynamics=args.dynamics, fps=fps,
-                           init_shape=args.init_shape,
-                           refine_palm_length=args.refine_palm_length,
-                           rounded_tips=args.rounded_tips, hand_length_mm=args.hand_length,
-                           cue=replace(TRACKING_CUES,
-                                       inner_edge_contrast=args.inner_edge_contrast,
-                                       inner_edge_scope=args.inner_edge_scope,
-                                       w_keypoint=args.keypoint_weight))  # fmt: skip
+    d = TrackerConfig()
+    config = replace(d, cues=cues_named(args.cues), rounded_tips=args.rounded_tips,
+                     keypoints=replace(d.keypoints, weight=args.keypoint_weight),
+                     start=replace(d.start, shape=args.init_shape),
+                     refine=replace(d.refine, frames=args.refine_frames,
+                                    palm_length=args.refine_palm_length,
+                                    hand_length_mm=args.hand_length),
+                     dynamics=replace(d.dynamics, mode=args.dynamics))
     pkg_log = logging.getLogger("handtrack")
     level = pkg_log.level
     if args.quiet:  # errors only: Python's last-resort handler would print the warnings
@@ -188,7 +177,7 @@ def run(args: argparse.Namespace) -> int:
             max_frames=args.max_frames, progress=update,
             sources={"camera": args.camera, "init": args.init or args.keypoints,
                      "frames": args.input, "keypoints": args.keypoints},
-            detections=detections, smooth=args.smooth,
+            detections=detections, smooth=args.smooth, fps=fps,
         )  # fmt: skip
     finally:
         close()

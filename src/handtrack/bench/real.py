@@ -16,14 +16,14 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
 from ..datasets import Ti1kClip
 from ..io import InitKeypoints, open_frames
 from ..pipeline import DEFAULT_SMOOTH, track_sequence
-from ..tracker import TrackerConfig
+from ..tracking import TrackerConfig
 from .suite import TimedFrames, describe_error
 
 __all__ = ["LOST_PX", "TIPS", "RealClipResult", "real_overall", "run_clip", "run_real"]
@@ -160,7 +160,7 @@ def run_clip(
     t0 = time.perf_counter()
     frames = TimedFrames(open_frames(clip.video))
     # the dynamics' time step is the video's, as `handtrack track` takes it
-    config = replace(config or TrackerConfig(), fps=frames.fps or 30.0)
+    config = config or TrackerConfig()
     try:
         run = track_sequence(frames, clip.camera, init, config, max_frames=last - start,
                              detections=clip.detections() if keypoints else None,

@@ -21,7 +21,7 @@ import numpy as np
 
 from ..io import FrameSource, open_frames
 from ..pipeline import track_sequence
-from ..tracker import TrackerConfig
+from ..tracking import TrackerConfig
 from .machine import rss_mb
 from .suite import RunSpec, SequenceCache, run_one
 

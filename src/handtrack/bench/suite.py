@@ -49,7 +49,7 @@ from ..kinematics import hand_length
 from ..metrics import Evaluation, evaluate
 from ..pipeline import DEFAULT_SMOOTH, TrackRun, track_sequence
 from ..synth import SCENARIOS, SynthConfig, SyntheticSequence, synthesize, write_sequence
-from ..tracker import TrackerConfig
+from ..tracking import TrackerConfig, cues_named
 
 __all__ = [
     "CUE_SETS",
@@ -137,8 +137,9 @@ class RunSpec:
     def tracker_config(self, base: TrackerConfig | None = None) -> TrackerConfig:
         """The tracker defaults (or ``base``) with this run's cues, refinement, dynamics."""
         base = base or TrackerConfig()
-        return replace(base, cues=tuple(self.cues), dynamics=self.dynamics,
-                       refine_frames=base.refine_frames if self.refine else 0)  # fmt: skip
+        return replace(base, cues=cues_named(self.cues),
+                       dynamics=replace(base.dynamics, mode=self.dynamics),
+                       refine=base.refine if self.refine else replace(base.refine, frames=0))
 
     @property
     def setting(self) -> str:
@@ -417,7 +418,8 @@ def run_one(spec: RunSpec, cache: SequenceCache, base: TrackerConfig | None = No
     try:
         config = spec.tracker_config(base)
         if spec.hand_length:
-            config = replace(config, hand_length_mm=hand_length(seq.model, seq.true_shape))
+            length = hand_length(seq.model, seq.true_shape)
+            config = replace(config, refine=replace(config.refine, hand_length_mm=length))
         run = track_sequence(frames, seq.camera, seq.init, config, smooth=smooth)
     except Exception as err:  # noqa: BLE001 - a benchmark reports a failed run and goes on
         at = frames.read_ms[-1][0] if frames.read_ms else None

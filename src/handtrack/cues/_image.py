@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
-import time
-from contextlib import contextmanager
-
 import cv2
 import numpy as np
 
-__all__ = ["as_float", "as_u8", "bbox", "sample_bilinear", "smoothed", "stopwatch"]
+__all__ = ["as_float", "as_u8", "bbox", "sample_bilinear", "smoothed"]
+
+#: A jump of the model's depth between neighbouring pixels larger than this is a depth
+#: discontinuity (a self-occlusion edge), mm.
+DEPTH_JUMP_MM = 4.0
+#: Gaussian pre-smoothing of the frames for the polarity probes and the gradients of
+#: Eq. (7) and (9), px.
+SMOOTH_SIGMA = 1.0
 
 
 def as_u8(gray: np.ndarray) -> np.ndarray:
@@ -66,16 +70,3 @@ def sample_bilinear(img: np.ndarray, uv: np.ndarray) -> np.ndarray:
     i10 = img[y0 + 1, x0]
     i11 = img[y0 + 1, x0 + 1]
     return (i00 * (1 - ax) + i01 * ax) * (1 - ay) + (i10 * (1 - ax) + i11 * ax) * ay
-
-
-@contextmanager
-def stopwatch(record, name: str):
-    """Add the elapsed wall time (ms) of the block to ``record.<name>`` if a record is given."""
-    if record is None:
-        yield
-        return
-    t0 = time.perf_counter()
-    try:
-        yield
-    finally:
-        setattr(record, name, getattr(record, name) + (time.perf_counter() - t0) * 1e3)

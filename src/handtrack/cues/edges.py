@@ -2,8 +2,8 @@
 
 Canny edges of the new frame (OpenCV), and for each visible model contour point
 its corresponding image edge point: the nearest edge along the projected contour
-normal, within ``CueConfig.edge_window`` pixels, whose gradient direction agrees
-with the normal (``|cos| >= CueConfig.edge_min_cos``) and, optionally, whose
+normal, within ``EdgeCue.window`` pixels, whose gradient direction agrees
+with the normal (``|cos| >= EdgeCue.min_cos``) and, optionally, whose
 polarity (dark-to-bright or bright-to-dark across the contour) is the one the
 contour has in the frame the model fits. Contour samples with no image edge
 behind them (between two phalanges of one finger) are left out first. The force is
@@ -14,27 +14,104 @@ edge point ``p_{k+1}``, along the normal.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import cv2
 import numpy as np
 
-from ..model import THUMB_PARTS
-from ..render.raycast import nearest_pixels
-from ..render.shading import lambertian_intensity
-from ._image import as_u8, bbox, sample_bilinear, smoothed
-from .config import CueConfig
+from ._image import DEPTH_JUMP_MM, SMOOTH_SIGMA, as_u8, bbox, sample_bilinear, smoothed
 from .forces import EdgeForces
 
 __all__ = [
+    "EdgeCue",
     "EdgeMap",
     "contour_edge_forces",
-    "contrast_mask",
     "contour_polarity",
     "edge_forces",
     "edge_map",
     "occluding_mask",
-    "predicted_contrast",
 ]
+
+#: Distance along the normal of the probes that read a contour's polarity and what lies
+#: outside it, px.
+PROBE_PX = 2.0
+#: Contrast across a contour (intensity in [0, 1]) below which its polarity is not trusted.
+POLARITY_MIN = 0.03
+#: Margin of the region in which Canny runs beyond the search window, px.
+ROI_PAD = 4
+
+
+@dataclass(frozen=True)
+class EdgeCue:
+    """The edge cue's settings (Sec. 3.2, Eq. 1).
+
+    Attributes
+    ----------
+    weight : float, px^-2
+        Weight of one contour sample's normal residual in the solve.
+    window : int, px
+        Half length of the search along the projected contour normal.
+    min_cos : float
+        An image edge is a candidate only if ``|cos|`` of the angle between its gradient
+        and the contour normal is at least this (orientation agreement).
+    canny_low, canny_high : float
+        Hysteresis thresholds of ``cv2.Canny`` on the 3x3 Sobel gradient of the uint8
+        frame (L2 norm), grey levels per pixel.
+    """
+
+    weight: float = 2.0
+    window: int = 12
+    min_cos: float = 0.8
+    canny_low: float = 5.0
+    canny_high: float = 20.0
+    name: ClassVar[str] = "edges"
+
+    #: Whether the cue's residuals also inform the shape refinement (Sec. 6).
+    informs_shape: ClassVar[bool] = True
+
+    def __post_init__(self):
+        if not (self.weight > 0 and self.window >= 1 and 0 <= self.min_cos <= 1
+                and 0 <= self.canny_low <= self.canny_high):
+            raise ValueError(f"EdgeCue: weight > 0, window >= 1, 0 <= min_cos <= 1 and "
+                             f"0 <= canny_low <= canny_high are required, got {self}")
+
+    @property
+    def reach_px(self) -> int:
+        """How far from a contour point the search reads the frame, px."""
+        return self.window + ROI_PAD + 2
+
+    def measure(self, frame) -> EdgeForces | None:
+        """The forces at the pose of frame ``k``, in the frame's region of interest.
+
+        Only when the frame's first iteration starts there (``frame.contours_k`` traced).
+        """
+        if frame.contours_k is None:
+            return None
+        crop = frame.crop
+        return contour_edge_forces(frame.gray, frame.contours_k, frame.render_k, self,
+                                   prev_gray=crop.prev_smooth, emap=edge_map(crop.gray_u8, self),
+                                   offset=crop.offset, part_map=crop.part)
+
+    def forces(self, frame, view, measured) -> EdgeForces:
+        """Eq. (1) at the model's pose ``view``: toward the edges of the new frame."""
+        if view.at_k and measured is not None:
+            return measured
+        return contour_edge_forces(frame.gray, view.contours, view.render, self,
+                                   prev_gray=frame.prev_gray)
+
+    def shape_forces(self, frame, view, measured, *, palm_length: bool = False) -> EdgeForces:
+        """The forces the shape refinement uses: those of the rounded ends left out.
+
+        A fingertip's end (and, with ``palm_length``, the palm's end where the fingers
+        start) is modelled square where the hand is rounded: its edge lies inside, a
+        bias the pose step lives with but the shape step would learn.
+        """
+        fe = self.forces(frame, view, None)
+        part = frame.model.link_part[fe.link]
+        cap = (fe.local[:, 1] > 0.98) & (part > 0) & (part % 3 == 0)
+        if palm_length:
+            cap |= (part == 0) & (fe.local[:, 1] > 0.8)
+        return fe.subset(~cap)
 
 
 @dataclass(frozen=True)
@@ -71,7 +148,8 @@ class EdgeMap:
 
 def edge_map(
     gray: np.ndarray,
-    config: CueConfig | None = None,
+    cue: EdgeCue = EdgeCue(),
+    *,
     around: np.ndarray | None = None,
 ) -> EdgeMap:
     """Canny edges of a frame (Sec. 3.2), optionally only near some pixels.
@@ -79,9 +157,8 @@ def edge_map(
     Parameters
     ----------
     gray : ndarray, shape (H, W), uint8 or float in [0, 1]
-    config : CueConfig, optional
-        ``canny_low``, ``canny_high`` (on the Sobel gradient, L2), ``edge_window`` and
-        ``edge_roi_pad``.
+    cue : EdgeCue
+        ``canny_low``, ``canny_high`` and ``window``.
     around : ndarray, shape (N, 2), px, optional
         Contour points: Canny runs only in their bounding box grown by the search
         window and the pad (the edges elsewhere are never searched).
@@ -90,13 +167,12 @@ def edge_map(
     -------
     EdgeMap
     """
-    config = config or CueConfig()
     img = as_u8(gray)
     h, w = img.shape
     if around is None or len(around) == 0:
         x0, y0, x1, y1 = 0, 0, w, h
     else:
-        pad = config.edge_window + config.edge_roi_pad + 2
+        pad = cue.window + ROI_PAD + 2
         x0, y0, x1, y1 = bbox(np.asarray(around, float), pad, (h, w))
     roi = img[y0:y1, x0:x1]
     if roi.size == 0:
@@ -104,7 +180,7 @@ def edge_map(
         return EdgeMap(np.zeros((0, 0), np.uint8), z, z, x0, y0, (h, w))
     dx = cv2.Sobel(roi, cv2.CV_16S, 1, 0, ksize=3)
     dy = cv2.Sobel(roi, cv2.CV_16S, 0, 1, ksize=3)
-    edges = cv2.Canny(dx, dy, config.canny_low * 8.0, config.canny_high * 8.0, L2gradient=True)
+    edges = cv2.Canny(dx, dy, cue.canny_low * 8.0, cue.canny_high * 8.0, L2gradient=True)
     return EdgeMap(edges, dx, dy, x0, y0, (h, w))
 
 
@@ -112,7 +188,6 @@ def contour_polarity(
     prev_gray: np.ndarray,
     uv: np.ndarray,
     normal: np.ndarray,
-    config: CueConfig | None = None,
     *,
     presmoothed: bool = False,
 ) -> np.ndarray:
@@ -125,31 +200,25 @@ def contour_polarity(
     uv : ndarray, shape (N, 2), px
     normal : ndarray, shape (N, 2)
         Outward unit image normals.
-    config : CueConfig, optional
-        ``edge_probe_px`` (distance of the two probes), ``edge_polarity_min`` and
-        ``smooth_sigma``.
     presmoothed : bool
-        ``prev_gray`` is already the float frame smoothed with ``smooth_sigma``.
+        ``prev_gray`` is already the float frame smoothed with ``SMOOTH_SIGMA``.
 
     Returns
     -------
     polarity : ndarray, shape (N,)
         +1 where the outside is brighter than the inside, -1 where darker, 0 where the
-        contrast is below ``edge_polarity_min`` (either polarity is then accepted).
+        contrast is below ``POLARITY_MIN`` (either polarity is then accepted).
     """
-    config = config or CueConfig()
-    g = prev_gray if presmoothed else smoothed(prev_gray, config.smooth_sigma)
-    d = config.edge_probe_px * np.asarray(normal, float)
+    g = prev_gray if presmoothed else smoothed(prev_gray, SMOOTH_SIGMA)
+    d = PROBE_PX * np.asarray(normal, float)
     diff = sample_bilinear(g, uv + d) - sample_bilinear(g, uv - d)
-    return np.where(np.abs(diff) >= config.edge_polarity_min, np.sign(diff), 0.0)
+    return np.where(np.abs(diff) >= POLARITY_MIN, np.sign(diff), 0.0)
 
 
-def occluding_mask(
-    contours, render, config: CueConfig | None = None, *, with_inner: bool = False
-) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+def occluding_mask(contours, render) -> np.ndarray:
     """Contour points that are true image edges: background or a depth jump outside.
 
-    A contour sample of one segment whose outside neighbour (``edge_probe_px``
+    A contour sample of one segment whose outside neighbour (``PROBE_PX``
     along the outward normal) is the adjacent segment at nearly the same depth (a
     joint between phalanges) has no image edge to match and is left out.
 
@@ -159,19 +228,13 @@ def occluding_mask(
         Contour points (``uv``, ``normal2d``, ``points`` camera-frame mm).
     render
         The model's projection they came from (``part``, ``depth``).
-    config : CueConfig, optional
-        ``edge_probe_px``, ``depth_jump_mm``.
 
     Returns
     -------
     keep : ndarray, shape (N,), bool
-    inner : ndarray, shape (N,), bool
-        With ``with_inner``: the points whose outside is the hand itself (a finger
-        over the palm or over another finger), not the background.
     """
-    config = config or CueConfig()
     uv = np.asarray(contours.uv, float).reshape(-1, 2)
-    out = uv + config.edge_probe_px * np.asarray(contours.normal2d, float).reshape(-1, 2)
+    out = uv + PROBE_PX * np.asarray(contours.normal2d, float).reshape(-1, 2)
     depth = np.asarray(render.depth)
     h, w = depth.shape
     x = np.clip(np.floor(out[:, 0] + 0.5).astype(int), 0, w - 1)
@@ -179,126 +242,13 @@ def occluding_mask(
     z_out = depth[y, x]
     z_in = np.asarray(contours.points, float).reshape(-1, 3)[:, 2]
     bg = np.asarray(render.part)[y, x] < 0
-    keep = bg | (z_out - z_in > config.depth_jump_mm)
-    return (keep, ~bg) if with_inner else keep
-
-
-def predicted_contrast(render, uv: np.ndarray, normal: np.ndarray, light, albedo=1.0,
-                       config: CueConfig | None = None) -> np.ndarray:
-    """The contrast the model's own shading predicts across its contour points.
-
-    The Lambertian intensity ``L(l_p, q)`` of Eq. (5) (the light fitted in the first
-    frame, the rendering's normals) read ``edge_probe_px`` inside and outside each
-    point: a finger over the palm whose side faces the light as the palm does is
-    predicted to show no edge there.
-
-    Parameters
-    ----------
-    render
-        The model's projection the points came from (``part``, ``normal``).
-    uv : ndarray, shape (N, 2), px
-    normal : ndarray, shape (N, 2)
-        Outward unit image normals.
-    light : handtrack.render.Light
-    albedo : float or ndarray, shape (n_parts,)
-    config : CueConfig, optional
-
-    Returns
-    -------
-    contrast : ndarray, shape (N,)
-        ``|L_out - L_in|``; NaN where a probe falls on the background.
-    """
-    config = config or CueConfig()
-    uv = np.asarray(uv, float).reshape(-1, 2)
-    d = config.edge_probe_px * np.asarray(normal, float).reshape(-1, 2)
-    part = np.asarray(render.part)
-    a = np.asarray(albedo, float)
-    side = []
-    for p in (uv + d, uv - d):
-        r, c, ok = nearest_pixels(p, part.shape)
-        pid = np.where(ok, part[r, c], -1)
-        n = np.asarray(render.normal[r, c], float).reshape(-1, 3)
-        rho = a[np.maximum(pid, 0)] if a.ndim == 1 else a
-        side.append(np.where(pid >= 0, lambertian_intensity(n, rho, light), np.nan))
-    return np.abs(side[0] - side[1])
-
-
-def contrast_mask(inner: np.ndarray, polarity: np.ndarray | None, config: CueConfig,
-                  predicted: np.ndarray | None = None,
-                  part: np.ndarray | None = None) -> np.ndarray:
-    """Which contour points to match: an inner contour only where an edge is expected.
-
-    Where a finger lies over the palm or another finger the model puts an occluding
-    contour, but skin meets skin there and the image often has no edge: the search
-    then stops at whatever edge is nearest (a crease, a shading boundary) and drags the
-    finger onto it. On the synthetic rotate-flex sequence under a side light, with the
-    true shape, the thumb over the palm was pulled this way: its MCP 7.5 px off on
-    average, 1.9 px with the inner contours kept only where the last frame's contrast
-    across them reaches ``edge_polarity_min``. ``CueConfig.inner_edge_contrast`` says
-    which contrast decides: ``"image"``, frame ``k``'s (a curled finger the model has
-    not yet reached loses its contours too, its probes both on the palm); ``"model"``,
-    the model's predicted shading (:func:`predicted_contrast`); ``"either"``; ``"off"``
-    keeps all. A point on the background keeps its search whatever its contrast.
-    ``CueConfig.inner_edge_scope`` ``"thumb"`` checks the thumb's contours only: the
-    thumb is the finger that lies over the palm, while the other fingers' inner
-    contours are mostly a curled finger's, which the check drops when the model lags.
-
-    Parameters
-    ----------
-    inner : ndarray, shape (N,), bool
-        From :func:`occluding_mask` (``with_inner``).
-    polarity : ndarray, shape (N,) or None
-        :func:`contour_polarity` in frame ``k`` (0: no contrast); None: unknown.
-    config : CueConfig
-    predicted : ndarray, shape (N,), optional
-        :func:`predicted_contrast` (NaN: unknown); None: unknown.
-    part : ndarray, shape (N,), int, optional
-        Each point's model part (``ContourPoints.part``); needed by the ``"thumb"``
-        scope, without it every point is checked.
-    """
-    mode = config.inner_edge_contrast
-    img = None if polarity is None else np.asarray(polarity) != 0
-    pred = None if predicted is None else np.asarray(predicted, float)
-    if mode == "image":
-        seen = img
-    elif mode == "model":
-        seen = None if pred is None else ~(pred < config.edge_polarity_min)  # NaN: keep
-    elif mode == "either":
-        if pred is None or img is None:
-            seen = img if pred is None else ~(pred < config.edge_polarity_min)
-        else:  # where the model cannot tell (NaN), the image decides
-            seen = img | (pred >= config.edge_polarity_min)
-    else:
-        seen = None
-    if seen is None:
-        return np.ones(len(inner), bool)
-    return ~_checked_points(inner, config, part) | seen
-
-
-def _checked_points(inner: np.ndarray, config: CueConfig, part: np.ndarray | None = None):
-    """Which contour points :func:`contrast_mask` checks: the inner ones in the scope.
-
-    The callers predict the contrast of these only.
-    """
-    checked = np.asarray(inner, bool)
-    if config.inner_edge_scope == "thumb" and part is not None:
-        checked = checked & np.isin(part, THUMB_PARTS)
-    return checked
-
-
-def _predicted_where(checked, render, uv, normal, light, albedo, config) -> np.ndarray:
-    """:func:`predicted_contrast` at the ``checked`` points, NaN at the others."""
-    pred = np.full(len(checked), np.nan)
-    if checked.any():
-        pred[checked] = predicted_contrast(render, uv[checked], normal[checked], light, albedo,
-                                           config)  # fmt: skip
-    return pred
+    return bg | (z_out - z_in > DEPTH_JUMP_MM)
 
 
 def edge_forces(
     emap: EdgeMap,
     contours,
-    config: CueConfig | None = None,
+    cue: EdgeCue = EdgeCue(),
     *,
     polarity: np.ndarray | None = None,
     parts: tuple[np.ndarray, np.ndarray] | None = None,
@@ -314,8 +264,8 @@ def edge_forces(
         ``link`` (N,), ``local`` (N, 3), ``uv`` (N, 2) px and ``normal2d`` (N, 2) unit
         outward image normal, such as ``handtrack.render.ContourPoints`` (select the
         true image edges first with :func:`occluding_mask`).
-    config : CueConfig, optional
-        ``edge_window`` (half length of the search) and ``edge_min_cos``.
+    cue : EdgeCue
+        ``window`` (half length of the search) and ``min_cos``.
     polarity : ndarray, shape (N,), optional
         Expected sign of ``grad I . n`` (:func:`contour_polarity`); edges of the
         other sign are rejected, 0 accepts both.
@@ -332,12 +282,11 @@ def edge_forces(
         Only the points with a matching edge; ``weight`` is the orientation
         agreement ``|cos|``.
     """
-    config = config or CueConfig()
     uv = np.asarray(contours.uv, float).reshape(-1, 2)
     nrm = np.asarray(contours.normal2d, float).reshape(-1, 2)
     link = np.asarray(contours.link, int)
     local = np.asarray(contours.local, float).reshape(-1, 3)
-    W = int(config.edge_window)
+    W = int(cue.window)
     # Offsets in order of distance: 0, +1, -1, +2, -2, ... so the first hit is the nearest.
     s = np.zeros(2 * W + 1)
     s[1::2] = np.arange(1, W + 1)
@@ -359,7 +308,7 @@ def edge_forces(
         gy = emap.dy.ravel()[li].astype(float)
         ni = nrm[cand // px.shape[1]]
         signed = (gx * ni[:, 0] + gy * ni[:, 1]) / np.maximum(np.hypot(gx, gy), 1e-9)
-        ok = np.abs(signed) >= config.edge_min_cos
+        ok = np.abs(signed) >= cue.min_cos
         if parts is not None:
             pmap, own = parts
             ph, pw = pmap.shape
@@ -406,56 +355,55 @@ def contour_edge_forces(
     gray: np.ndarray,
     contours,
     render,
-    config: CueConfig | None = None,
+    cue: EdgeCue = EdgeCue(),
     *,
     prev_gray: np.ndarray | None = None,
     emap: EdgeMap | None = None,
-    light=None,
-    albedo=1.0,
+    offset: np.ndarray | None = None,
+    part_map: np.ndarray | None = None,
 ) -> EdgeForces:
     """The whole edge cue: true-edge contour samples, Canny near them, Eq. (1) forces.
 
     Parameters
     ----------
     gray : ndarray, shape (H, W)
-        Frame ``k + 1``.
+        Frame ``k + 1`` (or, with ``emap``, only the frame's size matters).
     contours
         The model's visible occluding contours (``handtrack.render.ContourPoints``).
     render
         The model's projection the contours came from.
-    config : CueConfig, optional
+    cue : EdgeCue
     prev_gray : ndarray, shape (H, W), optional
         Frame ``k``: if given, matched edges must have the contour's polarity in it.
     emap : EdgeMap, optional
         Precomputed edges of ``gray`` (otherwise computed around the contours).
-    light : handtrack.render.Light, optional
-        With ``albedo``, for the model's predicted contrast (:func:`contrast_mask`).
-    albedo : float or ndarray, shape (n_parts,)
+    offset : ndarray, shape (2,), px, optional
+        With ``emap``, ``prev_gray`` and ``part_map`` cropped to a region of interest
+        (``prev_gray`` then smoothed with ``SMOOTH_SIGMA``): the region's top-left pixel.
+        The returned forces are in full-frame pixels either way.
+    part_map : ndarray, shape (h, w), int, optional
+        The rendering's part map in the pixels of the region (default ``render.part``).
 
     Returns
     -------
     EdgeForces
     """
-    config = config or CueConfig()
-    keep, inner = occluding_mask(contours, render, config, with_inner=True)
-    uv = np.asarray(contours.uv, float).reshape(-1, 2)
+    keep = occluding_mask(contours, render)
+    off = np.zeros(2) if offset is None else np.asarray(offset, float)
+    uv = np.asarray(contours.uv, float).reshape(-1, 2) - off
     nrm = np.asarray(contours.normal2d, float).reshape(-1, 2)
-    pol = None if prev_gray is None else contour_polarity(prev_gray, uv, nrm, config)
-    pred, part = None, getattr(contours, "part", None)
-    if light is not None and config.inner_edge_contrast in ("model", "either"):
-        pred = _predicted_where(_checked_points(inner, config, part), render, uv, nrm, light,
-                                albedo, config)  # fmt: skip
-    keep &= contrast_mask(inner, pol, config, pred, part)
-    c = _Contours(
-        link=np.asarray(contours.link)[keep],
-        local=np.asarray(contours.local)[keep],
-        uv=uv[keep],
-        normal2d=nrm[keep],
-    )
-    pol = None if pol is None else pol[keep]
+    pol = None
+    if prev_gray is not None:
+        pol = contour_polarity(prev_gray, uv, nrm, presmoothed=offset is not None)[keep]
+    c = _Contours(link=np.asarray(contours.link)[keep], local=np.asarray(contours.local)[keep],
+                  uv=uv[keep], normal2d=nrm[keep])
     if emap is None:
-        emap = edge_map(gray, config, around=c.uv)
+        emap = edge_map(gray, cue, around=c.uv)
     parts = None
     if getattr(contours, "part", None) is not None:
-        parts = (np.asarray(render.part), np.asarray(contours.part)[keep])
-    return edge_forces(emap, c, config, polarity=pol, parts=parts)
+        pmap = np.asarray(render.part) if part_map is None else part_map
+        parts = (pmap, np.asarray(contours.part)[keep])
+    fe = edge_forces(emap, c, cue, polarity=pol, parts=parts)
+    if offset is not None:
+        fe.uv[:] += off  # a fresh array: back to full-frame pixels
+    return fe

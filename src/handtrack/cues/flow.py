@@ -10,17 +10,96 @@ forward-backward check rejects inconsistent vectors. Each kept vector
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import ClassVar
 
 import cv2
 import numpy as np
 
+from ..kinematics import points_world
 from ..model import HandModel
-from ._image import as_u8, bbox
-from .config import CueConfig
+from ._image import DEPTH_JUMP_MM, as_u8, bbox
 from .forces import FlowForces
 
-__all__ = ["InteriorPoints", "interior_mask", "interior_points", "flow_forces", "lk_flow"]
+__all__ = ["FlowCue", "InteriorPoints", "interior_mask", "interior_points", "flow_forces",
+           "lk_flow"]
+
+#: Lucas-Kanade iterations per pyramid level at most, and the update (px) below which it stops.
+LK_ITERS, LK_EPS = 10, 0.03
+#: Forward-backward consistency: a vector is kept if tracking its end back lands within this
+#: distance of its start, px.
+FB_MAX_PX = 0.5
+#: Flow (and shading) points lie at least this far from the projected silhouette and from
+#: any depth discontinuity of the model's projection (Sec. 3.2: flow near edges is
+#: unreliable), px.
+MARGIN_PX = 3.0
+#: "Significant gradient magnitude" of Sec. 3.2 on the smoothed frame, intensity per px.
+GRAD_MIN = 0.01
+#: Grid step of the candidate flow points, px.
+STEP_PX = 4
+
+
+@dataclass(frozen=True)
+class FlowCue:
+    """The optical-flow cue's settings (Sec. 3.2, Eq. 2).
+
+    Attributes
+    ----------
+    weight : float, px^-2
+        Weight of one flow target's residual (two rows, u and v) in the solve.
+    window : int, px
+        Side of the Lucas-Kanade integration window (odd).
+    levels : int
+        Pyramid levels above the base image (``maxLevel`` of ``calcOpticalFlowPyrLK``).
+    max_points : int
+        At most this many flow points, shared out over the segments round-robin.
+    """
+
+    weight: float = 1.0
+    window: int = 11
+    levels: int = 2
+    max_points: int = 200
+    name: ClassVar[str] = "flow"
+
+    def __post_init__(self):
+        if not (self.weight > 0 and self.window % 2 == 1 and self.levels >= 0
+                and self.max_points >= 1):
+            raise ValueError("FlowCue: weight > 0, an odd window, levels >= 0 and "
+                             f"max_points >= 1 are required, got {self}")
+
+    informs_shape: ClassVar[bool] = True
+
+    @property
+    def reach_px(self) -> int:
+        """How far from a point the pyramid reads, px."""
+        return (self.window // 2 + 4) * 2**self.levels
+
+    def measure(self, frame) -> FlowForces:
+        """The flow from frame ``k`` to ``k + 1`` at the model's interior points (Eq. 2).
+
+        Measured in the frame's region of interest at pose ``k``; ``uv + f2d`` are the
+        flow targets.
+        """
+        crop = frame.crop
+        pts = interior_points(crop.render, frame.model, step=STEP_PX, margin=MARGIN_PX,
+                              depth_jump_mm=DEPTH_JUMP_MM, gray=crop.prev_smooth,
+                              grad_min=GRAD_MIN, max_points=self.max_points,
+                              mask=crop.interior)
+        ff = flow_forces(crop.prev_u8, crop.gray_u8, pts, self, frame.flow_guess)
+        ff.uv[:] += crop.offset
+        return ff
+
+    def forces(self, frame, view, measured) -> FlowForces | None:
+        """Forces from the model's points at pose ``view`` to their flow targets."""
+        if measured is None or not len(measured):
+            return None
+        target = measured.uv + measured.f2d  # Eq. (2): p_{k+1}
+        uv_now = frame.camera.project(points_world(view.frames, measured.link, measured.local))
+        return replace(measured, uv=uv_now, f2d=target - uv_now)
+
+    def shape_forces(self, frame, view, measured, *, palm_length: bool = False):
+        """The forces the shape refinement uses: :meth:`forces`."""
+        return self.forces(frame, view, measured)
 
 
 @dataclass(frozen=True)
@@ -209,7 +288,7 @@ def lk_flow(
     prev_gray: np.ndarray,
     gray: np.ndarray,
     uv: np.ndarray,
-    config: CueConfig | None = None,
+    cue: FlowCue = FlowCue(),
     guess: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Pyramidal Lucas-Kanade flow with a forward-backward check (Sec. 3.2, Eq. 2).
@@ -223,8 +302,8 @@ def lk_flow(
         Frames ``k`` and ``k + 1``.
     uv : ndarray, shape (N, 2), px
         Points in frame ``k``.
-    config : CueConfig, optional
-        ``flow_window``, ``flow_levels``, ``flow_iters``, ``flow_eps``, ``flow_fb_max``.
+    cue : FlowCue
+        ``window`` and ``levels``.
     guess : ndarray, shape (2,), px, optional
         A displacement of the whole hand to start from (``OPTFLOW_USE_INITIAL_FLOW``),
         for a jump beyond the pyramid's reach.
@@ -234,38 +313,37 @@ def lk_flow(
     flow : ndarray, shape (N, 2), px
         Displacement from frame ``k`` to ``k + 1``.
     ok : ndarray, shape (N,), bool
-        Tracked both ways with a forward-backward error within ``flow_fb_max``.
+        Tracked both ways with a forward-backward error within ``FB_MAX_PX``.
     fb_error : ndarray, shape (N,), px
     """
-    config = config or CueConfig()
     uv = np.asarray(uv, float).reshape(-1, 2)
     n = len(uv)
     if n == 0:
         return np.zeros((0, 2)), np.zeros(0, bool), np.zeros(0)
     a, b = as_u8(prev_gray), as_u8(gray)
-    win = (config.flow_window, config.flow_window)
-    reach = (config.flow_window // 2 + 4) * 2**config.flow_levels
+    win = (cue.window, cue.window)
+    reach = cue.reach_px
     d = np.zeros(2) if guess is None else np.asarray(guess, float).reshape(2)
     x0, y0, x1, y1 = bbox(np.vstack([uv, uv + d]), reach, a.shape)
     a, b = a[y0:y1, x0:x1], b[y0:y1, x0:x1]
     p0 = (uv - [x0, y0]).astype(np.float32).reshape(-1, 1, 2)
-    crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, config.flow_iters, config.flow_eps)
-    lvl = config.flow_levels
+    crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, LK_ITERS, LK_EPS)
+    lvl = cue.levels
     if guess is None:
-        p1, st1, _ = cv2.calcOpticalFlowPyrLK(a, b, p0, None, winSize=win, maxLevel=lvl,
-                                              criteria=crit)  # fmt: skip
-        p0b, st2, _ = cv2.calcOpticalFlowPyrLK(b, a, p1, None, winSize=win, maxLevel=lvl,
-                                               criteria=crit)  # fmt: skip
+        p1, st1, _ = cv2.calcOpticalFlowPyrLK(
+            a, b, p0, None, winSize=win, maxLevel=lvl, criteria=crit)
+        p0b, st2, _ = cv2.calcOpticalFlowPyrLK(
+            b, a, p1, None, winSize=win, maxLevel=lvl, criteria=crit)
     else:
         init = cv2.OPTFLOW_USE_INITIAL_FLOW
-        p1, st1, _ = cv2.calcOpticalFlowPyrLK(a, b, p0, (p0 + d).astype(np.float32),
-                                              winSize=win, maxLevel=lvl, criteria=crit,
-                                              flags=init)  # fmt: skip
-        p0b, st2, _ = cv2.calcOpticalFlowPyrLK(b, a, p1, (p1 - d).astype(np.float32),
-                                               winSize=win, maxLevel=lvl, criteria=crit,
-                                               flags=init)  # fmt: skip
+        p1, st1, _ = cv2.calcOpticalFlowPyrLK(
+            a, b, p0, (p0 + d).astype(np.float32), winSize=win, maxLevel=lvl, criteria=crit,
+            flags=init)
+        p0b, st2, _ = cv2.calcOpticalFlowPyrLK(
+            b, a, p1, (p1 - d).astype(np.float32), winSize=win, maxLevel=lvl, criteria=crit,
+            flags=init)
     fb = np.linalg.norm((p0b - p0).reshape(-1, 2), axis=1).astype(float)
-    ok = (st1.ravel() == 1) & (st2.ravel() == 1) & (fb <= config.flow_fb_max)
+    ok = (st1.ravel() == 1) & (st2.ravel() == 1) & (fb <= FB_MAX_PX)
     flow = (p1 - p0).reshape(-1, 2).astype(float)
     return flow, ok, fb
 
@@ -274,7 +352,7 @@ def flow_forces(
     prev_gray: np.ndarray,
     gray: np.ndarray,
     points: InteriorPoints,
-    config: CueConfig | None = None,
+    cue: FlowCue = FlowCue(),
     guess: np.ndarray | None = None,
 ) -> FlowForces:
     """Optical-flow forces of Eq. (2) at interior model points.
@@ -285,8 +363,8 @@ def flow_forces(
         Frame ``k`` (which the model's current pose fits) and frame ``k + 1``.
     points : InteriorPoints
         Flow points in frame ``k``, from :func:`interior_points` with
-        ``grad_min = config.flow_grad_min``.
-    config : CueConfig, optional
+        ``grad_min = GRAD_MIN``.
+    cue : FlowCue
     guess : ndarray, shape (2,), px, optional
         The hand's displacement to start from (:func:`lk_flow`).
 
@@ -295,7 +373,7 @@ def flow_forces(
     FlowForces
         The vectors that pass the forward-backward check; ``weight`` is 1.
     """
-    flow, ok, fb = lk_flow(prev_gray, gray, points.uv, config, guess)
+    flow, ok, fb = lk_flow(prev_gray, gray, points.uv, cue, guess)
     return FlowForces(
         link=points.link[ok],
         local=points.local[ok],

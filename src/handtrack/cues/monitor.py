@@ -5,7 +5,7 @@ intensity changes in several hand areas during tracking and use it only if these
 changes are significant." A few small smooth areas of the hand are chosen once
 (model points, so they move with the hand); each frame their mean intensities are
 read at the projected positions, and the shading term of Eq. (9) is switched on
-while the median absolute per-frame change exceeds ``CueConfig.monitor_threshold``.
+while the median absolute per-frame change exceeds ``ShadingCue.monitor_threshold``.
 Every switch is logged on the ``handtrack.cues`` logger (INFO).
 """
 
@@ -20,13 +20,15 @@ import numpy as np
 from ..camera import Camera
 from ..kinematics import LinkFrames, points_world
 from ..model import HandModel
-from ._image import as_float
-from .config import CueConfig
+from ._image import DEPTH_JUMP_MM, as_float
 from .flow import interior_points
 
 __all__ = ["IntensityMonitor", "MonitorReading", "choose_patches", "patch_means"]
 
 log = logging.getLogger("handtrack.cues")
+
+#: Number of small smooth hand areas watched, and the half side of each, px.
+PATCHES, RADIUS_PX = 6, 2
 
 
 def patch_means(gray: np.ndarray, uv: np.ndarray, radius: int) -> np.ndarray:
@@ -52,8 +54,7 @@ def patch_means(gray: np.ndarray, uv: np.ndarray, radius: int) -> np.ndarray:
     return out
 
 
-def choose_patches(render, model: HandModel, gray: np.ndarray, config: CueConfig | None = None,
-                   min_separation: float = 15.0):
+def choose_patches(render, model: HandModel, gray: np.ndarray, *, min_separation: float = 15.0):
     """Choose the monitored areas: small, smooth and flat spots of the hand.
 
     Candidates are interior model points; each is scored by the local variance of
@@ -70,19 +71,16 @@ def choose_patches(render, model: HandModel, gray: np.ndarray, config: CueConfig
     model : HandModel
     gray : ndarray, shape (H, W)
         The frame the model is fitted to.
-    config : CueConfig, optional
-        ``monitor_patches``, ``monitor_radius``.
     min_separation : float, px
 
     Returns
     -------
     link : ndarray, shape (n,), int
     local : ndarray, shape (n, 3)
-        Model points at the patch centres (``n <= monitor_patches``).
+        Model points at the patch centres (``n <= PATCHES``).
     """
-    config = config or CueConfig()
-    r = config.monitor_radius
-    pts = interior_points(render, model, step=2, margin=r + 3.0, depth_jump_mm=config.depth_jump_mm)
+    r = RADIUS_PX
+    pts = interior_points(render, model, step=2, margin=r + 3.0, depth_jump_mm=DEPTH_JUMP_MM)
     if len(pts) == 0:
         return np.zeros(0, int), np.zeros((0, 3))
     k = 2 * r + 1
@@ -98,7 +96,7 @@ def choose_patches(render, model: HandModel, gray: np.ndarray, config: CueConfig
         score += local_var(np.ascontiguousarray(nrm[..., c]))[ys, xs]
     chosen: list[int] = []
     for i in np.argsort(score, kind="stable"):
-        if len(chosen) == config.monitor_patches:
+        if len(chosen) == PATCHES:
             break
         if all(np.hypot(*(pts.uv[i] - pts.uv[j])) >= min_separation for j in chosen):
             chosen.append(int(i))
@@ -132,14 +130,15 @@ class IntensityMonitor:
     ----------
     link, local : ndarray
         The patch centres as model points (:func:`choose_patches`).
-    config : CueConfig, optional
-        ``monitor_threshold`` (intensity per frame) and ``monitor_radius``.
+    threshold : float, intensity per frame
+        The median change above which the shading term is used
+        (:attr:`handtrack.cues.ShadingCue.monitor_threshold`).
     """
 
-    def __init__(self, link: np.ndarray, local: np.ndarray, config: CueConfig | None = None):
+    def __init__(self, link: np.ndarray, local: np.ndarray, threshold: float):
         self.link = np.asarray(link, int)
         self.local = np.asarray(local, float).reshape(-1, 3)
-        self.config = config or CueConfig()
+        self.threshold = float(threshold)
         self.prev: np.ndarray | None = None
         self.active = False
         self.frame = -1
@@ -161,7 +160,7 @@ class IntensityMonitor:
         """
         self.frame += 1
         uv = camera.project(points_world(frames, self.link, self.local))
-        means = patch_means(gray, uv, self.config.monitor_radius)
+        means = patch_means(gray, uv, RADIUS_PX)
         if self.prev is None:
             change = 0.0
         else:
@@ -169,11 +168,11 @@ class IntensityMonitor:
             d = d[np.isfinite(d)]
             change = float(np.median(d)) if d.size else 0.0
         self.prev = means
-        use = change > self.config.monitor_threshold
+        use = change > self.threshold
         if use != self.active:
             log.info(
                 "frame %d: intensity change %.4f/frame %s threshold %.4f: shading term %s",
-                self.frame, change, ">" if use else "<=", self.config.monitor_threshold,
+                self.frame, change, ">" if use else "<=", self.threshold,
                 "on" if use else "off",
             )
             self.active = use

@@ -24,6 +24,7 @@ Velocities are per frame; intensities in [0, 1].
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import numpy as np
 
@@ -31,13 +32,13 @@ from ..camera import Camera
 from ..kinematics import LinkFrames, cross, left_jacobian_so3, skew
 from ..model import N_DOF, N_GLOBAL, HandModel
 from ..render import Light, lambertian_intensity, lambertian_jacobian
-from ._image import as_float, sample_bilinear, smoothed
-from .config import CueConfig
-from .flow import InteriorPoints, interior_points
+from ._image import DEPTH_JUMP_MM, SMOOTH_SIGMA, as_float, sample_bilinear, smoothed
+from .flow import MARGIN_PX, InteriorPoints, interior_points
 from .forces import Rows, ancestor_table, projected_rows
 
 __all__ = [
     "LightEstimate",
+    "ShadingCue",
     "ShadingRows",
     "estimate_light",
     "image_gradient",
@@ -203,18 +204,82 @@ def image_gradient(img: np.ndarray, uv: np.ndarray) -> np.ndarray:
     return np.stack([gx, gy], -1)
 
 
+#: Grid step of the shading sample points, px.
+STEP_PX = 5
+#: Points with ``|n . l|`` below this (at the terminator, the kink of ``max(0, n . l)``)
+#: are left out of the rows of Eq. (9).
+MIN_NDOTL = 0.05
+
+
+@dataclass(frozen=True)
+class ShadingCue:
+    """The generalized optical-flow constraint's settings (Sec. 4, Eq. 9).
+
+    Attributes
+    ----------
+    weight : float, intensity^-2
+        Weight of one row of Eq. (9) in the solve.
+    alpha : float, 1/frame
+        Baumgarte gain, alpha in Eq. (5) and (9): the fraction of the intensity residual
+        ``L - I`` corrected per frame. Small, because ``L`` models one albedo per part.
+    max_points : int
+        At most this many sample points.
+    monitor_threshold : float, intensity per frame
+        The shading term is used when the median absolute per-frame change of the
+        monitored patch means exceeds this (the intensity monitor of Sec. 1); below it
+        the rows are those of Eq. (7).
+    """
+
+    weight: float = 300.0
+    alpha: float = 0.2
+    max_points: int = 600
+    monitor_threshold: float = 0.006
+    name: ClassVar[str] = "shading"
+
+    informs_shape: ClassVar[bool] = False
+
+    def measure(self, frame) -> ShadingRows | None:
+        """The rows of Eq. (9) at the pose of frame ``k``, on the motion ``dq = q - q_k``.
+
+        Eq. (7) instead when the monitor finds no significant shading change.
+        """
+        app = frame.appearance
+        if app.light is None:
+            return None
+        crop = frame.crop
+        sp = shading_points(crop.render, frame.model, self, mask=crop.interior)
+        rows = shading_rows(crop.prev_smooth, smoothed(crop.gray_u8, SMOOTH_SIGMA), sp,
+                            frame.model, frame.frames_k, frame.camera, app.light, app.albedo,
+                            self, use_shading=frame.use_shading, presmoothed=True)
+        rows.uv[:] += crop.offset
+        return rows
+
+    def rows(self, frame, view, measured):
+        """The rows at pose ``view``: Eq. (9) is linear in the frame's motion."""
+        if measured is None or not len(measured):
+            return None
+        return measured.A, measured.b - measured.A @ (view.q - frame.q_k), measured.weight
+
+    def __post_init__(self):
+        if not (self.weight > 0 and self.alpha >= 0 and self.max_points >= 1
+                and self.monitor_threshold >= 0):
+            raise ValueError("ShadingCue: weight > 0, alpha >= 0, max_points >= 1 and "
+                             f"monitor_threshold >= 0 are required, got {self}")
+
+
 def _albedo_at(albedo, part: np.ndarray) -> np.ndarray:
     a = np.asarray(albedo, float)
     return a[part] if a.ndim == 1 else np.broadcast_to(a, part.shape).astype(float)
 
 
-def shading_points(render, model: HandModel, config: CueConfig | None = None) -> InteriorPoints:
-    """Interior model points for the rows of Eq. (9): a grid, a margin from the edges."""
-    config = config or CueConfig()
-    return interior_points(
-        render, model, step=config.shading_step, margin=config.flow_margin,
-        depth_jump_mm=config.depth_jump_mm, max_points=config.shading_max_points,
-    )
+def shading_points(render, model: HandModel, cue: ShadingCue = ShadingCue(), *,
+                   mask: np.ndarray | None = None) -> InteriorPoints:
+    """Interior model points for the rows of Eq. (9): a grid, a margin from the edges.
+
+    ``mask`` is :func:`handtrack.cues.interior_mask` of ``render`` if already computed.
+    """
+    return interior_points(render, model, step=STEP_PX, margin=MARGIN_PX,
+                           depth_jump_mm=DEPTH_JUMP_MM, max_points=cue.max_points, mask=mask)
 
 
 def shading_rows(
@@ -226,9 +291,8 @@ def shading_rows(
     camera: Camera,
     light: Light,
     albedo=1.0,
-    config: CueConfig | None = None,
+    cue: ShadingCue = ShadingCue(),
     *,
-    alpha: float | None = None,
     use_shading: bool = True,
     presmoothed: bool = False,
 ) -> ShadingRows:
@@ -247,35 +311,32 @@ def shading_rows(
         ``l_p``, fixed (:func:`estimate_light`).
     albedo : float or ndarray, shape (16,)
         ``rho``, one value or one per part.
-    config : CueConfig, optional
-        ``smooth_sigma``, ``alpha``, ``w_shading``, ``shading_min_ndotl``.
-    alpha : float, optional
-        Baumgarte gain, alpha of Eq. (5) and (9), per frame; default ``config.alpha``.
+    cue : ShadingCue
+        ``alpha`` (Eq. 5 and 9) and ``weight``.
     use_shading : bool
         False drops ``dL/dq`` and the ``alpha`` term: the plain model-based optical
         flow rows of Eq. (7) (what the intensity monitor selects when the shading
         changes are insignificant); ``light`` may then be None.
     presmoothed : bool
-        The frames are already float images smoothed with ``config.smooth_sigma``.
+        The frames are already float images smoothed with ``SMOOTH_SIGMA``.
 
     Returns
     -------
     ShadingRows
-        ``A qdot = b`` with ``weight = config.w_shading``; points whose normal is
-        within ``shading_min_ndotl`` of the terminator (the kink of ``max(0, n.l)``)
+        ``A qdot = b`` with ``weight = cue.weight``; points whose normal is
+        within ``MIN_NDOTL`` of the terminator (the kink of ``max(0, n.l)``)
         are left out.
     """
-    config = config or CueConfig()
-    alpha = config.alpha if alpha is None else float(alpha)
+    alpha = cue.alpha
     if presmoothed:
         I0, I1 = prev_gray, gray
     else:
-        I0 = smoothed(prev_gray, config.smooth_sigma)
-        I1 = I0 if gray is prev_gray else smoothed(gray, config.smooth_sigma)
+        I0 = smoothed(prev_gray, SMOOTH_SIGMA)
+        I1 = I0 if gray is prev_gray else smoothed(gray, SMOOTH_SIGMA)
     n = np.asarray(points.normal, float)
     pts = points
     if use_shading:
-        keep = np.abs(n @ light.direction) >= config.shading_min_ndotl
+        keep = np.abs(n @ light.direction) >= MIN_NDOTL
         pts = points.subset(keep)
         n = n[keep]
     uv = pts.uv
@@ -295,10 +356,8 @@ def shading_rows(
         dLdq = np.zeros_like(dIdq)
         A = dIdq  # Eq. (7): grad I J_p J qdot + dI/dt = 0
         b = -It
-    return ShadingRows(
-        A=A, b=b, weight=np.full(len(b), config.w_shading), uv=uv, I=I, It=It, L=L,
-        dIdq=dIdq, dLdq=dLdq,
-    )
+    return ShadingRows(A=A, b=b, weight=np.full(len(b), cue.weight), uv=uv, I=I, It=It, L=L,
+                       dIdq=dIdq, dLdq=dLdq)
 
 
 def estimate_light(
@@ -306,7 +365,6 @@ def estimate_light(
     render,
     model: HandModel,
     albedo: float = 1.0,
-    config: CueConfig | None = None,
     *,
     n_iter: int = 8,
     trim: float = 2.5,
@@ -318,8 +376,7 @@ def estimate_light(
     ``trim`` robust sigmas, re-selected up to ``n_iter`` times; then ``l = c / |c|``,
     ``ambient = c0 / rho``, ``intensity = |c| / rho``. Saturated and black pixels
     are left out. The trimming matters when the model's normals are not the hand's
-    (a box palm for a rounded one): on the synthetic side-light sequences it brings
-    the direction error from 34 to 14 degrees with the default shape.
+    (a box palm for a rounded one).
 
     Parameters
     ----------
@@ -330,8 +387,6 @@ def estimate_light(
     model : HandModel
     albedo : float
         ``rho`` the terms are expressed for.
-    config : CueConfig, optional
-        ``smooth_sigma``, ``flow_margin``, ``depth_jump_mm``.
     n_iter : int
     trim : float
         Outlier threshold in robust (MAD) sigmas.
@@ -345,9 +400,7 @@ def estimate_light(
     ValueError
         With fewer than 10 usable points.
     """
-    config = config or CueConfig()
-    pts = interior_points(render, model, step=2, margin=config.flow_margin,
-                          depth_jump_mm=config.depth_jump_mm)
+    pts = interior_points(render, model, step=2, margin=MARGIN_PX, depth_jump_mm=DEPTH_JUMP_MM)
     val = sample_bilinear(as_float(gray), pts.uv).astype(float)
     ok = (val > 0.01) & (val < 0.99)
     n, val = pts.normal[ok], val[ok]

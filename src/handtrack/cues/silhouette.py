@@ -28,27 +28,69 @@ search without locking onto texture.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import cv2
 import numpy as np
 from scipy import ndimage
 
-from .config import CueConfig
+from .edges import PROBE_PX
 from .forces import EdgeForces
 
-__all__ = ["SilhouetteForces", "SkinModel", "silhouette_forces", "snap_fingertips"]
+__all__ = ["SilhouetteCue", "SkinModel", "silhouette_forces", "snap_fingertips"]
 
 
 @dataclass(frozen=True)
-class SilhouetteForces(EdgeForces):
-    """Forces from model contour points to the boundary of the skin mask (along the normal)."""
+class SilhouetteCue:
+    """The silhouette cue's settings.
 
-    @property
-    def cue(self) -> str:  # noqa: D102
-        return "silhouette"
+    Attributes
+    ----------
+    weight : float, px^-2
+        Weight of one outline point's normal residual in the solve.
+    window : int, px
+        Half length of the search for the mask's boundary along the contour normal.
+    min_iou : float
+        A frame's mask that overlaps the model's silhouette of the last frame by less
+        than this (intersection over union) is the background's colour leaking in, or a
+        model already lost: the frame goes without the cue.
+    """
 
-    def cue_weight(self, config: CueConfig) -> float:  # noqa: D102
-        return config.w_silhouette
+    weight: float = 1.0
+    window: int = 40
+    min_iou: float = 0.6
+    name: ClassVar[str] = "silhouette"
+
+    informs_shape: ClassVar[bool] = True
+
+    def measure(self, frame) -> np.ndarray | None:
+        """The hand's mask in the new frame.
+
+        None without a colour model or colour frames, or when the mask disagrees with the
+        model's silhouette of the last frame.
+        """
+        skin = frame.appearance.skin
+        if skin is None or frame.color is None:
+            return None
+        sil = np.asarray(frame.render_k.part) >= 0
+        mask = skin.mask(frame.color, sil, pad=self.window + 20)
+        iou = np.count_nonzero(mask & sil) / max(np.count_nonzero(mask | sil), 1)
+        return mask if iou >= self.min_iou else None
+
+    def forces(self, frame, view, measured) -> EdgeForces | None:
+        """Forces from the model's outline at pose ``view`` to the mask's boundary."""
+        if measured is None:
+            return None
+        return silhouette_forces(measured, view.contours, view.render, self)
+
+    def shape_forces(self, frame, view, measured, *, palm_length: bool = False):
+        """The forces the shape refinement uses: :meth:`forces`."""
+        return self.forces(frame, view, measured)
+
+    def __post_init__(self):
+        if not (self.weight > 0 and self.window >= 1 and 0 <= self.min_iou <= 1):
+            raise ValueError("SilhouetteCue: weight > 0, window >= 1 and min_iou in [0, 1] "
+                             f"are required, got {self}")
 
 
 def _chroma(bgr: np.ndarray) -> np.ndarray:
@@ -176,8 +218,8 @@ def silhouette_forces(
     mask: np.ndarray,
     contours,
     render,
-    config: CueConfig | None = None,
-) -> SilhouetteForces:
+    cue: SilhouetteCue = SilhouetteCue(),
+) -> EdgeForces:
     """Forces from the model's outline to the skin mask's boundary, along the normal.
 
     Parameters
@@ -190,21 +232,20 @@ def silhouette_forces(
         ``part``).
     render
         The model's projection the contours came from (``part``).
-    config : CueConfig, optional
-        ``silhouette_window`` (half length of the search, px) and ``edge_probe_px``.
+    cue : SilhouetteCue
+        ``window``: the half length of the search, px.
 
     Returns
     -------
-    SilhouetteForces
+    EdgeForces
         Only the points whose outside is background in the model's rendering and that
         have a boundary within the window; ``weight`` 1.
     """
-    config = config or CueConfig()
     uv = np.asarray(contours.uv, float).reshape(-1, 2)
     nrm = np.asarray(contours.normal2d, float).reshape(-1, 2)
     part_map = np.asarray(render.part)
     h, w = part_map.shape
-    probe = int(round(config.edge_probe_px))
+    probe = int(round(PROBE_PX))
 
     def pixels(points):
         x = np.clip(np.floor(points[..., 0] + 0.5).astype(np.intp), 0, w - 1)
@@ -221,7 +262,7 @@ def silhouette_forces(
         pts = uv[sel][:, None, :] + s[None, :, None] * nrm[sel][:, None, :]
         y, x = pixels(pts)
         in_img = ((pts[..., 0] >= 0) & (pts[..., 0] <= w - 1)
-                  & (pts[..., 1] >= 0) & (pts[..., 1] <= h - 1))  # fmt: skip
+                  & (pts[..., 1] >= 0) & (pts[..., 1] <= h - 1))
         m = mask[y, x] & in_img
         # Outward, the search ends where the model has another part in front.
         blocked = (part_map[y, x] >= 0) & (s[None, :] > probe)
@@ -236,7 +277,7 @@ def silhouette_forces(
         return np.where(found, pos[best], np.nan), found
 
     # Most points lie near their boundary: a short search first, the long one for the rest.
-    W = int(config.silhouette_window)
+    W = int(cue.window)
     off = np.full(len(idx), np.nan)
     short = min(W, 10)
     off[:], found = search(idx, short)
@@ -245,7 +286,7 @@ def silhouette_forces(
         off[rest], _ = search(idx[rest], W)
     ok = np.isfinite(off)
     sel, off = idx[ok], off[ok]
-    return SilhouetteForces(
+    return EdgeForces(
         link=np.asarray(contours.link, int)[sel],
         local=np.asarray(contours.local, float).reshape(-1, 3)[sel],
         uv=uv[sel],

@@ -1,0 +1,188 @@
+"""The start: the model fitted to the user's clicks on the first frame (Sec. 3.1).
+
+When the clicks show an open hand facing the camera, the fit also measures the hand's
+proportions (:func:`handtrack.fit.fit_open_hand`, beyond the paper), its fingertips
+first moved to where the skin mask ends; otherwise the average hand is fitted
+(:func:`handtrack.fit.fit_keypoints`, the paper's start, Sec. 2). The first frame also
+gives what the cues keep of the hand's look: the light ``l_p`` (Sec. 4), the intensity
+monitor's patches (Sec. 1) and the skin-colour model.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from ..camera import Camera
+from ..cues import (
+    IntensityMonitor,
+    ShadingCue,
+    SilhouetteCue,
+    SkinModel,
+    choose_patches,
+    estimate_light,
+    snap_fingertips,
+)
+from ..fit import FitError, FitResult, fit_keypoints, fit_open_hand
+from ..kinematics import forward_kinematics, hand_length
+from ..model import HandModel
+from ..render import render_model
+from .config import TrackerConfig
+from .frame import Appearance, to_gray
+from .shape import ShapeState, initial_shape, scaled_to_length
+
+__all__ = ["Start", "learn_appearance", "start"]
+
+log = logging.getLogger("handtrack.tracker")
+
+
+@dataclass(frozen=True)
+class Start:
+    """What the first frame gives.
+
+    Attributes
+    ----------
+    fit : FitResult
+        The fit to the clicks (its ``shape`` the proportions in use).
+    shape : ShapeState
+        The shape estimate the refinement starts from.
+    appearance : Appearance
+    gray : ndarray, shape (H, W), uint8
+        The first frame, undistorted.
+    render
+        The model's rendering at the fit.
+    source : str
+        Where the starting proportions came from, for the user.
+    """
+
+    fit: FitResult
+    shape: ShapeState
+    appearance: Appearance
+    gray: np.ndarray
+    render: object
+    source: str
+
+
+def _skin_from(color, q, shape, model, camera, warn=False):
+    """A colour model learnt on ``color`` inside the model's silhouette at ``(q, shape)``."""
+    sil = np.asarray(render_model(model, q, shape, camera, need_normals=False,
+                                  need_local=False).part) >= 0
+    try:
+        return SkinModel.learn(color, sil), sil
+    except ValueError as err:  # the fitted hand covers too few pixels
+        if warn:
+            log.warning("silhouette cue off: %s", err)
+        return None, sil
+
+
+def _snapped_fit(color, fit: FitResult, clicks, model, camera, config: TrackerConfig):
+    """The open-hand fit again, its fingertip clicks moved to the end of the skin mask.
+
+    A 3 px click on a 20-30 px phalanx is a 10-15 % error in the finger's length; where
+    the extended fingers end the skin mask locates the tip to about a pixel
+    (:func:`handtrack.cues.snap_fingertips`). Without colour, or when the refit fails,
+    the first fit stands.
+    """
+    cue = config.cue(SilhouetteCue)
+    if color is None or cue is None or config.start.snap_reach_px <= 0:
+        return fit
+    skin, sil = _skin_from(color, fit.q, fit.shape, model, camera)
+    if skin is None:
+        return fit
+    mask = skin.mask(color, sil, pad=cue.window + 20)
+    snapped, moved = snap_fingertips(mask, clicks, config.start.snap_reach_px)
+    if not np.isfinite(moved).any():
+        return fit
+    log.info("fingertips moved to the hand's outline by %s px", np.round(moved, 1))
+    try:
+        return _open_hand(model, camera, snapped, config)
+    except FitError:
+        return fit
+
+
+def _open_hand(model, camera, clicks, config: TrackerConfig) -> FitResult:
+    return fit_open_hand(model, camera, clicks, click_sigma_px=config.start.click_sigma_px,
+                         shape_sigma=config.refine.shape_sigma,
+                         bounds=config.refine.shape_bounds)
+
+
+def learn_appearance(model: HandModel, camera: Camera, gray, color, q, shape, config) -> tuple:
+    """The appearance the cues keep, learnt on the first frame with the model at ``q``.
+
+    Returns
+    -------
+    appearance : Appearance
+    render
+        The model's rendering at ``q``.
+    """
+    skin = None
+    if config.cue(SilhouetteCue) is not None:
+        if color is None:
+            log.info("grey frames: the silhouette cue (colour) is off")
+        else:
+            skin, _ = _skin_from(color, q, shape, model, camera, warn=True)
+    rr = render_model(model, q, shape, camera)
+    shading = config.cue(ShadingCue)
+    if shading is None:
+        return Appearance(skin=skin), rr
+    est = estimate_light(gray, rr, model, 1.0)
+    monitor = IntensityMonitor(*choose_patches(rr, model, gray), shading.monitor_threshold)
+    monitor.update(gray, forward_kinematics(model, q, shape), camera)
+    return Appearance(light=est.light, albedo=est.albedo, skin=skin, monitor=monitor), rr
+
+
+def start(model: HandModel, camera: Camera, image, clicks, config: TrackerConfig,
+          shape: np.ndarray, *, shape_given: bool) -> Start:
+    """Fit the model to the user's 21 clicks on the first frame (Sec. 3.1).
+
+    Parameters
+    ----------
+    image : ndarray, shape (H, W, 3) BGR or (H, W), uint8
+    clicks : ndarray, shape (21, 2), px
+        In the recorded image, MediaPipe order.
+    shape : ndarray, shape (16, 3)
+        The starting proportions when they are not measured.
+    shape_given : bool
+        ``shape`` is known in advance: it is not measured from the clicks.
+
+    Raises
+    ------
+    handtrack.fit.FitError
+        When no hand within the joint limits fits the clicks, or (start shape "open")
+        when they are not those of an open hand.
+    """
+    gray, color = to_gray(image, camera)
+    settings = config.refine
+    fit = None
+    source = "the average hand's proportions (--init-shape average)"
+    if shape_given:
+        source = "the proportions given to the tracker"
+    elif config.start.shape != "average":
+        try:
+            fit = _open_hand(model, camera, clicks, config)
+        except FitError as err:
+            if config.start.shape == "open":
+                raise
+            log.info("%s: starting from the average hand", err)
+            source = f"the average hand's proportions ({err})"
+    if fit is not None:
+        fit = _snapped_fit(color, fit, clicks, model, camera, config)
+        # The refinement starts from the measured proportions: its prior is centred on
+        # them, as firm as the fit's posterior where the clicks measured a factor.
+        state = initial_shape(fit.shape, settings, fit.shape_sigma)
+        source = "proportions measured from the open hand's clicks"
+    else:
+        fit = fit_keypoints(model, camera, clicks, shape, prior_weight=config.start.prior_weight)
+        state = initial_shape(shape, settings)
+    if settings.hand_length_mm is not None:
+        c = settings.hand_length_mm / hand_length(model, state.shape)
+        state, q = scaled_to_length(state, fit.q, settings.hand_length_mm, model, camera,
+                                    settings)
+        sigma = None if fit.shape_sigma is None else fit.shape_sigma * c
+        fit = replace(fit, q=q, shape_sigma=sigma)
+    fit = replace(fit, shape=state.shape.copy())
+    appearance, rr = learn_appearance(model, camera, gray, color, fit.q, state.shape, config)
+    return Start(fit=fit, shape=state, appearance=appearance, gray=gray, render=rr,
+                 source=source)
