@@ -13,21 +13,24 @@ import numpy as np
 import pytest
 
 from handtrack.cues import (
-    CueConfig,
+    EdgeCue,
+    FlowCue,
+    ShadingCue,
     contour_edge_forces,
-    cue_iteration,
     flow_forces,
-    generalized_forces,
+    force_rows,
     interior_points,
-    rows_force,
     shading_points,
     shading_rows,
     smoothed,
 )
+from handtrack.cues._image import DEPTH_JUMP_MM, SMOOTH_SIGMA
 from handtrack.cues._scene import LIGHTS, SCENE_CAMERA, base_pose, textured_frame
+from handtrack.cues.flow import GRAD_MIN, MARGIN_PX, STEP_PX
 from handtrack.kinematics import forward_kinematics
 from handtrack.model import N_DOF, HandModel
 from handtrack.render import occluding_contours
+from handtrack.tracking.frame import Appearance, FrameContext
 
 SEEDS = range(4)
 KINDS = ("translation", "rotation", "flexion")
@@ -66,6 +69,17 @@ def scene(kind: str, seed: int):
     return model, camera, light, frames, rr, contours, fitted, truth, plain, dq
 
 
+def generalized_force(model, frames, camera, forces, weight) -> np.ndarray:
+    """``f_q = sum_i w_i (J_p J)_i^T f_2d,i`` (Sec. 3.3): ``A^T W b`` of the force rows."""
+    A, b, w = force_rows(model, frames, camera, forces, weight)
+    return A.T @ (w * b)
+
+
+def rows_force(rows) -> np.ndarray:
+    """Generalized force of rows at ``qdot = 0``: ``A^T W b`` (where they pull the model)."""
+    return rows.A.T @ (rows.weight * rows.b)
+
+
 def _check(f_q, dq):
     assert np.all(np.isfinite(f_q))
     assert f_q @ dq > 0, "the generalized force points away from the truth"
@@ -73,37 +87,36 @@ def _check(f_q, dq):
 
 @pytest.mark.parametrize("kind", KINDS)
 def test_edge_forces_pull_toward_the_truth(kind):
-    cfg = CueConfig()
+    cue = EdgeCue()
     for seed in SEEDS:
         model, camera, _, frames, rr, cont, fitted, truth, _, dq = scene(kind, seed)
-        fe = contour_edge_forces(truth, cont, rr, cfg, prev_gray=fitted)  # Eq. (1)
+        fe = contour_edge_forces(truth, cont, rr, cue, prev_gray=fitted)  # Eq. (1)
         assert len(fe) > 200
-        _check(generalized_forces(model, frames, camera, fe, config=cfg), dq)
+        _check(generalized_force(model, frames, camera, fe, cue.weight), dq)
 
 
 @pytest.mark.parametrize("kind", KINDS)
 def test_flow_forces_pull_toward_the_truth(kind):
-    cfg = CueConfig()
+    cue = FlowCue()
     for seed in SEEDS:
         model, camera, _, frames, rr, _, fitted, truth, _, dq = scene(kind, seed)
-        pts = interior_points(rr, model, step=cfg.flow_step, margin=cfg.flow_margin,
-                              depth_jump_mm=cfg.depth_jump_mm,
-                              gray=smoothed(fitted, cfg.smooth_sigma),
-                              grad_min=cfg.flow_grad_min, max_points=cfg.flow_max_points)
-        ff = flow_forces(fitted, truth, pts, cfg)  # Eq. (2)
+        pts = interior_points(rr, model, step=STEP_PX, margin=MARGIN_PX,
+                              depth_jump_mm=DEPTH_JUMP_MM, gray=smoothed(fitted, SMOOTH_SIGMA),
+                              grad_min=GRAD_MIN, max_points=cue.max_points)
+        ff = flow_forces(fitted, truth, pts, cue)  # Eq. (2)
         assert len(ff) > 0.6 * len(pts)
-        _check(generalized_forces(model, frames, camera, ff, config=cfg), dq)
+        _check(generalized_force(model, frames, camera, ff, cue.weight), dq)
 
 
 @pytest.mark.parametrize("kind", KINDS)
 def test_shading_constraint_pulls_toward_the_truth(kind):
     # The static shading constraint (Eq. 9 with dI/dt = 0, alpha = 1) on an
     # untextured frame of the truth, with the true light and albedo.
-    cfg = CueConfig()
+    cue = ShadingCue(alpha=1.0)
     for seed in SEEDS:
         model, camera, light, frames, rr, _, _, _, plain, dq = scene(kind, seed)
-        rows = shading_rows(plain, plain, shading_points(rr, model, cfg), model, frames, camera,
-                            light, 0.75, cfg, alpha=1.0)
+        rows = shading_rows(plain, plain, shading_points(rr, model, cue), model, frames, camera,
+                            light, 0.75, cue)
         _check(rows_force(rows), dq)
 
 
@@ -111,22 +124,33 @@ def test_shading_constraint_pulls_toward_the_truth(kind):
 def test_generalized_flow_constraint_pulls_toward_the_truth(kind):
     # Eq. (9) between the fitted frame and the true one (textured, alpha = 0: the
     # model fits frame k).
-    cfg = CueConfig()
+    cue = ShadingCue(alpha=0.0)
     for seed in SEEDS:
         model, camera, light, frames, rr, _, fitted, truth, _, dq = scene(kind, seed)
-        rows = shading_rows(fitted, truth, shading_points(rr, model, cfg), model, frames,
-                            camera, light, 0.75, cfg, alpha=0.0)
+        rows = shading_rows(fitted, truth, shading_points(rr, model, cue), model, frames,
+                            camera, light, 0.75, cue)
         _check(rows_force(rows), dq)
 
 
 @pytest.mark.parametrize("kind", KINDS)
-def test_one_cue_iteration_pulls_toward_the_truth(kind):
-    cfg = CueConfig()
+def test_the_cues_measured_on_the_frame_together_pull_toward_the_truth(kind):
+    # What the tracker reads at the pose of frame k, in the hand's region of interest,
+    # with the weights these scenes were measured with (edges 0.5, flow 11, Eq. 9 3200).
+    edge, flow = EdgeCue(weight=0.5), FlowCue(weight=11.0)
+    shading = ShadingCue(weight=3200.0)
     for seed in SEEDS:
         model, camera, light, frames, rr, cont, fitted, truth, _, dq = scene(kind, seed)
-        res = cue_iteration(model, frames, camera, rr, cont, fitted, truth, config=cfg,
-                            light=light, albedo=0.75)
-        _check(res.f_q, dq)
-        assert res.stage.total > 0
+        ctx = FrameContext(
+            index=1, model=model, camera=camera, shape=np.ones((16, 3)), gray=truth,
+            color=None, prev_gray=fitted, q_k=base_pose(model) - dq, frames_k=frames,
+            render_k=rr, contours_k=cont, detections=None, flow_guess=None, use_shading=True,
+            appearance=Appearance(light=light, albedo=0.75),
+            roi_pad=max(edge.reach_px, flow.reach_px) + 2)
+        fe, ff, rows = edge.measure(ctx), flow.measure(ctx), shading.measure(ctx)
+        assert len(fe) and len(ff) and len(rows)
+        f_q = (generalized_force(model, frames, camera, fe, edge.weight)
+               + generalized_force(model, frames, camera, ff, flow.weight) + rows_force(rows))
+        _check(f_q, dq)
         # pixel positions come back in the full frame
-        assert np.all(res.edge.uv[:, 0] > 100) and np.all(res.flow.uv[:, 0] > 100)
+        assert np.all(fe.uv[:, 0] > 100) and np.all(ff.uv[:, 0] > 100)
+        assert np.all(rows.uv[:, 0] > 100)

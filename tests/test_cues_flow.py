@@ -5,7 +5,9 @@ from types import SimpleNamespace
 import cv2
 import numpy as np
 
-from handtrack.cues import CueConfig, flow_forces, interior_mask, interior_points, lk_flow
+from handtrack.cues import FlowCue, flow_forces, interior_mask, interior_points, lk_flow
+from handtrack.cues._image import DEPTH_JUMP_MM
+from handtrack.cues.flow import FB_MAX_PX, GRAD_MIN, MARGIN_PX, STEP_PX
 from handtrack.model import HandModel
 
 
@@ -32,7 +34,7 @@ def test_lk_recovers_a_subpixel_shift():
         assert ok.mean() > 0.95
         err = np.linalg.norm(flow[ok] - d, axis=1)
         assert np.median(err) < 0.1  # sub-pixel
-        assert np.all(fb[ok] <= CueConfig().flow_fb_max)
+        assert np.all(fb[ok] <= FB_MAX_PX)
 
 
 def test_forward_backward_check_rejects_an_occluded_region():
@@ -82,13 +84,13 @@ def test_flow_forces_carry_the_model_points():
     local = np.zeros((480, 640, 3))
     local[..., 0] = np.arange(640)[None, :] / 1000.0  # a marker: u_x = column / 1000
     render = SimpleNamespace(part=part, depth=depth, local=local, normal=np.zeros((480, 640, 3)))
-    cfg = CueConfig()
-    pts = interior_points(render, model, step=cfg.flow_step, margin=cfg.flow_margin,
-                          depth_jump_mm=cfg.depth_jump_mm, gray=a / 255.0,
-                          grad_min=cfg.flow_grad_min, max_points=cfg.flow_max_points)
-    assert 50 < len(pts) <= cfg.flow_max_points
-    assert np.all(pts.uv % cfg.flow_step == 0)
-    ff = flow_forces(a.astype(np.uint8), b.astype(np.uint8), pts, cfg)
+    cue = FlowCue()
+    pts = interior_points(render, model, step=STEP_PX, margin=MARGIN_PX,
+                          depth_jump_mm=DEPTH_JUMP_MM, gray=a / 255.0,
+                          grad_min=GRAD_MIN, max_points=cue.max_points)
+    assert 50 < len(pts) <= cue.max_points
+    assert np.all(pts.uv % STEP_PX == 0)
+    ff = flow_forces(a.astype(np.uint8), b.astype(np.uint8), pts, cue)
     assert len(ff) > 0.9 * len(pts)
     np.testing.assert_allclose(ff.local[:, 0], ff.uv[:, 0] / 1000.0)
     assert np.all(ff.link == model.part_link[0])

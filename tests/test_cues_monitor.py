@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from handtrack.camera import Camera
-from handtrack.cues import CueConfig, IntensityMonitor, choose_patches, patch_means
+from handtrack.cues import IntensityMonitor, ShadingCue, choose_patches, patch_means
+from handtrack.cues.monitor import PATCHES
 from handtrack.kinematics import forward_kinematics
 from handtrack.model import HandModel
 
@@ -27,7 +28,7 @@ def test_monitor_switches_the_shading_term_on_significant_changes(caplog):
     frames = forward_kinematics(model, model.rest_pose((0, 0, 450), (np.pi, 0, 0)))
     link = model.part_link[[0, 0, 2, 5]]
     local = np.array([[0.0, 0.5, -0.5], [0.2, 0.3, -0.5], [0.0, 0.5, 0.0], [0.0, 0.5, 0.0]])
-    mon = IntensityMonitor(link, local, CueConfig(monitor_threshold=0.005))
+    mon = IntensityMonitor(link, local, 0.005)
     levels = [0.5, 0.5, 0.502, 0.52, 0.54, 0.54]
     with caplog.at_level(logging.INFO, logger="handtrack.cues"):
         use = [mon.update(np.full((480, 640), v), frames, camera).use_shading for v in levels]
@@ -54,7 +55,9 @@ def test_patches_are_chosen_in_smooth_flat_areas():
     gray = rng.uniform(0, 1, (200, 300)).astype(np.float32)  # rough everywhere ...
     gray[100:112, 60:72] = 0.5  # ... but one smooth spot on part 0
     gray[40:52, 200:212] = 0.3  # ... and one on part 4
-    link, loc = choose_patches(render, model, gray, CueConfig(monitor_patches=2, monitor_radius=2))
+    link, loc = choose_patches(render, model, gray)  # patches of radius monitor.RADIUS_PX = 2
+    assert len(link) == PATCHES
+    link, loc = link[:2], loc[:2]  # the smoothest first
     assert sorted(link) == sorted(model.part_link[[0, 4]])
     for lk, (x, y) in zip(link, loc[:, :2], strict=True):
         if lk == model.part_link[0]:
@@ -76,11 +79,11 @@ def test_monitor_sees_the_side_light_shading_change_of_fig_2d(light, motion, on)
     from handtrack.cues._scene import LIGHTS, SCENE_CAMERA, base_pose, textured_frame
     from handtrack.kinematics import left_jacobian_so3
 
-    model, camera, cfg = HandModel.default(), SCENE_CAMERA(), CueConfig()
+    model, camera, cue = HandModel.default(), SCENE_CAMERA(), ShadingCue()
     rng = np.random.default_rng(0)
     q = base_pose(model)
     img, rr = textured_frame(model, q, camera, LIGHTS[light], texture=0.1, noise=0.01, rng=rng)
-    mon = IntensityMonitor(*choose_patches(rr, model, img, cfg), cfg)
+    mon = IntensityMonitor(*choose_patches(rr, model, img), cue.monitor_threshold)
     mon.update(img, forward_kinematics(model, q), camera)
     use = []
     for _ in range(4):

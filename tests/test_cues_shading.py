@@ -5,14 +5,16 @@ import pytest
 
 from handtrack.camera import Camera
 from handtrack.cues import (
-    CueConfig,
+    FlowCue,
+    ShadingCue,
+    force_rows,
     interior_points,
     projected_jacobian,
-    rows_force,
     smoothed,
-    solve_qdot,
 )
+from handtrack.cues._image import DEPTH_JUMP_MM, SMOOTH_SIGMA
 from handtrack.cues._scene import LIGHTS, SCENE_CAMERA, base_pose, textured_frame
+from handtrack.cues.flow import GRAD_MIN, MARGIN_PX, STEP_PX
 from handtrack.cues.shading import (
     estimate_light,
     image_gradient,
@@ -24,6 +26,45 @@ from handtrack.cues.shading import (
 from handtrack.kinematics import forward_kinematics, left_jacobian_so3, rotvec_to_matrix
 from handtrack.model import N_DOF, HandModel
 from handtrack.render import Light, lambertian_intensity, lambertian_jacobian
+from handtrack.tracking.solve import Block, robust_solve
+
+#: The weights and the velocity solve these tests' figures were measured with: flow 11 px^-2
+#: and Eq. (9) 3200 intensity^-2, one damped (1e-3 of the diagonal) least-squares problem
+#: with three Huber reweightings at 2 sigmas and a zero-velocity prior of 20 mm, 0.2 rad
+#: and 0.3 rad per frame.
+FLOW = FlowCue(weight=11.0)
+SHADING = ShadingCue(weight=3200.0)
+DAMPING, IRLS_ITERS, HUBER_K = 1e-3, 3, 2.0
+PRIOR_SIGMA = np.repeat([20.0, 0.2, 0.3], [3, 3, N_DOF - 6])
+
+
+def solve_qdot(model, frames, camera, forces=(), rows=None, *, free=None):
+    """The pose velocity of weighted force sets ``(forces, weight)`` and rows of Eq. (9)."""
+    idx = np.flatnonzero(np.ones(N_DOF, bool) if free is None else free)
+    blocks = []
+    for fs, weight in forces:
+        if len(fs):
+            A, b, w = force_rows(model, frames, camera, fs, weight)
+            blocks.append(Block(A[:, idx], b, w, HUBER_K))
+    if rows is not None and len(rows):
+        blocks.append(Block(rows.A[:, idx], rows.b, rows.weight, HUBER_K))
+
+    def step(H, g):
+        d = np.diag(H).copy()
+        scale = d.max() if d.size and d.max() > 0 else 1.0
+        x = np.linalg.solve(H + np.diag(DAMPING * d + 1e-12 * scale), g)
+        return x, x
+
+    prior = (np.diag(PRIOR_SIGMA[idx] ** -2.0), np.zeros(len(idx)))
+    x, _ = robust_solve(blocks, step, irls_iters=IRLS_ITERS, prior=prior)
+    qdot = np.zeros(N_DOF)
+    qdot[idx] = x
+    return qdot
+
+
+def rows_force(rows) -> np.ndarray:
+    """Generalized force of rows at ``qdot = 0``: ``A^T W b`` (where they pull the model)."""
+    return rows.A.T @ (rows.weight * rows.b)
 
 
 @pytest.fixture(scope="module")
@@ -98,22 +139,22 @@ def test_constant_reflectance_gives_the_model_based_optical_flow_constraint(mode
     dq[:3] = [1.2, -0.8, 0.0]
     camera, I0, I1, rr = _frames_pair(model, q0, dq, light, texture=0.3, seed=2)
     fr = forward_kinematics(model, q0)
-    cfg = CueConfig()
-    pts = shading_points(rr, model, cfg)
-    rows = shading_rows(I0, I1, pts, model, fr, camera, light, 0.75, cfg, alpha=0.0)
+    cue = ShadingCue(weight=SHADING.weight, alpha=0.0)
+    pts = shading_points(rr, model, cue)
+    rows = shading_rows(I0, I1, pts, model, fr, camera, light, 0.75, cue)
     assert np.all(rows.dLdq == 0)
     # Eq. (7) built independently: grad I . J_p J qdot + dI/dt = 0
-    g0, g1 = smoothed(I0, cfg.smooth_sigma), smoothed(I1, cfg.smooth_sigma)
+    g0, g1 = smoothed(I0, SMOOTH_SIGMA), smoothed(I1, SMOOTH_SIGMA)
     _, JpJ = projected_jacobian(model, fr, camera, pts.link, pts.local)
     grad = 0.5 * (image_gradient(g0, rows.uv) + image_gradient(g1, rows.uv))
     np.testing.assert_allclose(rows.A, np.einsum("mi,mij->mj", grad, JpJ), atol=1e-9)
     np.testing.assert_allclose(rows.b, -rows.It, atol=1e-12)
     # ... and is the same as the plain flow rows the monitor selects
-    plain = shading_rows(I0, I1, pts, model, fr, camera, light, 0.75, cfg, use_shading=False)
+    plain = shading_rows(I0, I1, pts, model, fr, camera, light, 0.75, cue, use_shading=False)
     np.testing.assert_allclose(plain.A, rows.A)
     # With constant brightness it recovers the translation (model-based optical flow).
-    sol = solve_qdot(model, fr, camera, [], rows, config=cfg)
-    assert np.linalg.norm(sol.qdot[:2] - dq[:2]) < 0.15 * np.linalg.norm(dq[:2])
+    qdot = solve_qdot(model, fr, camera, [], rows)
+    assert np.linalg.norm(qdot[:2] - dq[:2]) < 0.15 * np.linalg.norm(dq[:2])
 
 
 def test_without_motion_it_is_the_shading_constraint(model):
@@ -121,7 +162,7 @@ def test_without_motion_it_is_the_shading_constraint(model):
     # constraint of static fitting. (Shading alone barely sees the depth, so the step is
     # taken in the displaced DOF; the direction test of all DOF is test_cues_direction.)
     light = LIGHTS["side"]
-    cfg = CueConfig()
+    cue = ShadingCue(weight=SHADING.weight, alpha=1.0)
     camera = SCENE_CAMERA()
     for seed, (j, step) in enumerate([(4, 0.04), (3, -0.04), (6 + 5, 0.12), (6 + 9, -0.12)]):
         q_true = base_pose(model)
@@ -132,15 +173,15 @@ def test_without_motion_it_is_the_shading_constraint(model):
         q = q_true - dq
         fr = forward_kinematics(model, q)
         _, rr = textured_frame(model, q, camera, light, texture=0.0)
-        pts = shading_points(rr, model, cfg)
-        rows = shading_rows(img, img, pts, model, fr, camera, light, 0.75, cfg, alpha=1.0)
+        pts = shading_points(rr, model, cue)
+        rows = shading_rows(img, img, pts, model, fr, camera, light, 0.75, cue)
         assert np.all(rows.It == 0)
         np.testing.assert_allclose(rows.b, rows.L - rows.I)
         assert rows_force(rows) @ dq > 0  # the generalized force points to the truth
         free = np.zeros(N_DOF, bool)
         free[j] = True
-        sol = solve_qdot(model, fr, camera, [], rows, config=cfg, free=free)
-        assert abs(sol.qdot[j] - step) < 0.35 * abs(step)  # one step gets close to the truth
+        qdot = solve_qdot(model, fr, camera, [], rows, free=free)
+        assert abs(qdot[j] - step) < 0.35 * abs(step)  # one step gets close to the truth
 
 
 # Measured with this test's set-up (side light from +x, 10 % albedo texture, noise 0.005;
@@ -161,7 +202,7 @@ def test_side_light_shading_aware_constraint_reduces_the_flow_bias(model):
     from handtrack.cues import flow_forces
 
     light = LIGHTS["side"]
-    cfg = CueConfig()
+    eq9_cue = ShadingCue(weight=SHADING.weight, alpha=0.0)
     glob = np.zeros(N_DOF, bool)
     glob[:6] = True
     err = {"eq7": [], "lk": [], "eq9": [], "eq7_all": [], "eq9_all": []}
@@ -175,20 +216,21 @@ def test_side_light_shading_aware_constraint_reduces_the_flow_bias(model):
         dq[3:6] = np.linalg.solve(left_jacobian_so3(q0[3:6]), w)  # camera-frame rotation w
         camera, I0, I1, rr = _frames_pair(model, q0, dq, light, texture=0.1, seed=seed)
         fr = forward_kinematics(model, q0)
-        est = estimate_light(I0, rr, model, albedo=0.75, config=cfg).light  # fixed l_p
-        pts = shading_points(rr, model, cfg)
-        eq7 = shading_rows(I0, I1, pts, model, fr, camera, est, 0.75, cfg, use_shading=False)
-        eq9 = shading_rows(I0, I1, pts, model, fr, camera, est, 0.75, cfg, alpha=0.0)
-        fp = interior_points(rr, model, step=cfg.flow_step, margin=cfg.flow_margin,
-                             depth_jump_mm=cfg.depth_jump_mm, gray=smoothed(I0, cfg.smooth_sigma),
-                             grad_min=cfg.flow_grad_min, max_points=cfg.flow_max_points)
-        lk = flow_forces(I0, I1, fp, cfg)
+        est = estimate_light(I0, rr, model, albedo=0.75).light  # fixed l_p
+        pts = shading_points(rr, model, SHADING)
+        eq7 = shading_rows(I0, I1, pts, model, fr, camera, est, 0.75, SHADING,
+                           use_shading=False)
+        eq9 = shading_rows(I0, I1, pts, model, fr, camera, est, 0.75, eq9_cue)
+        fp = interior_points(rr, model, step=STEP_PX, margin=MARGIN_PX,
+                             depth_jump_mm=DEPTH_JUMP_MM, gray=smoothed(I0, SMOOTH_SIGMA),
+                             grad_min=GRAD_MIN, max_points=FLOW.max_points)
+        lk = flow_forces(I0, I1, fp, FLOW)
         sols = {
-            "eq7": solve_qdot(model, fr, camera, [], eq7, config=cfg, free=glob).qdot,
-            "eq9": solve_qdot(model, fr, camera, [], eq9, config=cfg, free=glob).qdot,
-            "lk": solve_qdot(model, fr, camera, [lk], config=cfg, free=glob).qdot,
-            "eq7_all": solve_qdot(model, fr, camera, [], eq7, config=cfg).qdot,
-            "eq9_all": solve_qdot(model, fr, camera, [], eq9, config=cfg).qdot,
+            "eq7": solve_qdot(model, fr, camera, [], eq7, free=glob),
+            "eq9": solve_qdot(model, fr, camera, [], eq9, free=glob),
+            "lk": solve_qdot(model, fr, camera, [(lk, FLOW.weight)], free=glob),
+            "eq7_all": solve_qdot(model, fr, camera, [], eq7),
+            "eq9_all": solve_qdot(model, fr, camera, [], eq9),
         }
         d = dq[3:6]
         for k, qd in sols.items():

@@ -5,7 +5,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from handtrack.cues import CueConfig, SkinModel, silhouette_forces
+from handtrack.cues import EdgeForces, SilhouetteCue, SkinModel, silhouette_forces
 
 SKIN = np.array([120.0, 150.0, 205.0])  # BGR, lit
 BACKGROUND = np.array([75.0, 65.0, 60.0])  # grey-blue
@@ -73,13 +73,13 @@ def test_forces_reach_the_mask_boundary_along_the_normal(dr):
     y, x = np.mgrid[:480, :640]
     mask = (x - cx) ** 2 + (y - cy) ** 2 <= (r + dr) ** 2
     cont = _disc_contour(cx, cy, r)
-    sf = silhouette_forces(mask, cont, _disc_render(cx, cy, r), CueConfig())
+    sf = silhouette_forces(mask, cont, _disc_render(cx, cy, r), SilhouetteCue())
     assert len(sf) == len(cont.uv)
     along = np.einsum("ni,ni->n", sf.f2d, sf.normal)
     assert np.all(np.abs(along - dr) <= 1.0)  # to the pixel
     cross = sf.f2d[:, 0] * sf.normal[:, 1] - sf.f2d[:, 1] * sf.normal[:, 0]
     assert np.all(np.abs(cross) < 1e-9)
-    assert sf.cue == "silhouette"
+    assert isinstance(sf, EdgeForces)  # the same normal rows as the edges in the solve
 
 
 def test_the_outward_search_stops_at_another_part_of_the_model():
@@ -94,7 +94,7 @@ def test_the_outward_search_stops_at_another_part_of_the_model():
     cont = SimpleNamespace(uv=np.stack([np.full(n, 224.5), np.linspace(120, 280, n)], 1),
                            normal2d=np.tile([1.0, 0.0], (n, 1)), link=np.ones(n, int),
                            local=np.zeros((n, 3)))  # fmt: skip
-    sf = silhouette_forces(mask, cont, SimpleNamespace(part=part), CueConfig())
+    sf = silhouette_forces(mask, cont, SimpleNamespace(part=part), SilhouetteCue())
     assert len(sf) == 0  # blocked by the neighbour: no force rather than a wrong one
 
 
@@ -102,8 +102,8 @@ def test_points_with_no_boundary_in_the_window_get_no_force():
     cx, cy, r = 320, 240, 60
     y, x = np.mgrid[:480, :640]
     mask = (x - cx) ** 2 + (y - cy) ** 2 <= (r + 60) ** 2  # boundary beyond the window
-    cfg = CueConfig(silhouette_window=40)
-    assert len(silhouette_forces(mask, _disc_contour(cx, cy, r), _disc_render(cx, cy, r), cfg)) == 0
+    cue = SilhouetteCue(window=40)
+    assert len(silhouette_forces(mask, _disc_contour(cx, cy, r), _disc_render(cx, cy, r), cue)) == 0
 
 
 def test_snap_fingertips_moves_tips_to_the_end_of_the_mask():

@@ -23,7 +23,32 @@ from handtrack.kinematics import hand_length
 from handtrack.metrics import evaluate
 from handtrack.model import HandModel
 from handtrack.pipeline import track_sequence
-from handtrack.tracker import Tracker, TrackerConfig
+from handtrack.tracking import Tracker, TrackerConfig, cues_named
+
+#: Where each flat setting of these tests lives in TrackerConfig's sections.
+_SECTIONS = {"refine_frames": ("refine", "frames"), "refine_palm_length": ("refine", "palm_length"),
+             "palm_flex_rad": ("refine", "palm_flex_rad"),
+             "hand_length_mm": ("refine", "hand_length_mm"),
+             "dynamics": ("dynamics", "mode"), "motion_sigma": ("solve", "motion_sigma"),
+             "init_shape": ("start", "shape"), "coarse_search": ("recovery", "coarse_search"),
+             "reacquire_miss": ("recovery", "reacquire_miss"),
+             "w_keypoint": ("keypoints", "weight")}
+
+
+def config(**kw) -> TrackerConfig:
+    """The default TrackerConfig with some settings changed, named flat for brevity."""
+    out = TrackerConfig()
+    for key, value in kw.items():
+        if key == "cues":
+            out = replace(out, cues=cues_named(value))
+        elif key == "rounded_tips":
+            out = replace(out, rounded_tips=value)
+        elif key == "snap_tips":
+            out = replace(out, start=replace(out.start, snap_reach_px=10.0 if value else 0.0))
+        else:
+            section, name = _SECTIONS[key]
+            out = replace(out, **{section: replace(getattr(out, section), **{name: value})})
+    return out
 
 FRAMES = 12  # tracked: the first 12 of a 60-frame rotate-flex (its normal speed)
 
@@ -42,7 +67,7 @@ def seq(tmp_path_factory):
 def run(seq):
     cam = read_camera(seq / "camera.json")
     return track_sequence(seq / "frames", cam, read_init(seq / "init.json"),
-                          TrackerConfig(refine_frames=0), max_frames=FRAMES)
+                          config(refine_frames=0), max_frames=FRAMES)
 
 
 def test_tracks_a_short_synthetic_sequence(seq, run):
@@ -65,7 +90,7 @@ def test_tracks_a_short_synthetic_sequence(seq, run):
 def test_results_carry_timings_rows_and_the_shape(run):
     r = run.results[-1]
     assert {"render", "cues", "solve"} <= set(r.timings)
-    assert r.n_rows.get("edge", 0) > 20 and r.n_rows.get("flow", 0) > 20
+    assert r.n_rows.get("edges", 0) > 20 and r.n_rows.get("flow", 0) > 20
     assert r.shape.shape == (16, 3) and r.joints3d.shape == (21, 3)
     assert run.fps > 0
 
@@ -73,7 +98,7 @@ def test_results_carry_timings_rows_and_the_shape(run):
 def test_shape_refinement_changes_the_shape_then_freezes_it(seq):
     cam = read_camera(seq / "camera.json")
     out = track_sequence(seq / "frames", cam, read_init(seq / "init.json"),
-                         TrackerConfig(refine_frames=3, cues=("edges", "flow")), max_frames=6)
+                         config(refine_frames=3, cues=("edges", "flow")), max_frames=6)
     shapes = np.stack([r.shape for r in out.results])
     assert not np.allclose(shapes[3], 1.0)  # refined during frames 1..3
     np.testing.assert_array_equal(shapes[4], shapes[-1])  # then frozen
@@ -87,7 +112,7 @@ def test_an_unseen_finger_follows_the_palm():
 
     model = HandModel.default()
     cam = Camera.from_fov(320, 240, 60)
-    tracker = Tracker(model, cam, TrackerConfig(cues=("edges",), refine_frames=0,
+    tracker = Tracker(model, cam, config(cues=("edges",), refine_frames=0,
                                                 dynamics="first"))
     q = model.rest_pose(translation=(0, 30, 400), rotvec=(np.pi, 0, 0))
     q[6:] = np.clip(0.3, *model.dof_limits.T)
@@ -110,12 +135,14 @@ def test_a_hidden_finger_loses_its_speed():
 
     model = HandModel.default()
     cam = Camera.from_fov(320, 240, 60)
-    tracker = Tracker(model, cam, TrackerConfig(cues=("edges",), refine_frames=0))
+    tracker = Tracker(model, cam, config(cues=("edges",), refine_frames=0))
     q = model.rest_pose(translation=(0, 30, 400), rotvec=(0, 0, np.pi))  # back to camera
     q[18:26] = np.deg2rad([0, 85, 90, 45] * 2)  # ring and little flexed behind the palm
     q = model.clip(q)
     tracker._render = render_model(model, q, tracker.shape, cam)
-    assert list(Tracker._finger_pixels(tracker._render) < 30) == [False] * 3 + [True] * 2
+    from handtrack.tracking.tracker import _finger_pixels
+
+    assert list(_finger_pixels(tracker._render) < 30) == [False] * 3 + [True] * 2
     qd = np.zeros(26)
     qd[6:] = 0.5  # every joint moving at 0.5 rad/s when the image goes blank
     tracker.state = replace(DynState.at_rest(q), qd=qd)
@@ -139,14 +166,18 @@ def test_the_motion_prior_holds_a_joint_the_rows_barely_see(seq):
     A = np.zeros((4, 26))
     A[:2, dip] = 2.0  # 2 px per rad: barely observed
     A[2:, tx] = 5.0  # 5 px per mm: well observed
-    blocks = {"edge": (A, np.array([1.0, 1.0, 2.0, 2.0]), np.ones(4))}
+    from handtrack.tracking.solve import Block, dynamics_step
+
+    blocks = {"edges": Block(A, np.array([1.0, 1.0, 2.0, 2.0]), np.ones(4), 2.0)}
     steps = {}
     for sigma in ((0.0, 0.0, 0.0), (0.0, 0.0, 0.05)):
-        tracker = Tracker(HandModel.default(init.handedness), cam,
-                          TrackerConfig(motion_sigma=sigma))  # fmt: skip
+        tracker = Tracker(HandModel.default(init.handedness), cam, config(motion_sigma=sigma))
         tracker.initialise(image, init.keypoints2d)
         q0 = tracker.state.q.copy()
-        steps[sigma] = tracker._solve(blocks, q0, tracker._predict()).q - q0
+        new, ok = dynamics_step(tracker.dyn, tracker.state, q0, tracker._predict(1), blocks,
+                                irls_iters=2, motion_sigma=sigma)
+        assert ok
+        steps[sigma] = new.q - q0
     free, held = steps[(0.0, 0.0, 0.0)], steps[(0.0, 0.0, 0.05)]
     assert abs(free[dip]) > 0.2  # rad: the weak rows alone move it far
     assert abs(held[dip]) < 0.2 * abs(free[dip])
@@ -154,32 +185,49 @@ def test_the_motion_prior_holds_a_joint_the_rows_barely_see(seq):
 
 
 def test_config_rejects_bad_values():
+    from handtrack.cues import EdgeCue, FlowCue, KeypointCue, ShadingCue, SilhouetteCue
+    from handtrack.tracking import (
+        RecoverySettings,
+        RefineSettings,
+        SolveSettings,
+        StartSettings,
+    )
+
     with pytest.raises(ValueError, match="cues"):
-        TrackerConfig(cues=("edges", "colour"))
-    with pytest.raises(ValueError, match="dynamics"):
-        TrackerConfig(dynamics="third")
+        cues_named(("edges", "colour"))
+    with pytest.raises(ValueError, match="cues"):
+        TrackerConfig(cues=(EdgeCue(), EdgeCue()))
+    with pytest.raises(ValueError, match="cue"):
+        TrackerConfig(cues=())
+    with pytest.raises(ValueError, match="mode"):
+        config(dynamics="third")
     with pytest.raises(ValueError, match="snap_reach_px"):
-        TrackerConfig(snap_reach_px=0.0)
-    with pytest.raises(ValueError, match="motion_sigma"):
-        TrackerConfig(motion_sigma=(1.0, -0.1, 0.1))
-    with pytest.raises(ValueError, match="max_depth_step"):
-        TrackerConfig(max_depth_step=0.0)
-    with pytest.raises(ValueError, match="init_shape"):
-        TrackerConfig(init_shape="measured")
-    with pytest.raises(ValueError, match="coarse_gate_px"):
-        TrackerConfig(coarse_gate_px=0.0)
-    with pytest.raises(ValueError, match="coarse_min_score"):
-        TrackerConfig(coarse_min_score=1.5)
-    with pytest.raises(ValueError, match="refine_axes"):
-        TrackerConfig(refine_axes=("girth",))
+        StartSettings(snap_reach_px=-1.0)
+    with pytest.raises(ValueError, match="shape"):
+        StartSettings(shape="measured")
     with pytest.raises(ValueError, match="click_sigma_px"):
-        TrackerConfig(click_sigma_px=0.0)
-    with pytest.raises(ValueError, match="hidden_px"):
-        TrackerConfig(hidden_px=-1)
+        StartSettings(click_sigma_px=0.0)
+    with pytest.raises(ValueError, match="motion_sigma"):
+        SolveSettings(motion_sigma=(1.0, -0.1, 0.1))
+    with pytest.raises(ValueError, match="iterations"):
+        SolveSettings(iterations=0)
+    with pytest.raises(ValueError, match="gate_px"):
+        RecoverySettings(gate_px=0.0)
+    with pytest.raises(ValueError, match="axes"):
+        RefineSettings(axes=("girth",))
     with pytest.raises(ValueError, match="palm_flex_rad"):
-        TrackerConfig(palm_flex_rad=-0.1)
+        RefineSettings(palm_flex_rad=-0.1)
     with pytest.raises(ValueError, match="hand_length_mm"):
-        TrackerConfig(hand_length_mm=50.0)
+        RefineSettings(hand_length_mm=50.0)
+    with pytest.raises(ValueError, match="shape_bounds"):
+        RefineSettings(shape_bounds=(1.1, 1.4))
+    for bad in (lambda: EdgeCue(window=0), lambda: FlowCue(window=10),
+                lambda: ShadingCue(weight=0.0), lambda: SilhouetteCue(min_iou=2.0),
+                lambda: KeypointCue(weight=-1.0)):
+        with pytest.raises(ValueError, match="required"):
+            bad()
+    with pytest.raises(ValueError, match="fps"):
+        Tracker(HandModel.default(), None, fps=0.0)
 
 
 @pytest.fixture(scope="module")
@@ -201,7 +249,7 @@ def test_an_open_hand_start_measures_the_proportions(wrong_shape):
     image = _first_frames(seq, 1)[0]
     err = {}
     for mode in ("auto", "average"):
-        tracker = Tracker(HandModel.default(init.handedness), cam, TrackerConfig(init_shape=mode))
+        tracker = Tracker(HandModel.default(init.handedness), cam, config(init_shape=mode))
         fit = tracker.initialise(image, init.keypoints2d)
         x = tracker.result(0, fit.q).joints3d
         err[mode] = np.linalg.norm(x - gt.joints3d[0], axis=1).mean()
@@ -225,7 +273,7 @@ def test_snapped_fingertips_give_better_proportions(wrong_shape):
     tips = [4, 8, 12, 16, 20]
     err2, err3, shape = {}, {}, {}
     for snap in (False, True):
-        tracker = Tracker(HandModel.default(init.handedness), cam, TrackerConfig(snap_tips=snap))
+        tracker = Tracker(HandModel.default(init.handedness), cam, config(snap_tips=snap))
         tracker.initialise(image, init.keypoints2d)
         r = tracker.result(0, tracker.state.q)
         err2[snap] = np.linalg.norm(r.joints2d[tips] - gt.joints2d[0, tips], axis=1).mean()
@@ -249,13 +297,13 @@ def test_the_palm_length_refinement_finds_the_depth(wrong_shape):
     true_length = np.asarray(gt.shape)[0, 1]
     err, length = {}, {}
     for on in (False, True):
-        out = track_sequence(seq / "frames", cam, init, TrackerConfig(refine_palm_length=on),
-                             max_frames=8)  # fmt: skip
+        out = track_sequence(seq / "frames", cam, init, config(refine_palm_length=on),
+                             max_frames=8)
         lengths = [r.shape[0, 1] for r in out.results]
         length[on] = (lengths[0], lengths[-1])
         n = len(out.results)
         err[on] = evaluate(out.poses.joints3d, gt.joints3d[:n], out.poses.joints2d,
-                           gt.joints2d[:n]).mpjpe_mm  # fmt: skip
+                           gt.joints2d[:n]).mpjpe_mm
     assert length[False][1] == pytest.approx(length[False][0], abs=1e-6)  # held (1e12 precision)
     start, end = length[True]
     assert (end - start) / (true_length - start) > 0.3  # toward the truth (measured 0.44)
@@ -274,7 +322,7 @@ def test_a_given_hand_length_sets_the_size_not_the_image(wrong_shape):
     image = _first_frames(seq, 1)[0]
     fits = {}
     for given in (None, length):
-        tracker = Tracker(model, cam, TrackerConfig(hand_length_mm=given))
+        tracker = Tracker(model, cam, config(hand_length_mm=given))
         fit = tracker.initialise(image, init.keypoints2d)
         fits[given] = tracker.result(0, fit.q), hand_length(model, tracker.shape)
     (free, free_length), (scaled, scaled_length) = fits[None], fits[length]
@@ -283,14 +331,14 @@ def test_a_given_hand_length_sets_the_size_not_the_image(wrong_shape):
     np.testing.assert_allclose(scaled.joints3d, free.joints3d * length / free_length, rtol=1e-9)
     err = {}
     for given in (None, length):
-        out = track_sequence(seq / "frames", cam, init, TrackerConfig(hand_length_mm=given),
-                             max_frames=8)  # fmt: skip
+        out = track_sequence(seq / "frames", cam, init, config(hand_length_mm=given),
+                             max_frames=8)
         if given is not None:
             for r in out.results:
                 assert hand_length(model, r.shape) == pytest.approx(length, rel=1e-6)
         n = len(out.results)
         err[given] = evaluate(out.poses.joints3d, gt.joints3d[:n], out.poses.joints2d,
-                              gt.joints2d[:n]).mpjpe_mm  # fmt: skip
+                              gt.joints2d[:n]).mpjpe_mm
     assert err[length] < 0.8 * err[None]
 
 
@@ -304,10 +352,14 @@ def test_the_hand_length_scales_about_a_posed_camera():
     model = HandModel.default("right")
     turn = Rotation.from_rotvec([0.2, -0.3, 0.1]).as_matrix()
     cam = replace(Camera.from_fov(640, 480, 60), R=turn, t=np.array([30.0, -20.0, 50.0]))
-    tracker = Tracker(model, cam, TrackerConfig(hand_length_mm=170.0))
+    from handtrack.tracking.shape import initial_shape, scaled_to_length
+
+    cfg = config(hand_length_mm=170.0)
+    tracker = Tracker(model, cam, cfg)
     q = model.rest_pose(translation=cam.T_c + cam.R.T @ [0.0, 0.0, 400.0], rotvec=(3.0, 0.2, 0.0))
     before = tracker.result(0, q)
-    q2 = tracker._to_hand_length(q)
+    tracker.shape_state, q2 = scaled_to_length(initial_shape(tracker.shape, cfg.refine), q,
+                                               170.0, model, cam, cfg.refine)
     after = tracker.result(0, q2)
     assert hand_length(model, tracker.shape) == pytest.approx(170.0)
     np.testing.assert_allclose(after.joints2d, before.joints2d, atol=1e-9)
@@ -322,8 +374,8 @@ def test_a_hand_far_from_the_average_keeps_its_proportions(wrong_shape, length):
     seq = wrong_shape
     cam, init = read_camera(seq / "camera.json"), read_init(seq / "init.json")
     model = HandModel.default(init.handedness)
-    out = track_sequence(seq / "frames", cam, init, TrackerConfig(hand_length_mm=length),
-                         max_frames=4)  # fmt: skip
+    out = track_sequence(seq / "frames", cam, init, config(hand_length_mm=length),
+                         max_frames=4)
     free = track_sequence(seq / "frames", cam, init, max_frames=4)
     k = length / hand_length(model)
     for r, f in zip(out.results, free.results, strict=True):
@@ -337,8 +389,8 @@ def test_the_palm_length_is_held_once_a_finger_bends(wrong_shape):
     """palm_flex_rad=0: any bend after frame 1 holds the palm's length; the widths go on."""
     seq = wrong_shape
     cam, init = read_camera(seq / "camera.json"), read_init(seq / "init.json")
-    out = track_sequence(seq / "frames", cam, init, TrackerConfig(palm_flex_rad=0.0),
-                         max_frames=5)  # fmt: skip
+    out = track_sequence(seq / "frames", cam, init, config(palm_flex_rad=0.0),
+                         max_frames=5)
     shapes = np.stack([r.shape for r in out.results])
     assert abs(shapes[1, 0, 1] - shapes[0, 0, 1]) > 1e-4  # refined at frame 1
     np.testing.assert_allclose(shapes[2:, 0, 1], shapes[1, 0, 1], atol=1e-6)  # then held
@@ -357,7 +409,7 @@ def test_rounded_fingertips_keep_straight_fingers_straight():
     dips = [13, 17, 21, 25]  # index .. little DIP flexion
     err = {}
     for rounded in (True, False):
-        tracker = Tracker(HandModel.default(), seq.camera, TrackerConfig(rounded_tips=rounded))
+        tracker = Tracker(HandModel.default(), seq.camera, config(rounded_tips=rounded))
         assert tracker.model.rounded_tips == rounded
         q = np.stack([r.q for r in tracker.track(frames, seq.init.keypoints2d)])
         err[rounded] = np.rad2deg(np.abs(q[:, dips] - seq.q[:5, dips]).max())
@@ -370,8 +422,9 @@ def test_the_thumb_does_not_measure_the_palm_length(seq, monkeypatch, palm_lengt
     """The shape rows of the thumb's edges carry no palm length while it is refined (its
     attachment moves with that length, so a thumb posed wrong would read as a palm too
     short or long); the other parts' rows do."""
-    import handtrack.tracker as tracker_module
+    import handtrack.tracking.shape as shape_module
     from handtrack.model import N_DOF
+    from handtrack.tracking.frame import ModelView
 
     links = []
 
@@ -379,14 +432,28 @@ def test_the_thumb_does_not_measure_the_palm_length(seq, monkeypatch, palm_lengt
         links.append(np.asarray(link))
         return shape_jacobian(model, frames, link, local)
 
-    shape_jacobian = tracker_module.shape_jacobian
-    monkeypatch.setattr(tracker_module, "shape_jacobian", spy)
+    shape_jacobian = shape_module.shape_jacobian
+    monkeypatch.setattr(shape_module, "shape_jacobian", spy)
     cam, init = read_camera(seq / "camera.json"), read_init(seq / "init.json")
     image = _first_frames(seq, 1)[0]
-    config = TrackerConfig(cues=("edges",), refine_palm_length=palm_length)
-    tracker = Tracker(HandModel.default(init.handedness), cam, config)
+    cfg = config(cues=("edges",), refine_palm_length=palm_length)
+    tracker = Tracker(HandModel.default(init.handedness), cam, cfg)
     tracker.initialise(image, init.keypoints2d)
-    A, _, _, _ = tracker._shape_rows(tracker._to_gray(image), tracker.state.q)
+    from types import SimpleNamespace
+
+    from handtrack.kinematics import forward_kinematics
+    from handtrack.render import occluding_contours, render_model
+    from handtrack.tracking.frame import to_gray
+
+    model, q = tracker.model, tracker.state.q
+    frames = forward_kinematics(model, q, tracker.shape)
+    rr = render_model(model, q, tracker.shape, cam, need_normals=False, need_local=False)
+    view = ModelView(q, frames, rr, occluding_contours(model, frames, cam, rr, spacing_px=3.0))
+    ctx = SimpleNamespace(gray=to_gray(image, cam)[0], prev_gray=None, model=model)
+    (edge,) = cfg.cues
+    fs = edge.shape_forces(ctx, view, None, palm_length=palm_length)
+    (block,) = shape_module.shape_blocks(model, cam, frames, [(edge, fs, 2.0)], cfg.refine)
+    A = block.A
     (link,) = links  # edges only: one block, a row per contour point
     part = tracker.model.link_part[link]
     thumb = (part >= 1) & (part <= 3)
@@ -401,13 +468,13 @@ def test_the_thumb_does_not_measure_the_palm_length(seq, monkeypatch, palm_lengt
 def test_a_fist_start_falls_back_to_the_average_hand(tmp_path, cli):
     seq = tmp_path / "count"
     assert main(["synth", "count", str(seq), "--frames", "3", "--size", "320x240",
-                 "--quiet"]) == 0  # fmt: skip
+                 "--quiet"]) == 0
     cam, init = read_camera(seq / "camera.json"), read_init(seq / "init.json")
     image = _first_frames(seq, 1)[0]
     tracker = Tracker(HandModel.default(init.handedness), cam)
     tracker.initialise(image, init.keypoints2d)
     assert "average hand" in tracker.init_shape_source and "not an open hand" in \
-        tracker.init_shape_source  # fmt: skip
+        tracker.init_shape_source
     np.testing.assert_array_equal(tracker.shape, 1.0)
     argv = ["track", seq / "frames", "--camera", seq / "camera.json", "--init",
             seq / "init.json", "--out", tmp_path / "run", "--init-shape", "open"]
@@ -439,7 +506,7 @@ def test_track_command_writes_poses_and_overlay(seq, tmp_path, cli, capsys):
     assert figures["average_size_mpjpe_mm"] >= 0.0
     # a reader that goes away (``| head -1``): exit 141, no traceback
     cmd = [sys.executable, "-m", "handtrack.cli", "eval", str(out / "poses.json"),
-           str(seq / "groundtruth.json")]  # fmt: skip
+           str(seq / "groundtruth.json")]
     with subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE) as proc:
         proc.stdout.close()
         err = proc.stderr.read()
@@ -482,8 +549,8 @@ def test_track_no_rounded_tips_tracks_with_the_papers_cylinders(seq, tmp_path, c
         assert cli(["track", seq / "frames", "--camera", seq / "camera.json", "--init",
                     seq / "init.json", "--out", out, "--max-frames", "3", flag, "--quiet"]) == 0
         q[flag] = read_poses(out / "poses.json").q
-    flat = track_sequence(seq / "frames", cam, init, TrackerConfig(rounded_tips=False),
-                          max_frames=3).poses.q  # fmt: skip
+    flat = track_sequence(seq / "frames", cam, init, config(rounded_tips=False),
+                          max_frames=3).poses.q
     np.testing.assert_allclose(q["--no-rounded-tips"], flat, atol=1e-9)
     assert np.abs(q["--rounded-tips"] - q["--no-rounded-tips"])[1:, 6:].max() > 1e-3
 
@@ -570,7 +637,7 @@ def test_a_tracker_runs_two_sequences_from_scratch(seq):
     from handtrack.io import open_frames
 
     tracker = Tracker(HandModel.default(init.handedness), cam,
-                      TrackerConfig(refine_frames=2, cues=("edges",)))
+                      config(refine_frames=2, cues=("edges",)))
     first = list(tracker.track(open_frames(seq / "frames"), init.keypoints2d, max_frames=4))
     second = list(tracker.track(open_frames(seq / "frames"), init.keypoints2d, max_frames=4))
     assert "init" in second[0].residual_px  # re-initialised from the clicks
@@ -582,7 +649,7 @@ def test_a_tracker_runs_two_sequences_from_scratch(seq):
 def test_refinement_runs_for_exactly_the_frames_asked(seq):
     cam = read_camera(seq / "camera.json")
     out = track_sequence(seq / "frames", cam, read_init(seq / "init.json"),
-                         TrackerConfig(refine_frames=3, cues=("edges",)), max_frames=6)
+                         config(refine_frames=3, cues=("edges",)), max_frames=6)
     refined = [not np.array_equal(a.shape, b.shape)
                for a, b in zip(out.results, out.results[1:], strict=False)]
     assert refined == [True, True, True, False, False]  # frames 1, 2, 3 refined
@@ -597,58 +664,42 @@ def test_the_silhouette_cue_is_on_for_colour_frames_and_off_for_grey(seq):
     cam = read_camera(seq / "camera.json")
     init = read_init(seq / "init.json")
     frames = _first_frames(seq, 4)
-    colour = Tracker(HandModel.default(), cam, TrackerConfig(refine_frames=0))
+    colour = Tracker(HandModel.default(), cam, config(refine_frames=0))
     res = list(colour.track(enumerate(frames), init.keypoints2d))
-    assert colour.skin is not None
+    assert colour.appearance.skin is not None
     assert all(r.n_rows.get("silhouette", 0) > 50 for r in res[1:])
-    grey = Tracker(HandModel.default(), cam, TrackerConfig(refine_frames=0))
+    grey = Tracker(HandModel.default(), cam, config(refine_frames=0))
     g = [cv2.cvtColor(img, cv2.COLOR_BGR2GRAY) for img in frames]
     res = list(grey.track(enumerate(g), init.keypoints2d))
-    assert grey.skin is None
-    assert all("silhouette" not in r.n_rows and r.n_rows.get("edge", 0) > 20 for r in res[1:])
+    assert grey.appearance.skin is None
+    assert all("silhouette" not in r.n_rows and r.n_rows.get("edges", 0) > 20 for r in res[1:])
 
 
-def test_an_implausible_jump_is_rejected_and_flagged(seq):
+def test_an_implausible_jump_is_rejected_and_flagged(seq, monkeypatch):
     """A solve that throws the hand metres away keeps the last pose and says so."""
     cam = read_camera(seq / "camera.json")
-    tracker = Tracker(HandModel.default(), cam, TrackerConfig(refine_frames=0))
+    tracker = Tracker(HandModel.default(), cam, config(refine_frames=0))
     first, second = _first_frames(seq, 2)
     tracker.initialise(first, read_init(seq / "init.json").keypoints2d)
     q0 = tracker.state.q.copy()
     far = q0.copy()
     far[2] += 2000.0  # 2 m deeper in one frame
-    assert not tracker._plausible(far, q0)
-    assert tracker._plausible(q0 + 1e-3, q0)
-    solve = tracker._solve
-    tracker._solve = lambda blocks, q, pred: replace(solve(blocks, q, pred), q=far.copy())
+    from handtrack.tracking import recovery
+    from handtrack.tracking import tracker as tracker_module
+
+    model, shape = tracker.model, tracker.shape
+    assert not recovery.plausible(far, q0, model, cam, shape)
+    assert recovery.plausible(q0 + 1e-3, q0, model, cam, shape)
+    solve = tracker_module.dynamics_step
+
+    def thrown(*args, **kw):
+        new, ok = solve(*args, **kw)
+        return replace(new, q=far.copy()), ok
+
+    monkeypatch.setattr(tracker_module, "dynamics_step", thrown)
     r = tracker.step(second)
     assert r.diverged
     np.testing.assert_allclose(r.q, q0)
-
-
-def test_track_inner_edge_contrast_flag_sets_the_cue(seq, tmp_path, cli):
-    from handtrack.tracker import TRACKING_CUES
-
-    cam, init = read_camera(seq / "camera.json"), read_init(seq / "init.json")
-    q = {}
-    for mode, scope in (("off", "thumb"), ("image", "hand"), ("model", "hand"),
-                        ("either", "thumb")):
-        out = tmp_path / f"{mode}-{scope}"
-        assert cli(["track", seq / "frames", "--camera", seq / "camera.json", "--init",
-                    seq / "init.json", "--out", out, "--max-frames", "3",
-                    "--inner-edge-contrast", mode, "--inner-edge-scope", scope,
-                    "--quiet"]) == 0  # fmt: skip
-        q[mode] = read_poses(out / "poses.json").q
-        config = TrackerConfig(cue=replace(TRACKING_CUES, inner_edge_contrast=mode,
-                                           inner_edge_scope=scope))  # fmt: skip
-        ref = track_sequence(seq / "frames", cam, init, config, max_frames=3).poses.q
-        np.testing.assert_allclose(q[mode], ref, atol=1e-9)
-    assert np.abs(q["image"] - q["off"]).max() > 1e-6  # the check drops some of its contours
-    assert np.abs(q["model"] - q["off"]).max() > 1e-6
-    for flag in ("--inner-edge-contrast", "--inner-edge-scope"):
-        cli.one_line_error(["track", seq / "frames", "--camera", seq / "camera.json", "--init",
-                            seq / "init.json", "--out", tmp_path / "x", flag, "sometimes"],
-                           flag[2:])  # fmt: skip
 
 
 @pytest.mark.parametrize("search", [True, False])
@@ -662,7 +713,7 @@ def test_a_jump_of_the_hand_is_found_by_the_coarse_search(seq, search):
     shift = np.array([45.0, -25.0])
     moved = cv2.warpAffine(second, np.float32([[1, 0, shift[0]], [0, 1, shift[1]]]),
                            (second.shape[1], second.shape[0]), borderMode=cv2.BORDER_REPLICATE)
-    tracker = Tracker(HandModel.default(), cam, TrackerConfig(refine_frames=0,
+    tracker = Tracker(HandModel.default(), cam, config(refine_frames=0,
                                                               coarse_search=search))
     tracker.initialise(first, init.keypoints2d)
     r = tracker.step(moved)
@@ -685,7 +736,7 @@ def _detections(gt, shift=(0.0, 0.0), sigma=2.0, seed=3):
 def test_detections_carry_the_hand_through_a_jump_the_local_cues_miss(seq):
     """Frame 1 moved 80 px right and 40 px down, the coarse search off: the local cues
     alone leave the model behind (as without the search above); the detections (2 px
-    noise) move the prediction onto the hand (:meth:`Tracker._keypoint_jump`)."""
+    noise) move the prediction onto the hand (:func:`handtrack.tracking.recovery.keypoint_jump`)."""
     cam, init = read_camera(seq / "camera.json"), read_init(seq / "init.json")
     gt = read_poses(seq / "groundtruth.json")
     first, second = _first_frames(seq, 2)
@@ -695,7 +746,7 @@ def test_detections_carry_the_hand_through_a_jump_the_local_cues_miss(seq):
     errs = {}
     for with_kp in (False, True):
         tracker = Tracker(HandModel.default(), cam,  # the re-fit off: the jump alone
-                          TrackerConfig(refine_frames=0, coarse_search=False, reacquire_miss=0))
+                          config(refine_frames=0, coarse_search=False, reacquire_miss=0))
         tracker.initialise(first, init.keypoints2d)
         kp = _detections(gt, shift).keypoints2d[1] if with_kp else None
         r = tracker.step(moved, 1, kp)
@@ -707,7 +758,7 @@ def test_detections_carry_the_hand_through_a_jump_the_local_cues_miss(seq):
 def test_a_lost_hand_is_fitted_to_the_detections_again(seq):
     """A tracker whose hand was turned upside down (lost: the solve's linearisation cannot
     turn it back) is put back on the hand by a fresh fit to the detections
-    (:meth:`Tracker._reacquire`), and restarts at rest."""
+    (:func:`handtrack.tracking.recovery.reacquire`), and restarts at rest."""
     from scipy.spatial.transform import Rotation
 
     cam, init = read_camera(seq / "camera.json"), read_init(seq / "init.json")
@@ -716,8 +767,8 @@ def test_a_lost_hand_is_fitted_to_the_detections_again(seq):
     det = _detections(gt)
     errs = {}
     for miss in (0.0, 0.25):
-        tracker = Tracker(HandModel.default(), cam, TrackerConfig(
-            refine_frames=0, coarse_search=False, reacquire_miss=miss))  # fmt: skip
+        tracker = Tracker(HandModel.default(), cam, config(
+            refine_frames=0, coarse_search=False, reacquire_miss=miss))
         tracker.initialise(first, init.keypoints2d)
         q = tracker.state.q.copy()
         q[3:6] = (Rotation.from_rotvec([0, 0, np.pi]) * Rotation.from_rotvec(q[3:6])).as_rotvec()
@@ -733,9 +784,9 @@ def test_a_lost_hand_is_fitted_to_the_detections_again(seq):
 def test_nan_detections_and_a_wrong_shape_are_handled(seq):
     cam, init = read_camera(seq / "camera.json"), read_init(seq / "init.json")
     first, second = _first_frames(seq, 2)
-    ref = Tracker(HandModel.default(), cam, TrackerConfig(refine_frames=0))
+    ref = Tracker(HandModel.default(), cam, config(refine_frames=0))
     ref.initialise(first, init.keypoints2d)
-    tracker = Tracker(HandModel.default(), cam, TrackerConfig(refine_frames=0))
+    tracker = Tracker(HandModel.default(), cam, config(refine_frames=0))
     tracker.initialise(first, init.keypoints2d)
     # a frame without a detection is tracked as without the cue
     np.testing.assert_array_equal(tracker.step(second, 1, np.full((21, 2), np.nan)).q,
@@ -753,16 +804,14 @@ def test_track_keypoints_flag_gives_the_apis_poses(seq, tmp_path, cli):
     out = tmp_path / "kp"
     assert cli(["track", seq / "frames", "--camera", seq / "camera.json", "--init",
                 seq / "init.json", "--out", out, "--max-frames", "4", "--keypoints", kp_path,
-                "--keypoint-weight", "2", "--quiet"]) == 0  # fmt: skip
-    from handtrack.tracker import TRACKING_CUES
-
-    config = TrackerConfig(cue=replace(TRACKING_CUES, w_keypoint=2.0))
-    ref = track_sequence(seq / "frames", cam, init, config, max_frames=4, detections=det)
+                "--keypoint-weight", "2", "--quiet"]) == 0
+    cfg = config(w_keypoint=2.0)
+    ref = track_sequence(seq / "frames", cam, init, cfg, max_frames=4, detections=det)
     np.testing.assert_allclose(read_poses(out / "poses.json").q, ref.poses.q, atol=1e-9)
-    plain = track_sequence(seq / "frames", cam, init, config, max_frames=4)
+    plain = track_sequence(seq / "frames", cam, init, cfg, max_frames=4)
     assert np.abs(plain.poses.q - ref.poses.q).max() > 1e-6  # the detections were used
     base = ["track", seq / "frames", "--camera", seq / "camera.json", "--init",
-            seq / "init.json", "--out", tmp_path / "x"]  # fmt: skip
+            seq / "init.json", "--out", tmp_path / "x"]
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({"frames": [{"keypoints2d": [[1, 2]] * 20}]}))
     cli.one_line_error(base + ["--keypoints", bad], "bad.json: frames[0].keypoints2d must be 21")
@@ -782,7 +831,7 @@ def test_track_starts_from_the_keypoints_without_an_init(seq, tmp_path, cli):
     kp_path = write_keypoints(tmp_path / "keypoints.json", det)
     out = tmp_path / "run"
     assert cli(["track", seq / "frames", "--camera", seq / "camera.json", "--out", out,
-                "--max-frames", "3", "--keypoints", kp_path, "--quiet"]) == 0  # fmt: skip
+                "--max-frames", "3", "--keypoints", kp_path, "--quiet"]) == 0
     init = InitKeypoints(det.keypoints2d[0], "right", 0)  # the first detected frame
     ref = track_sequence(seq / "frames", cam, init, max_frames=3, detections=det)
     np.testing.assert_allclose(read_poses(out / "poses.json").q, ref.poses.q, atol=1e-9)
@@ -791,7 +840,7 @@ def test_track_starts_from_the_keypoints_without_an_init(seq, tmp_path, cli):
     unlabelled = write_keypoints(tmp_path / "unlabelled.json", replace(det, handedness=None))
     cli.one_line_error(base + ["--keypoints", unlabelled], "unlabelled.json", "--handedness")
     cli.one_line_error(base + ["--keypoints", kp_path, "--init", seq / "init.json",
-                               "--handedness", "left"], "--handedness")  # fmt: skip
+                               "--handedness", "left"], "--handedness")
     assert not (tmp_path / "x").exists()
 
 
@@ -808,8 +857,8 @@ def test_detections_are_undistorted_like_the_image(seq):
     cam = Camera(cam0.width, cam0.height, K, np.array([-0.25, 0.05, 0.0, 0.0, 0.0]))
     first, _ = _first_frames(seq, 2)
     model = HandModel.default()
-    tracker = Tracker(model, cam, TrackerConfig(cues=("flow",), refine_frames=0,
-                                                coarse_search=False))  # fmt: skip
+    tracker = Tracker(model, cam, config(cues=("flow",), refine_frames=0,
+                                                coarse_search=False))
     tracker.initialise(first, read_init(seq / "init.json").keypoints2d)
     det = cam.project(keypoints3d(model, tracker.state.q, tracker.shape), distort=True)
     blank = np.full_like(first, 128)  # no texture: no flow, the detections alone
@@ -834,7 +883,7 @@ def test_track_quiet_hides_the_warnings(seq, tmp_path, cli, caplog):
     det = replace(_detections(read_poses(seq / "groundtruth.json")), handedness="left")
     kp_path = write_keypoints(tmp_path / "kp.json", det)
     base = ["track", seq / "frames", "--camera", seq / "camera.json", "--init",
-            seq / "init.json", "--max-frames", "2", "--keypoints", kp_path]  # fmt: skip
+            seq / "init.json", "--max-frames", "2", "--keypoints", kp_path]
     assert cli(base + ["--out", tmp_path / "a", "--quiet"]) == 0
     assert "labelled a left hand" not in caplog.text
     assert logging.getLogger("handtrack").level == logging.NOTSET  # restored
@@ -855,9 +904,9 @@ def test_track_smooths_the_poses_over_time(seq, tmp_path, cli):
     raw, smooth = read_poses(tmp_path / "raw" / "poses.json"), read_poses(
         tmp_path / "smooth" / "poses.json")
     cam, init = read_camera(seq / "camera.json"), read_init(seq / "init.json")
-    tracker = Tracker(HandModel.default(init.handedness), cam, TrackerConfig(refine_frames=0))
+    tracker = Tracker(HandModel.default(init.handedness), cam, config(refine_frames=0))
     own = np.stack([r.q for r in tracker.track(open_frames(seq / "frames"), init.keypoints2d,
-                                               max_frames=10)])  # fmt: skip
+                                               max_frames=10)])
     np.testing.assert_allclose(raw.q, own, atol=1e-9)
     np.testing.assert_allclose(smooth.q, smooth_poses(own, 1.0), atol=1e-9)
     assert np.abs(smooth.q - raw.q).max() > 1e-4

@@ -45,7 +45,7 @@ from ..model import N_GLOBAL, HandModel, default_shape
 from ..render import occluding_contours, render_model
 from . import recovery
 from .config import TrackerConfig
-from .frame import FrameContext, ModelView, Stopwatch, to_gray
+from .frame import Appearance, FrameContext, ModelView, Stopwatch, to_gray
 from .shape import refine_step, shape_blocks
 from .solve import Block, dynamics_step, unobserved_fingers
 from .start import start
@@ -156,7 +156,7 @@ class Tracker:
                                 replace(self.config.dynamics, dt=1.0 / self.fps))
         self.state: DynState | None = None
         self.shape_state = None
-        self.appearance = None
+        self.appearance = Appearance()
         self.frame = -1
         self._start = 0
         self._gray = self._render = None
