@@ -1,0 +1,185 @@
+"""``poses.json`` (the tracker's output) and ``groundtruth.json``: one format, two kinds.
+
+Formats in ``docs/formats.md``; the 26 pose DOF, the 21 keypoints and the 16 parts'
+shape factors as in ``docs/conventions.md``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..camera import Camera
+from ..errors import InputError
+from ..kinematics import keypoints3d
+from ..model import DOF_NAMES, JOINT_NAMES, N_DOF, N_GLOBAL, N_PARTS, HandModel
+from ._checks import array, frame_list, handedness, increasing, integer, require
+from ._json import format_tag, load, write_json
+
+__all__ = ["PoseSequence", "read_poses", "write_poses"]
+
+
+@dataclass(frozen=True)
+class PoseSequence:
+    """Poses of a sequence: the content of ``poses.json`` and ``groundtruth.json``.
+
+    Attributes
+    ----------
+    index : ndarray, shape (F,), int
+        Frame index of each pose, strictly increasing.
+    q : ndarray, shape (F, 26), mm and radians
+        Pose of each frame (docs/conventions.md), in the world frame of the camera's
+        extrinsics (by default the camera frame).
+    joints3d : ndarray, shape (F, 21, 3), mm, camera frame
+        The 21 keypoints.
+    joints2d : ndarray, shape (F, 21, 2), pixels
+        Their image positions (with the camera's lens distortion, if any).
+    handedness : {"right", "left"}
+    shape : ndarray, shape (16, 3)
+        Per-part scale of (width, length, thickness) the poses were computed with.
+    dof_limits : ndarray, shape (26, 2), radians
+        Joint limits of the model; ``-inf, inf`` for the 6 global DOF (``null`` in the file).
+    kind : {"poses", "groundtruth"}
+        The file kind written by :func:`write_poses`.
+    dof_names, joint_names : tuple of str
+        The model's 26 DOF and 21 keypoint names, in order.
+    """
+
+    index: np.ndarray
+    q: np.ndarray
+    joints3d: np.ndarray
+    joints2d: np.ndarray
+    handedness: str
+    shape: np.ndarray
+    dof_limits: np.ndarray
+    kind: str = "poses"
+    dof_names: tuple[str, ...] = field(default=DOF_NAMES)
+    joint_names: tuple[str, ...] = field(default=JOINT_NAMES)
+
+    def __len__(self) -> int:
+        return len(self.index)
+
+    @classmethod
+    def from_poses(
+        cls,
+        model: HandModel,
+        camera: Camera,
+        q: np.ndarray,
+        shape: np.ndarray | None = None,
+        index: np.ndarray | None = None,
+        kind: str = "poses",
+    ) -> PoseSequence:
+        """Compute the keypoints of poses ``q`` and bundle them.
+
+        Parameters
+        ----------
+        model : HandModel
+        camera : Camera
+            Maps the poses' world frame to the camera frame and projects.
+        q : ndarray, shape (F, 26), mm and radians
+        shape : ndarray, shape (16, 3), optional
+            Default all ones.
+        index : ndarray, shape (F,), int, optional
+            Default ``0 .. F-1``.
+        kind : {"poses", "groundtruth"}
+
+        Returns
+        -------
+        poses : PoseSequence
+        """
+        q = np.atleast_2d(np.asarray(q, float))
+        shape = np.ones((N_PARTS, 3)) if shape is None else np.asarray(shape, float)
+        index = np.arange(len(q)) if index is None else np.asarray(index, int)
+        j3 = np.stack([camera.world_to_camera(keypoints3d(model, qi, shape)) for qi in q])
+        j2 = np.stack([camera.project_camera(x, distort=True) for x in j3])
+        return cls(index, q, j3, j2, model.handedness, shape, model.limits_full, kind)
+
+    def to_dict(self) -> dict:
+        """The ``poses.json`` / ``groundtruth.json`` content."""
+        limits = [None if not np.all(np.isfinite(lim)) else lim.tolist() for lim in self.dof_limits]
+        return {
+            "format": format_tag(self.kind),
+            "joint_names": list(self.joint_names),
+            "model": {
+                "dof_names": list(self.dof_names),
+                "dof_limits": limits,
+                "handedness": self.handedness,
+                "shape": np.asarray(self.shape, float).tolist(),
+            },
+            "frames": [
+                {
+                    "index": int(i),
+                    "q": q.tolist(),
+                    "joints3d": j3.tolist(),
+                    "joints2d": j2.tolist(),
+                }
+                for i, q, j3, j2 in zip(
+                    self.index, self.q, self.joints3d, self.joints2d, strict=True
+                )
+            ],
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict, source: str | Path | None = None) -> PoseSequence:
+        """Validate a ``poses.json`` / ``groundtruth.json`` content; ``source`` is named in errors.
+
+        The kind is ``"groundtruth"`` if the file's ``format`` says so, else ``"poses"``.
+        """
+        kind = "groundtruth" if data.get("format") == format_tag("groundtruth") else "poses"
+        names = require(data, "joint_names", source)
+        if not isinstance(names, list) or names != list(JOINT_NAMES):
+            raise InputError(source, "joint_names must be the 21 MediaPipe keypoint names in order")
+        hand, shape, limits = _model_from_dict(require(data, "model", source), source)
+        index, qs, j3s, j2s = [], [], [], []
+        for n, fr in enumerate(frame_list(data, source)):
+            where = f"frames[{n}]"
+            if not isinstance(fr, dict):
+                raise InputError(source, f"{where} must be an object")
+            index.append(integer(require(fr, "index", source), f"{where}.index", source, 0))
+            qs.append(_frame_array(fr, "q", (N_DOF,), where, source, "26"))
+            j3s.append(_frame_array(fr, "joints3d", (21, 3), where, source, "21 x [x, y, z]"))
+            j2s.append(_frame_array(fr, "joints2d", (21, 2), where, source, "21 x [u, v]"))
+        index = increasing(index, source)
+        return cls(index, np.stack(qs), np.stack(j3s), np.stack(j2s), hand, shape, limits, kind)
+
+
+def _model_from_dict(model, source) -> tuple[str, np.ndarray, np.ndarray]:
+    """Validate a poses file's ``model``: (handedness, shape (16, 3), dof_limits (26, 2))."""
+    if not isinstance(model, dict):
+        raise InputError(source, "model must be an object")
+    dof_names = require(model, "dof_names", source)
+    if not isinstance(dof_names, list) or list(dof_names) != list(DOF_NAMES):
+        raise InputError(source, "model.dof_names must be the 26 DOF names in order")
+    raw_limits = require(model, "dof_limits", source)
+    if not isinstance(raw_limits, list) or len(raw_limits) != N_DOF:
+        raise InputError(source, "model.dof_limits must be 26 x [lo, hi] (null for global DOF)")
+    limits = np.tile([-np.inf, np.inf], (N_DOF, 1))
+    for d, lim in enumerate(raw_limits):
+        if lim is None and d < N_GLOBAL:
+            continue
+        arr = array(lim, (2,), f"model.dof_limits[{d}]", source, "[lo, hi]")
+        if arr[0] > arr[1]:
+            raise InputError(source, f"model.dof_limits[{d}] has lo > hi")
+        limits[d] = arr
+    hand = handedness(require(model, "handedness", source), source)
+    shape = array(require(model, "shape", source), (N_PARTS, 3), "model.shape", source, "16 x 3")
+    if np.any(shape <= 0):
+        raise InputError(source, "model.shape must be positive scale factors")
+    return hand, shape, limits
+
+
+def _frame_array(frame: dict, key: str, shape: tuple, where: str, source, what: str):
+    """``frame[key]`` checked as an array of ``shape``; errors name ``<where>.<key>``."""
+    return array(require(frame, key, source), shape, f"{where}.{key}", source, what)
+
+
+def read_poses(path: str | Path) -> PoseSequence:
+    """Read and validate a ``poses.json`` or ``groundtruth.json``."""
+    return load(path, ("poses", "groundtruth"), PoseSequence.from_dict)
+
+
+def write_poses(path: str | Path, poses: PoseSequence) -> Path:
+    """Write a ``poses.json`` or ``groundtruth.json`` (by ``poses.kind``)."""
+    return write_json(path, poses.to_dict())
