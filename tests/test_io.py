@@ -355,3 +355,47 @@ def test_frame_errors(tmp_path, capfd):
     # OpenCV and FFmpeg stay silent: our one-line error is all the user sees
     captured = capfd.readouterr()
     assert captured.err == ""
+
+
+# ---------------------------------------------------------------------- the package
+PUBLIC_NAMES = [
+    "FrameSource",
+    "IMAGE_SUFFIXES",
+    "InitKeypoints",
+    "KeypointDetections",
+    "PoseSequence",
+    "camera_from_dict",
+    "format_tag",
+    "open_frames",
+    "read_camera",
+    "read_init",
+    "read_json",
+    "read_keypoints",
+    "read_poses",
+    "write_camera",
+    "write_init",
+    "write_json",
+    "write_keypoints",
+    "write_poses",
+]
+
+
+def test_package_exports_every_public_name_of_its_modules():
+    import handtrack.io as hio
+    from handtrack.io import detections, frames, inputs, poses
+
+    assert sorted(hio.__all__) == PUBLIC_NAMES  # what other modules import from handtrack.io
+    for module in (detections, frames, inputs, poses):
+        for name in module.__all__:
+            assert getattr(hio, name) is getattr(module, name), name
+    assert hio.read_json.__module__ == "handtrack.io._json"
+
+
+def test_keypoints_file_entries(tmp_path):
+    kp = np.random.default_rng(0).uniform(0, 300, (2, 21, 2))
+    kp[1] = np.nan
+    det = KeypointDetections(np.array([0, 2]), kp, np.array([0.5, 0.0]), "left")
+    frames = json.loads(write_keypoints(tmp_path / "kp.json", det).read_text())["frames"]
+    assert list(frames[0]) == ["index", "keypoints2d", "score", "handedness"]
+    assert frames[0]["keypoints2d"] == kp[0].tolist()
+    assert frames[1] == {"index": 2, "keypoints2d": None, "score": 0.0}  # no hand, no label
