@@ -1,9 +1,9 @@
 """Compiled z-buffer loop of :func:`handtrack.render.render`.
 
-The array version in :mod:`.raycast` casts each primitive's pixel window with ~30
-whole-window numpy operations (ray directions, the quadric's roots, the slab, the
-masks); at 640x480 the three to four renderings of a tracked frame cost 15-20 ms that
-way, the largest stage of a frame. This loop does the same arithmetic per pixel, in
+The array version in :mod:`.raycast` casts each primitive's pixel window with some
+thirty whole-window numpy operations (ray directions, the quadric's roots, the slab,
+the masks), each writing a temporary window: the renderings are then the largest stage
+of a tracked frame (docs/benchmarks.md). This loop does the same arithmetic per pixel, in
 the same order and in float64 (``error_model="numpy"``: a division by zero gives
 inf or nan as in numpy), compiled by numba, so it writes the same depth, primitive
 and part buffers. Per-primitive constants are computed by the caller exactly as the

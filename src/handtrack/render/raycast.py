@@ -3,11 +3,9 @@
 For each primitive only the pixels of its projected bounding box are cast: the rays
 ``d = K^-1 [u, v, 1]`` (z component 1, so the ray parameter *is* the camera z) are moved
 into the primitive frame and intersected in closed form; a z-buffer keeps the nearest
-hit. Normals and unit-local coordinates are computed afterwards for the winning pixels
-only, from the depth buffer, and only where they are read: :attr:`RenderResult.normal`
-and :attr:`RenderResult.local` are :class:`SurfaceBuffer` objects that compute the
-pixels they are indexed at (the cues read a few hundred of them) and fill the whole
-frame only when taken as an array.
+hit. Normals and unit-local coordinates are computed afterwards, from the depth buffer,
+for the pixels read only (:class:`.surface.SurfaceBuffer`). :func:`visible` is the
+visibility check of Sec. 3.1.
 """
 
 from __future__ import annotations
@@ -21,11 +19,9 @@ from ..kinematics import forward_kinematics
 from ..model import HandModel
 from . import _kernels
 from .primitives import Primitive, model_primitives
+from .surface import SurfaceBuffer
 
 __all__ = ["RenderResult", "SurfaceBuffer", "render", "render_model", "visible"]
-
-_I3 = np.eye(3)
-
 
 @dataclass(frozen=True)
 class RenderResult:
@@ -85,81 +81,6 @@ class RenderResult:
         v, u = np.nonzero(self.silhouette)
         uv = np.stack([u, v], 1).astype(float)
         return uv, camera.unproject(uv, self.depth[v, u])
-
-
-class SurfaceBuffer:
-    """A per-pixel surface quantity of a rendering, computed where it is read.
-
-    Indexing with two integer arrays ``buf[rows, cols]`` computes just those pixels,
-    shape (N, 3) float32; a pair of slices ``buf[y0:y1, x0:x1]`` gives the buffer of
-    that window (still lazy, indexed in window coordinates); ``np.asarray(buf)`` and
-    any other index fill the whole frame once (cached).
-
-    The tracker reads normals and link coordinates at a few hundred flow and shading
-    points a frame; filling all ~30,000 foreground pixels cost more than the rest of
-    the rendering (about 8 ms at 640x480), hence this.
-    """
-
-    def __init__(self, ctx: dict, which: str, y0: int = 0, x0: int = 0, size=None):
-        self._ctx, self._which, self._y0, self._x0 = ctx, which, y0, x0
-        self._size = size or ctx["pbuf"].shape
-
-    @property
-    def shape(self) -> tuple[int, int, int]:
-        """``(H, W, 3)`` of the buffer (or of its window)."""
-        return (*self._size, 3)
-
-    def _dense(self) -> np.ndarray:
-        cache = self._ctx.setdefault("dense", {})
-        if self._which not in cache:
-            c = self._ctx
-            H, W = c["pbuf"].shape
-            out = np.zeros((H, W, 3), np.float32)
-            rows, cols = np.nonzero(c["pbuf"] >= 0)
-            out[rows, cols] = _surface_at(c, rows, cols, self._which)
-            cache[self._which] = out
-        h, w = self._size
-        return cache[self._which][self._y0 : self._y0 + h, self._x0 : self._x0 + w]
-
-    def __array__(self, dtype=None, copy=None):
-        a = self._dense()
-        return a if dtype is None else a.astype(dtype)
-
-    def __getitem__(self, key):
-        if isinstance(key, tuple) and len(key) == 2:
-            a, b = key
-            if isinstance(a, slice) and isinstance(b, slice) and a.step is None and b.step is None:
-                y0, y1, _ = a.indices(self._size[0])
-                x0, x1, _ = b.indices(self._size[1])
-                return SurfaceBuffer(self._ctx, self._which, self._y0 + y0, self._x0 + x0,
-                                     (max(y1 - y0, 0), max(x1 - x0, 0)))  # fmt: skip
-            a, b = np.asarray(a), np.asarray(b)
-            if a.dtype.kind in "iu" and b.dtype.kind in "iu" and "dense" not in self._ctx:
-                rows, cols = np.broadcast_arrays(a + self._y0, b + self._x0)
-                return _surface_at(self._ctx, rows.ravel(), cols.ravel(), self._which).reshape(
-                    (*rows.shape, 3))  # fmt: skip
-        return self._dense()[key]
-
-
-def _surface_at(ctx: dict, rows: np.ndarray, cols: np.ndarray, which: str) -> np.ndarray:
-    """Normals (``which="normal"``) or unit-local coordinates of pixels, (N, 3) float32."""
-    pbuf, zbuf, prims = ctx["pbuf"], ctx["zbuf"], ctx["primitives"]
-    Rc, pc, xu, yv, kskew = ctx["Rc"], ctx["pc"], ctx["xu"], ctx["yv"], ctx["kskew"]
-    out = np.zeros((len(rows), 3), np.float32)
-    pid = pbuf[rows, cols]
-    z = zbuf[rows, cols].astype(float)
-    Xc = np.stack([(xu[cols] + kskew * yv[rows]) * z, yv[rows] * z, z], 1)
-    for i in np.unique(pid[pid >= 0]):
-        sel = pid == i
-        prim = prims[i]
-        Xp = (Xc[sel] - pc[i]) @ Rc[i]  # primitive frame
-        if which == "normal":
-            out[sel] = _normals_local(prim, Xp) @ Rc[i].T
-        else:
-            if np.any(prim.p_local) or np.any(prim.R_local != _I3):
-                Xp = Xp @ prim.R_local.T + prim.p_local  # link frame
-            out[sel] = Xp / prim.unit
-    return out
 
 
 # ---------------------------------------------------------------------- geometry helpers
@@ -311,49 +232,6 @@ _HIT = {"box": _hit_box, "cylinder": _hit_cylinder, "capsule": _hit_capsule,
         "ellipsoid": _hit_ellipsoid}
 
 
-# ---------------------------------------------------------------------- normals
-def _normals_local(prim: Primitive, X: np.ndarray) -> np.ndarray:
-    """Outward unit normals (N, 3) at surface points ``X`` (N, 3) in the primitive frame.
-
-    The face of a box or a cylinder is the one the point is closest to.
-    """
-    x, y, z = X[:, 0], X[:, 1], X[:, 2]
-    w, length, t = prim.size
-    n = np.zeros_like(X)
-    if prim.kind == "box":
-        # distance to the nearer face of each slab, and the side of that face
-        dx, dy, dz = w / 2 - np.abs(x), length / 2 - np.abs(y - length / 2), t / 2 - np.abs(z)
-        kx = (dx <= dy) & (dx <= dz)
-        ky = ~kx & (dy <= dz)
-        kz = ~kx & ~ky
-        n[:, 0] = np.where(kx, np.sign(x), 0.0)
-        n[:, 1] = np.where(ky, np.sign(y - length / 2), 0.0)
-        n[:, 2] = np.where(kz, np.sign(z), 0.0)
-        return n
-    if prim.kind == "cylinder":
-        a, b = w / 2, t / 2
-        side = np.abs(np.hypot(x / a, z / b) - 1.0) * min(a, b) <= np.minimum(
-            np.abs(y), np.abs(length - y))
-        n[:, 0] = np.where(side, x / a**2, 0.0)
-        n[:, 2] = np.where(side, z / b**2, 0.0)
-        n[:, 1] = np.where(side, 0.0, np.where(y > length / 2, 1.0, -1.0))
-    elif prim.kind == "ellipsoid":
-        n = X / (prim.size / 2) ** 2
-    else:
-        r0, r1, length, zr, s = prim.capsule_params()
-        zp = z / zr  # round space
-        ca = np.sqrt(1 - s * s)
-        rad = np.hypot(x, zp)
-        rad = np.where(rad > 0, rad, 1.0)
-        body = np.stack([ca * x / rad, np.full_like(x, s), ca * zp / rad], 1)
-        sph_a = np.stack([x, y, zp], 1) / r0
-        sph_b = np.stack([x, y - length, zp], 1) / r1
-        n = np.where((y < r0 * s)[:, None], sph_a,
-                     np.where((y > length + r1 * s)[:, None], sph_b, body))
-        n[:, 2] /= zr  # normals map with the inverse transpose of z = z_ratio z'
-    return n / np.sqrt(np.einsum("ij,ij->i", n, n))[:, None]
-
-
 # ---------------------------------------------------------------------- z-buffer
 def _cast_arrays(primitives, Rc, pc, bboxes, xu, yv, kskew, near_mm, zbuf, pbuf, qbuf):
     """Cast each primitive's pixel window with whole-window array operations.
@@ -454,13 +332,14 @@ def render(
     if _kernels.HAVE_NUMBA:
         kinds, par, M, o = _kernel_params(primitives, Rc, pc)
         parts = np.array([pr.part for pr in primitives], np.int64)
-        _kernels.cast(kinds, par, M, o, bboxes.astype(np.int64), parts, xu, yv, float(kskew),
-                      float(near_mm), zbuf, pbuf, qbuf)  # fmt: skip
+        bb = bboxes.astype(np.int64)
+        _kernels.cast(kinds, par, M, o, bb, parts, xu, yv, float(kskew), float(near_mm),
+                      zbuf, pbuf, qbuf)
     else:  # pragma: no cover - exercised only where numba is missing
         _cast_arrays(primitives, Rc, pc, bboxes, xu, yv, kskew, near_mm, zbuf, pbuf, qbuf)
     depth = zbuf
     ctx = {"pbuf": pbuf, "zbuf": zbuf, "primitives": primitives, "Rc": Rc, "pc": pc,
-           "xu": xu, "yv": yv, "kskew": kskew}  # fmt: skip
+           "xu": xu, "yv": yv, "kskew": kskew}
     normal = SurfaceBuffer(ctx, "normal") if need_normals else None
     local = SurfaceBuffer(ctx, "local") if need_local else None
     return RenderResult(depth, pbuf, qbuf, normal, local, primitives, bboxes)
