@@ -33,6 +33,9 @@ __all__ = ["FitError", "FitResult", "OPEN_HAND_FACTORS", "PALM_KEYPOINTS", "fit_
 
 #: Keypoints fixed to the palm whatever the joint angles: wrist and the four finger MCPs.
 PALM_KEYPOINTS = (0, 5, 9, 13, 17)
+#: Pull of :func:`fit_open_hand`'s finger spreads toward zero, px per radian (the
+#: ``prior_weight`` default of :func:`fit_keypoints`).
+_SPREAD_WEIGHT = 6.0
 
 
 class FitError(ValueError):
@@ -92,6 +95,57 @@ def _palm_pose_candidates(model: HandModel, camera: Camera, uv: np.ndarray, shap
     return out
 
 
+def _image_keypoints(camera: Camera, keypoints2d: np.ndarray) -> tuple[np.ndarray, float]:
+    """The clicks as ideal pinhole pixels, and the hand's image size.
+
+    Parameters
+    ----------
+    camera : Camera
+    keypoints2d : ndarray, shape (21, 2), px
+        In the (possibly distorted) image.
+
+    Returns
+    -------
+    uv : ndarray, shape (21, 2), px
+        Undistorted (:meth:`Camera.undistort_points`).
+    palm_px : float
+        Wrist to middle MCP in the image, px.
+
+    Raises
+    ------
+    FitError
+        When a keypoint is not finite or the hand is too small to fit.
+    """
+    uv = camera.undistort_points(np.asarray(keypoints2d, float).reshape(21, 2))
+    if not np.all(np.isfinite(uv)):
+        raise FitError("keypoints contain NaN or infinite values")
+    palm_px = float(np.linalg.norm(uv[9] - uv[0]))
+    if palm_px < 5.0:
+        raise FitError(f"wrist and middle MCP are {palm_px:.1f} px apart: no hand that small")
+    return uv, palm_px
+
+
+def _min_depth(camera: Camera) -> float:
+    """Lower bound of the pose's ``t_z``, mm: in front of the camera when world = camera."""
+    return 1.0 if np.allclose(camera.R, np.eye(3)) and not np.any(camera.t) else -np.inf
+
+
+def _into_bounds(x0: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """A starting point clipped into the bounds (infinite ones taken as +-1e9)."""
+    return np.clip(x0, np.maximum(lo, -1e9), np.minimum(hi, 1e9))
+
+
+def _descend(residuals, jacobian, x0: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+             click_sigma_px: float):
+    """Bounded robust least squares from ``x0``: trust-region reflective, soft-L1 loss.
+
+    The loss is quadratic for residuals below ``click_sigma_px`` and linear above, so
+    that a wrong click does not pull the pose. Returns scipy's ``OptimizeResult``.
+    """
+    return least_squares(residuals, x0, jac=jacobian, bounds=(lo, hi), loss="soft_l1",
+                         f_scale=click_sigma_px, method="trf", x_scale="jac", max_nfev=200)
+
+
 def fit_keypoints(
     model: HandModel,
     camera: Camera,
@@ -120,16 +174,15 @@ def fit_keypoints(
         click error over the spread of poses one expects (3 px / 0.5 rad). It decides
         what the image cannot: a finger flexed toward the camera shortens its image only
         to second order, so without it the fit bends fingers to absorb click noise and
-        shape error (on rotate-flex with 3 px clicks and a 10 % shape error the first
-        frame's 3D error fell from 56 to 31 mm when the weight went from 0.3 to 10).
+        shape error (docs/benchmarks.md).
     max_error : float
         Largest acceptable median keypoint error, as a fraction of the hand's image size
         (wrist to middle MCP); beyond it no hand fits the clicks and :class:`FitError` is
         raised rather than starting the tracker from a bad pose.
     starts : list of ndarray (26,), optional
-        Starting poses to descend from, as given, instead of the palm's two (IPPE)
-        candidates with relaxed and with curled fingers: one start where the tracker
-        knows roughly where the hand is costs about a quarter of those four.
+        Starting poses to descend from, as given, instead of the four default starts
+        (the palm's two IPPE candidates, each with relaxed and with curled fingers):
+        one start is enough where the tracker knows roughly where the hand is.
 
     Returns
     -------
@@ -140,16 +193,11 @@ def fit_keypoints(
     FitError
         When the keypoints are degenerate or no pose within the joint limits explains them.
     """
-    uv = camera.undistort_points(np.asarray(keypoints2d, float).reshape(21, 2))
-    if not np.all(np.isfinite(uv)):
-        raise FitError("keypoints contain NaN or infinite values")
-    palm_px = float(np.linalg.norm(uv[9] - uv[0]))
-    if palm_px < 5.0:
-        raise FitError(f"wrist and middle MCP are {palm_px:.1f} px apart: no hand that small")
+    uv, palm_px = _image_keypoints(camera, keypoints2d)
     lo = np.full(N_DOF, -np.inf)
     hi = np.full(N_DOF, np.inf)
     lo[N_GLOBAL:], hi[N_GLOBAL:] = model.dof_limits.T
-    lo[2] = 1.0 if np.allclose(camera.R, np.eye(3)) and not np.any(camera.t) else -np.inf
+    lo[2] = _min_depth(camera)
     relaxed = np.clip(np.full(model.dof_limits.shape[0], 0.15), *model.dof_limits.T)
     links, local = model.keypoint_link, model.keypoint_local
 
@@ -167,23 +215,19 @@ def fit_keypoints(
         return np.vstack([J.reshape(-1, N_DOF), prior])
 
     given = starts is not None
-    starts = [np.clip(np.asarray(q0, float), np.maximum(lo, -1e9), np.minimum(hi, 1e9))
-              for q0 in starts or ()]  # fmt: skip
+    starts = [_into_bounds(np.asarray(q0, float), lo, hi) for q0 in starts or ()]
     for t, r in () if given else _palm_pose_candidates(model, camera, uv, shape):
         for flex in (0.15, 0.8):  # relaxed, and curled fingers
             q0 = np.zeros(N_DOF)
             q0[:3], q0[3:6] = t, r
             q0[N_GLOBAL:] = flex
-            starts.append(np.clip(q0, np.maximum(lo, -1e9), np.minimum(hi, 1e9)))
+            starts.append(_into_bounds(q0, lo, hi))
     if not starts:
         starts.append(model.rest_pose())
 
     best = None
     for q0 in starts:
-        sol = least_squares(
-            residuals, q0, jac=jacobian, bounds=(lo, hi), loss="soft_l1",
-            f_scale=click_sigma_px, method="trf", x_scale="jac", max_nfev=200,
-        )  # fmt: skip
+        sol = _descend(residuals, jacobian, q0, lo, hi, click_sigma_px)
         if best is None or sol.cost < best.cost:
             best = sol
     q = model.clip(best.x)
@@ -193,9 +237,9 @@ def fit_keypoints(
             f"no hand within the joint limits fits these keypoints (median error "
             f"{np.median(err):.1f} px for a {palm_px:.0f} px palm)"
         )
+    used = None if shape is None else np.asarray(shape, float).copy()
     return FitResult(q=q, residual_px=err, rms_px=float(np.sqrt(np.mean(err**2))),
-                     candidates=len(starts),
-                     shape=None if shape is None else np.asarray(shape, float).copy())  # fmt: skip
+                     candidates=len(starts), shape=used)
 
 
 #: The factors (part, axis) of the shape that an open hand's keypoints measure: the palm's
@@ -276,12 +320,7 @@ def fit_open_hand(
     FitError
         When the keypoints are not those of an open hand facing the camera.
     """
-    uv = camera.undistort_points(np.asarray(keypoints2d, float).reshape(21, 2))
-    if not np.all(np.isfinite(uv)):
-        raise FitError("keypoints contain NaN or infinite values")
-    palm_px = float(np.linalg.norm(uv[9] - uv[0]))
-    if palm_px < 5.0:
-        raise FitError(f"wrist and middle MCP are {palm_px:.1f} px apart: no hand that small")
+    uv, palm_px = _image_keypoints(camera, keypoints2d)
     parts, axes = np.array(OPEN_HAND_FACTORS).T
     cols = parts * 3 + axes  # columns of the factors in shape.ravel() order
     n_f = len(cols)
@@ -291,7 +330,7 @@ def fit_open_hand(
     lo = np.full(N_DOF + n_f, -np.inf)
     hi = np.full(N_DOF + n_f, np.inf)
     lo[N_GLOBAL:N_DOF], hi[N_GLOBAL:N_DOF] = model.dof_limits.T
-    lo[2] = 1.0 if np.allclose(camera.R, np.eye(3)) and not np.any(camera.t) else -np.inf
+    lo[2] = _min_depth(camera)
     lo[N_DOF:], hi[N_DOF:] = bounds
     links, local = model.keypoint_link, model.keypoint_local
 
@@ -304,10 +343,12 @@ def fit_open_hand(
         q, s = x[:N_DOF], shape_of(x)
         r = (camera.project(keypoints3d(model, q, s)) - uv).ravel()
         return np.concatenate([
-            r, straight_weight * q[flex], 6.0 * q[abd],
+            r,
+            straight_weight * q[flex],
+            _SPREAD_WEIGHT * q[abd],
             facing_weight * _palm_facing(model, camera, q, s),
             w_shape * (x[N_DOF:] - 1.0),
-        ])  # fmt: skip
+        ])
 
     def jacobian(x):
         q, s = x[:N_DOF], shape_of(x)
@@ -320,7 +361,7 @@ def fit_open_hand(
         J_flex = np.zeros((len(flex), N_DOF + n_f))
         J_flex[np.arange(len(flex)), flex] = straight_weight
         J_abd = np.zeros((len(abd), N_DOF + n_f))
-        J_abd[np.arange(len(abd)), abd] = 6.0
+        J_abd[np.arange(len(abd)), abd] = _SPREAD_WEIGHT
         # The facing term depends on the global rotation only: central differences.
         J_face = np.zeros((2, N_DOF + n_f))
         for k in range(3, N_GLOBAL):
@@ -340,11 +381,7 @@ def fit_open_hand(
         x0 = np.zeros(N_DOF + n_f)
         x0[:3], x0[3:6] = t, r
         x0[N_DOF:] = 1.0
-        x0 = np.clip(x0, np.maximum(lo, -1e9), np.minimum(hi, 1e9))
-        sol = least_squares(
-            residuals, x0, jac=jacobian, bounds=(lo, hi), loss="soft_l1",
-            f_scale=click_sigma_px, method="trf", x_scale="jac", max_nfev=200,
-        )  # fmt: skip
+        sol = _descend(residuals, jacobian, _into_bounds(x0, lo, hi), lo, hi, click_sigma_px)
         if best is None or sol.cost < best.cost:
             best = sol
     if best is None:
@@ -372,5 +409,5 @@ def fit_open_hand(
     cov = np.linalg.pinv(J.T @ J) * click_sigma_px**2
     sigma = np.full(N_PARTS * 3, np.inf)
     sigma[cols] = np.sqrt(np.clip(np.diag(cov)[N_DOF:], 0.0, None))
-    return FitResult(q=q, residual_px=err, rms_px=rms, candidates=len(candidates),
-                     shape=s, shape_sigma=sigma.reshape(N_PARTS, 3))  # fmt: skip
+    return FitResult(q=q, residual_px=err, rms_px=rms, candidates=len(candidates), shape=s,
+                     shape_sigma=sigma.reshape(N_PARTS, 3))

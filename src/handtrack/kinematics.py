@@ -36,10 +36,10 @@ _EPS = np.finfo(float).eps
 
 
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``a x b`` over the last axis (broadcasting).
+    """``a x b`` over the last axis (broadcasting), shape (..., 3).
 
-    Written out because ``np.cross`` spends ~18 us per call moving axes: the tracker
-    takes hundreds of cross products of single vectors and small stacks a frame.
+    Written out rather than ``np.cross``, whose axis handling dominates the cost for
+    the single vectors and small stacks the tracker passes, hundreds of times a frame.
     """
     a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
     b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
@@ -49,8 +49,8 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def skew(v: np.ndarray) -> np.ndarray:
     """Cross-product matrices ``[v]x`` of vectors ``v`` (shape (..., 3)) -> (..., 3, 3)."""
     v = np.asarray(v, float)
-    # Filled in place: the tracker calls this tens of times a frame on small arrays,
-    # where nested np.stack costs more than the arithmetic.
+    # Filled in place: on the small arrays the tracker passes, nested np.stack would
+    # cost more than the arithmetic.
     k = np.zeros(v.shape[:-1] + (3, 3))
     k[..., 0, 1], k[..., 0, 2] = -v[..., 2], v[..., 1]
     k[..., 1, 0], k[..., 1, 2] = v[..., 2], -v[..., 0]
@@ -207,7 +207,8 @@ def hand_length(model: HandModel, shape: np.ndarray | None = None) -> float:
     """The hand's length: its wrist keypoint to the middle fingertip, the hand flat, mm.
 
     The anthropometric hand length (wrist crease to the tip of the middle finger, the
-    hand straight, as measured with a ruler); 194 mm for the default shape. Every
+    hand straight, as measured with a ruler); 194 mm for the default shape, the male
+    mean of the data file's anthropometric source. Every
     length of the model scales with its shape factors, so ``c * shape`` is ``c`` times
     as long.
     """

@@ -42,7 +42,7 @@ JOINT_NAMES = (
     "middle_mcp", "middle_pip", "middle_dip", "middle_tip",
     "ring_mcp", "ring_pip", "ring_dip", "ring_tip",
     "little_mcp", "little_pip", "little_dip", "little_tip",
-)  # fmt: skip
+)
 
 N_GLOBAL = 6
 N_JOINTS = 20

@@ -1,4 +1,4 @@
-"""Convex solids attached to links, and the tracking model as a list of them."""
+"""Convex solids attached to links, and the tracking model of Sec. 2 as a list of them."""
 
 from __future__ import annotations
 
@@ -175,10 +175,9 @@ def model_primitives(model: HandModel, frames: LinkFrames) -> list[Primitive]:
         if model.rounded_tips and part > 0 and part % 3 == 0 and length > 0.75 * w:
             # A fingertip: the cylinder's body ends in half a spheroid of radius w / 2
             # (t / 2 along z) that reaches the tip keypoint (y = length). A real tip is
-            # rounded; against a flat end the outline cues find it up to 4 px short and
-            # pull the finger shorter by bending it (flex-occlude: DIPs to 30 deg in one
-            # frame). The capsule's base sphere lies inside the joint, as in the true
-            # hand of the synthetic sequences (synth.truehand).
+            # rounded: against a flat end the outline cues find the tip short and bend
+            # the finger to shorten it. The capsule's base sphere lies inside the joint,
+            # as in the true hand of the synthetic sequences (synth.truehand).
             size = np.array([w, length - w / 2, t])
             out.append(Primitive("capsule", int(link), part, frames.R[link], frames.p[link],
                                  size, unit=dims))
