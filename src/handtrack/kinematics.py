@@ -134,7 +134,10 @@ def _axis_rotations(axes: np.ndarray, angles: np.ndarray) -> np.ndarray:
 def forward_kinematics(
     model: HandModel, q: np.ndarray, shape: np.ndarray | None = None
 ) -> LinkFrames:
-    """Link frames of the hand at pose ``q`` and shape ``shape``.
+    """Link frames of the hand at pose ``q`` and shape ``shape`` (the chain of Sec. 2).
+
+    Each link frame is its parent's moved by the joint's fixed offset (scaled by the
+    parent part's shape) and rotated by the joint's fixed rotation and its angle.
 
     Parameters
     ----------
@@ -143,6 +146,10 @@ def forward_kinematics(
         Pose (docs/conventions.md).
     shape : ndarray, shape (16, 3), optional
         Per-part scale of (width, length, thickness); default all ones.
+
+    Returns
+    -------
+    LinkFrames
     """
     q = np.asarray(q, float)
     if q.shape != (N_DOF,):

@@ -82,7 +82,7 @@ class Evaluation:
     jitter_gt : float
         The same of the ground truth (the motion's own acceleration), for reference.
     lost_frames : int
-        Frames whose MPJPE exceeds 50 mm.
+        Frames whose MPJPE exceeds :data:`LOST_MM`.
     per_joint_mm : dict[str, float]
         Mean absolute 3D error of each keypoint.
     per_frame_mm : list[float]

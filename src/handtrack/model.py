@@ -105,13 +105,14 @@ class HandModel:
     joint_axis : ndarray, shape (20, 3)
         Unit rotation axis in the joint frame (also in the child link frame).
     dof_limits : ndarray, shape (20, 2), radians
-        Lower and upper limit of each revolute joint.
+        Lower and upper limit of each revolute joint (the joint limits of Sec. 5).
     keypoint_link : ndarray, shape (21,), int
         Link carrying each keypoint.
     keypoint_local : ndarray, shape (21, 3)
         Keypoint position in its link frame, in units of the part's dimensions
         (multiply by ``part_dims * shape`` of the part for millimetres).
     density : float, g/cm^3
+        Tissue density, from which the dynamics (Sec. 5) take each part's mass and inertia.
     rounded_tips : bool
         Draw each distal phalanx with a rounded end that reaches the fingertip (a capsule,
         :func:`handtrack.render.model_primitives`) instead of the paper's flat-ended

@@ -2,11 +2,10 @@
 
 The tracker is causal: each frame's pose is fitted to that frame, and what the cues
 cannot settle within a frame (a pixel of edge noise, a flow vector) shows as jitter, the
-frame-to-frame acceleration of the joints. On the synthetic suite the tracked joints
-accelerate 4 times as much as the true ones (1.09 against 0.25 mm/frame^2). A tracker
+frame-to-frame acceleration of the joints (:func:`handtrack.metrics.jitter`). A tracker
 that writes a file can look ahead: a Gaussian window over the frames before and after
-each one halves the jitter for no loss of accuracy (``--smooth 1``, the default: 0.52
-mm/frame^2, MPJPE 11.22 mm either way; :data:`handtrack.pipeline.DEFAULT_SMOOTH`).
+each one removes much of the jitter without losing accuracy
+(:data:`handtrack.pipeline.DEFAULT_SMOOTH`; figures in docs/benchmarks.md).
 
 What is smoothed is the pose ``q``, not the joints, so every smoothed frame is still a
 pose of the model: with its bone lengths, and within its joint limits (a weighted mean of

@@ -134,7 +134,7 @@ def load_clip(root: str | Path, kind: str, n: int) -> Ti1kClip:
     return Ti1kClip(
         name=f"{kind}/{n}", video=video, width=width, height=height, labels_px=labels,
         bbox_px=bbox, mediapipe=landmarks, handedness=handed, first_frame=int(have[0]),
-    )  # fmt: skip
+    )
 
 
 def ti1k_clips(root: str | Path | None = None) -> list[Ti1kClip]:

@@ -53,7 +53,7 @@ class SkinTexture:
     Attributes
     ----------
     freq : ndarray, shape (K, 3), radians per mm
-        Spatial frequencies (wavelengths 6-30 mm).
+        Spatial frequencies (wavelengths 8-40 mm, :func:`make_skin_texture`).
     phase : ndarray, shape (L, K), radians
         Phase of each cosine on each link (the fields of two links are unrelated).
     weight : ndarray, shape (K, 3)

@@ -1,9 +1,9 @@
 """Pose trajectories ``q(t)`` of the synthetic scenarios (after Lu et al. 2003, Sec. 7).
 
 Pure functions of the frame count (and a seed for ``random``). Every trajectory is
-smooth (C1 ramps between key poses, like 30 fps video: a few pixels to about ten per
-frame at 640x480), stays inside the model's joint limits and is designed so that the
-fingers do not cross one another.
+smooth (C1 ramps between key poses, paced like 30 fps video of a natural motion), stays
+inside the model's joint limits and is designed so that the fingers do not cross one
+another.
 
 Scenarios
 ---------

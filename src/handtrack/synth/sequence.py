@@ -110,7 +110,7 @@ class SynthConfig:
             ("--background", self.background in BACKGROUNDS,
              f"must be one of {', '.join(BACKGROUNDS)}"),
             ("--hand", self.handedness in ("right", "left"), "must be right or left"),
-        ]  # fmt: skip
+        ]
         for option, ok, problem in checks:
             if not ok:
                 value = getattr(self, option.lstrip("-").replace("-", "_"), None)

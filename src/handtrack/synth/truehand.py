@@ -11,8 +11,7 @@ so that ``q`` means the same and the ground-truth keypoints are
   the model refinement of Sec. 6 has to remove;
 - a different solid geometry *of the same dimensions*: at ``shape_error = 0`` every part
   has the model's width, length and thickness, so the model fits the true hand up to
-  its rounding, not up to a size error nobody asked for (the model's occluding contours
-  lie on average within 1 px of the true silhouette at 640x480):
+  its rounding, not up to a size error nobody asked for:
 
   * phalanges are tapered capsules with rounded ends and the model's elliptic
     cross-section ratio t / w, whose half-width averaged over the segment
@@ -115,12 +114,12 @@ def _rounded_box(R: np.ndarray, p: np.ndarray, dims: np.ndarray, rho: float) -> 
             out.append(Primitive.capsule(0, 0, R, p, inner, rho, p_local=[x, rho, z], unit=_ONE))
         for y in (rho, L - rho):  # wrist and knuckle edges, radial to ulnar
             out.append(Primitive.capsule(0, 0, R, p, 2 * a, rho, R_local=_ALONG_MINUS_X,
-                                         p_local=[a, y, z], unit=_ONE))  # fmt: skip
+                                         p_local=[a, y, z], unit=_ONE))
     edge = np.array([2 * rho, 2 * c, 2 * rho])
     for x in (-a, a):  # the four edges through the thickness
         for y in (rho, L - rho):
             out.append(Primitive.cylinder(0, 0, R, p, edge, R_local=_ALONG_Z,
-                                          p_local=[x, y, -c], unit=_ONE))  # fmt: skip
+                                          p_local=[x, y, -c], unit=_ONE))
     return out
 
 
@@ -146,7 +145,7 @@ def _palm(model: HandModel, frames: LinkFrames) -> list[Primitive]:
         Primitive.capsule(0, FOREARM_PART, R, p, 110.0, 0.34 * W, 0.38 * W,
                           z_ratio=2.0 * T / W, R_local=_ALONG_MINUS_Y,
                           p_local=[0.0, 0.08 * L, 0.0], unit=_ONE),
-    ]  # fmt: skip
+    ]
     return out
 
 
@@ -219,8 +218,6 @@ def true_hand_primitives(model: HandModel, frames: LinkFrames) -> list[Primitive
         link = int(model.part_link[part])
         w, length, t = frames.dims[link]
         axis, r0, r1 = phalanx_radii(w, length, distal=(part - 1) % 3 == 2)
-        out.append(
-            Primitive.capsule(link, part, frames.R[link], frames.p[link], axis, r0, r1,
-                              z_ratio=t / w, unit=_ONE)
-        )  # fmt: skip
+        out.append(Primitive.capsule(link, part, frames.R[link], frames.p[link], axis, r0, r1,
+                                     z_ratio=t / w, unit=_ONE))
     return out
