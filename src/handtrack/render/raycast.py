@@ -23,6 +23,7 @@ from .surface import SurfaceBuffer
 
 __all__ = ["RenderResult", "SurfaceBuffer", "render", "render_model", "visible"]
 
+
 @dataclass(frozen=True)
 class RenderResult:
     """Buffers of one rendering.
