@@ -15,19 +15,7 @@ from __future__ import annotations
 
 import math
 
-try:  # numba is optional: without it raycast keeps its array version
-    from numba import njit
-
-    HAVE_NUMBA = True
-except ImportError:  # pragma: no cover - exercised only where numba is missing
-    HAVE_NUMBA = False
-
-    def njit(*args, **kwargs):
-        """Stand-in for :func:`numba.njit`: return the function unchanged."""
-        if args and callable(args[0]):
-            return args[0]
-        return lambda f: f
-
+from .._numba import HAVE_NUMBA, njit  # without numba raycast keeps its array version
 
 __all__ = ["BOX", "CAPSULE", "CYLINDER", "ELLIPSOID", "HAVE_NUMBA", "cast"]
 
