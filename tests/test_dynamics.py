@@ -11,7 +11,6 @@ from handtrack.dynamics import (
     DynamicsConfig,
     DynState,
     HandDynamics,
-    LinkWrench,
     _kernels,
     build_pin_hand,
     force_from_pin,
@@ -20,7 +19,6 @@ from handtrack.dynamics import (
     part_inertia,
     pose_from_pin,
     pose_to_pin,
-    solve_constrained,
     velocity_from_pin,
     velocity_map,
     velocity_to_pin,
@@ -33,6 +31,7 @@ from handtrack.dynamics.rigid import (
 )
 from handtrack.kinematics import forward_kinematics, left_jacobian_so3, point_jacobian
 from handtrack.model import N_DOF, HandModel, default_shape
+from reference_dynamics import ExplicitDynamics, LinkWrench, solve_constrained
 
 INF = float("inf")
 
@@ -217,8 +216,8 @@ def test_aba_equals_crba_and_rnea():
 def test_free_step_solves_the_implicit_damped_equation(right):
     """(M + h D)(v+ - v) = h (tau - b(q, v) - D v) for a step with no constraint."""
     rng = np.random.default_rng(7)
-    cfg = DynamicsConfig(contacts=False, limits=False, max_step_angle=INF)  # one step
-    dyn = HandDynamics(right, config=cfg)
+    cfg = DynamicsConfig(contacts=False, limits=False)
+    dyn = ExplicitDynamics(right, config=cfg, max_step_angle=INF)  # one step
     q = mid_pose(right)
     s = DynState(q, rng.normal(0, 0.5, N_DOF))
     f = rng.normal(0, 200, N_DOF)
@@ -246,9 +245,9 @@ def test_energy_and_momentum():
     qd = np.zeros(N_DOF)
     qd[3:6] = rng.normal(0, 0.5, 3)
     qd[6:] = rng.normal(0, 0.5, 20)
-    free = dict(limits=False, contacts=False, dt=0.01, substeps=10)
+    free = dict(limits=False, contacts=False, dt=0.01)
     # no damping at all: energy drifts only by the integrator's error
-    dyn = HandDynamics(model, config=DynamicsConfig(damping_time=INF, **free))
+    dyn = ExplicitDynamics(model, config=DynamicsConfig(damping_time=INF, **free), substeps=10)
     s = DynState(q, qd)
     e0 = dyn.kinetic_energy(s)
     for _ in range(10):
@@ -257,7 +256,8 @@ def test_energy_and_momentum():
     # joint damping only: energy decreases at every step, momentum is kept (internal)
     tau = np.full(N_DOF, 0.05)
     tau[:6] = INF
-    dyn = HandDynamics(model, config=DynamicsConfig(damping_time=tuple(tau), **free))
+    dyn = ExplicitDynamics(model, config=DynamicsConfig(damping_time=tuple(tau), **free),
+                           substeps=10)
     s = DynState(q, qd)
     hand = dyn.pin_hand
     data = hand.model.createData()
@@ -278,8 +278,8 @@ def test_energy_and_momentum():
 
 def test_gravity_makes_the_free_hand_fall_rigidly(right):
     g = np.array([0.0, 9810.0, 0.0])  # mm/s^2, down the image
-    cfg = DynamicsConfig(gravity=tuple(g), damping_time=INF, contacts=False)
-    dyn = HandDynamics(right, config=cfg)
+    cfg = DynamicsConfig(damping_time=INF, contacts=False)
+    dyn = ExplicitDynamics(right, config=cfg, gravity=g)
     s = dyn.step(DynState.at_rest(mid_pose(right)))
     np.testing.assert_allclose(s.qd[:3], g * cfg.dt, atol=1e-9)  # free fall
     np.testing.assert_allclose(s.qd[3:], 0.0, atol=1e-9)  # no internal motion
@@ -288,7 +288,7 @@ def test_gravity_makes_the_free_hand_fall_rigidly(right):
 # ------------------------------------------------------------------ external forces
 def test_link_wrench_gives_the_generalized_force_of_its_points(model):
     rng = np.random.default_rng(9)
-    dyn = HandDynamics(model)
+    dyn = ExplicitDynamics(model)
     q = random_pose(model, rng)
     fr = forward_kinematics(model, q)
     # forces at points of three links, summed per link as Sec. 3.3 does
@@ -310,7 +310,7 @@ def test_link_wrench_gives_the_generalized_force_of_its_points(model):
 def test_link_wrench_agrees_with_pinocchio_fext(right):
     """Our world-frame wrench -> tau equals RNEA's with local-frame external forces."""
     rng = np.random.default_rng(10)
-    dyn = HandDynamics(right)
+    dyn = ExplicitDynamics(right)
     hand = dyn.pin_hand
     data = hand.model.createData()
     q = random_pose(right, rng)
@@ -336,7 +336,7 @@ def test_step_with_wrench_equals_step_with_its_generalized_force(right):
     rng = np.random.default_rng(11)
     # one integration step: over several, f_q is held in our coordinates, the wrench in
     # the world
-    dyn = HandDynamics(right, config=DynamicsConfig(contacts=False, max_step_angle=INF))
+    dyn = ExplicitDynamics(right, config=DynamicsConfig(contacts=False), max_step_angle=INF)
     q = mid_pose(right)
     s = DynState(q, rng.normal(0, 0.2, N_DOF))
     wrench = LinkWrench(rng.normal(0, 5, (21, 3)), rng.normal(0, 50, (21, 3)), np.zeros((21, 3)))
@@ -350,8 +350,8 @@ def test_step_with_wrench_equals_step_with_its_generalized_force(right):
 def test_first_order_identity_metric_is_eq10(right):
     """metric='identity': q_dot = f_q (Eq. 10) on every DOF, exactly."""
     rng = np.random.default_rng(12)
-    cfg = DynamicsConfig(mode="first", metric="identity", contacts=False, force_gain=0.01)
-    dyn = HandDynamics(right, config=cfg)
+    cfg = DynamicsConfig(mode="first", contacts=False, force_gain=0.01)
+    dyn = ExplicitDynamics(right, config=cfg, metric="identity")
     q = mid_pose(right)
     f = rng.normal(0, 1, N_DOF)
     out = dyn.step(DynState.at_rest(q), f_q=f)
@@ -370,7 +370,7 @@ def test_first_order_has_no_inertia_second_order_has(right):
     f = np.zeros(N_DOF)
     f[12] = 50.0  # index PIP flexion
     for mode in ("first", "second"):
-        dyn = HandDynamics(right, config=DynamicsConfig(mode=mode, contacts=False))
+        dyn = ExplicitDynamics(right, config=DynamicsConfig(mode=mode, contacts=False))
         s = dyn.step(DynState.at_rest(q), f_q=f)
         assert s.q[12] > q[12]
         coast = dyn.predict(s)  # no force
@@ -379,7 +379,7 @@ def test_first_order_has_no_inertia_second_order_has(right):
         else:
             assert coast.q[12] > s.q[12] + 0.1 * (s.q[12] - q[12])  # carries on
     for metric in ("damping", "mass"):
-        dyn = HandDynamics(right, config=DynamicsConfig(mode="first", metric=metric))
+        dyn = ExplicitDynamics(right, config=DynamicsConfig(mode="first"), metric=metric)
         s = dyn.step(DynState.at_rest(q), f_q=f)
         assert s.q[12] > q[12] and np.all(np.isfinite(s.q))
 
@@ -398,7 +398,7 @@ def test_predict_is_the_velocity_carried_one_frame(right):
 @pytest.mark.parametrize("mode", ["second", "first"])
 def test_finger_pushed_past_a_limit_stops_there_and_is_released(right, mode):
     lo = right.dof_limits[6, 0]  # index PIP, q[12], lower limit 0
-    dyn = HandDynamics(right, config=DynamicsConfig(mode=mode))
+    dyn = ExplicitDynamics(right, config=DynamicsConfig(mode=mode))
     s = DynState.at_rest(mid_pose(right))
     f = np.zeros(N_DOF)
     f[12] = -200.0  # extends the PIP onto its lower limit
@@ -422,8 +422,8 @@ def test_no_limit_reached_equals_the_unconstrained_solve(right):
     q = mid_pose(right)
     s = DynState(q, rng.normal(0, 0.3, N_DOF))
     f = rng.normal(0, 20, N_DOF)
-    a = HandDynamics(right, config=DynamicsConfig(contacts=False)).step(s, f_q=f)
-    b = HandDynamics(right, config=DynamicsConfig(contacts=False, limits=False)).step(s, f_q=f)
+    a = ExplicitDynamics(right, config=DynamicsConfig(contacts=False)).step(s, f_q=f)
+    b = ExplicitDynamics(right, config=DynamicsConfig(contacts=False, limits=False)).step(s, f_q=f)
     assert a.n_solves == 1 and not a.locked.any()
     np.testing.assert_array_equal(a.q, b.q)
     np.testing.assert_array_equal(a.qd, b.qd)
@@ -441,8 +441,8 @@ def test_locked_joints_merge_links_exactly_as_a_reduced_model(right):
         f[6 + j] = -3000.0 if limit == lo[j] else 3000.0
     qd = rng.normal(0, 0.3, N_DOF)
     qd[[6 + j for j in pushed]] = 0.0
-    cfg = DynamicsConfig(contacts=False, damping_time=INF, max_step_angle=INF)  # one step
-    dyn = HandDynamics(right, config=cfg)
+    cfg = DynamicsConfig(contacts=False, damping_time=INF)
+    dyn = ExplicitDynamics(right, config=cfg, max_step_angle=INF)  # one step
     out = dyn.step(DynState(q, qd), f_q=f)
     assert out.n_steps == 1 and sorted(np.flatnonzero(out.locked)) == sorted(pushed)
 
@@ -466,11 +466,12 @@ def test_limit_passes_go_from_the_palm_outwards(right):
     for j in (5, 6, 7, 13, 14):  # index MCP, PIP, DIP and middle MCP, PIP at their limits
         q[6 + j] = lo[j]
         qd[6 + j] = -3.0  # moving on outwards
-    cfg = DynamicsConfig(contacts=False, max_step_angle=INF)  # one step: one procedure
-    free = HandDynamics(right, config=dataclasses.replace(cfg, limits=False))
+    cfg = DynamicsConfig(contacts=False)
+    one = dict(max_step_angle=INF)  # one step: one procedure
+    free = ExplicitDynamics(right, config=dataclasses.replace(cfg, limits=False), **one)
     q_free = free.step(DynState(q, qd)).q
     assert np.all(q_free[6 + np.array([5, 6, 7, 13, 14])] < lo[[5, 6, 7, 13, 14]])
-    out = HandDynamics(right, config=cfg).step(DynState(q, qd))
+    out = ExplicitDynamics(right, config=cfg, **one).step(DynState(q, qd))
     assert out.passes[:2] == ((5, 13), (6, 14)) and 7 in out.passes[2]
     assert out.locked[[5, 6, 7, 13, 14]].all()
 
@@ -481,9 +482,9 @@ def test_joint_crossing_a_limit_lands_on_it(right):
     qd = np.zeros(N_DOF)
     qd[12] = -5.0
     dyn = HandDynamics(right, config=DynamicsConfig(contacts=False))
-    s = dyn.step(DynState(q, qd))
+    s = dyn.predict(DynState(q, qd))
     assert s.q[12] == 0.0 and s.locked[6]
-    s = dyn.step(s)  # next frame: the impact has stopped it
+    s = dyn.predict(s)  # next frame: the impact has stopped it
     assert s.q[12] == 0.0 and abs(s.qd[12]) < 1e-9
 
 
@@ -492,7 +493,7 @@ def test_limits_and_contacts_hold_under_random_forces(model, mode):
     """Violent random joint torques (tens of rad/s): limits exact, fingers never pass."""
     rng = np.random.default_rng(15)
     lo, hi = model.dof_limits.T
-    dyn = HandDynamics(model, config=DynamicsConfig(mode=mode))
+    dyn = ExplicitDynamics(model, config=DynamicsConfig(mode=mode))
     s = DynState.at_rest(mid_pose(model))
     steps = []
     for i in range(60):
@@ -505,7 +506,7 @@ def test_limits_and_contacts_hold_under_random_forces(model, mode):
         if i % 3 == 0:
             gap = min(finger_gap(model, s.q, k, k + 1) for k in range(4))
             assert gap > -0.1  # mm
-    assert max(steps) > 1  # fast frames were split (max_step_angle)
+    assert max(steps) > 1  # fast frames were split (MAX_STEP_ANGLE)
 
 
 # ------------------------------------------------------------------ non-penetration (Sec. 5)
@@ -544,8 +545,9 @@ def test_pair_geometry_matches_brute_force_and_finite_differences(right):
     def geom(qp):
         pin.computeJointJacobians(hand.model, data, qp)
         frames = np.array([data.oMi[i].homogeneous for i in b.phal_ids])
-        return pair_geometry(dyn.pairs, frames, b.phal_length, b.phal_radius, data.J.copy(),
-                             b.phal_support)  # fmt: skip
+        return pair_geometry(
+            dyn.pairs, frames, b.phal_length, b.phal_radius, data.J.copy(), b.phal_support
+        )
 
     for _ in range(3):
         q = random_pose(right, rng)
@@ -574,7 +576,7 @@ def test_fingers_pushed_together_touch_but_do_not_pass(right, mode):
     f[10], f[14] = -1000.0, 1000.0  # index and middle abduction toward each other
     gaps = {}
     for contacts in (True, False):
-        dyn = HandDynamics(right, config=DynamicsConfig(mode=mode, contacts=contacts))
+        dyn = ExplicitDynamics(right, config=DynamicsConfig(mode=mode, contacts=contacts))
         s = DynState.at_rest(q)
         gaps[contacts] = []
         for _ in range(12):
@@ -591,7 +593,7 @@ def test_fingers_pushed_together_touch_but_do_not_pass(right, mode):
 
 def test_no_contact_when_fingers_are_apart(right):
     dyn = HandDynamics(right)
-    s = dyn.step(DynState.at_rest(mid_pose(right)))
+    s = dyn.predict(DynState.at_rest(mid_pose(right)))
     assert s.contacts == () and s.n_solves == 1
 
 
@@ -616,10 +618,10 @@ def test_set_shape_rebuilds_masses_and_placements(right):
 
 def test_state_cache_follows_edits(right):
     dyn = HandDynamics(right, config=DynamicsConfig(contacts=False))
-    s = dyn.step(DynState.at_rest(mid_pose(right)))
+    s = dyn.predict(DynState.at_rest(mid_pose(right)))
     edited = dataclasses.replace(s, q=s.q + 0.01)
-    a = dyn.step(edited)
-    b = dyn.step(DynState(edited.q.copy(), edited.qd.copy()))
+    a = dyn.predict(edited)
+    b = dyn.predict(DynState(edited.q.copy(), edited.qd.copy()))
     np.testing.assert_array_equal(a.q, b.q)
 
 
@@ -628,7 +630,9 @@ def test_bad_input_is_refused(right):
         DynamicsConfig(mode="third")
     with pytest.raises(ValueError, match="damping_time"):
         DynamicsConfig(damping_time=0.0)
-    dyn = HandDynamics(right)
+    with pytest.raises(ValueError, match="damping_time"):
+        DynamicsConfig(mode="first", damping_time=INF)  # W = D needs a damping
+    dyn = ExplicitDynamics(right)
     with pytest.raises(ValueError, match="f_q"):
         dyn.step(DynState.at_rest(mid_pose(right)), f_q=np.zeros(20))
     with pytest.raises(ValueError, match="26"):

@@ -1,10 +1,14 @@
-"""The implicit step with image springs that the tracker drives (Sec. 3.3, 5)."""
+"""The implicit step with image springs that the tracker drives (Sec. 3.3, 5).
+
+Checked against the explicit force route of the paper (tests/reference_dynamics.py).
+"""
 
 import numpy as np
 import pytest
 
 from handtrack.dynamics import DynamicsConfig, DynState, HandDynamics
 from handtrack.model import N_DOF, HandModel
+from reference_dynamics import ExplicitDynamics
 
 
 def spring(target, q_lin, k):
@@ -45,8 +49,29 @@ def test_zero_springs_are_the_free_step(model):
     s0 = start(model)
     s0 = DynState(q=s0.q, qd=np.r_[30.0, -10.0, 5.0, 0.2, 0.0, -0.1, np.full(20, 0.5)])
     out = dyn.implicit_step(s0, s0.q, np.zeros((N_DOF, N_DOF)), np.zeros(N_DOF))
-    ref = dyn.step(s0)
+    ref = dyn.predict(s0)
+    assert ref.n_steps == 1
     np.testing.assert_allclose(out.q, ref.q, atol=1e-9)
+
+
+@pytest.mark.parametrize("mode", ["second", "first"])
+def test_a_force_without_stiffness_is_the_explicit_step(model, mode):
+    """H = 0: the implicit step is the explicit one under the constant force f_q = g,
+    the joint-limit procedure of Sec. 5 included."""
+    rng = np.random.default_rng(0)
+    cfg = DynamicsConfig(mode=mode, force_gain=0.5)
+    q = start(model).q
+    q[6 + 6] = model.dof_limits[6, 1] - 0.01  # index PIP flexion, just below its limit
+    qd = rng.normal(0, 0.3, N_DOF) if mode == "second" else np.zeros(N_DOF)
+    s0 = DynState(q=q, qd=qd)
+    f = np.r_[rng.normal(0, 50, 6), rng.normal(0, 300, 20)]
+    f[6 + 6] = 5000.0  # pushes it onto the limit within the frame
+    out = HandDynamics(model, config=cfg).implicit_step(s0, q, np.zeros((N_DOF, N_DOF)), f)
+    ref = ExplicitDynamics(model, config=cfg, max_step_angle=np.inf).step(s0, f_q=f)
+    assert out.locked[6] and out.q[6 + 6] == model.dof_limits[6, 1]
+    np.testing.assert_array_equal(out.locked, ref.locked)
+    np.testing.assert_allclose(out.q, ref.q, atol=1e-9)
+    np.testing.assert_allclose(out.qd, ref.qd, atol=1e-9 * (1 + np.abs(ref.qd).max()))
 
 
 def test_a_target_past_a_limit_stops_at_the_limit(model):

@@ -2,12 +2,13 @@
 
 The hand is a tree of rigid bodies (Sec. 2) on a free-floating palm: a box palm and
 15 solid elliptic-cylinder phalanges of tissue density ``HandModel.density``
-(1.1 g/cm^3, Dempster 1955; the whole hand weighs 0.41 kg), the five dummy links
-massless. Its dynamics are computed by pinocchio in Featherstone's spatial algebra:
-``(M + h D)^-1`` by ``computeMinverse`` (the articulated-body recursion, O(n) per
-column) and ``b(q, v)`` by RNEA, on a tree built from the model and the current shape
-(:func:`rigid.build_pin_hand`, rebuilt by :meth:`HandDynamics.set_shape`, Sec. 6).
-Units: mm, kg, s (forces mN, torques mN mm). Gravity is off by default.
+(Dempster 1955), the five dummy links massless. Its dynamics are computed by
+pinocchio in Featherstone's spatial algebra: ``(M + h D)^-1`` by ``computeMinverse``
+(the articulated-body recursion, O(n) per column) and ``b(q, v)`` by RNEA, on a tree
+built from the model and the current shape (:func:`rigid.build_pin_hand`, rebuilt by
+:meth:`HandDynamics.set_shape`, Sec. 6).
+Units: mm, kg, s (forces mN, torques mN mm). No gravity: the paper moves the hand by
+image forces only.
 
 Two modes (:class:`DynamicsConfig`):
 
@@ -16,8 +17,11 @@ Two modes (:class:`DynamicsConfig`):
   ``q+ = q (+) h v+`` (pinocchio's Lie-group integrate; exact SE(3) exponential for the
   palm). The velocity carries the model into the next frame (:meth:`HandDynamics.predict`).
 * ``"first"``: Eq. (10), ``W q_dot = f_q``, ``q+ = q (+) h q_dot``: no inertia, the pose
-  moves with the generalized force (``W`` diagonal damping, the mass matrix, or the
-  identity on our coordinates: the paper's literal ``q_dot = f_q``).
+  moves with the generalized force (``W = D``, the diagonal damping).
+
+The image forces of a frame enter as springs (:meth:`HandDynamics.implicit_step`): the
+cue rows linearised at a pose give a generalized force ``g - H (q - q_lin)`` (Sec. 3.3)
+that the step integrates implicitly, so that stiff image forces stay stable.
 
 Joint limits follow Sec. 5 steps 1-6 in each integration step (step 1 is implicit: a
 joint is marked only if it keeps at, or would pass, its limit): solve with all joints
@@ -27,28 +31,26 @@ would pass) its limit; fix the marked joints, which merges the two links each jo
 system, equal to the reduced model's dynamics; tested against pinocchio's
 ``buildReducedModel``); solve again; repeat until no joint is marked. Then a fixed
 joint whose constraint impulse would have to pull it onto its limit is released and
-the procedure resumes (``release``). Joint angles never leave their limits.
+the procedure resumes. Joint angles never leave their limits.
 
 Neighbouring fingers' capsules do not interpenetrate (:mod:`.contacts`): every solve
 of step 2 includes the contact problem (predicted gaps ``>= 0``, impulses ``>= 0``,
 complementary), solved by projected Gauss-Seidel and an exact solve on its active
-set. The gaps are linearised over a step, so a frame whose motion would turn a joint
-by more than ``max_step_angle`` is split into more integration steps.
+set. The gaps are linearised over a step, so a prediction whose motion would turn a
+joint by more than :data:`.solver.MAX_STEP_ANGLE` is split into more integration steps.
 
 The inner loops (capsule geometry, the limit passes, the contact problem) are
 compiled by numba when it is installed (:mod:`._kernels`); without it they run as
-Python, about 25 times slower.
+plain Python, with the same results, much slower.
 
 API::
 
     dyn = HandDynamics(model, shape=None, config=DynamicsConfig(mode="second"))
     s = DynState.at_rest(q)                    # q (26,)
     s = dyn.predict(s)                         # next frame before any cue is read
-    s = dyn.step(s, f_q=f_q)                   # f_q (26,) = (J_p J)^T f_2d, Sec. 3.3
-    s = dyn.step(s, wrench=LinkWrench(F, tau, origin))   # per-segment F, tau (21, 3)
+    s = dyn.implicit_step(s, q_lin, H, g)      # the frame under the cue springs, Sec. 3.3
     s.q, s.qd, s.locked, s.contacts            # (26,), (26,), (20,) bool, tuple
     dyn.set_shape(shape)                       # (16, 3), Sec. 6
-    dyn.generalized_force(q, wrench)           # the f_q (26,) of per-segment wrenches
     dyn.mass_matrix(q)                         # M (26, 26) on our coordinates
 
 Coordinates: ``s.q`` and ``s.qd`` are ours (rotation vector, world = camera frame);
@@ -68,21 +70,14 @@ from .rigid import (
     velocity_map,
     velocity_to_pin,
 )
-from .solver import (
-    Contact,
-    DynamicsConfig,
-    DynState,
-    HandDynamics,
-    LinkWrench,
-    solve_constrained,
-)
+from .solver import HandDynamics
+from .state import Contact, DynamicsConfig, DynState
 
 __all__ = [
     "Contact",
     "DynState",
     "DynamicsConfig",
     "HandDynamics",
-    "LinkWrench",
     "PinHand",
     "build_pin_hand",
     "capsule_radii",
@@ -93,7 +88,6 @@ __all__ = [
     "part_inertia",
     "pose_from_pin",
     "pose_to_pin",
-    "solve_constrained",
     "velocity_from_pin",
     "velocity_map",
     "velocity_to_pin",

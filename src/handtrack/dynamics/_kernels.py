@@ -1,10 +1,10 @@
 """Compiled inner loops of a dynamics step: finger-pair geometry and Sec. 5's procedure.
 
-A step is a handful of O(n) pinocchio calls (~10 us) and this glue; written as
-array code it costs tens of numpy calls of ~1.5 us each per solve, so the glue is
-written here as plain loops compiled by numba when it is installed (``cache=True``:
-compiled once per machine, ~6 s). Without numba the same functions run as Python,
-correct but about 25 times slower (~2 ms per step).
+A step is a handful of O(n) pinocchio calls and this glue. As array code the glue would
+be tens of small numpy calls per solve, each costing more than its arithmetic, so it is
+written here as plain scalar loops that numba compiles when it is installed
+(``cache=True``: compiled once per machine). Without numba the same functions run as
+Python: the same results, much slower.
 """
 
 from __future__ import annotations
@@ -13,19 +13,7 @@ import math
 
 import numpy as np
 
-try:  # numba is optional: the kernels are plain Python that numba can compile
-    from numba import njit
-
-    HAVE_NUMBA = True
-except ImportError:  # pragma: no cover - exercised only where numba is missing
-    HAVE_NUMBA = False
-
-    def njit(*args, **kwargs):
-        """Stand-in for :func:`numba.njit`: return the function unchanged."""
-        if args and callable(args[0]):
-            return args[0]
-        return lambda f: f
-
+from .._numba import HAVE_NUMBA, njit
 
 __all__ = ["HAVE_NUMBA", "contact_limit_procedure", "limit_procedure", "pair_geometry"]
 
@@ -310,7 +298,7 @@ def _contacts(gap, rows, Ainv, K, Lc, v0, h, contact_tol, max_sweeps, lam, cand,
 def limit_procedure(
     qj, v_free, Ainv, h, lo, hi, gap, rows, limit_tol, contact_tol,
     use_limits, release, max_solves,
-):  # fmt: skip
+):
     """Sec. 5 steps 2-5 for one integration step, with finger contacts.
 
     Constraints: a fixed joint ``j`` has ``v_j = (limit_j - q_j) / h`` (it lands on its
@@ -451,7 +439,7 @@ def limit_procedure(
 def contact_limit_procedure(
     frames, length, radius, J, support, ia, ib,
     qj, v_free, Ainv, h, lo, hi, limit_tol, contact_tol, use_limits, release, max_solves,
-):  # fmt: skip
+):
     """:func:`pair_geometry` then :func:`limit_procedure` in one call (one dispatch).
 
     Returns the outputs of :func:`limit_procedure` followed by ``gap, normal, ca, cb``
@@ -461,7 +449,7 @@ def contact_limit_procedure(
     v, locked, active, lam_j, lam_c, passes, n_passes, n_solves = limit_procedure(
         qj, v_free, Ainv, h, lo, hi, gap, rows, limit_tol, contact_tol,
         use_limits, release, max_solves,
-    )  # fmt: skip
+    )
     return (
         v, locked, active, lam_j, lam_c, passes, n_passes, n_solves, gap, normal, ca, cb
-    )  # fmt: skip
+    )
