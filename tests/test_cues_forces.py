@@ -1,4 +1,8 @@
-"""Generalized forces, segment wrenches and the qdot solve of the cues (Sec. 3.3, 5)."""
+"""Rows of the image forces, and the explicit route they are checked with (Sec. 3.3, 5).
+
+The generalized forces, segment wrenches and the qdot solve are the tests' reference
+(tests/reference_dynamics.py); the rows and projected Jacobians are what the tracker uses.
+"""
 
 import numpy as np
 import pytest
@@ -10,15 +14,14 @@ from handtrack.cues import (
     EdgeForces,
     FlowForces,
     Rows,
-    generalized_forces,
+    cue_rows,
+    huber_weights,
     projected_jacobian,
     projected_rows,
-    rows_force,
-    segment_wrenches,
-    solve_qdot,
 )
 from handtrack.kinematics import forward_kinematics, points_world, rotvec_to_matrix
 from handtrack.model import N_DOF, HandModel
+from reference_dynamics import generalized_forces, rows_force, segment_wrenches, solve_qdot
 
 
 def _pose(model, rng):
@@ -226,3 +229,39 @@ def test_projected_jacobian_is_J_p_times_the_point_jacobian():
         v = rng.normal(size=(300, 2))
         rows = projected_rows(model, frames, camera, links, u, v)
         np.testing.assert_allclose(rows, np.einsum("ni,nij->nj", v, ref), rtol=1e-10, atol=1e-10)
+
+
+def test_cue_rows_carry_the_generalized_force_and_the_cue_weights():
+    """Normal equations of the rows: right side A^T W b = f_q of Sec. 3.3 (edge forces
+    along their normal), weights = cue weight x per-point weight."""
+    rng = np.random.default_rng(8)
+    model, camera = HandModel.default(), _camera()
+    frames = forward_kinematics(model, _pose(model, rng))
+    links, u = _points(model, rng, 40)
+    nrm = rng.normal(size=(40, 2))
+    nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+    fe = EdgeForces(link=links, local=u, uv=camera.project(points_world(frames, links, u)),
+                    f2d=rng.normal(0, 2, (40, 1)) * nrm, weight=rng.uniform(0.5, 1, 40),
+                    normal=nrm, cos=np.ones(40))
+    ff = _forces(FlowForces, model, frames, camera, rng, n=30)
+    shade = Rows(A=rng.normal(size=(5, N_DOF)), b=rng.normal(size=5), weight=np.ones(5))
+    cfg = CueConfig(w_edge=2.0, w_flow=0.5)
+    blocks = cue_rows(model, frames, camera, [fe, ff], shade, cfg)
+    assert {k: len(b) for k, (_, b, _) in blocks.items()} == {"edge": 40, "flow": 60,
+                                                              "shading": 5}
+    np.testing.assert_allclose(blocks["edge"][2], 2.0 * fe.weight)
+    np.testing.assert_allclose(blocks["flow"][2], 0.5 * np.repeat(ff.weight, 2))
+    assert blocks["shading"][0] is shade.A
+    for fs in (fe, ff):
+        A, b, w = blocks[fs.cue]
+        ref = generalized_forces(model, frames, camera, fs, config=cfg)
+        np.testing.assert_allclose(A.T @ (w * b), ref, rtol=1e-9, atol=1e-9)
+
+
+def test_huber_weights_keep_inliers_and_count_outliers_linearly():
+    w = np.array([4.0, 4.0, 1.0, 1.0])  # sigmas 0.5, 0.5, 1, 1
+    r = np.array([0.5, -3.0, 1.0, 6.0])  # 1, 6, 1 and 6 sigmas
+    f = huber_weights(r, w, 2.0)
+    np.testing.assert_allclose(f, [1.0, 2.0 / 6.0, 1.0, 2.0 / 6.0])
+    # the reweighted cost grows linearly beyond k: f z^2 = k |z|
+    np.testing.assert_allclose(f[[1, 3]] * 36.0, 2.0 * 6.0)

@@ -1,4 +1,4 @@
-"""One cue iteration: edges, flow and the rows of Eq. (9), reduced to generalized forces.
+"""One cue iteration: the edge and flow forces and the rows of Eq. (9).
 
 This is the unit the tracker calls once per frame pair (and the benchmark times):
 from frame ``k`` (which the model's current pose fits) to frame ``k + 1``.
@@ -12,7 +12,7 @@ import numpy as np
 
 from ..camera import Camera
 from ..kinematics import LinkFrames
-from ..model import N_DOF, HandModel
+from ..model import HandModel
 from ._image import as_u8, bbox, smoothed, stopwatch
 from .config import CueConfig, CueStage
 from .edges import (
@@ -26,14 +26,7 @@ from .edges import (
     occluding_mask,
 )
 from .flow import flow_forces, interior_mask, interior_points
-from .forces import (
-    EdgeForces,
-    FlowForces,
-    SegmentWrenches,
-    rows_force,
-    segment_wrenches,
-    wrench_generalized_forces,
-)
+from .forces import EdgeForces, FlowForces
 from .shading import ShadingRows, shading_rows
 
 __all__ = ["CueResult", "cue_iteration", "hand_roi"]
@@ -51,12 +44,6 @@ class CueResult:
         Eq. (2).
     rows : ShadingRows or None
         Eq. (9) (or Eq. 7 without the shading term); None if not requested.
-    f_q : ndarray, shape (26,)
-        Total generalized force: edge and flow forces (Sec. 3.3) plus ``A^T W b`` of
-        the rows (zero with ``with_forces=False``).
-    wrenches : SegmentWrenches or None
-        Per-link force and torque of the edge and flow forces (Sec. 3.3); None with
-        ``with_forces=False``.
     stage : CueStage
         Wall time of each stage, ms.
     """
@@ -64,8 +51,6 @@ class CueResult:
     edge: EdgeForces
     flow: FlowForces
     rows: ShadingRows | None
-    f_q: np.ndarray
-    wrenches: SegmentWrenches
     stage: CueStage
 
 
@@ -121,10 +106,10 @@ def cue_iteration(
     use_shading: bool = True,
     with_rows: bool = True,
     with_edges: bool = True,
-    with_forces: bool = True,
+    with_forces: bool = False,
     flow_guess: np.ndarray | None = None,
 ) -> CueResult:
-    """Run the edge, flow and shading cues once and reduce them to forces.
+    """Run the edge, flow and shading cues once.
 
     All image work happens in :func:`hand_roi` (the frames are cropped once); the
     returned pixel positions are in the full frame.
@@ -157,12 +142,16 @@ def cue_iteration(
         (a jump beyond the flow pyramid's reach): the flow starts there and the region
         read in frame ``k + 1`` covers it.
     with_forces : bool
-        Sum the forces into ``f_q`` and ``wrenches`` (the tracker solves with the rows).
+        False only. The forces are not summed into a generalized force here: the
+        tracker turns them into rows (:func:`~handtrack.cues.forces.cue_rows`). Kept
+        while callers still pass ``with_forces=False``.
 
     Returns
     -------
     CueResult
     """
+    if with_forces:
+        raise ValueError("with_forces=True is gone: build rows with cues.forces.cue_rows")
     config = config or CueConfig()
     st = CueStage()
     with stopwatch(st, "canny"):
@@ -223,11 +212,4 @@ def cue_iteration(
             rows = shading_rows(g0, g1, sp, model, frames, camera, light, albedo, config,
                                 use_shading=use_shading, presmoothed=True)
             rows.uv[:] += off
-    wr, f_q = None, np.zeros(N_DOF)
-    if with_forces:
-        with stopwatch(st, "forces"):
-            wr = segment_wrenches(model, frames, camera, fe, ff, config=config)
-            f_q = wrench_generalized_forces(model, frames, camera, wr)  # (J_p J)^T f_2d, Sec. 3.3
-            if rows is not None:
-                f_q = f_q + rows_force(rows)
-    return CueResult(edge=fe, flow=ff, rows=rows, f_q=f_q, wrenches=wr, stage=st)
+    return CueResult(edge=fe, flow=ff, rows=rows, stage=st)
