@@ -4,10 +4,11 @@
     python benchmarks/bench_cues.py --weights [--pairs 8]
 
 Prints the median wall time of each stage of :func:`handtrack.cues.iteration.cue_iteration`
-(Canny, edge search, flow point selection, LK flow, Eq. (9) rows, force transform to
-``f_q``) over ``--runs`` runs on rendered frames of the tracking model. The rendering of
-the model and its contours is not included (the renderer's own benchmark measures it);
-the solve of ``qdot`` is timed on its own line, outside the total.
+(Canny, edge search, flow point selection, LK flow, Eq. (9) rows) over ``--runs`` runs on
+rendered frames of the tracking model. The rendering of the model and its contours is not
+included (the renderer's own benchmark measures it); turning the forces into the rows the
+tracker solves with (:func:`handtrack.cues.forces.cue_rows`) is timed on its own line,
+outside the total.
 
 ``--weights`` instead measures each cue's residual at the true velocity on rendered frame
 pairs of random motion (both lights): the robust sigma (1.4826 MAD) and the inverse-variance
@@ -26,7 +27,7 @@ import time  # noqa: E402
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
-from handtrack.cues import CueConfig, CueStage, solve_qdot  # noqa: E402
+from handtrack.cues import CueConfig, CueStage, cue_rows  # noqa: E402
 from handtrack.cues._scene import LIGHTS, SCENE_CAMERA, base_pose, textured_frame  # noqa: E402
 from handtrack.cues.iteration import cue_iteration  # noqa: E402
 from handtrack.kinematics import forward_kinematics  # noqa: E402
@@ -75,11 +76,11 @@ def main():
         d["wall"] = wall
         stages.append(d)
     stages = stages[3:]  # warm-up
-    solve = []
+    to_rows = []
     for _ in range(args.runs):
         t0 = time.perf_counter()
-        solve_qdot(model, frames, camera, [res.edge, res.flow], res.rows, config=cfg)
-        solve.append((time.perf_counter() - t0) * 1e3)
+        cue_rows(model, frames, camera, [res.edge, res.flow], res.rows, cfg)
+        to_rows.append((time.perf_counter() - t0) * 1e3)
     print(f"cue iteration, {camera.width}x{camera.height}, one core (cv2 threads "
           f"{cv2.getNumThreads()}, OMP {os.environ['OMP_NUM_THREADS']}), light {args.light}, "
           f"median of {args.runs}")
@@ -89,7 +90,7 @@ def main():
     for name in [*CueStage().as_dict().keys(), "wall"]:
         v = np.array([s[name] for s in stages])
         print(f"  {name:<14}{np.median(v):>10.3f}{np.percentile(v, 90):>9.3f}")
-    print(f"  {'(solve_qdot)':<14}{np.median(solve):>10.3f}{np.percentile(solve, 90):>9.3f}")
+    print(f"  {'(cue_rows)':<14}{np.median(to_rows):>10.3f}{np.percentile(to_rows, 90):>9.3f}")
 
 
 def measure_weights(pairs: int) -> None:

@@ -1,8 +1,10 @@
 """Benchmark one dynamics step of the full hand (Sec. 5), on one core.
 
 Run: ``python benchmarks/bench_dynamics.py [--repeat N]``. Prints the median time of
-one integration step (``substeps=1``) with the joint-limit procedure, in a few
-situations, and a breakdown of where the time of the plain step goes.
+the two calls the tracker makes per frame, :meth:`HandDynamics.implicit_step` (the cue
+rows as springs: here a generalized force ``g`` and a stiffness ``H``) and
+:meth:`HandDynamics.predict`, with the joint-limit procedure, in a few situations, and a
+breakdown of where the time of a step goes.
 """
 
 import os
@@ -20,6 +22,10 @@ from handtrack.dynamics import DynamicsConfig, DynState, HandDynamics  # noqa: E
 from handtrack.dynamics._kernels import limit_procedure  # noqa: E402
 from handtrack.model import HandModel  # noqa: E402
 
+#: Spring stiffness of the benchmark's cue rows (per unit of each DOF, our coordinates):
+#: soft enough that the force ``g`` moves the hand over the frame.
+STIFFNESS = 1e3
+
 
 def median_us(fn, repeat: int) -> float:
     for _ in range(min(200, repeat)):  # warm up
@@ -33,7 +39,7 @@ def median_us(fn, repeat: int) -> float:
 
 
 def scenarios(model: HandModel):
-    """(name, config, state, f_q) of the benchmarked situations."""
+    """(name, config, state, g) of the benchmarked situations."""
     rng = np.random.default_rng(0)
     lo, hi = model.dof_limits.T
     q_mid = model.rest_pose()
@@ -59,16 +65,15 @@ def scenarios(model: HandModel):
     f_touch = np.zeros(26)
     f_touch[[10, 14]] = [-1000.0, 1000.0]
 
-    one = dict(substeps=1, max_step_angle=float("inf"))  # one integration step per call
-    cfg = DynamicsConfig(**one)
+    cfg = DynamicsConfig()
     rest = DynState.at_rest(model.rest_pose())
     return [
-        ("free, no contact check", DynamicsConfig(contacts=False, **one), mid, f_small),
+        ("free, no contact check", DynamicsConfig(contacts=False), mid, f_small),
         ("free, limits + contact check", cfg, mid, f_small),
         ("6 joints pushed onto limits", cfg, lim, f_lim),
         ("rest pose (4 PIPs at limit)", cfg, rest, f_small),
         ("fingers in contact", cfg, q_touch, f_touch),
-        ("first-order mode, 6 at limits", DynamicsConfig(mode="first", **one), lim, f_lim),
+        ("first-order mode, 6 at limits", DynamicsConfig(mode="first"), lim, f_lim),
     ]
 
 
@@ -79,26 +84,30 @@ def main() -> None:
     model = HandModel.default()
     compiled = hasattr(limit_procedure, "py_func")  # False: numba missing or disabled
     print(f"pinocchio {pin.__version__}, numpy {np.__version__}, compiled kernels: {compiled}")
-    print("one integration step (h = dt = 1/30 s) of the full hand, median over --repeat calls;")
-    print("'chained': the state returned by the previous step (the tracking loop),")
-    print("'fresh': a new DynState (its pose converted to pinocchio's first)\n")
+    print("one frame (dt = 1/30 s) of the full hand, median over --repeat calls, in us;")
+    print("implicit_step from the state returned by the previous step (the tracking loop;")
+    print("'fresh': a new DynState, its pose converted to pinocchio's first), predict chained;")
+    print(f"the springs: stiffness H = {STIFFNESS:g} I on every DOF, force g\n")
     head = f"{'situation':34s} {'solves':>6s} {'fixed':>5s} {'contacts':>8s}"
-    print(f"{head} {'chained us':>10s} {'fresh us':>9s}")
-    for name, cfg, state, f_q in scenarios(model):
+    print(f"{head} {'implicit':>9s} {'fresh':>7s} {'predict':>8s}")
+    H = STIFFNESS * np.eye(26)
+    for name, cfg, state, g in scenarios(model):
         dyn = HandDynamics(model, config=cfg)
         if not isinstance(state, DynState):  # settle into contact first
             s = DynState(state, np.zeros(26))
             for _ in range(8):
-                s = dyn.step(s, f_q=f_q)
+                s = dyn.implicit_step(s, s.q, H, g)
             state = s
-        chained = dyn.step(state, f_q=f_q)  # carries the converted pinocchio state
+        chained = dyn.implicit_step(state, state.q, H, g)  # carries the pinocchio state
         fresh = DynState(state.q.copy(), state.qd.copy())
-        us_chain = median_us(lambda: dyn.step(chained, f_q=f_q), args.repeat)  # noqa: B023
-        us_fresh = median_us(lambda: dyn.step(fresh, f_q=f_q), args.repeat)  # noqa: B023
-        out = dyn.step(chained, f_q=f_q)
+        q = chained.q
+        us_chain = median_us(lambda: dyn.implicit_step(chained, q, H, g), args.repeat)  # noqa: B023
+        us_fresh = median_us(lambda: dyn.implicit_step(fresh, q, H, g), args.repeat)  # noqa: B023
+        us_pred = median_us(lambda: dyn.predict(chained), args.repeat)  # noqa: B023
+        out = dyn.implicit_step(chained, q, H, g)
         print(
             f"{name:34s} {out.n_solves:6d} {int(out.locked.sum()):5d} "
-            f"{len(out.contacts):8d} {us_chain:10.1f} {us_fresh:9.1f}"
+            f"{len(out.contacts):8d} {us_chain:9.1f} {us_fresh:7.1f} {us_pred:8.1f}"
         )
 
     # where the time of a step goes: the pinocchio calls alone
