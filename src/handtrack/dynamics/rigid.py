@@ -229,7 +229,7 @@ def left_jacobian_fast(r) -> np.ndarray:
     """Left Jacobian of SO(3) with scalar arithmetic (the hot path of a step).
 
     The same matrix as :func:`handtrack.kinematics.left_jacobian_so3` (tested to
-    agree), computed about ten times faster for a single vector.
+    agree), without numpy's per-call overhead on a single vector.
     """
     x, y, z = (float(c) for c in r)
     t2 = x * x + y * y + z * z
