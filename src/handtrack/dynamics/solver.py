@@ -50,6 +50,7 @@ CONTACT_TOL = 1e-6
 #: Cap on the solves (Sec. 5 step 2) of one integration step.
 MAX_SOLVES = 200
 
+
 @dataclass
 class _Built:
     """One shape's pinocchio models and the per-shape constants of a step."""
