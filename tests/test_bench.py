@@ -146,15 +146,37 @@ def test_a_failed_run_is_reported_and_counted_as_lost(tmp_path, monkeypatch):
     assert row["failed"] == 1 and row["lost_frames"] == row["frames"] == 5
 
 
-@pytest.fixture
-def restore_thread_env(monkeypatch):
-    """The command sets the thread variables for its process: put them back after."""
-    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
-                "NUMEXPR_NUM_THREADS"):  # fmt: skip
-        monkeypatch.setenv(var, "1")
+def _thread_state():
+    """What :func:`single_thread` changes: the thread variables and every pool's size."""
+    import os
+
+    import cv2
+    import numba
+
+    from handtrack.bench.machine import _THREAD_VARS, _openblas_threads
+
+    return ({v: os.environ.get(v) for v in _THREAD_VARS},
+            [(name, int(get())) for name, _, get in _openblas_threads()],
+            cv2.getNumThreads(), numba.get_num_threads())
 
 
-def test_bench_command_writes_json_and_markdown(tmp_path, capsys, restore_thread_env):
+def test_single_thread_holds_only_inside_its_block():
+    """OpenBLAS sums in another order on another thread count: a benchmark run must not
+    leave the process single-threaded, or later tracking differs from a fresh process's."""
+    import cv2
+
+    from handtrack.bench.machine import single_thread
+
+    before = _thread_state()
+    with single_thread() as done:
+        assert cv2.getNumThreads() == 1 and done["opencv"] == 1
+        env, blas, _, _ = _thread_state()
+        assert set(env.values()) == {"1"} and all(n == 1 for _, n in blas)
+    assert _thread_state() == before
+
+
+def test_bench_command_writes_json_and_markdown(tmp_path, capsys):
+    before = _thread_state()
     out = tmp_path / "bench"
     argv = ["bench", "--quick", "--out", str(out), "--no-real", "--no-scaling", "--no-plots",
             "--scenarios", "rotate-flex", "--frames", "6", "--size", "160x120"]  # fmt: skip
@@ -176,6 +198,7 @@ def test_bench_command_writes_json_and_markdown(tmp_path, capsys, restore_thread
         assert heading in md
     assert "MPJPE cam mm (mean / median)" in md and "forces+dynamics (ms)" in md
     assert "MPJPE cam mm" in capsys.readouterr().out  # the headline table is printed
+    assert _thread_state() == before  # the process's thread pools are as they were
 
 
 def test_bad_options_are_one_line_errors(tmp_path, capsys):

@@ -186,9 +186,13 @@ def _specs(args: argparse.Namespace, plan: dict) -> list:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run the benchmark and write its report."""
+    """Run the benchmark on one thread and write its report."""
+    with single_thread() as threads:
+        return _run(args, threads)
+
+
+def _run(args: argparse.Namespace, threads: dict) -> int:
     t_start = time.perf_counter()
-    threads = single_thread()
     plan = QUICK if args.quick else FULL
     specs = _specs(args, plan)
     if not (math.isfinite(args.smooth) and 0.0 <= args.smooth <= MAX_SMOOTH):

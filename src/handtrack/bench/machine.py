@@ -1,11 +1,12 @@
 """The conditions of a benchmark run: one thread, the machine, the code, memory.
 
-Speed is measured on one core: :func:`single_thread` limits every thread pool the
-tracker can reach (OpenBLAS through NumPy/SciPy, OpenCV, numba) to one thread, and sets
-``OMP_NUM_THREADS`` / ``OPENBLAS_NUM_THREADS`` / ``MKL_NUM_THREADS`` for any library
-loaded later. NumPy's OpenBLAS is already loaded by the time a sub-command runs (and reads
-its environment only when it loads), so its thread count is set through its own
-``*openblas_set_num_threads*`` entry point (what threadpoolctl does).
+Speed is measured on one core: :func:`single_thread` limits, for the duration of a
+``with`` block, every thread pool the tracker can reach (OpenBLAS through NumPy/SciPy,
+OpenCV, numba) to one thread, and sets ``OMP_NUM_THREADS`` / ``OPENBLAS_NUM_THREADS`` /
+``MKL_NUM_THREADS`` for any library loaded meanwhile. NumPy's OpenBLAS is already
+loaded by the time a sub-command runs (and reads its environment only when it loads), so
+its thread count is set through its own ``*openblas_set_num_threads*`` entry point (what
+threadpoolctl does).
 """
 
 from __future__ import annotations
@@ -16,6 +17,8 @@ import platform
 import resource
 import subprocess
 import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 __all__ = ["code_version", "machine_info", "rss_mb", "single_thread"]
@@ -32,20 +35,9 @@ def _loaded_libraries(word: str) -> list[str]:
     return sorted(libs)
 
 
-def single_thread() -> dict:
-    """Limit the tracker's thread pools to one thread; return what was done.
-
-    Returns
-    -------
-    dict
-        ``{"env": {...}, "openblas": [library: threads before -> after], "opencv": n,
-        "numba": n}``, recorded in the benchmark's JSON.
-    """
-    done: dict = {"env": {}}
-    for var in _THREAD_VARS:
-        os.environ[var] = "1"
-        done["env"][var] = "1"
-    blas = []
+def _openblas_threads() -> list[tuple[str, object, object]]:
+    """``(library name, setter, getter)`` of every OpenBLAS loaded in this process."""
+    found = []
     for path in _loaded_libraries("openblas"):
         try:
             lib = ctypes.CDLL(path)
@@ -55,28 +47,67 @@ def single_thread() -> dict:
             for suffix in ("64_", ""):
                 setter = getattr(lib, f"{prefix}_set_num_threads{suffix}", None)
                 getter = getattr(lib, f"{prefix}_get_num_threads{suffix}", None)
-                if setter is None or getter is None:
-                    continue
-                before = int(getter())
-                setter(ctypes.c_int(1))
-                blas.append(f"{Path(path).name}: {before} -> {int(getter())}")
-                break
+                if setter is not None and getter is not None:
+                    found.append((Path(path).name, setter, getter))
+                    break
             else:
                 continue
             break
-    done["openblas"] = blas
+    return found
+
+
+@contextmanager
+def single_thread() -> Iterator[dict]:
+    """Limit the tracker's thread pools to one thread while the block runs.
+
+    Every setting is put back on exit: OpenBLAS sums in a different order on another
+    thread count, so a process that ran a benchmark would otherwise track (in the last
+    digits, and on a chaotic clip in frames lost) unlike a fresh one.
+
+    Yields
+    ------
+    dict
+        ``{"env": {...}, "openblas": [library: threads before -> after], "opencv": n,
+        "numba": n}``, recorded in the benchmark's JSON.
+    """
     import cv2
 
-    cv2.setNumThreads(1)
-    done["opencv"] = int(cv2.getNumThreads())
+    env = {var: os.environ.get(var) for var in _THREAD_VARS}
+    done: dict = {"env": {}}
+    undo: list = []
     try:
-        import numba
+        for var in _THREAD_VARS:
+            os.environ[var] = "1"
+            done["env"][var] = "1"
+        blas = []
+        for name, setter, getter in _openblas_threads():
+            before = int(getter())
+            setter(ctypes.c_int(1))
+            undo.append(lambda setter=setter, before=before: setter(ctypes.c_int(before)))
+            blas.append(f"{name}: {before} -> {int(getter())}")
+        done["openblas"] = blas
+        cv_before = cv2.getNumThreads()
+        undo.append(lambda: cv2.setNumThreads(cv_before))
+        cv2.setNumThreads(1)
+        done["opencv"] = int(cv2.getNumThreads())
+        try:
+            import numba
 
-        numba.set_num_threads(1)
-        done["numba"] = int(numba.get_num_threads())
-    except (ImportError, ValueError):  # pragma: no cover - numba is a dependency
-        done["numba"] = None
-    return done
+            nb_before = numba.get_num_threads()
+            undo.append(lambda: numba.set_num_threads(nb_before))
+            numba.set_num_threads(1)
+            done["numba"] = int(numba.get_num_threads())
+        except (ImportError, ValueError):  # pragma: no cover - numba is a dependency
+            done["numba"] = None
+        yield done
+    finally:
+        for step in reversed(undo):
+            step()
+        for var, value in env.items():
+            if value is None:
+                os.environ.pop(var, None)
+            else:
+                os.environ[var] = value
 
 
 def rss_mb() -> tuple[float, float]:
