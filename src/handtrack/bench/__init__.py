@@ -1,7 +1,8 @@
 """The benchmark suite behind ``handtrack bench``: accuracy and speed side by side.
 
-* :mod:`~handtrack.bench.suite`: the synthetic scenario matrix against ground truth
-  (cue sets, shape refinement, dynamics order), per-stage timing.
+* :mod:`~handtrack.bench.specs`: the runs of the synthetic suite (sequences x cue sets,
+  shape refinement, dynamics order) and the matrices that list them.
+* :mod:`~handtrack.bench.suite`: running them against ground truth, per-stage timing.
 * :mod:`~handtrack.bench.scaling`: cost per frame against image size and sequence length.
 * :mod:`~handtrack.bench.real`: the TI1K real videos, fingertips against their labels.
 * :mod:`~handtrack.bench.plots`, :mod:`~handtrack.bench.report`: figures, Markdown, JSON.
@@ -13,19 +14,8 @@ The results of a full run and how to read them are in ``docs/benchmarks.md``.
 
 from .real import LOST_PX, RealClipResult, real_overall, run_clip, run_real
 from .scaling import LoopedFrames, length_scaling, pingpong_index, resolution_scaling
-from .suite import (
-    CUE_SETS,
-    STAGES,
-    RunResult,
-    RunSpec,
-    SequenceCache,
-    full_matrix,
-    quick_matrix,
-    run_one,
-    run_suite,
-    short_matrix,
-    summarise,
-)
+from .specs import CUE_SETS, RunSpec, full_matrix, quick_matrix, short_matrix
+from .suite import STAGES, RunResult, SequenceCache, run_one, run_suite, summarise
 
 __all__ = [
     "CUE_SETS",

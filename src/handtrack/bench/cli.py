@@ -38,16 +38,8 @@ from .report import (
     write_report,
 )
 from .scaling import length_scaling, resolution_scaling
-from .suite import (
-    CUE_SETS,
-    SequenceCache,
-    describe_error,
-    full_matrix,
-    quick_matrix,
-    run_suite,
-    short_matrix,
-    summarise,
-)
+from .specs import CUE_SETS, full_matrix, quick_matrix, short_matrix
+from .suite import SequenceCache, describe_error, run_suite, summarise
 
 __all__ = ["FULL", "QUICK", "configure", "run"]
 

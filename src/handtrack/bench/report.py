@@ -16,7 +16,8 @@ import numpy as np
 from ..io import write_json
 from ..metrics import LOST_MM
 from .real import LOST_PX
-from .suite import CUE_SETS, STAGES, RunResult, RunSpec, summarise
+from .specs import CUE_SETS, RunSpec
+from .suite import STAGES, RunResult, summarise
 
 __all__ = [
     "STAGE_NOTE",

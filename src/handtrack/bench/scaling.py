@@ -23,7 +23,8 @@ from ..io import FrameSource, open_frames
 from ..pipeline import track_sequence
 from ..tracker import TrackerConfig
 from .machine import rss_mb
-from .suite import RunSpec, SequenceCache, run_one
+from .specs import RunSpec
+from .suite import SequenceCache, run_one
 
 __all__ = ["LoopedFrames", "length_scaling", "pingpong_index", "resolution_scaling"]
 

@@ -1,13 +1,11 @@
-"""The synthetic scenario suite: a matrix of tracking runs against ground truth.
+"""The synthetic scenario suite: tracking runs against ground truth, timed by stage.
 
-Each run is one synthetic sequence (scenario, light, seed, frame count, image size; a
-:class:`~handtrack.synth.SynthConfig`) tracked with one tracker setting (cue set, shape
-refinement on or off, first- or second-order dynamics; a
-:class:`~handtrack.tracker.TrackerConfig` built from the tracker's own defaults, so the
-suite measures whatever the tracker currently is). Sequences are synthesised once into a
-cache folder and read back from PNG like any user's frames; the tracker is deterministic,
-so the accuracy figures of a run are exactly reproducible (the speed figures are not:
-they depend on the machine's load).
+Each run (:class:`~handtrack.bench.specs.RunSpec`, the matrices of
+:mod:`handtrack.bench.specs`) is one synthetic sequence tracked with one tracker setting.
+Sequences are synthesised once into a cache folder (:class:`SequenceCache`) and read back
+from PNG like any user's frames; the tracker is deterministic, so the accuracy figures of
+a run are exactly reproducible (the speed figures are not: they depend on the machine's
+load).
 
 Stages
 ------
@@ -37,7 +35,7 @@ import hashlib
 import json
 import time
 import traceback
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
@@ -48,38 +46,23 @@ from ..io import FrameSource, open_frames
 from ..kinematics import hand_length
 from ..metrics import Evaluation, evaluate
 from ..pipeline import DEFAULT_SMOOTH, TrackRun, track_sequence
-from ..synth import SCENARIOS, SynthConfig, SyntheticSequence, synthesize, write_sequence
+from ..synth import SynthConfig, SyntheticSequence, synthesize, write_sequence
 from ..tracker import TrackerConfig
+from .specs import RunSpec
 
 __all__ = [
-    "CUE_SETS",
-    "short_matrix",
-    "LIGHTS",
     "STAGES",
     "RunResult",
-    "RunSpec",
     "SequenceCache",
     "TimedFrames",
     "describe_error",
     "error_parts",
-    "full_matrix",
-    "quick_matrix",
     "run_one",
     "run_suite",
     "stage_breakdown",
     "summarise",
 ]
 
-#: The cue sets compared: edges; edges + flow; edges + flow + shading.
-#: Cue sets of the matrix: edges alone, with flow, the paper's three, and the tracker's
-#: default (the paper's and the colour silhouette).
-CUE_SETS = (
-    ("edges",),
-    ("edges", "flow"),
-    ("edges", "flow", "shading"),
-    ("edges", "flow", "shading", "silhouette"),
-)
-LIGHTS = ("top", "side")
 #: (key in :func:`stage_breakdown`, label in the report), in report order.
 STAGES = (
     ("cues", "image cues"),
@@ -89,136 +72,6 @@ STAGES = (
     ("io", "frame I/O"),
     ("other", "other"),
 )
-
-
-@dataclass(frozen=True)
-class RunSpec:
-    """One run of the suite: a synthetic sequence and a tracker setting.
-
-    Attributes
-    ----------
-    scenario : str
-        One of :data:`handtrack.synth.SCENARIOS`.
-    light : {"top", "side"}
-    cues : tuple of str
-    refine : bool
-        Shape refinement over the tracker's default ``refine_frames``, or none.
-    dynamics : {"second", "first"}
-    seed : int
-    frames : int or None
-        None for the scenario's default length.
-    size : tuple of int
-        Image (width, height), px.
-    shape_error : float
-        Fraction by which the true hand differs from the model (SynthConfig).
-    hand_length : bool
-        Give the tracker the true hand's length (``--hand-length``: what a user measures
-        with a ruler), which fixes the size one camera cannot see.
-    """
-
-    scenario: str
-    light: str
-    cues: tuple = CUE_SETS[-1]
-    refine: bool = True
-    dynamics: str = "second"
-    seed: int = 0
-    frames: int | None = None
-    size: tuple = (640, 480)
-    shape_error: float = 0.1
-    hand_length: bool = False
-
-    def synth_config(self) -> SynthConfig:
-        """The sequence's :class:`SynthConfig` (every other option at its default)."""
-        w, h = self.size
-        return SynthConfig(scenario=self.scenario, seed=self.seed, frames=self.frames,
-                           width=int(w), height=int(h), light=self.light,
-                           shape_error=self.shape_error)  # fmt: skip
-
-    def tracker_config(self, base: TrackerConfig | None = None) -> TrackerConfig:
-        """The tracker defaults (or ``base``) with this run's cues, refinement, dynamics."""
-        base = base or TrackerConfig()
-        return replace(base, cues=tuple(self.cues), dynamics=self.dynamics,
-                       refine_frames=base.refine_frames if self.refine else 0)  # fmt: skip
-
-    @property
-    def setting(self) -> str:
-        """The tracker setting, e.g. ``"edges+flow+shading, refine, 2nd"``."""
-        order = "2nd" if self.dynamics == "second" else "1st"
-        length = ", hand length" if self.hand_length else ""
-        return f"{'+'.join(self.cues)}, {'refine' if self.refine else 'no refine'}, {order}{length}"
-
-    @property
-    def sequence(self) -> str:
-        """The sequence, e.g. ``"rotate-flex/side/s0"``."""
-        return f"{self.scenario}/{self.light}/s{self.seed}"
-
-    def to_dict(self) -> dict:
-        """A JSON-ready dict."""
-        d = asdict(self)
-        d["cues"], d["size"] = list(self.cues), list(self.size)
-        d["setting"], d["sequence"] = self.setting, self.sequence
-        return d
-
-
-def full_matrix(
-    scenarios: Iterable[str] = SCENARIOS,
-    lights: Iterable[str] = LIGHTS,
-    seeds: Iterable[int] = (0,),
-    frames: int | None = None,
-    size: tuple = (640, 480),
-) -> list[RunSpec]:
-    """Every scenario x light x seed x cue set x refinement x dynamics order (16 settings).
-
-    And a seventeenth: the default given the true hand's length (:attr:`RunSpec.hand_length`).
-    """
-    return [
-        RunSpec(sc, li, cues, refine, dyn, seed, frames, tuple(size))
-        for sc in scenarios for li in lights for seed in seeds for cues in CUE_SETS
-        for refine in (True, False) for dyn in ("second", "first")
-    ] + [
-        RunSpec(sc, li, seed=seed, frames=frames, size=tuple(size), hand_length=True)
-        for sc in scenarios for li in lights for seed in seeds
-    ]  # fmt: skip
-
-
-def short_matrix(
-    scenarios: Iterable[str] = SCENARIOS,
-    lights: Iterable[str] = LIGHTS,
-    seeds: Iterable[int] = (0,),
-    frames: int | None = None,
-    size: tuple = (640, 480),
-) -> list[RunSpec]:
-    """Every sequence of the full matrix, with 7 of its 17 settings (``--matrix short``).
-
-    Each cue set with refinement and second-order dynamics, the default cues without
-    refinement and with first-order dynamics, and the default given the true hand's length:
-    what the cues, the refinement, the dynamics order and the size prior each change.
-    """
-    out = []
-    for sc in scenarios:
-        for li in lights:
-            for seed in seeds:
-                base = RunSpec(sc, li, seed=seed, frames=frames, size=tuple(size))
-                out += [replace(base, cues=c) for c in CUE_SETS]
-                out += [replace(base, refine=False), replace(base, dynamics="first"),
-                        replace(base, hand_length=True)]  # fmt: skip
-    return out
-
-
-def quick_matrix(frames: int = 24, size: tuple = (320, 240)) -> list[RunSpec]:
-    """The ``--quick`` subset.
-
-    rotate-flex and flex-occlude under the side light: the cue sets with
-    refinement and second-order dynamics, plus every cue without refinement, every
-    cue with first-order dynamics and every cue given the true hand's length.
-    """
-    specs = []
-    for sc in ("rotate-flex", "flex-occlude"):
-        base = RunSpec(sc, "side", frames=frames, size=tuple(size))
-        specs += [replace(base, cues=c) for c in CUE_SETS]
-        specs += [replace(base, refine=False), replace(base, dynamics="first"),
-                  replace(base, hand_length=True)]  # fmt: skip
-    return specs
 
 
 # ---------------------------------------------------------------------- sequences
