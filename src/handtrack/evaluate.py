@@ -1,55 +1,86 @@
-"""``handtrack eval POSES GROUNDTRUTH [--json]``: tracked poses against ground truth."""
+"""Tracked poses against ground truth: the figures of ``handtrack eval``.
+
+:func:`compare_poses` evaluates the frames two pose files share
+(:func:`handtrack.metrics.evaluate`) and adds what one camera cannot see: the true hand's
+length, and the error of a tracker perfect in the image but taking the average hand's
+size (:func:`handtrack.metrics.average_size_mpjpe`).
+"""
 
 from __future__ import annotations
 
-import argparse
-import json
-import sys
+from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import InputError
-from .io import read_poses
+from .io import PoseSequence
 from .kinematics import hand_length
-from .metrics import average_size_mpjpe, evaluate
+from .metrics import Evaluation, average_size_mpjpe, evaluate
 from .model import HandModel
 
-__all__ = ["configure", "run"]
+__all__ = ["PoseComparison", "compare_poses"]
 
 
-def configure(parser: argparse.ArgumentParser) -> None:
-    """Add the arguments of ``handtrack eval``."""
-    parser.add_argument("poses", help="the tracker's poses.json")
-    parser.add_argument("groundtruth", help="groundtruth.json (same format)")
-    parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
+@dataclass(frozen=True)
+class PoseComparison:
+    """Tracked poses against the ground truth on the frames both have.
+
+    Attributes
+    ----------
+    evaluation : Evaluation
+        The metrics over the shared frames.
+    missing_frames : int
+        Ground-truth frames without a tracked pose.
+    true_hand_length_mm : float
+        The true hand's length (wrist crease to the middle fingertip), mm.
+    average_hand_length_mm : float
+        The default model's, the size a tracker takes without ``--hand-length``, mm.
+    average_size_mpjpe_mm : float
+        The camera-space MPJPE of a tracker perfect in the image but of the average
+        hand's size, mm.
+    """
+
+    evaluation: Evaluation
+    missing_frames: int
+    true_hand_length_mm: float
+    average_hand_length_mm: float
+    average_size_mpjpe_mm: float
+
+    def to_dict(self) -> dict:
+        """The evaluation's figures and the three above (``handtrack eval --json``)."""
+        out = self.evaluation.to_dict()
+        out["missing_frames"] = self.missing_frames
+        out["true_hand_length_mm"] = self.true_hand_length_mm
+        out["average_size_mpjpe_mm"] = self.average_size_mpjpe_mm
+        return out
 
 
-def run(args: argparse.Namespace) -> int:
-    """Compare the frames the two files share and print the metrics."""
-    pred = read_poses(args.poses)
-    gt = read_poses(args.groundtruth)
+def compare_poses(pred: PoseSequence, gt: PoseSequence, *,
+                  gt_name: str = "the ground truth") -> PoseComparison:
+    """Evaluate ``pred`` against ``gt`` on the frame indices they share.
+
+    Parameters
+    ----------
+    pred : PoseSequence
+        The tracker's poses.
+    gt : PoseSequence
+        The ground truth, of the same hand.
+    gt_name : str
+        What the error messages call ``gt`` (its file name, for the command line).
+
+    Raises
+    ------
+    ValueError
+        When the two share no frame index, or are of different hands.
+    """
     common, ip, ig = np.intersect1d(pred.index, gt.index, return_indices=True)
     if len(common) == 0:
-        raise InputError(args.poses, f"no frame index in common with {args.groundtruth}")
+        raise ValueError(f"no frame index in common with {gt_name}")
     if pred.handedness != gt.handedness:
-        problem = f"a {pred.handedness} hand, the ground truth is {gt.handedness}"
-        raise InputError(args.poses, problem)
+        raise ValueError(f"a {pred.handedness} hand, the ground truth is {gt.handedness}")
     ev = evaluate(pred.joints3d[ip], gt.joints3d[ig], pred.joints2d[ip], gt.joints2d[ig])
     model = HandModel.default(gt.handedness)
     true_length = hand_length(model, gt.shape)
-    floor = average_size_mpjpe(gt.joints3d[ig], true_length, hand_length(model))
-    if args.json:
-        out = ev.to_dict()
-        out["missing_frames"] = int(len(gt.index) - len(common))
-        out["true_hand_length_mm"] = true_length
-        out["average_size_mpjpe_mm"] = floor
-        json.dump(out, sys.stdout, indent=1)
-        sys.stdout.write("\n")
-    else:
-        print(ev.table())
-        print(f"the true hand is {true_length:.1f} mm long; a perfect tracker taking the "
-              f"average hand's size ({hand_length(model):.1f} mm) would score "
-              f"{floor:.2f} mm camera-space")
-        if len(common) < len(gt.index):
-            print(f"{len(gt.index) - len(common)} ground-truth frames have no tracked pose")
-    return 0
+    average_length = hand_length(model)
+    floor = average_size_mpjpe(gt.joints3d[ig], true_length, average_length)
+    return PoseComparison(ev, int(len(gt.index) - len(common)), true_length, average_length,
+                          floor)

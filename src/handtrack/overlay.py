@@ -5,9 +5,8 @@ palm box's 12 edges; each phalanx cylinder's two end ellipses and its two silhou
 lines; a rounded fingertip's outline) and the 21 keypoints with their bones;
 :func:`draw_wireframe` draws them, one colour per finger; :func:`write_overlay_video`
 writes a whole sequence as an mp4 (OpenCV ``VideoWriter``, ``mp4v``) and optionally PNG
-frames. ``handtrack overlay``
-(:func:`configure`, :func:`run`) does that for a frames folder or video, a poses file and
-a camera file.
+frames; :mod:`handtrack.cli.overlay` (``handtrack overlay``) does that for a frames folder
+or video, a poses file and a camera file.
 
 Projection uses the camera's lens distortion (the overlay goes on the original frames,
 docs/conventions.md). Lines of parts behind the camera are left out.
@@ -15,7 +14,6 @@ docs/conventions.md). Lines of parts behind the camera are left out.
 
 from __future__ import annotations
 
-import argparse
 import os
 import shutil
 from collections.abc import Callable, Iterable
@@ -27,7 +25,7 @@ import numpy as np
 
 from .camera import Camera
 from .errors import InputError
-from .io import PoseSequence, open_frames, read_camera, read_init, read_poses
+from .io import PoseSequence
 from .kinematics import LinkFrames, forward_kinematics, points_world
 from .model import FINGER_NAMES, HandModel
 
@@ -37,10 +35,8 @@ __all__ = [
     "COLORS",
     "Polyline",
     "Wireframe",
-    "configure",
     "draw_clicks",
     "draw_wireframe",
-    "run",
     "wireframe",
     "write_overlay_video",
 ]
@@ -441,51 +437,3 @@ def draw_clicks(image: np.ndarray, keypoints2d: np.ndarray, size: int = 5) -> np
         cv2.drawMarker(out, c, (0, 0, 0), cv2.MARKER_CROSS, size * 2 + 2, 3, cv2.LINE_AA)
         cv2.drawMarker(out, c, color, cv2.MARKER_CROSS, size * 2, 1, cv2.LINE_AA)
     return out
-
-
-# ---------------------------------------------------------------------- command line
-def configure(parser: argparse.ArgumentParser) -> None:
-    """Add the arguments of ``handtrack overlay``."""
-    parser.add_argument("frames", metavar="FRAMES", help="folder of images or a video file")
-    parser.add_argument("poses", metavar="POSES", help="poses.json or groundtruth.json")
-    parser.add_argument(
-        "--camera", metavar="CAMERA", help="camera.json (default: camera.json beside FRAMES)"
-    )
-    parser.add_argument("--out", required=True, metavar="OUT.mp4", help="the video to write")
-    parser.add_argument("--png", metavar="DIR", help="also write the frames as PNG into DIR")
-    parser.add_argument("--init", metavar="INIT", help="init.json: draw its clicks as crosses")
-    parser.add_argument("--fps", type=float, default=30.0, help="frame rate (default 30)")
-    parser.add_argument("--force", action="store_true", help="overwrite OUT")
-
-
-def run(args: argparse.Namespace) -> int:
-    """Check every input, then write the overlay video."""
-    frames_path = Path(args.frames)
-    camera_path = Path(args.camera) if args.camera else frames_path.parent / "camera.json"
-    out = Path(args.out)
-    if out.exists() and not args.force:
-        raise InputError(out, "exists (use --force to overwrite)")
-    if out.is_dir():
-        raise InputError(out, "is a folder, expected a video file name")
-    if not args.fps > 0:
-        raise InputError("--fps", f"must be positive, got {args.fps}")
-    camera = read_camera(camera_path)
-    poses = read_poses(args.poses)
-    init = read_init(args.init) if args.init else None
-    source = open_frames(frames_path)
-    if (source.width, source.height) != (camera.width, camera.height):
-        raise InputError(
-            frames_path,
-            f"frames are {source.width}x{source.height}, {camera_path} says "
-            f"{camera.width}x{camera.height}",
-        )
-    model = HandModel.default(poses.handedness)
-    extra = None
-    if init is not None:
-
-        def extra(index: int, image: np.ndarray) -> np.ndarray:
-            return draw_clicks(image, init.keypoints2d) if index == init.frame else image
-
-    write_overlay_video(source, poses, model, camera, out, args.fps, args.png, extra=extra)
-    print(f"wrote {out}" + (f" and {args.png}/*.png" if args.png else ""))
-    return 0

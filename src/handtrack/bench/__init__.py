@@ -7,7 +7,7 @@
 * :mod:`~handtrack.bench.real`: the TI1K real videos, fingertips against their labels.
 * :mod:`~handtrack.bench.plots`, :mod:`~handtrack.bench.report`: figures, Markdown, JSON.
 * :mod:`~handtrack.bench.machine`: one thread, the machine, the code version, memory.
-* :mod:`~handtrack.bench.cli`: the command.
+* :mod:`handtrack.cli.bench`: the command (``handtrack bench``).
 
 The results of a full run and how to read them are in ``docs/benchmarks.md``.
 """

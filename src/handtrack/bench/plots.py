@@ -14,7 +14,9 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ..model import DOF_NAMES, JOINT_NAMES
-from .suite import STAGES, RunResult
+from .real import LOST_PX
+from .specs import CUE_SETS
+from .suite import STAGES, RunResult, summarise
 
 __all__ = [
     "have_matplotlib",
@@ -25,6 +27,7 @@ __all__ = [
     "plot_real",
     "plot_real_per_frame",
     "plot_stage_times",
+    "write_figures",
 ]
 
 _DPI = 80
@@ -261,3 +264,54 @@ def plot_real_per_frame(results: list, path: str | Path, lost_px: float = 50.0) 
                bbox_to_anchor=(0.5, -0.03))  # fmt: skip
     fig.tight_layout(rect=(0, 0.04, 1, 1))
     return _save(fig, path)
+
+
+def write_figures(folder: Path, results: list[RunResult], resolution: list | None,
+                  length: dict | None, real: list | None, log) -> list[Path]:
+    """Every figure of a benchmark run that has data, into ``folder``; their paths.
+
+    Parameters
+    ----------
+    folder : Path
+    results : list of RunResult
+        The suite's runs (failed ones are left out).
+    resolution : list of dict or None
+        :func:`~handtrack.bench.scaling.resolution_scaling`'s rows.
+    length : dict or None
+        :func:`~handtrack.bench.scaling.length_scaling`'s result.
+    real : list of RealClipResult or None
+    log : callable
+        Receives one line (or the reason there are no figures: matplotlib missing).
+    """
+    if not have_matplotlib():
+        log("plots skipped: matplotlib is not installed (pip install 'handtrack[viz]')")
+        return []
+    figs = []
+    ok = [r for r in results if r.evaluation is not None]
+    if ok:
+        figs.append(plot_error_per_frame(ok, folder / "error_per_frame.png"))
+        figs.append(plot_per_joint(ok, folder / "per_joint.png"))
+        full = [r for r in ok if r.spec.refine and r.spec.dynamics == "second"
+                and tuple(r.spec.cues) == CUE_SETS[-1] and not r.spec.hand_length]
+        for scenario in ("rotate-flex", "flex-occlude"):
+            pick = [r for r in full if r.spec.scenario == scenario and r.spec.light == "side"]
+            if pick:
+                figs.append(plot_joint_angles(pick[0], folder / f"angles_{scenario}.png"))
+        if not any(f.name.startswith("angles_") for f in figs):
+            figs.append(plot_joint_angles(ok[0], folder / "angles.png"))
+        by = summarise(ok, lambda s: s.setting)
+        figs.append(plot_stage_times([(r["key"], r["stage_ms"]) for r in by],
+                                     folder / "stages_by_setting.png",
+                                     "time per stage, per tracker setting"))
+    if resolution:
+        figs.append(plot_stage_times([(f"{r['width']}x{r['height']}", r["stage_ms"])
+                                      for r in resolution], folder / "stages_by_size.png",
+                                     "time per stage, per image size"))
+    if length and "error" not in length:
+        figs.append(plot_length_scaling(length, folder / "length.png"))
+    if real:
+        summaries = [r.summary() for r in real]
+        figs.append(plot_real(summaries, folder / "real.png"))
+        figs.append(plot_real_per_frame(real, folder / "real_per_frame.png", LOST_PX))
+    log(f"plots: {len(figs)} PNG in {folder}")
+    return figs

@@ -26,7 +26,15 @@ from ..pipeline import DEFAULT_SMOOTH, track_sequence
 from ..tracker import TrackerConfig
 from .suite import TimedFrames, describe_error
 
-__all__ = ["LOST_PX", "TIPS", "RealClipResult", "real_overall", "run_clip", "run_real"]
+__all__ = [
+    "LOST_PX",
+    "TIPS",
+    "RealClipResult",
+    "real_overall",
+    "real_overall_rows",
+    "run_clip",
+    "run_real",
+]
 
 #: A frame is lost when either tracked fingertip is farther than this from its label, px.
 LOST_PX = 50.0
@@ -227,3 +235,13 @@ def real_overall(results: list[RealClipResult], name: str = "overall") -> dict:
     out.update(_tip_stats(err, "track"))
     out.update(_tip_stats(mp, "mp"))
     return out
+
+
+def real_overall_rows(results: list[RealClipResult]) -> list[dict]:
+    """:func:`real_overall` of every clip, then of each kind of clip when there are several."""
+    rows = [real_overall(results)]
+    kinds = dict.fromkeys(r.name.split("/")[0] for r in results)
+    if len(kinds) > 1:
+        rows += [real_overall([r for r in results if r.name.startswith(k + "/")], f"all {k}")
+                 for k in kinds]
+    return rows

@@ -15,7 +15,7 @@ import numpy as np
 
 from ..io import write_json
 from ..metrics import LOST_MM
-from .real import LOST_PX
+from .real import LOST_PX, real_overall_rows
 from .specs import CUE_SETS, RunSpec
 from .suite import STAGES, RunResult, summarise
 
@@ -23,6 +23,7 @@ __all__ = [
     "STAGE_NOTE",
     "ERROR_PARTS_NOTE",
     "accuracy_table",
+    "bench_sections",
     "error_parts_table",
     "json_ready",
     "length_table",
@@ -291,3 +292,72 @@ def write_report(out: str | Path, payload: dict, sections: list[tuple[str, str]]
     md_path = out / "bench.md"
     md_path.write_text("\n".join(lines))
     return json_path, md_path
+
+
+def bench_sections(meta: dict, results: list[RunResult], resolution: list | None,
+                   length: dict | None, real: list | None, real_skip: str | None,
+                   figures: list[Path], out: Path, real_kp: list | None = None,
+                   ) -> list[tuple[str, str]]:
+    """The ``(heading, Markdown)`` sections of ``bench.md``, in order.
+
+    Parameters
+    ----------
+    meta : dict
+        The run's ``meta`` block of ``bench.json`` (command, machine, code, threads, wall
+        times).
+    results : list of RunResult
+        The suite's runs.
+    resolution, length
+        The scaling runs' results, or None when skipped.
+    real, real_kp : list of RealClipResult or None
+        The TI1K clips tracked without and with MediaPipe's landmarks as a cue.
+    real_skip : str or None
+        Why the real videos were skipped.
+    figures : list of Path
+        The PNG figures, linked relative to ``out``.
+    out : Path
+        The report's folder.
+    """
+    m, c, w = meta["machine"], meta["code"], meta["wall_seconds"]
+    modified = ", ".join(c["modified"]) if c.get("modified") else "none"
+    walls = ", ".join(f"{k} {v:.0f} s" for k, v in w.items())
+    head = "\n".join([
+        f"- command: `{meta['command']}`",
+        f"- started: {meta['started']}; wall time: {walls}",
+        f"- code: handtrack {c['handtrack']}, commit `{c['commit']}`; modified tracked files: "
+        f"{modified}",
+        f"- machine: {m['cpu']}, {m['cores']} cores, {m['ram_gb']} GB RAM; {m['os']}; "
+        f"Python {m['python']}, NumPy {m['numpy']}, SciPy {m['scipy']}, OpenCV {m['opencv']}",
+        f"- threads: one (OpenBLAS {'; '.join(meta['threads']['openblas']) or 'not loaded'}, "
+        f"OpenCV {meta['threads']['opencv']}, numba {meta['threads']['numba']})",
+    ])
+    sections = [("Run", head)] + suite_sections(results)
+    if resolution:
+        sections.append(("Scaling with image size (rotate-flex, side light, every cue)",
+                         resolution_table(resolution)))
+    if length and "error" in length:
+        sections.append(("Scaling with sequence length", f"Failed: {length['error']}."))
+    elif length:
+        w_, h_ = length["size"]
+        sections.append((
+            f"Scaling with sequence length ({w_}x{h_}, {length['base_frames']} frames of "
+            f"{length['scenario']} played forwards and backwards)",
+            length_table(length) + f"\n\nThe pipeline keeps about "
+            f"{length['kept_bytes_per_frame']} bytes per tracked frame for poses.json; "
+            f"{length['seconds']:.0f} s for the run.",
+        ))
+    if real is not None:
+        summaries = [r.summary() for r in real]
+        sections.append(("Real video: TI1K fingertips against the data set's labels",
+                         real_table(summaries, real_overall_rows(real))))
+    if real_kp is not None:
+        summaries = [r.summary() for r in real_kp]
+        sections.append(("Real video with MediaPipe's landmarks of every frame as a cue "
+                         "(`handtrack track --keypoints`)",
+                         real_table(summaries, real_overall_rows(real_kp))))
+    if real is None and real_skip:
+        sections.append(("Real video", f"Skipped: {real_skip}."))
+    if figures:
+        sections.append(("Figures", "\n".join(f"![{f.stem}]({f.relative_to(out)})"
+                                              for f in figures)))
+    return sections

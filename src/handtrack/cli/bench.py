@@ -2,8 +2,8 @@
 
 Runs, in order, on one thread (:func:`handtrack.bench.machine.single_thread`):
 
-1. the synthetic suite (:mod:`handtrack.bench.suite`): scenarios x lights x cue sets x
-   refinement x dynamics order against ground truth;
+1. the synthetic suite (:mod:`handtrack.bench.specs`, :mod:`handtrack.bench.suite`):
+   scenarios x lights x cue sets x refinement x dynamics order against ground truth;
 2. scaling (:mod:`handtrack.bench.scaling`): cost per frame at 320x240, 640x480 and
    1280x720, and along 100, 1,000 and 10,000 frames;
 3. the TI1K real videos (:mod:`handtrack.bench.real`), skipped with a reason when the
@@ -19,27 +19,21 @@ import argparse
 import math
 import platform
 import time
+from dataclasses import replace
 from datetime import UTC, datetime
 from pathlib import Path
 
+from ..bench.machine import code_version, machine_info, single_thread
+from ..bench.plots import write_figures
+from ..bench.real import LOST_PX, real_overall_rows, run_real
+from ..bench.report import accuracy_table, bench_sections, write_report
+from ..bench.scaling import length_scaling, resolution_scaling
+from ..bench.specs import LIGHTS, full_matrix, quick_matrix, short_matrix
+from ..bench.suite import SequenceCache, describe_error, run_suite, summarise
 from ..datasets import find_ti1k, ti1k_clips
 from ..errors import InputError
 from ..pipeline import DEFAULT_SMOOTH, MAX_SMOOTH
 from ..synth import SCENARIOS
-from . import plots as P
-from .machine import code_version, machine_info, single_thread
-from .real import LOST_PX, real_overall, run_real
-from .report import (
-    accuracy_table,
-    length_table,
-    real_table,
-    resolution_table,
-    suite_sections,
-    write_report,
-)
-from .scaling import length_scaling, resolution_scaling
-from .specs import CUE_SETS, full_matrix, quick_matrix, short_matrix
-from .suite import SequenceCache, describe_error, run_suite, summarise
 
 __all__ = ["FULL", "QUICK", "configure", "run"]
 
@@ -80,7 +74,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--quick",
         action="store_true",
-        help="a subset that runs in about a minute (see handtrack.bench.cli.QUICK)",
+        help="a subset that runs in about a minute (see handtrack.cli.bench.QUICK)",
     )
     parser.add_argument(
         "--out",
@@ -166,15 +160,15 @@ def _specs(args: argparse.Namespace, plan: dict) -> list:
         if n not in SCENARIOS:
             raise InputError("--scenarios", f"{n!r} is not one of {', '.join(SCENARIOS)}")
     for li in lights or ():
-        if li not in ("top", "side"):
-            raise InputError("--lights", f"{li!r} is not top or side")
+        if li not in LIGHTS:
+            raise InputError("--lights", f"{li!r} is not {' or '.join(LIGHTS)}")
     if args.quick:
         specs = quick_matrix(frames=frames, size=size)
         specs = [sp for sp in specs if (names is None or sp.scenario in names)
-                 and (lights is None or sp.light in lights)]  # fmt: skip
-        return [type(sp)(**{**sp.__dict__, "seed": seed}) for seed in seeds for sp in specs]
+                 and (lights is None or sp.light in lights)]
+        return [replace(sp, seed=seed) for seed in seeds for sp in specs]
     matrix = short_matrix if getattr(args, "matrix", "full") == "short" else full_matrix
-    return matrix(names or SCENARIOS, lights or ("top", "side"), seeds, frames, size)
+    return matrix(names or SCENARIOS, lights or LIGHTS, seeds, frames, size)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -262,11 +256,11 @@ def _run(args: argparse.Namespace, threads: dict) -> int:
     figures = []
     if not args.no_plots:
         t = time.perf_counter()
-        figures = _plots(out / "plots", results, resolution, length, real, log)
+        figures = write_figures(out / "plots", results, resolution, length, real, log)
         wall["plots"] = time.perf_counter() - t
     wall["total"] = time.perf_counter() - t_start
 
-    sections = _sections(meta, results, resolution, length, real, real_skip, figures, out,
+    sections = bench_sections(meta, results, resolution, length, real, real_skip, figures, out,
                          real_kp)  # fmt: skip
     payload = {
         "meta": meta,
@@ -275,10 +269,10 @@ def _run(args: argparse.Namespace, threads: dict) -> int:
         "scaling": {"resolution": resolution, "length": length},
         "real": None if real is None else {
             "lost_px": LOST_PX, "clips": [r.to_dict() for r in real],
-            "overall": _real_overall_rows(real)},
+            "overall": real_overall_rows(real)},
         "real_keypoints": None if real_kp is None else {
             "lost_px": LOST_PX, "clips": [r.to_dict() for r in real_kp],
-            "overall": _real_overall_rows(real_kp)},
+            "overall": real_overall_rows(real_kp)},
         "real_skipped": real_skip,
         "plots": [str(f.relative_to(out)) for f in figures],
     }  # fmt: skip
@@ -295,93 +289,3 @@ def _run(args: argparse.Namespace, threads: dict) -> int:
     if failed:
         log(f"{failed} run(s) failed: see the report")
     return 1 if failed else 0
-
-
-def _real_overall_rows(real) -> list[dict]:
-    rows = [real_overall(real)]
-    kinds = dict.fromkeys(r.name.split("/")[0] for r in real)
-    if len(kinds) > 1:
-        rows += [real_overall([r for r in real if r.name.startswith(k + "/")], f"all {k}")
-                 for k in kinds]  # fmt: skip
-    return rows
-
-
-def _plots(folder: Path, results, resolution, length, real, log) -> list[Path]:
-    if not P.have_matplotlib():
-        log("plots skipped: matplotlib is not installed (pip install 'handtrack[viz]')")
-        return []
-    figs = []
-    ok = [r for r in results if r.evaluation is not None]
-    if ok:
-        figs.append(P.plot_error_per_frame(ok, folder / "error_per_frame.png"))
-        figs.append(P.plot_per_joint(ok, folder / "per_joint.png"))
-        full = [r for r in ok if r.spec.refine and r.spec.dynamics == "second"
-                and tuple(r.spec.cues) == CUE_SETS[-1] and not r.spec.hand_length]  # fmt: skip
-        for scenario in ("rotate-flex", "flex-occlude"):
-            pick = [r for r in full if r.spec.scenario == scenario and r.spec.light == "side"]
-            if pick:
-                figs.append(P.plot_joint_angles(pick[0], folder / f"angles_{scenario}.png"))
-        if not any(f.name.startswith("angles_") for f in figs):
-            figs.append(P.plot_joint_angles(ok[0], folder / "angles.png"))
-        by = summarise(ok, lambda s: s.setting)
-        figs.append(P.plot_stage_times([(r["key"], r["stage_ms"]) for r in by],
-                                       folder / "stages_by_setting.png",
-                                       "time per stage, per tracker setting"))  # fmt: skip
-    if resolution:
-        figs.append(P.plot_stage_times([(f"{r['width']}x{r['height']}", r["stage_ms"])
-                                        for r in resolution], folder / "stages_by_size.png",
-                                       "time per stage, per image size"))  # fmt: skip
-    if length and "error" not in length:
-        figs.append(P.plot_length_scaling(length, folder / "length.png"))
-    if real:
-        summaries = [r.summary() for r in real]
-        figs.append(P.plot_real(summaries, folder / "real.png"))
-        figs.append(P.plot_real_per_frame(real, folder / "real_per_frame.png", LOST_PX))
-    log(f"plots: {len(figs)} PNG in {folder}")
-    return figs
-
-
-def _sections(meta, results, resolution, length, real, real_skip, figures, out, real_kp=None):
-    m, c, w = meta["machine"], meta["code"], meta["wall_seconds"]
-    modified = ", ".join(c["modified"]) if c.get("modified") else "none"
-    walls = ", ".join(f"{k} {v:.0f} s" for k, v in w.items())
-    head = "\n".join([
-        f"- command: `{meta['command']}`",
-        f"- started: {meta['started']}; wall time: {walls}",
-        f"- code: handtrack {c['handtrack']}, commit `{c['commit']}`; modified tracked files: "
-        f"{modified}",
-        f"- machine: {m['cpu']}, {m['cores']} cores, {m['ram_gb']} GB RAM; {m['os']}; "
-        f"Python {m['python']}, NumPy {m['numpy']}, SciPy {m['scipy']}, OpenCV {m['opencv']}",
-        f"- threads: one (OpenBLAS {'; '.join(meta['threads']['openblas']) or 'not loaded'}, "
-        f"OpenCV {meta['threads']['opencv']}, numba {meta['threads']['numba']})",
-    ])  # fmt: skip
-    sections = [("Run", head)] + suite_sections(results)
-    if resolution:
-        sections.append(("Scaling with image size (rotate-flex, side light, every cue)",
-                         resolution_table(resolution)))  # fmt: skip
-    if length and "error" in length:
-        sections.append(("Scaling with sequence length", f"Failed: {length['error']}."))
-    elif length:
-        w_, h_ = length["size"]
-        sections.append((
-            f"Scaling with sequence length ({w_}x{h_}, {length['base_frames']} frames of "
-            f"{length['scenario']} played forwards and backwards)",
-            length_table(length) + f"\n\nThe pipeline keeps about "
-            f"{length['kept_bytes_per_frame']} bytes per tracked frame for poses.json; "
-            f"{length['seconds']:.0f} s for the run.",
-        ))  # fmt: skip
-    if real is not None:
-        summaries = [r.summary() for r in real]
-        sections.append(("Real video: TI1K fingertips against the data set's labels",
-                         real_table(summaries, _real_overall_rows(real))))  # fmt: skip
-    if real_kp is not None:
-        summaries = [r.summary() for r in real_kp]
-        sections.append(("Real video with MediaPipe's landmarks of every frame as a cue "
-                         "(`handtrack track --keypoints`)",
-                         real_table(summaries, _real_overall_rows(real_kp))))  # fmt: skip
-    if real is None and real_skip:
-        sections.append(("Real video", f"Skipped: {real_skip}."))
-    if figures:
-        sections.append(("Figures", "\n".join(f"![{f.stem}]({f.relative_to(out)})"
-                                              for f in figures)))  # fmt: skip
-    return sections

@@ -1,4 +1,11 @@
-"""``handtrack track``: track a hand through a video or a folder of images."""
+"""``handtrack track``: track a hand through a video or a folder of images.
+
+Every option that sets the tracker takes its default from :class:`TrackerConfig` itself
+(``_DEFAULTS``), and :func:`tracker_config` is the one place that maps the options onto
+the configuration; a value the configuration refuses (its ``__post_init__``) becomes the
+command's one-line error. What the configuration does not check (files, ``--fps``,
+``--smooth``, the detections' weight) is checked here.
+"""
 
 from __future__ import annotations
 
@@ -8,44 +15,77 @@ import math
 from dataclasses import replace
 from pathlib import Path
 
-from .cues.config import INNER_EDGE_CONTRAST, INNER_EDGE_SCOPE
-from .errors import InputError
-from .io import InitKeypoints, read_camera, read_init, read_keypoints
-from .kinematics import hand_length
-from .model import HandModel
-from .pipeline import DEFAULT_SMOOTH, MAX_SMOOTH, stderr_progress, track_sequence
-from .tracker import CUE_NAMES, DEFAULT_CUES, TRACKING_CUES, TrackerConfig
+from ..errors import InputError
+from ..io import InitKeypoints, open_frames, read_camera, read_init, read_keypoints
+from ..kinematics import hand_length
+from ..model import HandModel
+from ..pipeline import DEFAULT_SMOOTH, MAX_SMOOTH, stderr_progress, track_sequence
+from ..tracker import CUE_NAMES, PAPER_CUES, TrackerConfig
 
-__all__ = ["configure", "run"]
+__all__ = ["configure", "run", "tracker_config"]
 
 OUTPUTS = ("poses.json", "overlay.mp4")
+#: The tracker's defaults, which every option below shows and starts from.
+_DEFAULTS = TrackerConfig()
+
+
+def tracker_config(args: argparse.Namespace, fps: float) -> TrackerConfig:
+    """The tracker configuration of the command's options.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options of ``handtrack track``.
+    fps : float
+        The input's frame rate, frames per second (sets the dynamics' time step).
+
+    Raises
+    ------
+    InputError
+        When the configuration refuses a value; the message names the option.
+    """
+    # option -> (field of TrackerConfig, or of its CueConfig, value)
+    options = {
+        "--cues": ("cues", args.cues),
+        "--refine-frames": ("refine_frames", args.refine_frames),
+        "--init-shape": ("init_shape", args.init_shape),
+        "--refine-palm-length": ("refine_palm_length", args.refine_palm_length),
+        "--rounded-tips": ("rounded_tips", args.rounded_tips),
+        "--dynamics": ("dynamics", args.dynamics),
+        "--hand-length": ("hand_length_mm", args.hand_length),
+    }
+    cue_options = {"--keypoint-weight": ("w_keypoint", args.keypoint_weight)}
+    try:
+        cue = replace(_DEFAULTS.cue, **dict(cue_options.values()))
+        return TrackerConfig(fps=fps, cue=cue, **dict(options.values()))
+    except ValueError as err:
+        problem = str(err)
+        for option, (name, _) in (options | cue_options).items():
+            problem = problem.replace(f"CueConfig.{name}", option).replace(name, option)
+        raise InputError(None, problem) from None
 
 
 def _cues(text: str) -> tuple[str, ...]:
-    names = tuple(c.strip() for c in text.split(",") if c.strip())
-    bad = [c for c in names if c not in CUE_NAMES]
-    if bad or not names:
-        raise argparse.ArgumentTypeError(
-            f"unknown cue {', '.join(bad) or text!r}: choose from {', '.join(CUE_NAMES)}"
-        )
-    return names
+    """``"edges, flow"`` -> ``("edges", "flow")`` (the tracker checks the names)."""
+    return tuple(c.strip() for c in text.split(",") if c.strip())
 
 
-def _nonneg(text: str) -> int:
+def _positive(text: str) -> int:
     try:
         v = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"{v} is negative")
-    return v
-
-
-def _positive(text: str) -> int:
-    v = _nonneg(text)
-    if v == 0:
+    if v < 1:
         raise argparse.ArgumentTypeError("must be at least 1")
     return v
+
+
+def _cue_list(cues: tuple[str, ...]) -> str:
+    return "all" if set(cues) == set(CUE_NAMES) else ",".join(cues)
+
+
+def _on(flag: bool) -> str:
+    return "on" if flag else "off"
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -56,32 +96,24 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="init.json: the 21 clicked joints (may be left out with "
                              "--keypoints: the start is then their first detected frame)")
     parser.add_argument("--out", required=True, help="output folder")
-    parser.add_argument("--cues", type=_cues, default=DEFAULT_CUES,
-                        help="comma-separated subset of edges,flow,shading,silhouette "
-                             "(default all; edges,flow,shading is the paper's system)")
-    parser.add_argument("--refine-frames", type=_nonneg, default=15,
-                        help="frames of shape refinement, Sec. 6 (default 15; 0 for none)")
-    parser.add_argument("--init-shape", choices=("auto", "open", "average"), default="auto",
+    parser.add_argument("--cues", type=_cues, default=_DEFAULTS.cues,
+                        help=f"comma-separated subset of {','.join(CUE_NAMES)} (default "
+                             f"{_cue_list(_DEFAULTS.cues)}; {','.join(PAPER_CUES)} is the "
+                             "paper's system)")
+    parser.add_argument("--refine-frames", type=int, default=_DEFAULTS.refine_frames,
+                        help="frames of shape refinement, Sec. 6 "
+                             f"(default {_DEFAULTS.refine_frames}; 0 for none)")
+    parser.add_argument("--init-shape", choices=("auto", "open", "average"),
+                        default=_DEFAULTS.init_shape,
                         help="the hand's proportions at the start: measured from the clicks "
                              "when the first frame shows an open hand facing the camera "
-                             "(auto, the default; open: require it), or the average hand "
-                             "(the paper's start)")
+                             "(auto; open: require it), or the average hand (the paper's "
+                             f"start) (default {_DEFAULTS.init_shape})")
     parser.add_argument("--refine-palm-length", action=argparse.BooleanOptionalAction,
-                        default=True,
+                        default=_DEFAULTS.refine_palm_length,
                         help="also refine the palm's length, which sets the hand's depth "
-                             "(default on; --no-refine-palm-length: widths only, Sec. 6)")
-    parser.add_argument("--inner-edge-contrast", choices=INNER_EDGE_CONTRAST,
-                        default=TRACKING_CUES.inner_edge_contrast,
-                        help="match a contour inside the hand (a finger over the palm) only "
-                             "where an edge is expected: 'model', from the model's shading "
-                             "under the fitted light; 'image', from the last frame's "
-                             "contrast; 'either'; 'off', always "
-                             f"(default {TRACKING_CUES.inner_edge_contrast})")
-    parser.add_argument("--inner-edge-scope", choices=INNER_EDGE_SCOPE,
-                        default=TRACKING_CUES.inner_edge_scope,
-                        help="whose inner contours --inner-edge-contrast checks: the thumb's, "
-                             "the finger that crosses the palm, or every part's (hand) "
-                             f"(default {TRACKING_CUES.inner_edge_scope})")
+                             f"(default {_on(_DEFAULTS.refine_palm_length)}; "
+                             "--no-refine-palm-length: widths only, Sec. 6)")
     parser.add_argument("--keypoints", default=None, metavar="JSON",
                         help="keypoints.json: a detector's 21 keypoints in every frame (e.g. "
                              "MediaPipe Hands', docs/formats.md), an extra cue that also "
@@ -89,19 +121,22 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--handedness", choices=("right", "left"), default=None,
                         help="the hand's own side, for a start from --keypoints without "
                              "--init (default: the keypoints file's label)")
-    parser.add_argument("--keypoint-weight", type=float, default=TRACKING_CUES.w_keypoint,
+    parser.add_argument("--keypoint-weight", type=float, default=_DEFAULTS.cue.w_keypoint,
                         metavar="W",
                         help="weight of the detections, 1 / sigma^2 in px^-2 "
-                             f"(default {TRACKING_CUES.w_keypoint:g})")
-    parser.add_argument("--hand-length", type=float, default=None, metavar="MM",
+                             f"(default {_DEFAULTS.cue.w_keypoint:g})")
+    parser.add_argument("--hand-length", type=float, default=_DEFAULTS.hand_length_mm,
+                        metavar="MM",
                         help="the hand's length in mm, wrist crease to the tip of the middle "
                              "finger, hand flat: sets the size (and so the distance) one "
                              "camera cannot see (default: the average hand's size)")
-    parser.add_argument("--rounded-tips", action=argparse.BooleanOptionalAction, default=True,
-                        help="model the fingertips rounded (default on; --no-rounded-tips: "
-                             "the paper's flat-ended cylinders)")
-    parser.add_argument("--dynamics", choices=("first", "second"), default="second",
-                        help="second-order model (predicts) or the first-order law of Eq. 10")
+    parser.add_argument("--rounded-tips", action=argparse.BooleanOptionalAction,
+                        default=_DEFAULTS.rounded_tips,
+                        help=f"model the fingertips rounded (default {_on(_DEFAULTS.rounded_tips)}"
+                             "; --no-rounded-tips: the paper's flat-ended cylinders)")
+    parser.add_argument("--dynamics", choices=("first", "second"), default=_DEFAULTS.dynamics,
+                        help="second-order model (predicts) or the first-order law of Eq. 10 "
+                             f"(default {_DEFAULTS.dynamics})")
     parser.add_argument("--smooth", type=float, default=DEFAULT_SMOOTH, metavar="FRAMES",
                         help="smooth the poses over time, a Gaussian window of this standard "
                              "deviation in frames; 0: the tracker's own, frame by frame "
@@ -141,36 +176,21 @@ def run(args: argparse.Namespace) -> int:
             raise InputError(target, "is a folder, not a file to overwrite")
     if args.fps is not None and not (math.isfinite(args.fps) and 1.0 <= args.fps <= 1000.0):
         raise InputError("--fps", f"must be a frame rate in [1, 1000], got {args.fps}")
-    if args.hand_length is not None and not (math.isfinite(args.hand_length)
-                                             and 100.0 <= args.hand_length <= 300.0):
-        raise InputError("--hand-length", f"must be a hand's length in [100, 300] mm, "
-                                          f"got {args.hand_length}")  # fmt: skip
     if not (math.isfinite(args.smooth) and 0.0 <= args.smooth <= MAX_SMOOTH):
         raise InputError("--smooth", f"must be 0 to {MAX_SMOOTH:g} frames, got {args.smooth}")
     if not (math.isfinite(args.keypoint_weight) and 0.0 < args.keypoint_weight <= 1e4):
         raise InputError("--keypoint-weight", f"must be in (0, 10000], got {args.keypoint_weight}")
     if args.init is not None and args.handedness is not None:
         raise InputError("--handedness", "is for a start from --keypoints; with --init, "
-                                         "init.json gives the handedness")  # fmt: skip
+                         "init.json gives the handedness")
     if args.init is None and args.keypoints is None:
         raise InputError("--init", "is required (or give --keypoints and start from their "
-                                   "first detected frame)")  # fmt: skip
+                         "first detected frame)")
     camera = read_camera(args.camera)
     detections = None if args.keypoints is None else read_keypoints(args.keypoints)
     init = read_init(args.init) if args.init is not None else _init_from(detections, args)
-    from .io import open_frames
-
     frames = open_frames(args.input)
-    fps = args.fps or frames.fps or 30.0
-    config = TrackerConfig(cues=args.cues, refine_frames=args.refine_frames,
-                           dynamics=args.dynamics, fps=fps,
-                           init_shape=args.init_shape,
-                           refine_palm_length=args.refine_palm_length,
-                           rounded_tips=args.rounded_tips, hand_length_mm=args.hand_length,
-                           cue=replace(TRACKING_CUES,
-                                       inner_edge_contrast=args.inner_edge_contrast,
-                                       inner_edge_scope=args.inner_edge_scope,
-                                       w_keypoint=args.keypoint_weight))  # fmt: skip
+    config = tracker_config(args, args.fps or frames.fps or 30.0)
     pkg_log = logging.getLogger("handtrack")
     level = pkg_log.level
     if args.quiet:  # errors only: Python's last-resort handler would print the warnings
@@ -189,7 +209,7 @@ def run(args: argparse.Namespace) -> int:
             sources={"camera": args.camera, "init": args.init or args.keypoints,
                      "frames": args.input, "keypoints": args.keypoints},
             detections=detections, smooth=args.smooth,
-        )  # fmt: skip
+        )
     finally:
         close()
         pkg_log.setLevel(level)
@@ -200,9 +220,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"initial fit: {result.init_rms_px:.2f} px rms over the 21 clicks; "
               f"{result.init_shape}")
         print(f"speed: {result.fps:.1f} fps after the initial fit (ms per frame: {stages})")
-        refined = min(args.refine_frames, len(result.results) - 1)
+        refined = min(config.refine_frames, len(result.results) - 1)
         length = hand_length(HandModel.default(init.handedness), shape)
-        size = "given" if args.hand_length is not None else "from the average hand's size"
+        size = "given" if config.hand_length_mm is not None else "from the average hand's size"
         print(f"shape: scale factors {shape.min():.3f} .. {shape.max():.3f} "
               f"(mean {shape.mean():.3f}) after {refined} frames of refinement; "
               f"hand length {length:.1f} mm ({size})")

@@ -8,9 +8,9 @@ import sys
 import time
 
 from ..kinematics import hand_length
-from .images import BACKGROUNDS, LIGHTS
-from .scenarios import DEFAULT_FRAMES, SCENARIOS
-from .sequence import SynthConfig, synthesize, write_sequence
+from ..synth.images import BACKGROUNDS, LIGHTS
+from ..synth.scenarios import DEFAULT_FRAMES, SCENARIOS
+from ..synth.sequence import SynthConfig, synthesize, write_sequence
 
 __all__ = ["configure", "parse_size", "run"]
 

@@ -1,30 +1,31 @@
 """The ``handtrack`` command: one sub-command per job.
 
-Each sub-command lives in its own module exposing ``configure(parser)`` and
-``run(args) -> int``; this file only wires them. An :class:`~handtrack.errors.InputError`
-becomes one line on stderr and exit status 2, never a traceback.
+Each sub-command is a module of this package exposing ``configure(parser)`` and
+``run(args) -> int``; this module only wires them. An :class:`~handtrack.errors.InputError`
+becomes one line on stderr and exit status 2, never a traceback. The modules import
+only what their options need; heavy libraries (matplotlib) load inside the commands.
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib
 import os
 import sys
 
-from . import __version__
-from .errors import InputError
+from .. import __version__
+from ..errors import InputError
+from . import bench, demo, evaluate, overlay, synth, track
 
-__all__ = ["main"]
+__all__ = ["COMMANDS", "build_parser", "main"]
 
-#: sub-command -> (module, one-line help)
+#: sub-command -> (its module, one-line help), in the order ``--help`` lists them.
 COMMANDS = {
-    "synth": ("handtrack.synth.cli", "render a synthetic sequence with ground truth"),
-    "demo": ("handtrack.demo", "the main job on the embedded synthetic default"),
-    "track": ("handtrack.track_cli", "track a hand through a video or a folder of images"),
-    "eval": ("handtrack.evaluate", "compare tracked poses with ground truth"),
-    "overlay": ("handtrack.overlay", "draw the model wire frame of poses over frames (mp4)"),
-    "bench": ("handtrack.bench.cli", "accuracy and speed: synthetic suite, scaling, real video"),
+    "synth": (synth, "render a synthetic sequence with ground truth"),
+    "demo": (demo, "the main job on the embedded synthetic default"),
+    "track": (track, "track a hand through a video or a folder of images"),
+    "eval": (evaluate, "compare tracked poses with ground truth"),
+    "overlay": (overlay, "draw the model wire frame of poses over frames (mp4)"),
+    "bench": (bench, "accuracy and speed: synthetic suite, scaling, real video"),
 }
 
 
@@ -46,10 +47,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"handtrack {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for name, (module, help_text) in COMMANDS.items():
-        mod = importlib.import_module(module)
         p = sub.add_parser(name, help=help_text, description=help_text)
-        mod.configure(p)
-        p.set_defaults(_run=mod.run)
+        module.configure(p)
+        p.set_defaults(_run=module.run)
     return parser
 
 
@@ -73,7 +73,3 @@ def main(argv: list[str] | None = None) -> int:
         # either when Python flushes stdout at exit
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 141
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

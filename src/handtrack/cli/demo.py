@@ -14,12 +14,12 @@ import argparse
 import time
 from pathlib import Path
 
-from .errors import InputError
-from .io import read_poses
-from .metrics import evaluate
-from .pipeline import stderr_progress, track_sequence
-from .synth import SynthConfig, synthesize, write_sequence
-from .tracker import TrackerConfig
+from ..errors import InputError
+from ..io import read_poses
+from ..metrics import evaluate
+from ..pipeline import stderr_progress, track_sequence
+from ..synth import DEFAULT_FRAMES, SynthConfig, synthesize, write_sequence
+from ..tracker import TrackerConfig
 
 __all__ = ["configure", "run"]
 
@@ -29,7 +29,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--out", default="out/demo", metavar="DIR", help="output folder (default out/demo)"
     )
-    parser.add_argument("--frames", type=int, default=None, help="frames (default 60)")
+    parser.add_argument("--frames", type=int, default=None,
+                        help=f"frames (default {DEFAULT_FRAMES['rotate-flex']})")
     parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     parser.add_argument("--png", action="store_true", help="also write DIR/overlay/*.png")
 
@@ -42,13 +43,13 @@ def run(args: argparse.Namespace) -> int:
     if args.frames is not None and args.frames < 2:
         raise InputError("--frames", f"must be at least 2, got {args.frames}")
     config = SynthConfig(scenario="rotate-flex", seed=args.seed, frames=args.frames,
-                         light="side", shape_error=0.1)  # fmt: skip
+                         light="side", shape_error=0.1)
     start = time.perf_counter()
     seq = synthesize(config.validate())
     seq_dir = write_sequence(seq, out / "sequence", force=True)
     t_synth = time.perf_counter() - start
     print(f"sequence: {seq_dir} ({len(seq)} frames of rotate-flex, side light, 10 % shape "
-          f"error; {1000 * t_synth / len(seq):.0f} ms/frame to synthesise)")  # fmt: skip
+          f"error; {1000 * t_synth / len(seq):.0f} ms/frame to synthesise)")
     update, close = stderr_progress(len(seq))
     try:
         result = track_sequence(
@@ -56,15 +57,15 @@ def run(args: argparse.Namespace) -> int:
             poses=out / "poses.json", overlay=out / "overlay.mp4",
             overlay_png=out / "overlay" if args.png else None,
             progress=update,
-        )  # fmt: skip
+        )
     finally:
         close()
     gt = read_poses(seq_dir / "groundtruth.json")
     idx = result.poses.index
     ev = evaluate(result.poses.joints3d, gt.joints3d[idx], result.poses.joints2d,
-                  gt.joints2d[idx])  # fmt: skip
+                  gt.joints2d[idx])
     print(f"tracked:  {len(result.results)} frames at {result.fps:.1f} fps "
-          f"(initial fit {result.init_rms_px:.2f} px rms)")  # fmt: skip
+          f"(initial fit {result.init_rms_px:.2f} px rms)")
     print(f"poses:    {out / 'poses.json'}")
     pngs = f" and {out / 'overlay'}/*.png" if args.png else ""
     print(f"overlay:  {out / 'overlay.mp4'}{pngs}")
