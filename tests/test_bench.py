@@ -88,7 +88,7 @@ def test_spec_builds_the_tracker_setting_from_the_defaults():
     sc = RunSpec("count", "side", seed=3, frames=9, size=(160, 120)).synth_config()
     assert (sc.scenario, sc.light, sc.seed, sc.frames, sc.width, sc.height) == (
         "count", "side", 3, 9, 160, 120,
-    )  # fmt: skip
+    )
 
 
 def test_error_parts_separate_depth_and_see_through_rotation_vector_flips():
@@ -179,7 +179,7 @@ def test_bench_command_writes_json_and_markdown(tmp_path, capsys):
     before = _thread_state()
     out = tmp_path / "bench"
     argv = ["bench", "--quick", "--out", str(out), "--no-real", "--no-scaling", "--no-plots",
-            "--scenarios", "rotate-flex", "--frames", "6", "--size", "160x120"]  # fmt: skip
+            "--scenarios", "rotate-flex", "--frames", "6", "--size", "160x120"]
     assert main(argv) == 0
     data = json.loads((out / "bench.json").read_text())
     assert set(data) >= {"meta", "suite", "scaling", "real", "real_skipped", "plots"}
@@ -190,7 +190,7 @@ def test_bench_command_writes_json_and_markdown(tmp_path, capsys):
     assert len(runs) == len(CUE_SETS) + 3  # the cue sets, no refinement, 1st order, hand length
     ev = runs[0]["evaluation"]
     for key in ("mpjpe_mm", "mpjpe_rr_mm", "err2d_px", "pck_auc", "jitter", "lost_frames",
-                "per_joint_mm", "per_frame_mm"):  # fmt: skip
+                "per_joint_mm", "per_frame_mm"):
         assert key in ev
     assert len(ev["per_frame_mm"]) == 6
     md = (out / "bench.md").read_text()
@@ -242,7 +242,7 @@ def test_plots_are_written(tmp_path):
 def test_report_helpers():
     assert json_ready({"a": float("nan"), "b": np.float32(1.5), "c": np.arange(2)}) == {
         "a": None, "b": 1.5, "c": [0, 1],
-    }  # fmt: skip
+    }
     table = markdown_table(["k", "v"], [["x", "1.0"]])
     assert table.splitlines()[1] == "|---|----:|"
 
@@ -264,8 +264,7 @@ def test_real_clip_fingertips_are_measured_beside_mediapipe():
 @pytest.mark.skipif(TI1K is None, reason="../shared/data/ti1k is not present")
 def test_per_frame_keypoints_hold_a_clip_the_local_cues_lose():
     """rotation/2 turns fast at 10 fps: the local cues lose the hand within its first
-    frames (7 of 9 lost, measured); MediaPipe's landmarks of every frame as a cue keep it
-    (none lost, fingertips 11 px median)."""
+    frames; MediaPipe's landmarks of every frame as a cue keep it (docs/benchmarks.md)."""
     from handtrack.bench import run_clip
 
     clip = next(c for c in ti1k_clips(TI1K) if c.name == "rotation/2")

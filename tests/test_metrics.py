@@ -50,7 +50,7 @@ def test_a_hand_scaled_about_the_camera_is_wrong_in_size_only():
     # a pose error stays after the alignment, a depth shift mostly too (not a scaling)
     noisy = big + rng.normal(0, 3.0, gt.shape)
     assert evaluate(noisy, gt).mpjpe_size_mm == pytest.approx(np.sqrt(8 / np.pi) * 3 / 1.04,
-                                                             rel=0.1)  # fmt: skip
+                                                             rel=0.1)
     assert evaluate(gt + [40.0, 0, 0], gt).mpjpe_size_mm > 35.0
     assert "size-aligned" in ev.table()
 

@@ -57,12 +57,12 @@ BONES = (
     (5, 9), (9, 10), (10, 11), (11, 12),
     (9, 13), (13, 14), (14, 15), (15, 16),
     (13, 17), (0, 17), (17, 18), (18, 19), (19, 20),
-)  # fmt: skip
+)
 _BOX_EDGES = (
     (0, 1), (2, 3), (4, 5), (6, 7),  # along z
     (0, 2), (1, 3), (4, 6), (5, 7),  # along y
     (0, 4), (1, 5), (2, 6), (3, 7),  # along x
-)  # fmt: skip
+)
 _NEAR_MM = 1.0
 _SHIFT = 4  # sub-pixel drawing: coordinates in 1/16 px
 
@@ -333,7 +333,7 @@ class OverlayWriter:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             size = (image.shape[1], image.shape[0])
             self._writer = cv2.VideoWriter(str(self._tmp), cv2.VideoWriter_fourcc(*"mp4v"),
-                                           self.fps, size)  # fmt: skip
+                                           self.fps, size)
             if not self._writer.isOpened():
                 raise InputError(self.path, "cannot open an mp4 video writer (OpenCV, mp4v)")
         self._writer.write(image)

@@ -168,11 +168,11 @@ def code_version(where: str | Path | None = None) -> dict:
     info = {"handtrack": __version__, "commit": None, "modified": None}
     try:
         commit = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"],
-                                capture_output=True, text=True, timeout=10, check=True)  # fmt: skip
+                                capture_output=True, text=True, timeout=10, check=True)
         status = subprocess.run(
             ["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
             capture_output=True, text=True, timeout=10, check=True,
-        )  # fmt: skip
+        )
     except (OSError, subprocess.SubprocessError):
         return info
     info["commit"] = commit.stdout.strip()

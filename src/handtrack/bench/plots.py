@@ -58,7 +58,7 @@ def _save(fig, path: Path) -> Path:
 def _headline(results: list[RunResult]) -> list[RunResult]:
     """Runs with refinement and second-order dynamics (the cue-set comparison)."""
     sel = [r for r in results if r.spec.refine and r.spec.dynamics == "second"
-           and not r.spec.hand_length and r.evaluation is not None]  # fmt: skip
+           and not r.spec.hand_length and r.evaluation is not None]
     return sel or [r for r in results if r.evaluation is not None]
 
 
@@ -70,7 +70,7 @@ def plot_error_per_frame(results: list[RunResult], path: str | Path) -> Path:
     ncol = min(len(seqs), 5)
     nrow = int(np.ceil(len(seqs) / ncol))
     fig, axes = plt.subplots(nrow, ncol, figsize=(3.0 * ncol, 2.4 * nrow), squeeze=False,
-                             sharey=True)  # fmt: skip
+                             sharey=True)
     for ax, seq in zip(axes.ravel(), seqs, strict=False):
         for r in runs:
             if r.spec.sequence == seq:
@@ -101,14 +101,14 @@ def plot_per_joint(results: list[RunResult], path: str | Path) -> Path:
     x = np.arange(len(JOINT_NAMES))
     for i, s in enumerate(settings):
         pj = np.array([[r.evaluation.per_joint_mm[j] for j in JOINT_NAMES]
-                       for r in runs if r.spec.setting == s])  # fmt: skip
+                       for r in runs if r.spec.setting == s])
         ax.bar(x + (i - (len(settings) - 1) / 2) * width, np.median(pj, axis=0), width, label=s)
     ax.set_xticks(x, JOINT_NAMES, rotation=60, ha="right", fontsize=8)
     ax.set_ylabel("3D error (mm)")
     ax.grid(axis="y", alpha=0.3)
     ax.legend(fontsize=8, frameon=False)
     ax.set_title("per-joint error, camera space: median over the sequences of each "
-                 "sequence's mean", fontsize=10)  # fmt: skip
+                 "sequence's mean", fontsize=10)
     return _save(fig, path)
 
 
@@ -197,7 +197,7 @@ def plot_length_scaling(length: dict, path: str | Path) -> Path:
         ax.grid(alpha=0.3)
     w, h = length["size"]
     fig.suptitle(f"{length['scenario']}/{length['light']}, {w}x{h}, {length['base_frames']} "
-                 "frames played forwards and backwards", fontsize=10)  # fmt: skip
+                 "frames played forwards and backwards", fontsize=10)
     fig.tight_layout()
     return _save(fig, path)
 
@@ -210,12 +210,12 @@ def plot_real(summaries: list[dict], path: str | Path) -> Path:
     series = [("track_thumb_median_px", "tracker, thumb tip", "C3", None),
               ("track_index_median_px", "tracker, index tip", "C1", None),
               ("mp_thumb_median_px", "MediaPipe, thumb tip", "C0", "//"),
-              ("mp_index_median_px", "MediaPipe, index tip", "C2", "//")]  # fmt: skip
+              ("mp_index_median_px", "MediaPipe, index tip", "C2", "//")]
     width = 0.2
     for i, (key, label, color, hatch) in enumerate(series):
         v = np.array([s[key] for s in summaries], float)
         ax.bar(x + (i - 1.5) * width, np.nan_to_num(v, nan=1.0), width, label=label,
-               color=color, hatch=hatch, alpha=0.85)  # fmt: skip
+               color=color, hatch=hatch, alpha=0.85)
     ax.set_xticks(x, [s["clip"] for s in summaries], rotation=30, ha="right", fontsize=8)
     ax.set_ylabel("median error vs label (px)")
     ax.set_yscale("log")
@@ -239,7 +239,7 @@ def plot_real_per_frame(results: list, path: str | Path, lost_px: float = 50.0) 
     ncol = 4
     nrow = int(np.ceil(len(results) / ncol))
     fig, axes = plt.subplots(nrow, ncol, figsize=(2.8 * ncol, 2.1 * nrow), squeeze=False,
-                             sharey=True)  # fmt: skip
+                             sharey=True)
     for ax, r in zip(axes.ravel(), results, strict=False):
         if len(r.index):
             err = np.where(np.isfinite(r.err_px), r.err_px, np.nan)
@@ -247,7 +247,7 @@ def plot_real_per_frame(results: list, path: str | Path, lost_px: float = 50.0) 
             ax.plot(r.index, err[:, 0], "C3--", lw=1.0, label="tracker, thumb")
             ax.plot(r.index, r.mp_err_px[:, 1], "C2-", lw=0.8, alpha=0.8, label="MediaPipe, index")
             ax.plot(r.index, r.mp_err_px[:, 0], "C0--", lw=0.8, alpha=0.8,
-                    label="MediaPipe, thumb")  # fmt: skip
+                    label="MediaPipe, thumb")
         ax.axhline(lost_px, color="k", ls=":", lw=0.8)
         ax.set_yscale("log")
         ax.set_ylim(0.5, 1000)
@@ -261,7 +261,7 @@ def plot_real_per_frame(results: list, path: str | Path, lost_px: float = 50.0) 
         ax.set_xlabel("frame")
     handles, labels = axes.ravel()[0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=4, fontsize=8, frameon=False,
-               bbox_to_anchor=(0.5, -0.03))  # fmt: skip
+               bbox_to_anchor=(0.5, -0.03))
     fig.tight_layout(rect=(0, 0.04, 1, 1))
     return _save(fig, path)
 

@@ -106,7 +106,7 @@ class RealClipResult:
                "frames": int(len(self.index)), "expected": self.expected,
                "lost": self.lost, "mp_missing": self.mp_missing, "mp_over": self.mp_over,
                "init_rms_px": self.init_rms_px, "fps": self.fps, "seconds": self.seconds,
-               "error": self.error}  # fmt: skip
+               "error": self.error}
         out.update(_tip_stats(self.err_px, "track"))
         out.update(_tip_stats(self.mp_err_px, "mp"))
         return out
@@ -172,13 +172,13 @@ def run_clip(
     try:
         run = track_sequence(frames, clip.camera, init, config, max_frames=last - start,
                              detections=clip.detections() if keypoints else None,
-                             smooth=smooth)  # fmt: skip
+                             smooth=smooth)
     except Exception as err:  # noqa: BLE001 - a benchmark reports a failed clip and goes on
         empty = np.zeros((0, 2))
         at = frames.read_ms[-1][0] if frames.read_ms else None
         return RealClipResult(clip.name, clip.handedness, start, np.zeros(0, int), empty,
                               empty, error=f"frame {at}: {describe_error(err)}",
-                              seconds=time.perf_counter() - t0, expected=expected)  # fmt: skip
+                              seconds=time.perf_counter() - t0, expected=expected)
     seconds = time.perf_counter() - t0
     idx = run.poses.index
     keep = (idx > start) & (idx < n_total)
@@ -188,7 +188,7 @@ def run_clip(
     err[~np.isfinite(err)] = np.inf  # a diverged tracker: counted as lost
     mp = np.linalg.norm(_tips(clip.mediapipe[idx]) - labels, axis=-1)
     return RealClipResult(clip.name, clip.handedness, start, idx, err, mp,
-                          run.init_rms_px, run.fps, seconds, expected=expected)  # fmt: skip
+                          run.init_rms_px, run.fps, seconds, expected=expected)
 
 
 def run_real(
@@ -212,7 +212,7 @@ def run_real(
             log(f"[{i}/{len(clips)}] {clip.name:14s} thumb {s['track_thumb_median_px']:6.1f} "
                 f"index {s['track_index_median_px']:6.1f} px median (MediaPipe "
                 f"{s['mp_thumb_median_px']:5.1f} / {s['mp_index_median_px']:5.1f}), "
-                f"lost {r.lost}/{r.expected}")  # fmt: skip
+                f"lost {r.lost}/{r.expected}")
     return out
 
 
@@ -231,7 +231,7 @@ def real_overall(results: list[RealClipResult], name: str = "overall") -> dict:
            "init_rms_px": float(np.mean([r.init_rms_px for r in ok])) if ok else float("nan"),
            "fps": float(np.mean([r.fps for r in ok])) if ok else float("nan"),
            "seconds": secs, "error": None,
-           "failed": int(sum(r.error is not None for r in results))}  # fmt: skip
+           "failed": int(sum(r.error is not None for r in results))}
     out.update(_tip_stats(err, "track"))
     out.update(_tip_stats(mp, "mp"))
     return out

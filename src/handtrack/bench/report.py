@@ -53,7 +53,7 @@ def markdown_table(header: list[str], rows: list[list[str]], align: str | None =
         return "| " + " | ".join(str(c).ljust(w) for c, w in zip(cells, widths, strict=True)) + " |"
 
     rule = "|" + "|".join(("-" * (w + 1) + ":") if a == "r" else ("-" * (w + 2))
-                          for w, a in zip(widths, align, strict=True)) + "|"  # fmt: skip
+                          for w, a in zip(widths, align, strict=True)) + "|"
     return "\n".join([line(header), rule] + [line(r) for r in rows])
 
 
@@ -65,7 +65,7 @@ def accuracy_table(rows: list[dict], key_name: str = "tracker setting") -> str:
     """
     header = [key_name, "runs", "MPJPE cam mm (mean / median)", "root-rel mm (mean / median)",
               "size-aligned mm (mean / median)", "2D px (mean / median)", "PCK AUC 20-50",
-              "jitter (GT) mm/f^2", f"lost (>{LOST_MM:.0f} mm)"]  # fmt: skip
+              "jitter (GT) mm/f^2", f"lost (>{LOST_MM:.0f} mm)"]
     body = []
 
     def both(r, m):
@@ -76,17 +76,17 @@ def accuracy_table(rows: list[dict], key_name: str = "tracker setting") -> str:
         body.append([r["key"], runs, both(r, "mpjpe_mm"), both(r, "mpjpe_rr_mm"),
                      both(r, "mpjpe_size_mm"), both(r, "err2d_px"), _f(r["pck_auc"], 3),
                      f"{_f(r['jitter'], 2)} ({_f(r['jitter_gt'], 2)})",
-                     f"{r['lost_frames']}/{r['frames']}"])  # fmt: skip
+                     f"{r['lost_frames']}/{r['frames']}"])
     return markdown_table(header, body)
 
 
 def error_parts_table(rows: list[dict], key_name: str = "tracker setting") -> str:
     """Where the 3D error lies: medians over the sequences of :func:`error_parts` figures."""
     header = [key_name, "MPJPE cam (mm)", "across the line of sight (mm)",
-              "along it (mm)", "along it, signed (mm)", "palm orientation (deg)"]  # fmt: skip
+              "along it (mm)", "along it, signed (mm)", "palm orientation (deg)"]
     body = [[r["key"], _f(r["mpjpe_mm_median"]), _f(r["lateral_mm_median"]),
              _f(r["depth_mm_median"]), _f(r["depth_bias_mm_median"]),
-             _f(r["rotation_deg_median"])] for r in rows]  # fmt: skip
+             _f(r["rotation_deg_median"])] for r in rows]
     return markdown_table(header, body)
 
 
@@ -124,10 +124,10 @@ def pivot_table(
     body = []
     for rk in row_keys:
         body.append([rk] + [_f(np.mean(cell[(rk, ck)]) if (rk, ck) in cell else None, digits)
-                            for ck in col_keys])  # fmt: skip
+                            for ck in col_keys])
     for name, stat in (("**mean**", np.mean), ("**median**", np.median)):
         vals = [[np.mean(cell[(rk, ck)]) for rk in row_keys if (rk, ck) in cell]
-                for ck in col_keys]  # fmt: skip
+                for ck in col_keys]
         body.append([name] + [_f(float(stat(v)) if v else None, digits) for v in vals])
     return markdown_table([corner] + col_keys, body)
 
@@ -135,32 +135,32 @@ def pivot_table(
 def runs_table(results: list[RunResult]) -> str:
     """Every run: sequence, setting, the headline metrics and fps."""
     header = ["sequence", "setting", "frames", "MPJPE cam", "root-rel", "2D px", "AUC",
-              "jitter", "lost", "fps"]  # fmt: skip
+              "jitter", "lost", "fps"]
     body = []
     for r in results:
         ev = r.evaluation
         if ev is None:
             body.append([r.spec.sequence, r.spec.setting, str(r.frames),
-                         f"failed at frame {r.failed_at}"] + ["-"] * 6)  # fmt: skip
+                         f"failed at frame {r.failed_at}"] + ["-"] * 6)
             continue
         body.append([r.spec.sequence, r.spec.setting, str(ev.frames), _f(ev.mpjpe_mm),
                      _f(ev.mpjpe_rr_mm), _f(ev.err2d_px), _f(ev.pck_auc, 3), _f(ev.jitter, 2),
-                     str(ev.lost_frames), _f(r.fps)])  # fmt: skip
+                     str(ev.lost_frames), _f(r.fps)])
     table = markdown_table(header, body, "ll" + "r" * 8)
     failures = [f"- {r.spec.sequence}, {r.spec.setting}: frame {r.failed_at}: {r.error}"
-                for r in results if r.error]  # fmt: skip
+                for r in results if r.error]
     return table + ("\n\nFailed runs:\n\n" + "\n".join(failures) if failures else "")
 
 
 def resolution_table(rows: list[dict]) -> str:
     """Cost per frame by stage at each image size."""
     table = speed_table([(f"{r['width']}x{r['height']}", r["stage_ms"]) for r in rows],
-                        key_name="image size")  # fmt: skip
+                        key_name="image size")
     acc = markdown_table(
         ["image size", "frames", "MPJPE cam (mm)", "2D (px)", "px ratio vs 320x240"],
         [[f"{r['width']}x{r['height']}", str(r["frames"]), _f(r["mpjpe_mm"]), _f(r["err2d_px"]),
           _f(r["width"] * r["height"] / (320 * 240), 0)] for r in rows],
-    )  # fmt: skip
+    )
     return table + "\n\n" + acc
 
 
@@ -168,10 +168,10 @@ def length_table(length: dict) -> str:
     """Time per frame, memory and error at each checkpoint of the long sequence."""
     header = ["frames tracked", f"ms/frame (last {length['block']})",
               "ms/frame (mean so far)", "RSS (MB)", "peak RSS (MB)", "MPJPE last block (mm)",
-              "2D last block (px)"]  # fmt: skip
+              "2D last block (px)"]
     body = [[f"{p['frames']:,}", _f(p["block_ms"]), _f(p["mean_ms"]), _f(p["rss_mb"], 0),
              _f(p["peak_rss_mb"], 0), _f(p["block_mpjpe_mm"]), _f(p["block_err2d_px"])]
-            for p in length["points"]]  # fmt: skip
+            for p in length["points"]]
     return markdown_table(header, body)
 
 
@@ -179,20 +179,20 @@ def real_table(summaries: list[dict], overall: list[dict]) -> str:
     """Fingertip errors per TI1K clip and pooled, beside MediaPipe's."""
     header = ["clip", "hand", "frames", "thumb med/mean (px)", "index med/mean (px)",
               "MediaPipe thumb med/mean", "MediaPipe index med/mean",
-              f"lost (>{LOST_PX:.0f} px)", "MediaPipe >50 px / missing", "fps"]  # fmt: skip
+              f"lost (>{LOST_PX:.0f} px)", "MediaPipe >50 px / missing", "fps"]
 
     def row(s, bold=False):
         name = f"**{s['clip']}**" if bold else s["clip"]
         if s.get("error"):
             return [name, s["hand"], "0", "failed", "-", "-", "-",
-                    f"{s['lost']}/{s['expected']}", "-", "-"]  # fmt: skip
+                    f"{s['lost']}/{s['expected']}", "-", "-"]
         return [name, s["hand"], str(s["frames"]),
                 f"{_f(s['track_thumb_median_px'])} / {_f(s['track_thumb_mean_px'])}",
                 f"{_f(s['track_index_median_px'])} / {_f(s['track_index_mean_px'])}",
                 f"{_f(s['mp_thumb_median_px'])} / {_f(s['mp_thumb_mean_px'])}",
                 f"{_f(s['mp_index_median_px'])} / {_f(s['mp_index_mean_px'])}",
                 f"{s['lost']}/{s['expected']}", f"{s['mp_over']} / {s['mp_missing']}",
-                _f(s["fps"])]  # fmt: skip
+                _f(s["fps"])]
 
     body = [row(s) for s in summaries] + [row(s, True) for s in overall]
     table = markdown_table(header, body, "ll" + "r" * 8)
@@ -253,11 +253,11 @@ def suite_sections(results: list[RunResult]) -> list[tuple[str, str]]:
          accuracy_table(by_setting)),
         ("Speed per tracker setting (ms per frame, one core)",
          speed_table([(r["key"], r["stage_ms"]) for r in by_setting]) + "\n\n" + STAGE_NOTE),
-    ]  # fmt: skip
+    ]
     out.append((
         "Where the 3D error lies (medians over the sequences)",
         error_parts_table(by_setting) + "\n\n" + ERROR_PARTS_NOTE,
-    ))  # fmt: skip
+    ))
     if len({r.spec.light for r in results}) > 1:
         by_light = summarise(results, lambda s: f"{s.light} light: {s.setting}")
         out.append(("Per light", accuracy_table(by_light, "light: setting")))
@@ -272,12 +272,12 @@ def suite_sections(results: list[RunResult]) -> list[tuple[str, str]]:
          pivot_table(results, "mpjpe_mm", cols=lambda s: s.setting.split(", ", 1)[1],
                      keep=lambda s: tuple(s.cues) == CUE_SETS[-1])),
         ("Every run", runs_table(results)),
-    ]  # fmt: skip
+    ]
     return out
 
 
 def write_report(out: str | Path, payload: dict, sections: list[tuple[str, str]],
-                 title: str = "handtrack bench") -> tuple[Path, Path]:  # fmt: skip
+                 title: str = "handtrack bench") -> tuple[Path, Path]:
     """Write ``out/bench.json`` (``payload``) and ``out/bench.md`` (``sections``).
 
     Returns

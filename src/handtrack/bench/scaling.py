@@ -56,7 +56,7 @@ def resolution_scaling(
         row = {"width": int(w), "height": int(h), "frames": frames, "fps": r.fps,
                "stage_ms": r.stage_ms, "error": r.error,
                "mpjpe_mm": r.evaluation.mpjpe_mm if r.evaluation else float("nan"),
-               "err2d_px": r.evaluation.err2d_px if r.evaluation else float("nan")}  # fmt: skip
+               "err2d_px": r.evaluation.err2d_px if r.evaluation else float("nan")}
         rows.append(row)
         total = r.stage_ms.get("total", float("nan"))
         log(f"  {w}x{h}: {total:6.1f} ms/frame ({r.fps:.1f} fps), MPJPE {row['mpjpe_mm']:.1f} mm")
@@ -105,7 +105,7 @@ def _kept_bytes(result) -> int:
     arrays = (result.q, result.joints3d, result.joints2d, result.shape, result.locked)
     dicts = (result.residual_px, result.n_rows, result.timings)
     return int(sum(a.nbytes + 112 for a in arrays)
-               + sum(sys.getsizeof(d) + 100 * len(d) for d in dicts) + 200)  # fmt: skip
+               + sum(sys.getsizeof(d) + 100 * len(d) for d in dicts) + 200)
 
 
 def length_scaling(
@@ -156,7 +156,7 @@ def length_scaling(
 
     t0 = time.perf_counter()
     run = track_sequence(frames, seq.camera, seq.init, spec.tracker_config(base),
-                         max_frames=total + 1, progress=progress)  # fmt: skip
+                         max_frames=total + 1, progress=progress)
     seconds = time.perf_counter() - t0
     n_src = len(seq)
     gt_idx = np.array([pingpong_index(int(k), n_src) for k in run.poses.index])
@@ -169,7 +169,7 @@ def length_scaling(
         blocks.append({"frames": n1, "block_ms": 1e3 * (t_b - t_a) / (n1 - n0),
                        "rss_mb": rss, "peak_rss_mb": peak,
                        "block_mpjpe_mm": float(err3d[sl].mean()),
-                       "block_err2d_px": float(err2d[sl].mean())})  # fmt: skip
+                       "block_err2d_px": float(err2d[sl].mean())})
     t_first = marks[0][1]
     points = []
     for b in blocks:
@@ -179,7 +179,7 @@ def length_scaling(
     for p in points:
         log(f"  {p['frames']:6d} frames: {p['block_ms']:6.1f} ms/frame (last {block}), "
             f"{p['mean_ms']:6.1f} mean, RSS {p['rss_mb']:.0f} MB, "
-            f"error {p['block_mpjpe_mm']:.1f} mm")  # fmt: skip
+            f"error {p['block_mpjpe_mm']:.1f} mm")
     return {
         "points": points,
         "blocks": blocks,

@@ -85,13 +85,13 @@ class RunSpec:
         w, h = self.size
         return SynthConfig(scenario=self.scenario, seed=self.seed, frames=self.frames,
                            width=int(w), height=int(h), light=self.light,
-                           shape_error=self.shape_error)  # fmt: skip
+                           shape_error=self.shape_error)
 
     def tracker_config(self, base: TrackerConfig | None = None) -> TrackerConfig:
         """The tracker defaults (or ``base``) with this run's cues, refinement, dynamics."""
         base = base or TrackerConfig()
         return replace(base, cues=tuple(self.cues), dynamics=self.dynamics,
-                       refine_frames=base.refine_frames if self.refine else 0)  # fmt: skip
+                       refine_frames=base.refine_frames if self.refine else 0)
 
     @property
     def setting(self) -> str:

@@ -80,7 +80,7 @@ def _synth_fingerprint() -> str:
     root = Path(__file__).resolve().parents[1]
     files = sorted((root / "synth").glob("*.py")) + sorted((root / "render").glob("*.py"))
     files += [root / "kinematics.py", root / "camera.py", root / "model.py",
-              root / "data" / "hand_default.json"]  # fmt: skip
+              root / "data" / "hand_default.json"]
     h = hashlib.sha256()
     for f in files:
         if f.is_file():
@@ -116,7 +116,7 @@ class SequenceCache:
         """Folder name of a configuration."""
         frames = "default" if cfg.frames is None else str(cfg.frames)
         return (f"{cfg.scenario}-{cfg.light}-s{cfg.seed}-{cfg.width}x{cfg.height}-f{frames}"
-                f"-e{cfg.shape_error:g}")  # fmt: skip
+                f"-e{cfg.shape_error:g}")
 
     def get(self, cfg: SynthConfig) -> tuple[SyntheticSequence, Path]:
         """The sequence (ground truth in memory) and its folder on disk."""
@@ -283,7 +283,7 @@ def run_one(spec: RunSpec, cache: SequenceCache, base: TrackerConfig | None = No
     return RunResult(
         spec, ev, stage_breakdown(run, frames), run.fps, run.init_rms_px,
         [float(v) for v in e2d], parts, run.poses.q.copy(), gt.q[idx].copy(), frames=len(seq),
-    )  # fmt: skip
+    )
 
 
 def error_parts(joints3d: np.ndarray, gt3d: np.ndarray, q: np.ndarray, q_gt: np.ndarray) -> dict:
@@ -352,19 +352,19 @@ def run_suite(
     if warmup and specs:
         seq, folder = cache.get(specs[0].synth_config())
         track_sequence(folder / "frames", seq.camera, seq.init,
-                       specs[0].tracker_config(base), max_frames=3)  # fmt: skip
+                       specs[0].tracker_config(base), max_frames=3)
     results = []
     for i, spec in enumerate(specs, 1):
         r = run_one(spec, cache, base, smooth)
         results.append(r)
         if r.evaluation is None:
             log(f"[{i}/{len(specs)}] {spec.sequence:26s} {spec.setting:36s} FAILED at frame "
-                f"{r.failed_at}: {r.error}")  # fmt: skip
+                f"{r.failed_at}: {r.error}")
         else:
             ev = r.evaluation
             log(f"[{i}/{len(specs)}] {spec.sequence:26s} {spec.setting:36s} "
                 f"MPJPE {ev.mpjpe_mm:6.1f} mm  2D {ev.err2d_px:5.1f} px  "
-                f"{r.fps:5.1f} fps")  # fmt: skip
+                f"{r.fps:5.1f} fps")
     return results
 
 
@@ -418,7 +418,7 @@ def summarise(results: list[RunResult], by: Callable[[RunSpec], object]) -> list
         n = np.array([r.evaluation.frames - 1 for r in ok], float)
         if ok and n.sum() > 0:
             ms = {k: float(sum(r.stage_ms[k] * w for r, w in zip(ok, n, strict=True)) / n.sum())
-                  for k in ok[0].stage_ms}  # fmt: skip
+                  for k in ok[0].stage_ms}
             row["stage_ms"] = ms
             row["fps"] = 1e3 / ms["total"] if ms["total"] > 0 else float("nan")
         else:

@@ -118,15 +118,15 @@ def configure(parser: argparse.ArgumentParser) -> None:
         help="suite image size (default 640x480; --quick 320x240)",
     )
     parser.add_argument("--seeds", type=_ints, default=None, metavar="0,1",
-                        help="suite seeds (default 0,1; --quick 0)")  # fmt: skip
+                        help="suite seeds (default 0,1; --quick 0)")
     parser.add_argument("--smooth", type=float, default=DEFAULT_SMOOTH, metavar="FRAMES",
                         help="smooth the tracked poses over time, as handtrack track "
                              f"--smooth does (default {DEFAULT_SMOOTH:g}; 0: the tracker's "
-                             "frame-by-frame poses)")  # fmt: skip
+                             "frame-by-frame poses)")
     parser.add_argument("--matrix", choices=("full", "short"), default="full",
                         help="the suite's settings: all 16 (cue sets x refinement x "
                              "dynamics order), or short: each cue set, and the default "
-                             "without refinement and with first-order dynamics (6)")  # fmt: skip
+                             "without refinement and with first-order dynamics (6)")
 
 
 def _command(args: argparse.Namespace) -> str:
@@ -235,19 +235,19 @@ def _run(args: argparse.Namespace, threads: dict) -> int:
         clips = ti1k_clips() if find_ti1k() is not None else []
         if not clips:
             real_skip = ("the TI1K videos are absent (looked for ../shared/data/ti1k and "
-                         "$HANDTRACK_TI1K)")  # fmt: skip
+                         "$HANDTRACK_TI1K)")
         else:
             want = plan["real"]["clips"]
             clips = [c for c in clips if want is None or c.name in want]
             log(f"real video: {len(clips)} TI1K clips")
             t = time.perf_counter()
             real = run_real(clips, max_frames=plan["real"]["max_frames"], log=log,
-                            smooth=args.smooth)  # fmt: skip
+                            smooth=args.smooth)
             wall["real"] = time.perf_counter() - t
             log("real video with MediaPipe's landmarks of every frame as a cue (--keypoints)")
             t = time.perf_counter()
             real_kp = run_real(clips, max_frames=plan["real"]["max_frames"], log=log,
-                               keypoints=True, smooth=args.smooth)  # fmt: skip
+                               keypoints=True, smooth=args.smooth)
             wall["real_keypoints"] = time.perf_counter() - t
     if real_skip:
         log(f"real video skipped: {real_skip}")
@@ -261,7 +261,7 @@ def _run(args: argparse.Namespace, threads: dict) -> int:
     wall["total"] = time.perf_counter() - t_start
 
     sections = bench_sections(meta, results, resolution, length, real, real_skip, figures, out,
-                         real_kp)  # fmt: skip
+                         real_kp)
     payload = {
         "meta": meta,
         "suite": {"runs": [r.to_dict() for r in results],
@@ -275,7 +275,7 @@ def _run(args: argparse.Namespace, threads: dict) -> int:
             "overall": real_overall_rows(real_kp)},
         "real_skipped": real_skip,
         "plots": [str(f.relative_to(out)) for f in figures],
-    }  # fmt: skip
+    }
     json_path, md_path = write_report(out, payload, sections)
     print()
     print(accuracy_table(summarise(results, lambda s: s.setting)))
