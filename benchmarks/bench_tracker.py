@@ -27,14 +27,16 @@ from handtrack.bench.report import markdown_table  # noqa: E402
 from handtrack.io import open_frames, read_camera, read_init  # noqa: E402
 from handtrack.model import HandModel  # noqa: E402
 from handtrack.synth import SynthConfig, synthesize, write_sequence  # noqa: E402
-from handtrack.tracker import DEFAULT_CUES, PAPER_CUES, Tracker, TrackerConfig  # noqa: E402
+from handtrack.tracking import CUE_TYPES, PAPER_CUES, Tracker, TrackerConfig, cues_named  # noqa: E402, E501
+
+DEFAULT_CUES = tuple(CUE_TYPES)
 
 STAGES = ("render", "cues", "solve", "refine")
 
 
 def track_once(frames, camera, clicks, cues):
     """Per-frame wall time of ``Tracker.step`` and its stage timers, ms (mean over frames)."""
-    tracker = Tracker(HandModel.default("right"), camera, TrackerConfig(cues=cues))
+    tracker = Tracker(HandModel.default("right"), camera, TrackerConfig(cues=cues_named(cues)))
     tracker.initialise(frames[0], clicks)
     wall, stages = [], {k: 0.0 for k in STAGES}
     for i, image in enumerate(frames[1:], 1):

@@ -14,7 +14,6 @@ from handtrack.cues import (
     FlowForces,
     Rows,
     ShadingCue,
-    force_rows,
     huber_weights,
     projected_jacobian,
     projected_rows,

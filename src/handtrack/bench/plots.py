@@ -14,7 +14,9 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ..model import DOF_NAMES, JOINT_NAMES
-from .suite import STAGES, RunResult
+from .real import LOST_PX
+from .specs import CUE_SETS
+from .suite import STAGES, RunResult, summarise
 
 __all__ = [
     "have_matplotlib",
@@ -25,6 +27,7 @@ __all__ = [
     "plot_real",
     "plot_real_per_frame",
     "plot_stage_times",
+    "write_figures",
 ]
 
 _DPI = 80
@@ -55,7 +58,7 @@ def _save(fig, path: Path) -> Path:
 def _headline(results: list[RunResult]) -> list[RunResult]:
     """Runs with refinement and second-order dynamics (the cue-set comparison)."""
     sel = [r for r in results if r.spec.refine and r.spec.dynamics == "second"
-           and not r.spec.hand_length and r.evaluation is not None]  # fmt: skip
+           and not r.spec.hand_length and r.evaluation is not None]
     return sel or [r for r in results if r.evaluation is not None]
 
 
@@ -67,7 +70,7 @@ def plot_error_per_frame(results: list[RunResult], path: str | Path) -> Path:
     ncol = min(len(seqs), 5)
     nrow = int(np.ceil(len(seqs) / ncol))
     fig, axes = plt.subplots(nrow, ncol, figsize=(3.0 * ncol, 2.4 * nrow), squeeze=False,
-                             sharey=True)  # fmt: skip
+                             sharey=True)
     for ax, seq in zip(axes.ravel(), seqs, strict=False):
         for r in runs:
             if r.spec.sequence == seq:
@@ -98,14 +101,14 @@ def plot_per_joint(results: list[RunResult], path: str | Path) -> Path:
     x = np.arange(len(JOINT_NAMES))
     for i, s in enumerate(settings):
         pj = np.array([[r.evaluation.per_joint_mm[j] for j in JOINT_NAMES]
-                       for r in runs if r.spec.setting == s])  # fmt: skip
+                       for r in runs if r.spec.setting == s])
         ax.bar(x + (i - (len(settings) - 1) / 2) * width, np.median(pj, axis=0), width, label=s)
     ax.set_xticks(x, JOINT_NAMES, rotation=60, ha="right", fontsize=8)
     ax.set_ylabel("3D error (mm)")
     ax.grid(axis="y", alpha=0.3)
     ax.legend(fontsize=8, frameon=False)
     ax.set_title("per-joint error, camera space: median over the sequences of each "
-                 "sequence's mean", fontsize=10)  # fmt: skip
+                 "sequence's mean", fontsize=10)
     return _save(fig, path)
 
 
@@ -194,7 +197,7 @@ def plot_length_scaling(length: dict, path: str | Path) -> Path:
         ax.grid(alpha=0.3)
     w, h = length["size"]
     fig.suptitle(f"{length['scenario']}/{length['light']}, {w}x{h}, {length['base_frames']} "
-                 "frames played forwards and backwards", fontsize=10)  # fmt: skip
+                 "frames played forwards and backwards", fontsize=10)
     fig.tight_layout()
     return _save(fig, path)
 
@@ -207,12 +210,12 @@ def plot_real(summaries: list[dict], path: str | Path) -> Path:
     series = [("track_thumb_median_px", "tracker, thumb tip", "C3", None),
               ("track_index_median_px", "tracker, index tip", "C1", None),
               ("mp_thumb_median_px", "MediaPipe, thumb tip", "C0", "//"),
-              ("mp_index_median_px", "MediaPipe, index tip", "C2", "//")]  # fmt: skip
+              ("mp_index_median_px", "MediaPipe, index tip", "C2", "//")]
     width = 0.2
     for i, (key, label, color, hatch) in enumerate(series):
         v = np.array([s[key] for s in summaries], float)
         ax.bar(x + (i - 1.5) * width, np.nan_to_num(v, nan=1.0), width, label=label,
-               color=color, hatch=hatch, alpha=0.85)  # fmt: skip
+               color=color, hatch=hatch, alpha=0.85)
     ax.set_xticks(x, [s["clip"] for s in summaries], rotation=30, ha="right", fontsize=8)
     ax.set_ylabel("median error vs label (px)")
     ax.set_yscale("log")
@@ -236,7 +239,7 @@ def plot_real_per_frame(results: list, path: str | Path, lost_px: float = 50.0) 
     ncol = 4
     nrow = int(np.ceil(len(results) / ncol))
     fig, axes = plt.subplots(nrow, ncol, figsize=(2.8 * ncol, 2.1 * nrow), squeeze=False,
-                             sharey=True)  # fmt: skip
+                             sharey=True)
     for ax, r in zip(axes.ravel(), results, strict=False):
         if len(r.index):
             err = np.where(np.isfinite(r.err_px), r.err_px, np.nan)
@@ -244,7 +247,7 @@ def plot_real_per_frame(results: list, path: str | Path, lost_px: float = 50.0) 
             ax.plot(r.index, err[:, 0], "C3--", lw=1.0, label="tracker, thumb")
             ax.plot(r.index, r.mp_err_px[:, 1], "C2-", lw=0.8, alpha=0.8, label="MediaPipe, index")
             ax.plot(r.index, r.mp_err_px[:, 0], "C0--", lw=0.8, alpha=0.8,
-                    label="MediaPipe, thumb")  # fmt: skip
+                    label="MediaPipe, thumb")
         ax.axhline(lost_px, color="k", ls=":", lw=0.8)
         ax.set_yscale("log")
         ax.set_ylim(0.5, 1000)
@@ -258,6 +261,57 @@ def plot_real_per_frame(results: list, path: str | Path, lost_px: float = 50.0) 
         ax.set_xlabel("frame")
     handles, labels = axes.ravel()[0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=4, fontsize=8, frameon=False,
-               bbox_to_anchor=(0.5, -0.03))  # fmt: skip
+               bbox_to_anchor=(0.5, -0.03))
     fig.tight_layout(rect=(0, 0.04, 1, 1))
     return _save(fig, path)
+
+
+def write_figures(folder: Path, results: list[RunResult], resolution: list | None,
+                  length: dict | None, real: list | None, log) -> list[Path]:
+    """Every figure of a benchmark run that has data, into ``folder``; their paths.
+
+    Parameters
+    ----------
+    folder : Path
+    results : list of RunResult
+        The suite's runs (failed ones are left out).
+    resolution : list of dict or None
+        :func:`~handtrack.bench.scaling.resolution_scaling`'s rows.
+    length : dict or None
+        :func:`~handtrack.bench.scaling.length_scaling`'s result.
+    real : list of RealClipResult or None
+    log : callable
+        Receives one line (or the reason there are no figures: matplotlib missing).
+    """
+    if not have_matplotlib():
+        log("plots skipped: matplotlib is not installed (pip install 'handtrack[viz]')")
+        return []
+    figs = []
+    ok = [r for r in results if r.evaluation is not None]
+    if ok:
+        figs.append(plot_error_per_frame(ok, folder / "error_per_frame.png"))
+        figs.append(plot_per_joint(ok, folder / "per_joint.png"))
+        full = [r for r in ok if r.spec.refine and r.spec.dynamics == "second"
+                and tuple(r.spec.cues) == CUE_SETS[-1] and not r.spec.hand_length]
+        for scenario in ("rotate-flex", "flex-occlude"):
+            pick = [r for r in full if r.spec.scenario == scenario and r.spec.light == "side"]
+            if pick:
+                figs.append(plot_joint_angles(pick[0], folder / f"angles_{scenario}.png"))
+        if not any(f.name.startswith("angles_") for f in figs):
+            figs.append(plot_joint_angles(ok[0], folder / "angles.png"))
+        by = summarise(ok, lambda s: s.setting)
+        figs.append(plot_stage_times([(r["key"], r["stage_ms"]) for r in by],
+                                     folder / "stages_by_setting.png",
+                                     "time per stage, per tracker setting"))
+    if resolution:
+        figs.append(plot_stage_times([(f"{r['width']}x{r['height']}", r["stage_ms"])
+                                      for r in resolution], folder / "stages_by_size.png",
+                                     "time per stage, per image size"))
+    if length and "error" not in length:
+        figs.append(plot_length_scaling(length, folder / "length.png"))
+    if real:
+        summaries = [r.summary() for r in real]
+        figs.append(plot_real(summaries, folder / "real.png"))
+        figs.append(plot_real_per_frame(real, folder / "real_per_frame.png", LOST_PX))
+    log(f"plots: {len(figs)} PNG in {folder}")
+    return figs

@@ -26,7 +26,15 @@ from ..pipeline import DEFAULT_SMOOTH, track_sequence
 from ..tracking import TrackerConfig
 from .suite import TimedFrames, describe_error
 
-__all__ = ["LOST_PX", "TIPS", "RealClipResult", "real_overall", "run_clip", "run_real"]
+__all__ = [
+    "LOST_PX",
+    "TIPS",
+    "RealClipResult",
+    "real_overall",
+    "real_overall_rows",
+    "run_clip",
+    "run_real",
+]
 
 #: A frame is lost when either tracked fingertip is farther than this from its label, px.
 LOST_PX = 50.0
@@ -98,7 +106,7 @@ class RealClipResult:
                "frames": int(len(self.index)), "expected": self.expected,
                "lost": self.lost, "mp_missing": self.mp_missing, "mp_over": self.mp_over,
                "init_rms_px": self.init_rms_px, "fps": self.fps, "seconds": self.seconds,
-               "error": self.error}  # fmt: skip
+               "error": self.error}
         out.update(_tip_stats(self.err_px, "track"))
         out.update(_tip_stats(self.mp_err_px, "mp"))
         return out
@@ -164,13 +172,13 @@ def run_clip(
     try:
         run = track_sequence(frames, clip.camera, init, config, max_frames=last - start,
                              detections=clip.detections() if keypoints else None,
-                             smooth=smooth)  # fmt: skip
+                             smooth=smooth)
     except Exception as err:  # noqa: BLE001 - a benchmark reports a failed clip and goes on
         empty = np.zeros((0, 2))
         at = frames.read_ms[-1][0] if frames.read_ms else None
         return RealClipResult(clip.name, clip.handedness, start, np.zeros(0, int), empty,
                               empty, error=f"frame {at}: {describe_error(err)}",
-                              seconds=time.perf_counter() - t0, expected=expected)  # fmt: skip
+                              seconds=time.perf_counter() - t0, expected=expected)
     seconds = time.perf_counter() - t0
     idx = run.poses.index
     keep = (idx > start) & (idx < n_total)
@@ -180,7 +188,7 @@ def run_clip(
     err[~np.isfinite(err)] = np.inf  # a diverged tracker: counted as lost
     mp = np.linalg.norm(_tips(clip.mediapipe[idx]) - labels, axis=-1)
     return RealClipResult(clip.name, clip.handedness, start, idx, err, mp,
-                          run.init_rms_px, run.fps, seconds, expected=expected)  # fmt: skip
+                          run.init_rms_px, run.fps, seconds, expected=expected)
 
 
 def run_real(
@@ -204,7 +212,7 @@ def run_real(
             log(f"[{i}/{len(clips)}] {clip.name:14s} thumb {s['track_thumb_median_px']:6.1f} "
                 f"index {s['track_index_median_px']:6.1f} px median (MediaPipe "
                 f"{s['mp_thumb_median_px']:5.1f} / {s['mp_index_median_px']:5.1f}), "
-                f"lost {r.lost}/{r.expected}")  # fmt: skip
+                f"lost {r.lost}/{r.expected}")
     return out
 
 
@@ -223,7 +231,17 @@ def real_overall(results: list[RealClipResult], name: str = "overall") -> dict:
            "init_rms_px": float(np.mean([r.init_rms_px for r in ok])) if ok else float("nan"),
            "fps": float(np.mean([r.fps for r in ok])) if ok else float("nan"),
            "seconds": secs, "error": None,
-           "failed": int(sum(r.error is not None for r in results))}  # fmt: skip
+           "failed": int(sum(r.error is not None for r in results))}
     out.update(_tip_stats(err, "track"))
     out.update(_tip_stats(mp, "mp"))
     return out
+
+
+def real_overall_rows(results: list[RealClipResult]) -> list[dict]:
+    """:func:`real_overall` of every clip, then of each kind of clip when there are several."""
+    rows = [real_overall(results)]
+    kinds = dict.fromkeys(r.name.split("/")[0] for r in results)
+    if len(kinds) > 1:
+        rows += [real_overall([r for r in results if r.name.startswith(k + "/")], f"all {k}")
+                 for k in kinds]
+    return rows

@@ -1,4 +1,11 @@
-"""``handtrack track``: track a hand through a video or a folder of images."""
+"""``handtrack track``: track a hand through a video or a folder of images.
+
+Every option that sets the tracker takes its default from :class:`TrackerConfig` itself
+(``_DEFAULTS``), and :func:`tracker_config` is the one place that maps the options onto
+the configuration; a value the configuration refuses (its ``__post_init__``) becomes the
+command's one-line error. What the configuration does not check (files, ``--fps``,
+``--smooth``, the detections' weight) is checked here.
+"""
 
 from __future__ import annotations
 
@@ -8,46 +15,77 @@ import math
 from dataclasses import replace
 from pathlib import Path
 
-from .errors import InputError
-from .io import InitKeypoints, read_camera, read_init, read_keypoints
-from .kinematics import hand_length
-from .model import HandModel
-from .pipeline import DEFAULT_SMOOTH, MAX_SMOOTH, stderr_progress, track_sequence
-from .tracking import CUE_TYPES, TrackerConfig, cues_named
+from ..errors import InputError
+from ..io import InitKeypoints, open_frames, read_camera, read_init, read_keypoints
+from ..kinematics import hand_length
+from ..model import HandModel
+from ..pipeline import DEFAULT_SMOOTH, MAX_SMOOTH, stderr_progress, track_sequence
+from ..tracking import CUE_TYPES, PAPER_CUES, TrackerConfig, cues_named
 
 CUE_NAMES = tuple(CUE_TYPES)
-DEFAULT_CUES = TrackerConfig().cue_names
 
-__all__ = ["configure", "run"]
+__all__ = ["configure", "run", "tracker_config"]
 
 OUTPUTS = ("poses.json", "overlay.mp4")
+#: The tracker's defaults, which every option below shows and starts from.
+_DEFAULTS = TrackerConfig()
+
+
+def tracker_config(args: argparse.Namespace) -> TrackerConfig:
+    """The tracker configuration of the command's options.
+
+    Each option changes one setting of :class:`handtrack.tracking.TrackerConfig`, whose
+    sections check the values.
+
+    Raises
+    ------
+    InputError
+        When the configuration refuses a value; the message names the option.
+    """
+    changes = {
+        "--cues": lambda c: replace(c, cues=cues_named(args.cues)),
+        "--refine-frames": lambda c: replace(c, refine=replace(c.refine,
+                                                               frames=args.refine_frames)),
+        "--refine-palm-length": lambda c: replace(
+            c, refine=replace(c.refine, palm_length=args.refine_palm_length)),
+        "--hand-length": lambda c: replace(c, refine=replace(c.refine,
+                                                             hand_length_mm=args.hand_length)),
+        "--init-shape": lambda c: replace(c, start=replace(c.start, shape=args.init_shape)),
+        "--rounded-tips": lambda c: replace(c, rounded_tips=args.rounded_tips),
+        "--dynamics": lambda c: replace(c, dynamics=replace(c.dynamics, mode=args.dynamics)),
+        "--keypoint-weight": lambda c: replace(c, keypoints=replace(c.keypoints,
+                                                                    weight=args.keypoint_weight)),
+    }
+    config = _DEFAULTS
+    for option, change in changes.items():
+        try:
+            config = change(config)
+        except ValueError as err:
+            raise InputError(option, str(err)) from None
+    return config
 
 
 def _cues(text: str) -> tuple[str, ...]:
-    names = tuple(c.strip() for c in text.split(",") if c.strip())
-    bad = [c for c in names if c not in CUE_NAMES]
-    if bad or not names:
-        raise argparse.ArgumentTypeError(
-            f"unknown cue {', '.join(bad) or text!r}: choose from {', '.join(CUE_NAMES)}"
-        )
-    return names
+    """``"edges, flow"`` -> ``("edges", "flow")`` (the tracker checks the names)."""
+    return tuple(c.strip() for c in text.split(",") if c.strip())
 
 
-def _nonneg(text: str) -> int:
+def _positive(text: str) -> int:
     try:
         v = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"{v} is negative")
-    return v
-
-
-def _positive(text: str) -> int:
-    v = _nonneg(text)
-    if v == 0:
+    if v < 1:
         raise argparse.ArgumentTypeError("must be at least 1")
     return v
+
+
+def _cue_list(cues: tuple[str, ...]) -> str:
+    return "all" if set(cues) == set(CUE_NAMES) else ",".join(cues)
+
+
+def _on(flag: bool) -> str:
+    return "on" if flag else "off"
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -58,20 +96,24 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="init.json: the 21 clicked joints (may be left out with "
                              "--keypoints: the start is then their first detected frame)")
     parser.add_argument("--out", required=True, help="output folder")
-    parser.add_argument("--cues", type=_cues, default=DEFAULT_CUES,
-                        help="comma-separated subset of edges,flow,shading,silhouette "
-                             "(default all; edges,flow,shading is the paper's system)")
-    parser.add_argument("--refine-frames", type=_nonneg, default=15,
-                        help="frames of shape refinement, Sec. 6 (default 15; 0 for none)")
-    parser.add_argument("--init-shape", choices=("auto", "open", "average"), default="auto",
+    parser.add_argument("--cues", type=_cues, default=_DEFAULTS.cue_names,
+                        help=f"comma-separated subset of {','.join(CUE_NAMES)} (default "
+                             f"{_cue_list(_DEFAULTS.cue_names)}; {','.join(PAPER_CUES)} is the "
+                             "paper's system)")
+    parser.add_argument("--refine-frames", type=int, default=_DEFAULTS.refine.frames,
+                        help="frames of shape refinement, Sec. 6 "
+                             f"(default {_DEFAULTS.refine.frames}; 0 for none)")
+    parser.add_argument("--init-shape", choices=("auto", "open", "average"),
+                        default=_DEFAULTS.start.shape,
                         help="the hand's proportions at the start: measured from the clicks "
                              "when the first frame shows an open hand facing the camera "
-                             "(auto, the default; open: require it), or the average hand "
-                             "(the paper's start)")
+                             "(auto; open: require it), or the average hand (the paper's "
+                             f"start) (default {_DEFAULTS.start.shape})")
     parser.add_argument("--refine-palm-length", action=argparse.BooleanOptionalAction,
-                        default=True,
+                        default=_DEFAULTS.refine.palm_length,
                         help="also refine the palm's length, which sets the hand's depth "
-                             "(default on; --no-refine-palm-length: widths only, Sec. 6)")
+                             f"(default {_on(_DEFAULTS.refine.palm_length)}; "
+                             "--no-refine-palm-length: widths only, Sec. 6)")
     parser.add_argument("--keypoints", default=None, metavar="JSON",
                         help="keypoints.json: a detector's 21 keypoints in every frame (e.g. "
                              "MediaPipe Hands', docs/formats.md), an extra cue that also "
@@ -79,19 +121,23 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--handedness", choices=("right", "left"), default=None,
                         help="the hand's own side, for a start from --keypoints without "
                              "--init (default: the keypoints file's label)")
-    parser.add_argument("--keypoint-weight", type=float, default=TrackerConfig().keypoints.weight,
+    parser.add_argument("--keypoint-weight", type=float, default=_DEFAULTS.keypoints.weight,
                         metavar="W",
                         help="weight of the detections, 1 / sigma^2 in px^-2 "
-                             f"(default {TrackerConfig().keypoints.weight:g})")
-    parser.add_argument("--hand-length", type=float, default=None, metavar="MM",
+                             f"(default {_DEFAULTS.keypoints.weight:g})")
+    parser.add_argument("--hand-length", type=float, default=_DEFAULTS.refine.hand_length_mm,
+                        metavar="MM",
                         help="the hand's length in mm, wrist crease to the tip of the middle "
                              "finger, hand flat: sets the size (and so the distance) one "
                              "camera cannot see (default: the average hand's size)")
-    parser.add_argument("--rounded-tips", action=argparse.BooleanOptionalAction, default=True,
-                        help="model the fingertips rounded (default on; --no-rounded-tips: "
-                             "the paper's flat-ended cylinders)")
-    parser.add_argument("--dynamics", choices=("first", "second"), default="second",
-                        help="second-order model (predicts) or the first-order law of Eq. 10")
+    parser.add_argument("--rounded-tips", action=argparse.BooleanOptionalAction,
+                        default=_DEFAULTS.rounded_tips,
+                        help=f"model the fingertips rounded (default {_on(_DEFAULTS.rounded_tips)}"
+                             "; --no-rounded-tips: the paper's flat-ended cylinders)")
+    parser.add_argument("--dynamics", choices=("first", "second"),
+                        default=_DEFAULTS.dynamics.mode,
+                        help="second-order model (predicts) or the first-order law of Eq. 10 "
+                             f"(default {_DEFAULTS.dynamics.mode})")
     parser.add_argument("--smooth", type=float, default=DEFAULT_SMOOTH, metavar="FRAMES",
                         help="smooth the poses over time, a Gaussian window of this standard "
                              "deviation in frames; 0: the tracker's own, frame by frame "
@@ -131,35 +177,21 @@ def run(args: argparse.Namespace) -> int:
             raise InputError(target, "is a folder, not a file to overwrite")
     if args.fps is not None and not (math.isfinite(args.fps) and 1.0 <= args.fps <= 1000.0):
         raise InputError("--fps", f"must be a frame rate in [1, 1000], got {args.fps}")
-    if args.hand_length is not None and not (math.isfinite(args.hand_length)
-                                             and 100.0 <= args.hand_length <= 300.0):
-        raise InputError("--hand-length", f"must be a hand's length in [100, 300] mm, "
-                                          f"got {args.hand_length}")  # fmt: skip
     if not (math.isfinite(args.smooth) and 0.0 <= args.smooth <= MAX_SMOOTH):
         raise InputError("--smooth", f"must be 0 to {MAX_SMOOTH:g} frames, got {args.smooth}")
     if not (math.isfinite(args.keypoint_weight) and 0.0 < args.keypoint_weight <= 1e4):
         raise InputError("--keypoint-weight", f"must be in (0, 10000], got {args.keypoint_weight}")
     if args.init is not None and args.handedness is not None:
         raise InputError("--handedness", "is for a start from --keypoints; with --init, "
-                                         "init.json gives the handedness")  # fmt: skip
+                         "init.json gives the handedness")
     if args.init is None and args.keypoints is None:
         raise InputError("--init", "is required (or give --keypoints and start from their "
-                                   "first detected frame)")  # fmt: skip
+                         "first detected frame)")
     camera = read_camera(args.camera)
     detections = None if args.keypoints is None else read_keypoints(args.keypoints)
     init = read_init(args.init) if args.init is not None else _init_from(detections, args)
-    from .io import open_frames
-
     frames = open_frames(args.input)
-    fps = args.fps or frames.fps or 30.0
-    d = TrackerConfig()
-    config = replace(d, cues=cues_named(args.cues), rounded_tips=args.rounded_tips,
-                     keypoints=replace(d.keypoints, weight=args.keypoint_weight),
-                     start=replace(d.start, shape=args.init_shape),
-                     refine=replace(d.refine, frames=args.refine_frames,
-                                    palm_length=args.refine_palm_length,
-                                    hand_length_mm=args.hand_length),
-                     dynamics=replace(d.dynamics, mode=args.dynamics))
+    config = tracker_config(args)
     pkg_log = logging.getLogger("handtrack")
     level = pkg_log.level
     if args.quiet:  # errors only: Python's last-resort handler would print the warnings
@@ -177,8 +209,8 @@ def run(args: argparse.Namespace) -> int:
             max_frames=args.max_frames, progress=update,
             sources={"camera": args.camera, "init": args.init or args.keypoints,
                      "frames": args.input, "keypoints": args.keypoints},
-            detections=detections, smooth=args.smooth, fps=fps,
-        )  # fmt: skip
+            detections=detections, smooth=args.smooth, fps=args.fps,
+        )
     finally:
         close()
         pkg_log.setLevel(level)
@@ -189,9 +221,10 @@ def run(args: argparse.Namespace) -> int:
         print(f"initial fit: {result.init_rms_px:.2f} px rms over the 21 clicks; "
               f"{result.init_shape}")
         print(f"speed: {result.fps:.1f} fps after the initial fit (ms per frame: {stages})")
-        refined = min(args.refine_frames, len(result.results) - 1)
+        refined = min(config.refine.frames, len(result.results) - 1)
         length = hand_length(HandModel.default(init.handedness), shape)
-        size = "given" if args.hand_length is not None else "from the average hand's size"
+        given = config.refine.hand_length_mm is not None
+        size = "given" if given else "from the average hand's size"
         print(f"shape: scale factors {shape.min():.3f} .. {shape.max():.3f} "
               f"(mean {shape.mean():.3f}) after {refined} frames of refinement; "
               f"hand length {length:.1f} mm ({size})")
