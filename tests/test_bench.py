@@ -60,7 +60,7 @@ def test_a_hand_length_run_gives_the_tracker_the_true_length(tmp_path, monkeypat
     track = suite.track_sequence
 
     def spy(frames, camera, init, config, **kwargs):
-        seen.append(config.hand_length_mm)
+        seen.append(config.refine.hand_length_mm)
         return track(frames, camera, init, config, **kwargs)
 
     monkeypatch.setattr(suite, "track_sequence", spy)
@@ -83,8 +83,9 @@ def test_short_matrix_is_seven_settings_of_every_sequence():
 def test_spec_builds_the_tracker_setting_from_the_defaults():
     off = RunSpec("grasp", "top", cues=("edges",), refine=False, dynamics="first")
     cfg = off.tracker_config()
-    assert cfg.cues == ("edges",) and cfg.refine_frames == 0 and cfg.dynamics == "first"
-    assert RunSpec("grasp", "top").tracker_config().refine_frames > 0
+    assert cfg.cue_names == ("edges",) and cfg.refine.frames == 0
+    assert cfg.dynamics.mode == "first"
+    assert RunSpec("grasp", "top").tracker_config().refine.frames > 0
     sc = RunSpec("count", "side", seed=3, frames=9, size=(160, 120)).synth_config()
     assert (sc.scenario, sc.light, sc.seed, sc.frames, sc.width, sc.height) == (
         "count", "side", 3, 9, 160, 120,
