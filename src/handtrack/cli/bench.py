@@ -102,7 +102,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "--lights",
         default=None,
         metavar="A,B",
-        help="suite lights (default top,side; --quick: side)",
+        help=f"suite lights (default {','.join(LIGHTS)}; --quick: side)",
     )
     parser.add_argument(
         "--frames",
