@@ -1,4 +1,4 @@
-"""``handtrack synth``, ``handtrack overlay`` and ``handtrack demo``: outputs and bad input.
+"""``handtrack synth``, ``overlay``, ``eval``, ``demo`` and ``track``'s options: outputs, bad input.
 
 Every bad input ends with one line on stderr naming the file or option and exit status 2.
 """
@@ -195,6 +195,61 @@ def test_eval_names_a_malformed_groundtruth(sequence, tmp_path, capsys):
     bad = write(tmp_path / "groundtruth.json", '{"format": "handtrack/groundtruth/1"}')
     poses = sequence / "groundtruth.json"
     expect_one_line_error(capsys, ["eval", poses, bad], bad, "missing 'joint_names'")
+
+
+def test_compare_poses_counts_the_frames_the_tracker_missed(sequence):
+    from dataclasses import replace
+
+    from handtrack.evaluate import compare_poses
+
+    gt = read_poses(sequence / "groundtruth.json")
+    cmp = compare_poses(gt, gt)
+    assert cmp.evaluation.mpjpe_mm == 0.0 and cmp.missing_frames == 0
+    assert cmp.true_hand_length_mm != pytest.approx(cmp.average_hand_length_mm)  # 10 % error
+    assert cmp.average_size_mpjpe_mm > 0.0  # the average size cannot be at the true depth
+    first = replace(gt, index=gt.index[:1], q=gt.q[:1], joints3d=gt.joints3d[:1],
+                    joints2d=gt.joints2d[:1])
+    assert compare_poses(first, gt).missing_frames == 2
+    with pytest.raises(ValueError, match="the ground truth is right"):
+        compare_poses(replace(gt, handedness="left"), gt)
+    with pytest.raises(ValueError, match="in common with gt.json"):
+        compare_poses(replace(first, index=first.index + 10), gt, gt_name="gt.json")
+
+
+# ---------------------------------------------------------------------- track's options
+def _track_args(*extra):
+    from handtrack.cli import build_parser
+
+    return build_parser().parse_args(["track", "in", "--camera", "c.json", "--out", "o", *extra])
+
+
+def test_track_options_start_from_the_tracker_defaults():
+    """No option given: the tracker's own configuration (at the input's frame rate)."""
+    from dataclasses import replace
+
+    from handtrack.cli.track import tracker_config
+    from handtrack.tracker import TrackerConfig
+
+    assert tracker_config(_track_args(), 25.0) == replace(TrackerConfig(), fps=25.0)
+    cfg = tracker_config(_track_args("--refine-frames", "0", "--no-rounded-tips",
+                                     "--dynamics", "first", "--keypoint-weight", "3",
+                                     "--hand-length", "190", "--cues", "edges, flow"), 30.0)
+    assert (cfg.refine_frames, cfg.rounded_tips, cfg.dynamics) == (0, False, "first")
+    assert (cfg.cue.w_keypoint, cfg.hand_length_mm, cfg.cues) == (3.0, 190.0, ("edges", "flow"))
+
+
+@pytest.mark.parametrize("extra, option", [
+    (["--hand-length", "nan"], "--hand-length"),
+    (["--refine-frames", "-2"], "--refine-frames"),
+    (["--cues", "edges,colour"], "--cues"),
+])
+def test_track_values_the_config_refuses_name_the_option(extra, option):
+    from handtrack.cli.track import tracker_config
+    from handtrack.errors import InputError
+
+    with pytest.raises(InputError, match=option) as err:
+        tracker_config(_track_args(*extra), 30.0)
+    assert "\n" not in str(err.value)
 
 
 # ---------------------------------------------------------------------- demo
