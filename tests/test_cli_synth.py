@@ -224,18 +224,17 @@ def _track_args(*extra):
 
 
 def test_track_options_start_from_the_tracker_defaults():
-    """No option given: the tracker's own configuration (at the input's frame rate)."""
-    from dataclasses import replace
-
+    """No option given: the tracker's own configuration."""
     from handtrack.cli.track import tracker_config
-    from handtrack.tracker import TrackerConfig
+    from handtrack.tracking import TrackerConfig
 
-    assert tracker_config(_track_args(), 25.0) == replace(TrackerConfig(), fps=25.0)
+    assert tracker_config(_track_args()) == TrackerConfig()
     cfg = tracker_config(_track_args("--refine-frames", "0", "--no-rounded-tips",
                                      "--dynamics", "first", "--keypoint-weight", "3",
-                                     "--hand-length", "190", "--cues", "edges, flow"), 30.0)
-    assert (cfg.refine_frames, cfg.rounded_tips, cfg.dynamics) == (0, False, "first")
-    assert (cfg.cue.w_keypoint, cfg.hand_length_mm, cfg.cues) == (3.0, 190.0, ("edges", "flow"))
+                                     "--hand-length", "190", "--cues", "edges, flow"))
+    assert (cfg.refine.frames, cfg.rounded_tips, cfg.dynamics.mode) == (0, False, "first")
+    assert (cfg.keypoints.weight, cfg.refine.hand_length_mm) == (3.0, 190.0)
+    assert cfg.cue_names == ("edges", "flow")
 
 
 @pytest.mark.parametrize("extra, option", [
@@ -248,7 +247,7 @@ def test_track_values_the_config_refuses_name_the_option(extra, option):
     from handtrack.errors import InputError
 
     with pytest.raises(InputError, match=option) as err:
-        tracker_config(_track_args(*extra), 30.0)
+        tracker_config(_track_args(*extra))
     assert "\n" not in str(err.value)
 
 

@@ -26,7 +26,7 @@ from handtrack.cues import (
 )
 from handtrack.cues._image import DEPTH_JUMP_MM, SMOOTH_SIGMA
 from handtrack.cues._scene import LIGHTS, SCENE_CAMERA, base_pose, textured_frame
-from handtrack.cues.flow import GRAD_MIN, MARGIN_PX, STEP_PX
+from handtrack.cues.flow import GRAD_MIN, MARGIN_PX, MAX_POINTS, STEP_PX
 from handtrack.kinematics import forward_kinematics
 from handtrack.model import N_DOF, HandModel
 from handtrack.render import occluding_contours
@@ -102,7 +102,7 @@ def test_flow_forces_pull_toward_the_truth(kind):
         model, camera, _, frames, rr, _, fitted, truth, _, dq = scene(kind, seed)
         pts = interior_points(rr, model, step=STEP_PX, margin=MARGIN_PX,
                               depth_jump_mm=DEPTH_JUMP_MM, gray=smoothed(fitted, SMOOTH_SIGMA),
-                              grad_min=GRAD_MIN, max_points=cue.max_points)
+                              grad_min=GRAD_MIN, max_points=MAX_POINTS)
         ff = flow_forces(fitted, truth, pts, cue)  # Eq. (2)
         assert len(ff) > 0.6 * len(pts)
         _check(generalized_force(model, frames, camera, ff, cue.weight), dq)
@@ -115,7 +115,7 @@ def test_shading_constraint_pulls_toward_the_truth(kind):
     cue = ShadingCue(alpha=1.0)
     for seed in SEEDS:
         model, camera, light, frames, rr, _, _, _, plain, dq = scene(kind, seed)
-        rows = shading_rows(plain, plain, shading_points(rr, model, cue), model, frames, camera,
+        rows = shading_rows(plain, plain, shading_points(rr, model), model, frames, camera,
                             light, 0.75, cue)
         _check(rows_force(rows), dq)
 
@@ -127,7 +127,7 @@ def test_generalized_flow_constraint_pulls_toward_the_truth(kind):
     cue = ShadingCue(alpha=0.0)
     for seed in SEEDS:
         model, camera, light, frames, rr, _, fitted, truth, _, dq = scene(kind, seed)
-        rows = shading_rows(fitted, truth, shading_points(rr, model, cue), model, frames,
+        rows = shading_rows(fitted, truth, shading_points(rr, model), model, frames,
                             camera, light, 0.75, cue)
         _check(rows_force(rows), dq)
 

@@ -7,7 +7,7 @@ import numpy as np
 
 from handtrack.cues import FlowCue, flow_forces, interior_mask, interior_points, lk_flow
 from handtrack.cues._image import DEPTH_JUMP_MM
-from handtrack.cues.flow import FB_MAX_PX, GRAD_MIN, MARGIN_PX, STEP_PX
+from handtrack.cues.flow import FB_MAX_PX, GRAD_MIN, MARGIN_PX, MAX_POINTS, STEP_PX
 from handtrack.model import HandModel
 
 
@@ -87,8 +87,8 @@ def test_flow_forces_carry_the_model_points():
     cue = FlowCue()
     pts = interior_points(render, model, step=STEP_PX, margin=MARGIN_PX,
                           depth_jump_mm=DEPTH_JUMP_MM, gray=a / 255.0,
-                          grad_min=GRAD_MIN, max_points=cue.max_points)
-    assert 50 < len(pts) <= cue.max_points
+                          grad_min=GRAD_MIN, max_points=MAX_POINTS)
+    assert 50 < len(pts) <= MAX_POINTS
     assert np.all(pts.uv % STEP_PX == 0)
     ff = flow_forces(a.astype(np.uint8), b.astype(np.uint8), pts, cue)
     assert len(ff) > 0.9 * len(pts)

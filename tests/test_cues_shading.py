@@ -14,7 +14,7 @@ from handtrack.cues import (
 )
 from handtrack.cues._image import DEPTH_JUMP_MM, SMOOTH_SIGMA
 from handtrack.cues._scene import LIGHTS, SCENE_CAMERA, base_pose, textured_frame
-from handtrack.cues.flow import GRAD_MIN, MARGIN_PX, STEP_PX
+from handtrack.cues.flow import GRAD_MIN, MARGIN_PX, MAX_POINTS, STEP_PX
 from handtrack.cues.shading import (
     estimate_light,
     image_gradient,
@@ -140,7 +140,7 @@ def test_constant_reflectance_gives_the_model_based_optical_flow_constraint(mode
     camera, I0, I1, rr = _frames_pair(model, q0, dq, light, texture=0.3, seed=2)
     fr = forward_kinematics(model, q0)
     cue = ShadingCue(weight=SHADING.weight, alpha=0.0)
-    pts = shading_points(rr, model, cue)
+    pts = shading_points(rr, model)
     rows = shading_rows(I0, I1, pts, model, fr, camera, light, 0.75, cue)
     assert np.all(rows.dLdq == 0)
     # Eq. (7) built independently: grad I . J_p J qdot + dI/dt = 0
@@ -173,7 +173,7 @@ def test_without_motion_it_is_the_shading_constraint(model):
         q = q_true - dq
         fr = forward_kinematics(model, q)
         _, rr = textured_frame(model, q, camera, light, texture=0.0)
-        pts = shading_points(rr, model, cue)
+        pts = shading_points(rr, model)
         rows = shading_rows(img, img, pts, model, fr, camera, light, 0.75, cue)
         assert np.all(rows.It == 0)
         np.testing.assert_allclose(rows.b, rows.L - rows.I)
@@ -217,13 +217,13 @@ def test_side_light_shading_aware_constraint_reduces_the_flow_bias(model):
         camera, I0, I1, rr = _frames_pair(model, q0, dq, light, texture=0.1, seed=seed)
         fr = forward_kinematics(model, q0)
         est = estimate_light(I0, rr, model, albedo=0.75).light  # fixed l_p
-        pts = shading_points(rr, model, SHADING)
+        pts = shading_points(rr, model)
         eq7 = shading_rows(I0, I1, pts, model, fr, camera, est, 0.75, SHADING,
                            use_shading=False)
         eq9 = shading_rows(I0, I1, pts, model, fr, camera, est, 0.75, eq9_cue)
         fp = interior_points(rr, model, step=STEP_PX, margin=MARGIN_PX,
                              depth_jump_mm=DEPTH_JUMP_MM, gray=smoothed(I0, SMOOTH_SIGMA),
-                             grad_min=GRAD_MIN, max_points=FLOW.max_points)
+                             grad_min=GRAD_MIN, max_points=MAX_POINTS)
         lk = flow_forces(I0, I1, fp, FLOW)
         sols = {
             "eq7": solve_qdot(model, fr, camera, [], eq7, free=glob),

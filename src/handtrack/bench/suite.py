@@ -10,7 +10,7 @@ load).
 Stages
 ------
 The tracker times ``render``, ``cues``, ``solve`` and ``refine`` itself
-(:attr:`handtrack.tracker.FrameResult.timings`); this module times the frame reads and
+(:attr:`handtrack.FrameResult.timings`); this module times the frame reads and
 takes the rest of each frame's wall time as ``other``. The names the report uses:
 
 ================  ==========  ===================================================

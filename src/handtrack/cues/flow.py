@@ -37,6 +37,8 @@ MARGIN_PX = 3.0
 GRAD_MIN = 0.01
 #: Grid step of the candidate flow points, px.
 STEP_PX = 4
+#: At most this many flow points, shared out over the segments round-robin.
+MAX_POINTS = 200
 
 
 @dataclass(frozen=True)
@@ -51,21 +53,17 @@ class FlowCue:
         Side of the Lucas-Kanade integration window (odd).
     levels : int
         Pyramid levels above the base image (``maxLevel`` of ``calcOpticalFlowPyrLK``).
-    max_points : int
-        At most this many flow points, shared out over the segments round-robin.
     """
 
     weight: float = 1.0
     window: int = 11
     levels: int = 2
-    max_points: int = 200
     name: ClassVar[str] = "flow"
 
     def __post_init__(self):
-        if not (self.weight > 0 and self.window % 2 == 1 and self.levels >= 0
-                and self.max_points >= 1):
-            raise ValueError("FlowCue: weight > 0, an odd window, levels >= 0 and "
-                             f"max_points >= 1 are required, got {self}")
+        if not (self.weight > 0 and self.window % 2 == 1 and self.levels >= 0):
+            raise ValueError("FlowCue: weight > 0, an odd window and levels >= 0 are "
+                             f"required, got {self}")
 
     informs_shape: ClassVar[bool] = True
 
@@ -83,7 +81,7 @@ class FlowCue:
         crop = frame.crop
         pts = interior_points(crop.render, frame.model, step=STEP_PX, margin=MARGIN_PX,
                               depth_jump_mm=DEPTH_JUMP_MM, gray=crop.prev_smooth,
-                              grad_min=GRAD_MIN, max_points=self.max_points,
+                              grad_min=GRAD_MIN, max_points=MAX_POINTS,
                               mask=crop.interior)
         ff = flow_forces(crop.prev_u8, crop.gray_u8, pts, self, frame.flow_guess)
         ff.uv[:] += crop.offset

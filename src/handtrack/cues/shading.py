@@ -206,6 +206,8 @@ def image_gradient(img: np.ndarray, uv: np.ndarray) -> np.ndarray:
 
 #: Grid step of the shading sample points, px.
 STEP_PX = 5
+#: At most this many sample points.
+MAX_POINTS = 600
 #: Points with ``|n . l|`` below this (at the terminator, the kink of ``max(0, n . l)``)
 #: are left out of the rows of Eq. (9).
 MIN_NDOTL = 0.05
@@ -222,8 +224,6 @@ class ShadingCue:
     alpha : float, 1/frame
         Baumgarte gain, alpha in Eq. (5) and (9): the fraction of the intensity residual
         ``L - I`` corrected per frame. Small, because ``L`` models one albedo per part.
-    max_points : int
-        At most this many sample points.
     monitor_threshold : float, intensity per frame
         The shading term is used when the median absolute per-frame change of the
         monitored patch means exceeds this (the intensity monitor of Sec. 1); below it
@@ -232,7 +232,6 @@ class ShadingCue:
 
     weight: float = 300.0
     alpha: float = 0.2
-    max_points: int = 600
     monitor_threshold: float = 0.006
     name: ClassVar[str] = "shading"
 
@@ -247,7 +246,7 @@ class ShadingCue:
         if app.light is None:
             return None
         crop = frame.crop
-        sp = shading_points(crop.render, frame.model, self, mask=crop.interior)
+        sp = shading_points(crop.render, frame.model, mask=crop.interior)
         rows = shading_rows(crop.prev_smooth, smoothed(crop.gray_u8, SMOOTH_SIGMA), sp,
                             frame.model, frame.frames_k, frame.camera, app.light, app.albedo,
                             self, use_shading=frame.use_shading, presmoothed=True)
@@ -261,10 +260,9 @@ class ShadingCue:
         return measured.A, measured.b - measured.A @ (view.q - frame.q_k), measured.weight
 
     def __post_init__(self):
-        if not (self.weight > 0 and self.alpha >= 0 and self.max_points >= 1
-                and self.monitor_threshold >= 0):
-            raise ValueError("ShadingCue: weight > 0, alpha >= 0, max_points >= 1 and "
-                             f"monitor_threshold >= 0 are required, got {self}")
+        if not (self.weight > 0 and self.alpha >= 0 and self.monitor_threshold >= 0):
+            raise ValueError("ShadingCue: weight > 0, alpha >= 0 and monitor_threshold >= 0 "
+                             f"are required, got {self}")
 
 
 def _albedo_at(albedo, part: np.ndarray) -> np.ndarray:
@@ -272,14 +270,13 @@ def _albedo_at(albedo, part: np.ndarray) -> np.ndarray:
     return a[part] if a.ndim == 1 else np.broadcast_to(a, part.shape).astype(float)
 
 
-def shading_points(render, model: HandModel, cue: ShadingCue = ShadingCue(), *,
-                   mask: np.ndarray | None = None) -> InteriorPoints:
+def shading_points(render, model: HandModel, *, mask: np.ndarray | None = None) -> InteriorPoints:
     """Interior model points for the rows of Eq. (9): a grid, a margin from the edges.
 
     ``mask`` is :func:`handtrack.cues.interior_mask` of ``render`` if already computed.
     """
     return interior_points(render, model, step=STEP_PX, margin=MARGIN_PX,
-                           depth_jump_mm=DEPTH_JUMP_MM, max_points=cue.max_points, mask=mask)
+                           depth_jump_mm=DEPTH_JUMP_MM, max_points=MAX_POINTS, mask=mask)
 
 
 def shading_rows(

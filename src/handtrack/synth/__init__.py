@@ -4,7 +4,7 @@ The images are rendered from a "true" hand that is *not* the tracking model (a d
 shape and geometry, :mod:`handtrack.synth.truehand`), with skin-like shading and texture,
 a background and sensor noise (:mod:`handtrack.synth.images`), moving through one of the
 scenarios of :mod:`handtrack.synth.scenarios`. ``handtrack synth`` is
-:mod:`handtrack.synth.cli`; the files are described in ``docs/formats.md``.
+:mod:`handtrack.cli.synth`; the files are described in ``docs/formats.md``.
 """
 
 from .scenarios import DEFAULT_FRAMES, SCENARIOS, trajectory
