@@ -62,7 +62,7 @@ def main() -> None:
     w, h = (int(x) for x in args.size.lower().split("x"))
     with tempfile.TemporaryDirectory() as tmp:
         cfg = SynthConfig(scenario="rotate-flex", frames=args.frames, width=w, height=h,
-                          light="side", shape_error=0.12)  # fmt: skip
+                          light="side", shape_error=0.12)
         write_sequence(synthesize(cfg), tmp)
         camera, init = read_camera(f"{tmp}/camera.json"), read_init(f"{tmp}/init.json")
         t0 = time.perf_counter()
@@ -75,12 +75,12 @@ def main() -> None:
         med = {k: float(np.median([r[k] for r in runs])) for k in runs[0]}
         fps, fps_io = 1e3 / med["step"], 1e3 / (med["step"] + read_ms)
         rows.append([name, *(f"{med[k]:.1f}" for k in (*STAGES, "other", "step")),
-                     f"{fps:.1f}", f"{fps_io:.1f}"])  # fmt: skip
+                     f"{fps:.1f}", f"{fps_io:.1f}"])
     print(f"rotate-flex, side light, {w}x{h}, {args.frames} frames, median of {args.repeat} "
-          f"runs, one thread; PNG decode {read_ms:.1f} ms a frame\n")  # fmt: skip
+          f"runs, one thread; PNG decode {read_ms:.1f} ms a frame\n")
     print(markdown_table(["cues", "rendering ms", "image cues ms", "forces+dynamics ms",
                           "refinement ms", "other ms", "step ms", "fps (step)",
-                          "fps (with PNG decode)"], rows))  # fmt: skip
+                          "fps (with PNG decode)"], rows))
 
 
 if __name__ == "__main__":

@@ -76,7 +76,7 @@ def test_a_camera_takes_lists_and_refuses_wrong_shapes():
                  t=np.array([0, 0, 10.0]))
     xc = np.array([[30.0, -20.0, 400.0]])
     np.testing.assert_allclose(cam.project_camera(xc, distort=True),
-                               arr.project_camera(xc, distort=True))  # fmt: skip
+                               arr.project_camera(xc, distort=True))
     with pytest.raises(ValueError, match="Camera.K"):
         Camera(640, 480, np.eye(2))
     with pytest.raises(ValueError, match="Camera.dist"):

@@ -93,7 +93,7 @@ def test_the_outward_search_stops_at_another_part_of_the_model():
     n = 40
     cont = SimpleNamespace(uv=np.stack([np.full(n, 224.5), np.linspace(120, 280, n)], 1),
                            normal2d=np.tile([1.0, 0.0], (n, 1)), link=np.ones(n, int),
-                           local=np.zeros((n, 3)))  # fmt: skip
+                           local=np.zeros((n, 3)))
     sf = silhouette_forces(mask, cont, SimpleNamespace(part=part), SilhouetteCue())
     assert len(sf) == 0  # blocked by the neighbour: no force rather than a wrong one
 

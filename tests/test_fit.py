@@ -124,9 +124,9 @@ def test_an_open_hand_gives_its_proportions(rotvec):
         res = fit_open_hand(model, CAM, uv)
         avg = fit_keypoints(model, CAM, uv)
         open_err.append(np.linalg.norm(CAM.world_to_camera(keypoints3d(model, res.q, res.shape))
-                                       - k, axis=1).mean())  # fmt: skip
+                                       - k, axis=1).mean())
         avg_err.append(np.linalg.norm(CAM.world_to_camera(keypoints3d(model, avg.q)) - k,
-                                      axis=1).mean())  # fmt: skip
+                                      axis=1).mean())
         ratio.append(_ratio_error(res.shape, shape))
         default_ratio.append(_ratio_error(np.ones((16, 3)), shape))
         assert np.all(np.isfinite(res.shape_sigma[[p for p, _ in OPEN_HAND_FACTORS],

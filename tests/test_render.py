@@ -497,7 +497,7 @@ def test_compiled_zbuffer_matches_the_array_version(model, skew):
                 kinds, par, M, o = raycast._kernel_params(prims, Rc, pc)
                 parts = np.array([pr.part for pr in prims], np.int64)
                 render_kernels.cast(kinds, par, M, o, bb.astype(np.int64), parts, xu, yv,
-                                    float(k), 1.0, z, pb, qb)  # fmt: skip
+                                    float(k), 1.0, z, pb, qb)
             else:
                 raycast._cast_arrays(prims, Rc, pc, bb, xu, yv, k, 1.0, z, pb, qb)
             bufs.append((z, pb, qb))

@@ -215,7 +215,7 @@ def track_sequence(
                 yield index, image
 
         stream = tracker.track(keep_last(), init.keypoints2d, start=init.frame,
-                               max_frames=max_frames, detections=detections)  # fmt: skip
+                               max_frames=max_frames, detections=detections)
         smoother = LagSmoother(smooth, tracker.model.dof_limits)
 
         def give_out(ready):
@@ -224,7 +224,7 @@ def track_sequence(
                 results.append(r)
                 if writer is not None:
                     writer.write(draw_wireframe(image, tracker.model, r.q, camera, r.shape,
-                                                text=f"frame {r.index}"), r.index)  # fmt: skip
+                                                text=f"frame {r.index}"), r.index)
 
         t_io = time.perf_counter()
         n_tracked = 0
@@ -241,7 +241,7 @@ def track_sequence(
                 for k, v in r.timings.items():
                     totals[k] = totals.get(k, 0.0) + v
             give_out(smoother.push((r, last["image"] if writer is not None else None), r.q,
-                                   r.restarted))  # fmt: skip
+                                   r.restarted))
             t_now = time.perf_counter()
             if first:
                 t_start = t_now  # the clock starts after the initial fit and its frame

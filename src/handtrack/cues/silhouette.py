@@ -120,7 +120,7 @@ class SkinModel:
     def learn(
         cls, bgr: np.ndarray, silhouette: np.ndarray, bins: int = 32, ybins: int = 16,
         margin: int = 12,
-    ) -> SkinModel:  # fmt: skip
+    ) -> SkinModel:
         """Learn from a colour frame and the model's silhouette in it.
 
         Parameters

@@ -50,7 +50,7 @@ from .shape import refine_step, shape_blocks
 from .solve import Block, dynamics_step, unobserved_fingers
 from .start import start
 
-__all__ = ["FrameResult", "Tracker"]
+__all__ = ["FrameResult", "Tracker", "cue_blocks", "hold_hidden"]
 
 log = logging.getLogger("handtrack.tracker")
 
@@ -119,6 +119,60 @@ def _finger_pixels(render) -> np.ndarray:
     part = np.asarray(render.part).ravel()
     counts = np.bincount(part[part > 0], minlength=16)[1:16]
     return counts.reshape(5, 3).sum(axis=1)
+
+
+def _huber_k(cue, huber_k: float) -> float:
+    """A cue's Huber threshold in its rows' sigmas: its own, else the image cues' one."""
+    return cue.huber_k(huber_k) if hasattr(cue, "huber_k") else huber_k
+
+
+def cue_blocks(cues, ctx: FrameContext, view: ModelView, measured: dict, *,
+               huber_k: float) -> dict:
+    """Each cue's rows at pose ``view``, by cue name, in the order of ``cues``.
+
+    A cue with ``rows`` gives rows linear in the pose; any other its forces, which
+    :func:`handtrack.cues.force_rows` turns into rows (Sec. 3.3).
+    """
+    blocks = {}
+    for cue in cues:
+        m = measured[cue.name]
+        if hasattr(cue, "rows"):
+            rows = cue.rows(ctx, view, m)
+        else:
+            fs = cue.forces(ctx, view, m)
+            rows = None if fs is None or not len(fs) else \
+                force_rows(ctx.model, view.frames, ctx.camera, fs, cue.weight)
+        if rows is not None:
+            blocks[cue.name] = Block(*rows, _huber_k(cue, huber_k))
+    return blocks
+
+
+def hold_hidden(q, q_k, state: DynState, blocks: dict, rr, model: HandModel, shape,
+                camera: Camera):
+    """Sec. 3.1: a finger no cue sees follows the palm's rigid motion.
+
+    Its joint angles keep frame k's values and lose their speed, but only when the model
+    shows it hidden: a finger in view whose cues failed this frame (a fast motion, a
+    missed edge) keeps its momentum.
+
+    Returns
+    -------
+    q : ndarray, shape (26,)
+    state : DynState
+    """
+    hidden = unobserved_fingers(blocks)
+    if hidden.any():
+        seen = rr if rr is not None else render_model(model, q, shape, camera,
+                                                      need_normals=False, need_local=False)
+        hidden &= _finger_pixels(seen) < HIDDEN_PX
+    if not hidden.any():
+        return q, state
+    cols = N_GLOBAL + np.flatnonzero(np.repeat(hidden, 4))
+    q = q.copy()
+    q[cols] = q_k[cols]
+    qd = np.array(state.qd, float)
+    qd[cols] = 0.0
+    return q, replace(state, q=q, qd=qd)
 
 
 class Tracker:
@@ -217,23 +271,6 @@ class Tracker:
         cues = list(self.config.cues) + ([self.config.keypoints] if detections else [])
         return sorted(cues, key=lambda c: _ORDER.index(type(c)))
 
-    def _blocks(self, cues, ctx, view, measured) -> dict:
-        """Each cue's rows at pose ``view``, by cue name, in stacking order."""
-        blocks = {}
-        for cue in cues:
-            m = measured[cue.name]
-            k = cue.huber_k(self.config.solve.huber_k) if hasattr(cue, "huber_k") else \
-                self.config.solve.huber_k
-            if hasattr(cue, "rows"):
-                rows = cue.rows(ctx, view, m)
-            else:
-                fs = cue.forces(ctx, view, m)
-                rows = None if fs is None or not len(fs) else \
-                    force_rows(self.model, view.frames, self.camera, fs, cue.weight)
-            if rows is not None:
-                blocks[cue.name] = Block(*rows, k)
-        return blocks
-
     def step(self, image: np.ndarray, index: int | None = None,
              keypoints2d: np.ndarray | None = None) -> FrameResult:
         """Track the next frame.
@@ -318,7 +355,7 @@ class Tracker:
                         view = ModelView(q, frames_i, rr, occluding_contours(
                             model, frames_i, cam, rr, spacing_px=CONTOUR_SPACING_PX))
             with clock("cues"):
-                blocks = self._blocks(cues, ctx, view, measured)
+                blocks = cue_blocks(cues, ctx, view, measured, huber_k=cfg.solve.huber_k)
             with clock("solve"):
                 new_state, ok = dynamics_step(self.dyn, state_k, q, pred, blocks,
                                               irls_iters=cfg.solve.irls_iters,
@@ -332,7 +369,7 @@ class Tracker:
                 converged = True
                 break
         diverged = not ok
-        q, new_state = self._hold_hidden(q, q_k, new_state, blocks, rr)
+        q, new_state = hold_hidden(q, q_k, new_state, blocks, rr, model, shape, cam)
         # a jump a search found is judged from where it put the hand
         if not recovery.plausible(q, q_k if jump is None else pred.q, model, cam, shape):
             log.warning("frame %d: an implausible jump; keeping the last pose", index)
@@ -365,28 +402,6 @@ class Tracker:
             locked=np.asarray(new_state.locked, bool).copy(), timings=clock.ms,
             diverged=diverged, restarted=bool(diverged or jump is not None or refit is not None))
 
-    def _hold_hidden(self, q, q_k, state: DynState, blocks, rr):
-        """Sec. 3.1: a finger no cue sees follows the palm's rigid motion.
-
-        Its joint angles keep frame k's values and lose their speed, but only when the
-        model shows it hidden: a finger in view whose cues failed this frame (a fast
-        motion, a missed edge) keeps its momentum.
-        """
-        hidden = unobserved_fingers(blocks)
-        if hidden.any():
-            seen = rr if rr is not None else render_model(self.model, q, self.shape,
-                                                          self.camera, need_normals=False,
-                                                          need_local=False)
-            hidden &= _finger_pixels(seen) < HIDDEN_PX
-        if not hidden.any():
-            return q, state
-        cols = N_GLOBAL + np.flatnonzero(np.repeat(hidden, 4))
-        q = q.copy()
-        q[cols] = q_k[cols]
-        qd = np.array(state.qd, float)
-        qd[cols] = 0.0
-        return q, replace(state, q=q, qd=qd)
-
     def _refine(self, ctx: FrameContext, cues, measured, q: np.ndarray) -> np.ndarray:
         """One step of the Sec. 6 refinement at pose ``q``; updates the shape estimate."""
         cfg, model, cam = self.config, self.model, self.camera
@@ -396,8 +411,7 @@ class Tracker:
                                                            spacing_px=CONTOUR_SPACING_PX))
         palm = cfg.refine.palm_length
         forces = [(cue, cue.shape_forces(ctx, view, measured[cue.name], palm_length=palm),
-                   cue.huber_k(cfg.solve.huber_k) if hasattr(cue, "huber_k")
-                   else cfg.solve.huber_k)
+                   _huber_k(cue, cfg.solve.huber_k))
                   for cue in cues if hasattr(cue, "shape_forces")]
         blocks = shape_blocks(model, cam, frames, forces, cfg.refine)
         self.shape_state, q = refine_step(self.shape_state, q, blocks, model, cam, cfg.refine,
