@@ -164,7 +164,7 @@ def keypoint_jump(dyn: HandDynamics, state: DynState, pred: DynState, det: Detec
     for _ in range(iterations):
         A, b, w = force_rows(model, frames, camera, keypoint_forces(model, frames, camera, det),
                              cue.weight)
-        blocks = {"keypoint-jump": Block(A, b, JUMP_STIFFNESS * w, k)}
+        blocks = {cue.name: Block(A, b, JUMP_STIFFNESS * w, k)}
         new, _ = dynamics_step(dyn, state, new.q, pred, blocks, irls_iters=irls_iters,
                                motion_sigma=motion_sigma, index=index)
         frames = forward_kinematics(model, new.q, shape)
