@@ -17,6 +17,12 @@ from ._json import format_tag, load, write_json
 
 __all__ = ["KeypointDetections", "read_keypoints", "write_keypoints"]
 
+#: The optional per-frame 3-D fields: key, shape, and how an error describes them.
+_EXTRAS = (
+    ("world3d", (21, 3), "21 x [x, y, z] (mm) or null"),
+    ("depth_rel", (21,), "21 numbers (px) or null"),
+)
+
 
 @dataclass(frozen=True)
 class KeypointDetections:
@@ -38,6 +44,14 @@ class KeypointDetections:
         where the file gives none.
     image_size : tuple (width, height) or None
         The size of the images the keypoints are in, pixels, where the file says.
+    world3d : ndarray, shape (F, 21, 3), mm, or None
+        A 3-D detector's metric landmarks (MediaPipe's world landmarks: an average hand's
+        size, origin near the hand's centre, the camera's axes); nan where a frame has
+        none; None where no frame of the file has them.
+    depth_rel : ndarray, shape (F, 21), pixels, or None
+        A detector's relative landmark depth (MediaPipe's landmark z, scaled like the
+        image axes, about zero at the wrist, smaller nearer the camera); nan and None as
+        for ``world3d``.
     """
 
     index: np.ndarray
@@ -45,6 +59,8 @@ class KeypointDetections:
     score: np.ndarray
     handedness: str | None = None
     image_size: tuple[int, int] | None = None
+    world3d: np.ndarray | None = None
+    depth_rel: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.index)
@@ -65,7 +81,10 @@ class KeypointDetections:
     def to_dict(self) -> dict:
         """The ``keypoints.json`` content (``null`` keypoints where there is no hand)."""
         frames = []
-        for i, kp, sc in zip(self.index, self.keypoints2d, self.score, strict=True):
+        extras = [(key, getattr(self, key)) for key, _, _ in _EXTRAS]
+        for n, (i, kp, sc) in enumerate(
+            zip(self.index, self.keypoints2d, self.score, strict=True)
+        ):
             ok = np.isfinite(kp).all()
             entry = {
                 "index": int(i),
@@ -74,6 +93,9 @@ class KeypointDetections:
             }
             if self.handedness is not None and ok:
                 entry["handedness"] = self.handedness
+            for key, extra in extras:
+                if extra is not None and ok and np.isfinite(extra[n]).all():
+                    entry[key] = extra[n].tolist()
             frames.append(entry)
         out = {"format": format_tag("keypoints"), "frames": frames}
         if self.image_size is not None:
@@ -89,6 +111,7 @@ class KeypointDetections:
         """
         frames = frame_list(data, source)
         index, kps, scores, hands = [], [], [], []
+        extras = {key: [] for key, _, _ in _EXTRAS}
         for n, fr in enumerate(frames):
             fr = {} if fr is None else fr
             if not isinstance(fr, dict):
@@ -111,6 +134,12 @@ class KeypointDetections:
             scores.append(float(score))
             if fr.get("handedness") is not None and kp is not None:
                 hands.append(handedness(fr["handedness"], source))
+            for key, shape, what in _EXTRAS:
+                value = fr.get(key) if kp is not None else None
+                if value is None:
+                    extras[key].append(np.full(shape, np.nan))
+                else:
+                    extras[key].append(array(value, shape, f"frames[{n}].{key}", source, what))
         index = increasing(index, source)
         hand = max(("right", "left"), key=hands.count) if hands else None
         size = None
@@ -120,7 +149,11 @@ class KeypointDetections:
                 integer(wh[0], "image_size", source, 1),
                 integer(wh[1], "image_size", source, 1),
             )
-        return cls(index, np.stack(kps), np.asarray(scores), hand, size)
+        world, depth = (
+            np.stack(extras[key]) if any(np.isfinite(e).all() for e in extras[key]) else None
+            for key, _, _ in _EXTRAS
+        )
+        return cls(index, np.stack(kps), np.asarray(scores), hand, size, world, depth)
 
 
 def read_keypoints(path: str | Path) -> KeypointDetections:
