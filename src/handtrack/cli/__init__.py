@@ -14,7 +14,7 @@ import sys
 
 from .. import __version__
 from ..errors import InputError
-from . import bench, demo, evaluate, overlay, synth, track
+from . import bench, demo, detect, evaluate, overlay, synth, track
 
 __all__ = ["COMMANDS", "build_parser", "main"]
 
@@ -22,6 +22,7 @@ __all__ = ["COMMANDS", "build_parser", "main"]
 COMMANDS = {
     "synth": (synth, "render a synthetic sequence with ground truth"),
     "demo": (demo, "the main job on the embedded synthetic default"),
+    "detect": (detect, "find the hand's 21 landmarks in a video (MediaPipe Hands' networks)"),
     "track": (track, "track a hand through a video or a folder of images"),
     "eval": (evaluate, "compare tracked poses with ground truth"),
     "overlay": (overlay, "draw the model wire frame of poses over frames (mp4)"),

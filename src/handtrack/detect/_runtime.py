@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
+import os
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -57,12 +60,30 @@ def load_network(path: str | Path, *, num_threads: int = 1) -> Network:
     from ai_edge_litert.interpreter import Interpreter
 
     path = Path(path)
-    interpreter = Interpreter(model_path=str(path), num_threads=num_threads)
-    interpreter.allocate_tensors()
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such model file")
+    with _quiet_stderr():  # LiteRT logs "INFO: Created ... XNNPACK delegate" on fd 2
+        interpreter = Interpreter(model_path=str(path), num_threads=num_threads)
+        interpreter.allocate_tensors()
     (inp,) = interpreter.get_input_details()
     _, h, w, _ = (int(v) for v in inp["shape"])
     outputs = tuple(int(d["index"]) for d in interpreter.get_output_details())
     return Network(path.stem, interpreter, int(inp["index"]), (w, h), outputs)
+
+
+@contextlib.contextmanager
+def _quiet_stderr():
+    """Point file descriptor 2 at ``os.devnull`` for the duration (C-level logging)."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 2)
+        yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+        os.close(devnull)
 
 
 def run(network: Network, tensor: np.ndarray) -> list[np.ndarray]:
