@@ -7,6 +7,8 @@ model_complexity=1, confidences 0.5); the detector runs the same networks with t
 settings on the same frames (OpenCV decode) and the table gives, where both find a hand,
 the 2-D landmark distance (px) and the world-landmark distance (mm), median and 95th
 percentile over all landmarks of those frames, and the frames where only one finds a hand.
+``--sensitivity`` adds the same detector against itself with every tracked crop moved by
+0.1 px: the spread a tracking loop gives to a difference far below a pixel.
 
 "tracked" runs the detector as MediaPipe does, each frame's crop from its own last
 landmarks; "one frame" gives each frame the crop of MediaPipe's own last landmarks, so a
@@ -25,6 +27,7 @@ import argparse  # noqa: E402
 import json  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
+from dataclasses import replace  # noqa: E402
 
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
@@ -74,6 +77,9 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--model", choices=("full", "lite"), default="full")
     ap.add_argument("--repeat", type=int, default=50)
+    ap.add_argument("--sensitivity", action="store_true",
+                    help="also track with every crop moved 0.1 px to the right and compare "
+                    "with the unmoved run: how far the loop carries a tiny difference")
     args = ap.parse_args()
     root = find_ti1k()
     if root is None:
@@ -90,6 +96,7 @@ def main() -> int:
     total = {m: ([], [], dict.fromkeys(("both", "ours only", "MediaPipe only", "neither",
                                         "same side"), 0)) for m in ("tracked", "one frame")}
     frame_ms = {"palm + landmarks": [], "landmarks only": []}
+    nudge_d, nudge_only = [], [0]
     for kind in KINDS:
         for n in range(1, 5):
             video = root / kind / f"{n}.mp4"
@@ -99,7 +106,7 @@ def main() -> int:
             raw = json.loads(ref_path.read_text())["frames"]
             sides = [(f or {}).get("handedness") for f in raw]
             frames = [image for _, image in open_frames(video)]
-            state = TrackState()
+            state, ours = TrackState(), []
             for mode in ("tracked", "one frame"):
                 d2, dw = [], []
                 counts = dict.fromkeys(total[mode][2], 0)
@@ -108,6 +115,7 @@ def main() -> int:
                         t0 = time.perf_counter()
                         detecting = state.rect is None
                         hand, state = step(detector, state, image)
+                        ours.append(hand)
                         frame_ms["palm + landmarks" if detecting else "landmarks only"].append(
                             1e3 * (time.perf_counter() - t0))
                     else:
@@ -125,6 +133,18 @@ def main() -> int:
                 print(f"{kind + '/' + str(n):<14}{mode:<10}{len(frames):>7}{counts['both']:>6}"
                       f"{counts['ours only']:>6}{counts['MediaPipe only']:>5}"
                       f"{counts['same side']:>6}{med2:>8.2f}{p2:>8.2f}{medw:>8.2f}{pw:>8.2f}")
+            if args.sensitivity:
+                nudged, state = [], TrackState()
+                for image in frames:
+                    if state.rect is not None:
+                        (u, v) = state.rect.center
+                        state = TrackState(replace(state.rect, center=(u + 0.1, v)))
+                    hand, state = step(detector, state, image)
+                    nudged.append(hand)
+                pairs = [(a, b) for a, b in zip(ours, nudged, strict=True)]
+                nudge_d.extend(np.linalg.norm(a.keypoints2d - b.keypoints2d, axis=1)
+                               for a, b in pairs if a is not None and b is not None)
+                nudge_only[0] += sum((a is None) != (b is None) for a, b in pairs)
     print("-" * len(header))
     for mode, (d2, dw, c) in total.items():
         med2, p2, medw, pw = stats(d2, dw)
@@ -132,6 +152,11 @@ def main() -> int:
         print(f"{'all 12':<14}{mode:<10}{nf:>7}{c['both']:>6}{c['ours only']:>6}"
               f"{c['MediaPipe only']:>5}{c['same side']:>6}{med2:>8.2f}{p2:>8.2f}"
               f"{medw:>8.2f}{pw:>8.2f}")
+    if args.sensitivity:
+        d = np.concatenate(nudge_d)
+        print(f"\nours vs ours with every tracked crop moved 0.1 px: 2D median {np.median(d):.2f}"
+              f" px, p95 {np.percentile(d, 95):.2f} px; {nudge_only[0]} frames only one finds "
+              "a hand")
 
     # speed, on rotation/1's first frame
     image = next(iter(open_frames(root / "rotation" / "1.mp4")))[1]
