@@ -25,6 +25,8 @@ The cues, one module each:
   and forces toward its mask's boundary (:func:`silhouette_forces`).
 * :class:`KeypointCue` (beyond the paper): a detector's per-frame keypoints
   (:class:`Detections`).
+* :class:`WorldLandmarkCue` (beyond the paper): its 3D world landmarks, aligned with the
+  model by a similarity, for each finger's articulation in depth.
 
 Conventions: pixels ``(u, v)`` OpenCV; intensities in [0, 1] (uint8 frames are divided
 by 255); camera frame x right, y down, z forward; the pose ``q`` (26,) of
@@ -56,6 +58,7 @@ from .forces import (
     projected_rows,
 )
 from .keypoints import Detections, KeypointCue, detections_in, keypoint_forces
+from .landmarks3d import WorldLandmarkCue, similarity
 from .monitor import IntensityMonitor, MonitorReading, choose_patches, patch_means
 from .shading import (
     LightEstimate,
@@ -89,6 +92,7 @@ __all__ = [
     "ShadingRows",
     "SilhouetteCue",
     "SkinModel",
+    "WorldLandmarkCue",
     "ancestor_table",
     "choose_patches",
     "contour_edge_forces",
@@ -114,6 +118,7 @@ __all__ = [
     "shading_points",
     "shading_rows",
     "silhouette_forces",
+    "similarity",
     "smoothed",
     "snap_fingertips",
 ]

@@ -17,7 +17,12 @@ from ..camera import Camera
 from ..kinematics import points_world
 from .forces import KeypointForces
 
-__all__ = ["Detections", "KeypointCue", "detections_in", "keypoint_forces"]
+__all__ = ["HUBER_PX", "Detections", "KeypointCue", "detections_in", "keypoint_forces"]
+
+#: A detected keypoint farther than this from the model's counts linearly, px. Set in
+#: pixels, not in sigmas: after a fast motion every keypoint is far off, and they are what
+#: should move the hand.
+HUBER_PX = 30.0
 
 
 @dataclass(frozen=True)
@@ -32,20 +37,28 @@ class Detections:
         Undistorted: the ideal pinhole image the cues work in.
     raw : ndarray, shape (N, 2), px
         As detected, in the recorded image (what a fit to them takes).
+    world : ndarray, shape (21, 3), mm, or None
+        The detector's world landmarks of all 21 keypoints (NaN rows: not found),
+        hand-centred, at an average hand's size, in camera-aligned axes.
+    score : float
+        The detector's confidence in [0, 1]; it scales the cues' weights.
     """
 
     which: np.ndarray
     uv: np.ndarray
     raw: np.ndarray
+    world: np.ndarray | None = None
+    score: float = 1.0
 
     def __len__(self) -> int:
         return len(self.which)
 
 
-def detections_in(keypoints2d, camera: Camera) -> Detections | None:
+def detections_in(keypoints2d, camera: Camera, world3d=None, score: float = 1.0):
     """The detections of one frame from its (21, 2) keypoints (NaN rows: not found).
 
-    Returns None when no keypoint was found.
+    ``world3d`` (21, 3), mm, are the detector's world landmarks, if it gives them, and
+    ``score`` its confidence. Returns None when no keypoint was found.
 
     Raises
     ------
@@ -58,7 +71,13 @@ def detections_in(keypoints2d, camera: Camera) -> Detections | None:
     ok = np.isfinite(kp2).all(1)
     if not ok.any():
         return None
-    return Detections(np.flatnonzero(ok), camera.undistort_points(kp2[ok]), kp2[ok])
+    world = None
+    if world3d is not None:
+        world = np.asarray(world3d, float)
+        if world.shape != (21, 3):
+            raise ValueError(f"world3d must have shape (21, 3), got {world.shape}")
+    return Detections(np.flatnonzero(ok), camera.undistort_points(kp2[ok]), kp2[ok], world,
+                      float(score))
 
 
 @dataclass(frozen=True)
@@ -69,27 +88,21 @@ class KeypointCue:
     ----------
     weight : float, px^-2
         Weight of one detected keypoint (two rows) in the solve.
-    huber_px : float, px
-        A detected keypoint farther than this from the model's counts linearly. Set in
-        pixels, not in sigmas: after a fast motion every keypoint is far off, and they
-        are what should move the hand.
     """
 
     weight: float = 2.0
-    huber_px: float = 30.0
     name: ClassVar[str] = "keypoints"
     #: A detector's landmarks sit where it learnt joints to be, not where this model's
     #: joint centres are: they move the pose, and the shape would learn the difference.
     informs_shape: ClassVar[bool] = False
 
     def __post_init__(self):
-        if not (0 < self.weight <= 1e4 and self.huber_px > 0):
-            raise ValueError(f"KeypointCue: weight in (0, 10000] and huber_px > 0 are "
-                             f"required, got {self}")
+        if not 0 < self.weight <= 1e4:
+            raise ValueError(f"KeypointCue: weight in (0, 10000] is required, got {self}")
 
     def huber_k(self, huber_k: float) -> float:
         """The Huber threshold in the rows' sigmas (the image cues' ``huber_k`` unused)."""
-        return self.huber_px * np.sqrt(self.weight)
+        return HUBER_PX * np.sqrt(self.weight)
 
     def measure(self, frame) -> Detections | None:
         """The frame's detections."""
@@ -111,4 +124,4 @@ def keypoint_forces(model, frames, camera: Camera, det: Detections) -> KeypointF
     link, local = model.keypoint_link[det.which], model.keypoint_local[det.which]
     uv_now = camera.project(points_world(frames, link, local))
     return KeypointForces(link=link, local=local, uv=uv_now, f2d=det.uv - uv_now,
-                          weight=np.ones(len(det.which)))
+                          weight=det.score * np.ones(len(det.which)))

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from ..cues import EdgeCue, FlowCue, KeypointCue, ShadingCue, SilhouetteCue
+from ..cues import EdgeCue, FlowCue, KeypointCue, ShadingCue, SilhouetteCue, WorldLandmarkCue
 from ..dynamics import DynamicsConfig
 
 __all__ = [
@@ -221,6 +221,8 @@ class TrackerConfig:
         from names.
     keypoints : KeypointCue
         The cue of a detector's per-frame keypoints, active in the frames that have them.
+    landmarks3d : WorldLandmarkCue or None
+        The cue of its world landmarks, active in the frames that have them; None: off.
     solve : SolveSettings
     start : StartSettings
     refine : RefineSettings
@@ -238,6 +240,7 @@ class TrackerConfig:
 
     cues: tuple = field(default_factory=lambda: cues_named(CUE_TYPES))
     keypoints: KeypointCue = KeypointCue()
+    landmarks3d: WorldLandmarkCue | None = WorldLandmarkCue()
     solve: SolveSettings = SolveSettings()
     start: StartSettings = StartSettings()
     refine: RefineSettings = RefineSettings()

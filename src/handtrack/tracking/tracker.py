@@ -35,6 +35,7 @@ from ..cues import (
     KeypointCue,
     ShadingCue,
     SilhouetteCue,
+    WorldLandmarkCue,
     detections_in,
     force_rows,
 )
@@ -55,7 +56,7 @@ __all__ = ["FrameResult", "Tracker", "cue_blocks", "hold_hidden"]
 log = logging.getLogger("handtrack.tracker")
 
 #: The order the cues' rows are stacked in.
-_ORDER = (EdgeCue, SilhouetteCue, FlowCue, KeypointCue, ShadingCue)
+_ORDER = (EdgeCue, SilhouetteCue, FlowCue, KeypointCue, WorldLandmarkCue, ShadingCue)
 #: Sampling of the model's occluding contours, px.
 CONTOUR_SPACING_PX = 3.0
 #: A finger with fewer visible pixels than this in the model's rendering, and no row of
@@ -268,11 +269,16 @@ class Tracker:
         return pred
 
     def _active(self, detections) -> list:
-        cues = list(self.config.cues) + ([self.config.keypoints] if detections else [])
+        cues = list(self.config.cues)
+        if detections is not None:
+            cues.append(self.config.keypoints)
+            if detections.world is not None and self.config.landmarks3d is not None:
+                cues.append(self.config.landmarks3d)
         return sorted(cues, key=lambda c: _ORDER.index(type(c)))
 
     def step(self, image: np.ndarray, index: int | None = None,
-             keypoints2d: np.ndarray | None = None) -> FrameResult:
+             keypoints2d: np.ndarray | None = None, *, world3d: np.ndarray | None = None,
+             score: float = 1.0) -> FrameResult:
         """Track the next frame.
 
         Parameters
@@ -283,11 +289,16 @@ class Tracker:
         keypoints2d : ndarray, shape (21, 2), px, optional
             A detector's keypoints in this frame (MediaPipe order; rows of nan where a
             keypoint was not found): the keypoint cue (:class:`handtrack.cues.KeypointCue`).
+        world3d : ndarray, shape (21, 3), mm, optional
+            The detector's world landmarks of this frame: the 3D landmark cue
+            (:class:`handtrack.cues.WorldLandmarkCue`).
+        score : float
+            The detector's confidence in [0, 1], scaling both cues.
         """
         if self.state is None:
             raise RuntimeError("call initialise() first")
         cam = self.camera
-        det = None if keypoints2d is None else detections_in(keypoints2d, cam)
+        det = None if keypoints2d is None else detections_in(keypoints2d, cam, world3d, score)
         cfg, clock = self.config, Stopwatch()
         index = self.frame + 1 if index is None else int(index)
         gray, color = to_gray(image, cam)
@@ -456,5 +467,6 @@ class Tracker:
                                   timings={"init": ms})
             else:
                 kp = None if detections is None else detections.at(index)
-                yield self.step(image, index, kp)
+                world = getattr(detections, "world_at", lambda i: None)(index)
+                yield self.step(image, index, kp, world3d=world)
             n += 1
