@@ -476,7 +476,7 @@ def test_a_fist_start_falls_back_to_the_average_hand(tmp_path, cli):
     assert "average hand" in tracker.init_shape_source and "not an open hand" in \
         tracker.init_shape_source
     np.testing.assert_array_equal(tracker.shape, 1.0)
-    argv = ["track", seq / "frames", "--camera", seq / "camera.json", "--init",
+    argv = ["track", seq / "frames", "--detector", "off", "--camera", seq / "camera.json", "--init",
             seq / "init.json", "--out", tmp_path / "run", "--init-shape", "open"]
     cli.one_line_error(argv, "init.json", "not an open hand")
     assert not (tmp_path / "run" / "poses.json").exists()
@@ -485,7 +485,7 @@ def test_a_fist_start_falls_back_to_the_average_hand(tmp_path, cli):
 # ---------------------------------------------------------------------- the command
 def test_track_command_writes_poses_and_overlay(seq, tmp_path, cli, capsys):
     out = tmp_path / "run"
-    argv = ["track", seq / "frames", "--camera", seq / "camera.json", "--init",
+    argv = ["track", seq / "frames", "--detector", "off", "--camera", seq / "camera.json", "--init",
             seq / "init.json", "--out", out, "--max-frames", "4", "--refine-frames", "2"]
     capsys.readouterr()
     assert cli(argv) == 0
@@ -516,7 +516,7 @@ def test_track_command_writes_poses_and_overlay(seq, tmp_path, cli, capsys):
 
 def test_track_hand_length_sets_the_size(seq, tmp_path, cli, capsys):
     out = tmp_path / "run"
-    argv = ["track", seq / "frames", "--camera", seq / "camera.json", "--init",
+    argv = ["track", seq / "frames", "--detector", "off", "--camera", seq / "camera.json", "--init",
             seq / "init.json", "--out", out, "--max-frames", "3", "--hand-length", "180"]
     capsys.readouterr()
     assert cli(argv) == 0
@@ -534,7 +534,8 @@ def test_track_no_refine_palm_length_keeps_the_measured_palm(seq, tmp_path, cli)
     length = {}
     for flag in ("--refine-palm-length", "--no-refine-palm-length"):
         out = tmp_path / flag
-        assert cli(["track", seq / "frames", "--camera", seq / "camera.json", "--init",
+        assert cli(["track", seq / "frames", "--detector", "off",
+                    "--camera", seq / "camera.json", "--init",
                     seq / "init.json", "--out", out, "--max-frames", "3", flag, "--quiet"]) == 0
         length[flag] = read_poses(out / "poses.json").shape[0, 1]
     assert length["--no-refine-palm-length"] == pytest.approx(measured, abs=1e-6)
@@ -546,7 +547,8 @@ def test_track_no_rounded_tips_tracks_with_the_papers_cylinders(seq, tmp_path, c
     q = {}
     for flag in ("--rounded-tips", "--no-rounded-tips"):
         out = tmp_path / flag
-        assert cli(["track", seq / "frames", "--camera", seq / "camera.json", "--init",
+        assert cli(["track", seq / "frames", "--detector", "off",
+                    "--camera", seq / "camera.json", "--init",
                     seq / "init.json", "--out", out, "--max-frames", "3", flag, "--quiet"]) == 0
         q[flag] = read_poses(out / "poses.json").q
     flat = track_sequence(seq / "frames", cam, init, config(rounded_tips=False),
@@ -559,7 +561,7 @@ def test_track_refuses_to_overwrite(seq, tmp_path, cli):
     out = tmp_path / "run"
     out.mkdir()
     (out / "poses.json").write_text("keep me")
-    argv = ["track", seq / "frames", "--camera", seq / "camera.json", "--init",
+    argv = ["track", seq / "frames", "--detector", "off", "--camera", seq / "camera.json", "--init",
             seq / "init.json", "--out", out]
     cli.one_line_error(argv, "poses.json", "--force")
     assert (out / "poses.json").read_text() == "keep me"  # nothing lost
@@ -582,7 +584,8 @@ def test_track_bad_input_is_one_line(seq, tmp_path, cli, change, fragments):
     args = {"input": seq / "frames", "camera": seq / "camera.json", "init": seq / "init.json"}
     args.update({k: tmp_path / v if k in ("camera", "input") else v
                  for k, v in change.items() if k != "extra"})
-    argv = ["track", args["input"], "--camera", args["camera"], "--init", args["init"],
+    argv = ["track", args["input"], "--detector", "off",
+            "--camera", args["camera"], "--init", args["init"],
             "--out", tmp_path / "run", *change.get("extra", [])]
     cli.one_line_error(argv, *fragments)
     assert not (tmp_path / "run" / "poses.json").exists()
@@ -592,7 +595,8 @@ def test_track_camera_for_another_image_size(seq, tmp_path, cli):
     cam = json.loads((seq / "camera.json").read_text())
     cam["width"], cam["height"] = 640, 480
     (tmp_path / "cam.json").write_text(json.dumps(cam))
-    argv = ["track", seq / "frames", "--camera", tmp_path / "cam.json", "--init",
+    argv = ["track", seq / "frames", "--detector", "off",
+            "--camera", tmp_path / "cam.json", "--init",
             seq / "init.json", "--out", tmp_path / "run"]
     cli.one_line_error(argv, "cam.json", "640x480", "320x240")
 
@@ -600,7 +604,7 @@ def test_track_camera_for_another_image_size(seq, tmp_path, cli):
 def test_track_clicks_no_hand_fits(seq, tmp_path, cli):
     rng = np.random.default_rng(0)
     write_init(tmp_path / "init.json", InitKeypoints(rng.uniform(40, 200, (21, 2)), "right", 0))
-    argv = ["track", seq / "frames", "--camera", seq / "camera.json", "--init",
+    argv = ["track", seq / "frames", "--detector", "off", "--camera", seq / "camera.json", "--init",
             tmp_path / "init.json", "--out", tmp_path / "run"]
     cli.one_line_error(argv, "init.json", "no hand")
     assert not (tmp_path / "run" / "overlay.mp4").exists()
@@ -609,14 +613,16 @@ def test_track_clicks_no_hand_fits(seq, tmp_path, cli):
 def test_track_unreadable_video(seq, tmp_path, cli):
     bad = tmp_path / "clip.mp4"
     bad.write_bytes(b"not a video at all")
-    argv = ["track", bad, "--camera", seq / "camera.json", "--init", seq / "init.json",
+    argv = ["track", bad, "--detector", "off",
+            "--camera", seq / "camera.json", "--init", seq / "init.json",
             "--out", tmp_path / "run"]
     cli.one_line_error(argv, "clip.mp4")
 
 
 def test_track_fps_must_be_a_frame_rate(seq, tmp_path, cli):
     for bad in ("inf", "1e-300", "nan", "-1"):
-        argv = ["track", seq / "frames", "--camera", seq / "camera.json", "--init",
+        argv = ["track", seq / "frames", "--detector", "off",
+                "--camera", seq / "camera.json", "--init",
                 seq / "init.json", "--out", tmp_path / "run", "--fps", bad]
         cli.one_line_error(argv, "--fps")
     assert not (tmp_path / "run").exists()  # nothing made for a refused run
@@ -624,7 +630,7 @@ def test_track_fps_must_be_a_frame_rate(seq, tmp_path, cli):
 
 def test_track_force_refuses_a_folder_in_the_way(seq, tmp_path, cli):
     (tmp_path / "run" / "poses.json").mkdir(parents=True)
-    argv = ["track", seq / "frames", "--camera", seq / "camera.json", "--init",
+    argv = ["track", seq / "frames", "--detector", "off", "--camera", seq / "camera.json", "--init",
             seq / "init.json", "--out", tmp_path / "run", "--force", "--max-frames", "2"]
     cli.one_line_error(argv, "poses.json", "folder")
     assert not (tmp_path / "run" / "overlay.mp4").exists()
@@ -802,7 +808,8 @@ def test_track_keypoints_flag_gives_the_apis_poses(seq, tmp_path, cli):
     det = _detections(read_poses(seq / "groundtruth.json"))
     kp_path = write_keypoints(tmp_path / "keypoints.json", det)
     out = tmp_path / "kp"
-    assert cli(["track", seq / "frames", "--camera", seq / "camera.json", "--init",
+    assert cli(["track", seq / "frames", "--detector", "off",
+                "--camera", seq / "camera.json", "--init",
                 seq / "init.json", "--out", out, "--max-frames", "4", "--keypoints", kp_path,
                 "--keypoint-weight", "2", "--quiet"]) == 0
     cfg = config(w_keypoint=2.0)
@@ -810,7 +817,7 @@ def test_track_keypoints_flag_gives_the_apis_poses(seq, tmp_path, cli):
     np.testing.assert_allclose(read_poses(out / "poses.json").q, ref.poses.q, atol=1e-9)
     plain = track_sequence(seq / "frames", cam, init, cfg, max_frames=4)
     assert np.abs(plain.poses.q - ref.poses.q).max() > 1e-6  # the detections were used
-    base = ["track", seq / "frames", "--camera", seq / "camera.json", "--init",
+    base = ["track", seq / "frames", "--detector", "off", "--camera", seq / "camera.json", "--init",
             seq / "init.json", "--out", tmp_path / "x"]
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({"frames": [{"keypoints2d": [[1, 2]] * 20}]}))
@@ -830,12 +837,14 @@ def test_track_starts_from_the_keypoints_without_an_init(seq, tmp_path, cli):
     det = replace(_detections(read_poses(seq / "groundtruth.json")), handedness="right")
     kp_path = write_keypoints(tmp_path / "keypoints.json", det)
     out = tmp_path / "run"
-    assert cli(["track", seq / "frames", "--camera", seq / "camera.json", "--out", out,
+    assert cli(["track", seq / "frames", "--detector", "off",
+                "--camera", seq / "camera.json", "--out", out,
                 "--max-frames", "3", "--keypoints", kp_path, "--quiet"]) == 0
     init = InitKeypoints(det.keypoints2d[0], "right", 0)  # the first detected frame
     ref = track_sequence(seq / "frames", cam, init, max_frames=3, detections=det)
     np.testing.assert_allclose(read_poses(out / "poses.json").q, ref.poses.q, atol=1e-9)
-    base = ["track", seq / "frames", "--camera", seq / "camera.json", "--out", tmp_path / "x"]
+    base = ["track", seq / "frames", "--detector", "off",
+            "--camera", seq / "camera.json", "--out", tmp_path / "x"]
     cli.one_line_error(base, "--init", "is required")
     unlabelled = write_keypoints(tmp_path / "unlabelled.json", replace(det, handedness=None))
     cli.one_line_error(base + ["--keypoints", unlabelled], "unlabelled.json", "--handedness")
@@ -882,7 +891,7 @@ def test_track_quiet_hides_the_warnings(seq, tmp_path, cli, caplog):
 
     det = replace(_detections(read_poses(seq / "groundtruth.json")), handedness="left")
     kp_path = write_keypoints(tmp_path / "kp.json", det)
-    base = ["track", seq / "frames", "--camera", seq / "camera.json", "--init",
+    base = ["track", seq / "frames", "--detector", "off", "--camera", seq / "camera.json", "--init",
             seq / "init.json", "--max-frames", "2", "--keypoints", kp_path]
     assert cli(base + ["--out", tmp_path / "a", "--quiet"]) == 0
     assert "labelled a left hand" not in caplog.text
@@ -897,7 +906,7 @@ def test_track_smooths_the_poses_over_time(seq, tmp_path, cli):
     from handtrack.kinematics import keypoints3d
     from handtrack.smoothing import smooth_poses
 
-    base = ["track", seq / "frames", "--camera", seq / "camera.json", "--init",
+    base = ["track", seq / "frames", "--detector", "off", "--camera", seq / "camera.json", "--init",
             seq / "init.json", "--max-frames", "10", "--refine-frames", "0", "--quiet"]
     assert cli(base + ["--out", tmp_path / "raw", "--smooth", "0"]) == 0
     assert cli(base + ["--out", tmp_path / "smooth"]) == 0

@@ -29,6 +29,7 @@ from .io import (
     open_frames,
     write_poses,
 )
+from .live import LiveDetections, first_hand
 from .model import HandModel
 from .overlay import OverlayWriter, draw_wireframe
 from .smoothing import LagSmoother
@@ -128,13 +129,15 @@ def _poses(model: HandModel, results: list[FrameResult], shape: np.ndarray) -> P
         handedness=model.handedness,
         shape=np.asarray(shape, float),
         dof_limits=model.limits_full,
+        confidence=np.array([r.confidence for r in results], float),
+        lost=np.array([r.lost for r in results], bool),
     )
 
 
 def track_sequence(
     frames: str | Path | FrameSource,
     camera: Camera,
-    init: InitKeypoints,
+    init: InitKeypoints | None,
     config: TrackerConfig | None = None,
     *,
     poses: str | Path | None = None,
@@ -146,6 +149,7 @@ def track_sequence(
     detections: KeypointDetections | None = None,
     smooth: float = DEFAULT_SMOOTH,
     fps: float | None = None,
+    detector=None,
 ) -> TrackRun:
     """Track the hand through a sequence.
 
@@ -154,8 +158,9 @@ def track_sequence(
     frames : path or FrameSource
         A video file or a folder of images.
     camera : Camera
-    init : InitKeypoints
-        The user's 21 joint locations, handedness and the frame they were given on.
+    init : InitKeypoints or None
+        The user's 21 joint locations, handedness and the frame they were given on; None
+        with a ``detector``: the start is the first frame it finds a hand in.
     config : TrackerConfig, optional
     poses : path, optional
         Write the ``poses.json`` here (before the overlay is committed, so that a run
@@ -182,6 +187,9 @@ def track_sequence(
     fps : float, optional
         The frame rate, for the dynamics' time step and the overlay video; default the
         video's, else 30.
+    detector : handtrack.detect.Detector, optional
+        Run this detector on every frame as the frames are read, its landmarks the
+        detections (:class:`handtrack.live.LiveDetections`; ignored with ``detections``).
 
     Returns
     -------
@@ -198,6 +206,16 @@ def track_sequence(
     if not 0 <= smooth <= MAX_SMOOTH:
         raise ValueError(f"smooth must be 0 to {MAX_SMOOTH:g} frames, got {smooth}")
     src = frames if isinstance(frames, FrameSource) else open_frames(frames)
+    live = None
+    if detector is not None and detections is None:
+        live = detections = LiveDetections(detector)
+        if init is None:
+            init = first_hand(detector, src, max_frames)
+            if init is None:
+                raise InputError(sources.get("frames", src.path),
+                                 "the detector found no hand in any frame")
+    if init is None:
+        raise ValueError("init is required without a detector")
     check_inputs(src, camera, init, sources, detections)
     model = HandModel.default(init.handedness)
     fps = fps or src.fps or 30.0
@@ -210,7 +228,7 @@ def track_sequence(
         last: dict = {}
 
         def keep_last():
-            for index, image in src:
+            for index, image in (src if live is None else live.read(src)):
                 last["image"] = image
                 yield index, image
 

@@ -15,6 +15,10 @@ import math
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
+
+from ..camera import Camera
+from ..detect import Detector
 from ..errors import InputError
 from ..io import InitKeypoints, open_frames, read_camera, read_init, read_keypoints
 from ..kinematics import hand_length
@@ -27,6 +31,8 @@ CUE_NAMES = tuple(CUE_TYPES)
 __all__ = ["configure", "run", "tracker_config"]
 
 OUTPUTS = ("poses.json", "overlay.mp4")
+#: The horizontal field of view taken without a camera.json, degrees.
+DEFAULT_FOV = 60.0
 #: The tracker's defaults, which every option below shows and starts from.
 _DEFAULTS = TrackerConfig()
 
@@ -91,11 +97,24 @@ def _on(flag: bool) -> str:
 def configure(parser: argparse.ArgumentParser) -> None:
     """Add the arguments of ``handtrack track``."""
     parser.add_argument("input", help="a video file (what OpenCV reads) or a folder of images")
-    parser.add_argument("--camera", required=True, help="camera.json (docs/formats.md)")
+    parser.add_argument("--camera", default=None,
+                        help="camera.json (docs/formats.md); default: a pinhole camera of "
+                             "--fov, principal point at the image centre")
+    parser.add_argument("--fov", type=float, default=DEFAULT_FOV, metavar="DEG",
+                        help="horizontal field of view without --camera, degrees "
+                             f"(default {DEFAULT_FOV:g}, a phone's or a webcam's)")
     parser.add_argument("--init", default=None,
-                        help="init.json: the 21 clicked joints (may be left out with "
-                             "--keypoints: the start is then their first detected frame)")
-    parser.add_argument("--out", required=True, help="output folder")
+                        help="init.json: the 21 clicked joints (default: the first frame "
+                             "the detector, or --keypoints, finds a hand in)")
+    parser.add_argument("--out", default=None,
+                        help="output folder (default out/NAME, NAME the input's)")
+    parser.add_argument("--detector", choices=("full", "lite", "off"), default="full",
+                        help="the built-in hand detector (MediaPipe Hands' networks), run on "
+                             "every frame: its landmarks are a cue and start the track; "
+                             "off: the image cues alone, from --init (default full)")
+    parser.add_argument("--mirrored", action="store_true",
+                        help="the video is mirrored (a selfie camera): the detector's "
+                             "handedness is swapped")
     parser.add_argument("--cues", type=_cues, default=_DEFAULTS.cue_names,
                         help=f"comma-separated subset of {','.join(CUE_NAMES)} (default "
                              f"{_cue_list(_DEFAULTS.cue_names)}; {','.join(PAPER_CUES)} is the "
@@ -163,9 +182,25 @@ def _init_from(detections, args) -> InitKeypoints:
     return InitKeypoints(detections.at(first), hand, first)
 
 
+def _lost_summary(poses) -> str:
+    """How many frames were lost, and where (frame ranges)."""
+    lost = poses.index[poses.lost] if poses.lost is not None else np.zeros(0, int)
+    if not len(lost):
+        return "lost frames: none"
+    runs, start = [], lost[0]
+    for a, b in zip(lost[:-1], lost[1:], strict=True):
+        if b != a + 1:
+            runs.append((start, a))
+            start = b
+    runs.append((start, lost[-1]))
+    spans = ", ".join(f"{a}" if a == b else f"{a}-{b}" for a, b in runs[:8])
+    more = f" and {len(runs) - 8} more runs" if len(runs) > 8 else ""
+    return f"lost frames: {len(lost)} of {len(poses)} ({spans}{more}; flagged in poses.json)"
+
+
 def run(args: argparse.Namespace) -> int:
     """Track, write DIR/poses.json and DIR/overlay.mp4, print a summary."""
-    out = Path(args.out)
+    out = Path(args.out) if args.out is not None else Path("out") / Path(args.input).stem
     if out.exists() and not out.is_dir():
         raise InputError(out, "exists and is not a folder")
     outputs = OUTPUTS + (("overlay",) if args.png else ())
@@ -184,13 +219,22 @@ def run(args: argparse.Namespace) -> int:
     if args.init is not None and args.handedness is not None:
         raise InputError("--handedness", "is for a start from --keypoints; with --init, "
                          "init.json gives the handedness")
-    if args.init is None and args.keypoints is None:
-        raise InputError("--init", "is required (or give --keypoints and start from their "
-                         "first detected frame)")
-    camera = read_camera(args.camera)
+    if args.init is None and args.keypoints is None and args.detector == "off":
+        raise InputError("--init", "is required with --detector off (or give --keypoints)")
+    if not (math.isfinite(args.fov) and 20.0 <= args.fov <= 160.0):
+        raise InputError("--fov", f"must be a field of view in [20, 160] degrees, got {args.fov}")
     detections = None if args.keypoints is None else read_keypoints(args.keypoints)
-    init = read_init(args.init) if args.init is not None else _init_from(detections, args)
+    init = None
+    if args.init is not None:
+        init = read_init(args.init)
+    elif detections is not None:
+        init = _init_from(detections, args)
     frames = open_frames(args.input)
+    camera = (read_camera(args.camera) if args.camera is not None
+              else Camera.from_fov(frames.width, frames.height, args.fov))
+    detector = None
+    if args.detector != "off" and detections is None:
+        detector = Detector.load(model=args.detector, mirrored=args.mirrored)
     config = tracker_config(args)
     pkg_log = logging.getLogger("handtrack")
     level = pkg_log.level
@@ -198,7 +242,7 @@ def run(args: argparse.Namespace) -> int:
         pkg_log.setLevel(logging.ERROR)
     else:
         logging.basicConfig(level=logging.WARNING, format="%(message)s")
-    total = len(frames) - init.frame if frames.kind == "folder" else None
+    total = len(frames) - (init.frame if init else 0) if frames.kind == "folder" else None
     if args.max_frames is not None and total is not None:
         total = min(total, args.max_frames)
     update, close = (None, lambda: None) if args.quiet else stderr_progress(total)
@@ -207,9 +251,9 @@ def run(args: argparse.Namespace) -> int:
             frames, camera, init, config, poses=out / "poses.json",
             overlay=out / "overlay.mp4", overlay_png=(out / "overlay") if args.png else None,
             max_frames=args.max_frames, progress=update,
-            sources={"camera": args.camera, "init": args.init or args.keypoints,
+            sources={"camera": args.camera or "--fov", "init": args.init or args.keypoints,
                      "frames": args.input, "keypoints": args.keypoints},
-            detections=detections, smooth=args.smooth, fps=args.fps,
+            detections=detections, smooth=args.smooth, fps=args.fps, detector=detector,
         )
     finally:
         close()
@@ -217,12 +261,16 @@ def run(args: argparse.Namespace) -> int:
     if not args.quiet:
         shape = result.poses.shape
         stages = ", ".join(f"{k} {v:.1f}" for k, v in result.stage_ms.items())
-        print(f"tracked {len(result.results)} frames of {args.input} ({init.handedness} hand)")
-        print(f"initial fit: {result.init_rms_px:.2f} px rms over the 21 clicks; "
+        hand = result.poses.handedness
+        print(f"tracked {len(result.results)} frames of {args.input} ({hand} hand, from "
+              f"frame {result.poses.index[0]})")
+        where = "the clicks" if args.init is not None else "the detected landmarks"
+        print(f"initial fit: {result.init_rms_px:.2f} px rms over {where}; "
               f"{result.init_shape}")
+        print(_lost_summary(result.poses))
         print(f"speed: {result.fps:.1f} fps after the initial fit (ms per frame: {stages})")
         refined = min(config.refine.frames, len(result.results) - 1)
-        length = hand_length(HandModel.default(init.handedness), shape)
+        length = hand_length(HandModel.default(hand), shape)
         given = config.refine.hand_length_mm is not None
         size = "given" if given else "from the average hand's size"
         print(f"shape: scale factors {shape.min():.3f} .. {shape.max():.3f} "

@@ -45,6 +45,11 @@ class PoseSequence:
         The file kind written by :func:`write_poses`.
     dof_names, joint_names : tuple of str
         The model's 26 DOF and 21 keypoint names, in order.
+    confidence : ndarray, shape (F,), optional
+        How far each frame's pose can be trusted, in [0, 1] (``poses.json`` of a tracked
+        run; None in ground truth).
+    lost : ndarray, shape (F,), bool, optional
+        The frames the tracker could not trust: their poses are not confident ones.
     """
 
     index: np.ndarray
@@ -57,6 +62,8 @@ class PoseSequence:
     kind: str = "poses"
     dof_names: tuple[str, ...] = field(default=DOF_NAMES)
     joint_names: tuple[str, ...] = field(default=JOINT_NAMES)
+    confidence: np.ndarray | None = None
+    lost: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.index)
@@ -108,18 +115,17 @@ class PoseSequence:
                 "handedness": self.handedness,
                 "shape": np.asarray(self.shape, float).tolist(),
             },
-            "frames": [
-                {
-                    "index": int(i),
-                    "q": q.tolist(),
-                    "joints3d": j3.tolist(),
-                    "joints2d": j2.tolist(),
-                }
-                for i, q, j3, j2 in zip(
-                    self.index, self.q, self.joints3d, self.joints2d, strict=True
-                )
-            ],
+            "frames": [self._frame(n) for n in range(len(self.index))],
         }
+
+    def _frame(self, n: int) -> dict:
+        out = {"index": int(self.index[n]), "q": self.q[n].tolist(),
+               "joints3d": self.joints3d[n].tolist(), "joints2d": self.joints2d[n].tolist()}
+        if self.confidence is not None and np.isfinite(self.confidence[n]):
+            out["confidence"] = round(float(self.confidence[n]), 4)
+        if self.lost is not None:
+            out["lost"] = bool(self.lost[n])
+        return out
 
     @classmethod
     def from_dict(cls, data: dict, source: str | Path | None = None) -> PoseSequence:
@@ -132,7 +138,7 @@ class PoseSequence:
         if not isinstance(names, list) or names != list(JOINT_NAMES):
             raise InputError(source, "joint_names must be the 21 MediaPipe keypoint names in order")
         hand, shape, limits = _model_from_dict(require(data, "model", source), source)
-        index, qs, j3s, j2s = [], [], [], []
+        index, qs, j3s, j2s, conf, lost = [], [], [], [], [], []
         for n, fr in enumerate(frame_list(data, source)):
             where = f"frames[{n}]"
             if not isinstance(fr, dict):
@@ -141,8 +147,18 @@ class PoseSequence:
             qs.append(_frame_array(fr, "q", (N_DOF,), where, source, "26"))
             j3s.append(_frame_array(fr, "joints3d", (21, 3), where, source, "21 x [x, y, z]"))
             j2s.append(_frame_array(fr, "joints2d", (21, 2), where, source, "21 x [u, v]"))
+            c = fr.get("confidence")
+            if c is not None and not (isinstance(c, (int, float)) and 0.0 <= c <= 1.0):
+                raise InputError(source, f"{where}.confidence must be a number in [0, 1]")
+            if "lost" in fr and not isinstance(fr["lost"], bool):
+                raise InputError(source, f"{where}.lost must be true or false")
+            conf.append(np.nan if c is None else float(c))
+            lost.append(bool(fr.get("lost", False)))
         index = increasing(index, source)
-        return cls(index, np.stack(qs), np.stack(j3s), np.stack(j2s), hand, shape, limits, kind)
+        have = any("confidence" in fr or "lost" in fr for fr in data["frames"])
+        return cls(index, np.stack(qs), np.stack(j3s), np.stack(j2s), hand, shape, limits, kind,
+                   confidence=np.array(conf) if have else None,
+                   lost=np.array(lost, bool) if have else None)
 
 
 def _model_from_dict(model, source) -> tuple[str, np.ndarray, np.ndarray]:

@@ -51,7 +51,7 @@ from .shape import refine_step, shape_blocks
 from .solve import Block, dynamics_step, unobserved_fingers
 from .start import start
 
-__all__ = ["FrameResult", "Tracker", "cue_blocks", "hold_hidden"]
+__all__ = ["LOST_MISS", "FrameResult", "Tracker", "cue_blocks", "frame_confidence", "hold_hidden"]
 
 log = logging.getLogger("handtrack.tracker")
 
@@ -59,6 +59,9 @@ log = logging.getLogger("handtrack.tracker")
 _ORDER = (EdgeCue, SilhouetteCue, FlowCue, KeypointCue, WorldLandmarkCue, ShadingCue)
 #: Sampling of the model's occluding contours, px.
 CONTOUR_SPACING_PX = 3.0
+#: A pose whose keypoints miss the detector's landmarks by more than this fraction of the
+#: hand's size in the image (their median) is lost.
+LOST_MISS = 0.25
 #: A finger with fewer visible pixels than this in the model's rendering, and no row of
 #: any cue, is hidden: it keeps its angles and loses its speed (Sec. 3.1).
 HIDDEN_PX = 30
@@ -98,6 +101,13 @@ class FrameResult:
         The pose did not follow from the last one by the frame's local cues: a search
         or the detections moved the hand, it was fitted to them afresh, or the step was
         rejected. Smoothing over time (:mod:`handtrack.smoothing`) does not cross it.
+    confidence : float
+        How far the pose can be trusted, in [0, 1]: with a detector, its score times the
+        fit to its landmarks (1 on them, 0 at ``LOST_MISS`` of the hand's size); NaN when
+        no detector ran.
+    lost : bool
+        The tracker cannot trust the pose: the step was rejected, the detector found no
+        hand, or the model misses its landmarks by more than ``LOST_MISS``.
     """
 
     index: int
@@ -113,6 +123,8 @@ class FrameResult:
     timings: dict = field(default_factory=dict)
     diverged: bool = False
     restarted: bool = False
+    confidence: float = float("nan")
+    lost: bool = False
 
 
 def _finger_pixels(render) -> np.ndarray:
@@ -174,6 +186,51 @@ def hold_hidden(q, q_k, state: DynState, blocks: dict, rr, model: HandModel, sha
     qd = np.array(state.qd, float)
     qd[cols] = 0.0
     return q, replace(state, q=q, qd=qd)
+
+
+def detections_at(detections, index: int):
+    """``(keypoints2d, world3d, score)`` of frame ``index`` from per-frame detections.
+
+    ``detections`` has ``at(index)`` (the (21, 2) keypoints, or None) and optionally
+    ``world_at(index)`` and ``score_at(index)``; None: no detector, ``(None, None, 1.0)``.
+    """
+    if detections is None:
+        return None, None, 1.0
+    world = getattr(detections, "world_at", lambda i: None)(index)
+    score = getattr(detections, "score_at", lambda i: 1.0)(index)
+    return detections.at(index), world, score
+
+
+def frame_confidence(uv: np.ndarray, keypoints2d, score: float, diverged: bool):
+    """A frame's confidence and lost flag from the detector's landmarks (if any).
+
+    Parameters
+    ----------
+    uv : ndarray, shape (21, 2), px
+        The tracked keypoints (recorded image).
+    keypoints2d : ndarray, shape (21, 2), px, or None
+        The detector's landmarks (NaN rows: not found; all NaN: no hand); None: no
+        detector ran.
+    score : float
+        The detector's confidence.
+    diverged : bool
+        The step was rejected.
+
+    Returns
+    -------
+    confidence : float
+    lost : bool
+    """
+    if keypoints2d is None:
+        return (0.0 if diverged else float("nan")), bool(diverged)
+    kp = np.asarray(keypoints2d, float)
+    ok = np.isfinite(kp).all(axis=1)
+    if ok.sum() < 2:
+        return 0.0, True
+    size = max(float(np.ptp(kp[ok], axis=0).max()), 1.0)
+    miss = float(np.median(np.linalg.norm(uv[ok] - kp[ok], axis=1))) / size
+    confidence = 0.0 if diverged else float(score) * max(0.0, 1.0 - miss / LOST_MISS)
+    return confidence, bool(diverged or miss > LOST_MISS)
 
 
 class Tracker:
@@ -289,6 +346,7 @@ class Tracker:
         keypoints2d : ndarray, shape (21, 2), px, optional
             A detector's keypoints in this frame (MediaPipe order; rows of nan where a
             keypoint was not found): the keypoint cue (:class:`handtrack.cues.KeypointCue`).
+            All NaN: a detector ran and found no hand (the frame is lost).
         world3d : ndarray, shape (21, 3), mm, optional
             The detector's world landmarks of this frame: the 3D landmark cue
             (:class:`handtrack.cues.WorldLandmarkCue`).
@@ -406,12 +464,14 @@ class Tracker:
             else:
                 self._render = render_model(model, q, self.shape, cam)
         self._gray, self.frame = gray, index
+        confidence, lost = frame_confidence(self.keypoints(q)[1], keypoints2d, score, diverged)
         return self.result(
             index, q, shading=use_shading, iterations=it,
             residual_px={k: bl.rms for k, bl in blocks.items()},
             n_rows={k: len(bl) for k, bl in blocks.items()},
             locked=np.asarray(new_state.locked, bool).copy(), timings=clock.ms,
-            diverged=diverged, restarted=bool(diverged or jump is not None or refit is not None))
+            diverged=diverged, restarted=bool(diverged or jump is not None or refit is not None),
+            confidence=confidence, lost=lost)
 
     def _refine(self, ctx: FrameContext, cues, measured, q: np.ndarray) -> np.ndarray:
         """One step of the Sec. 6 refinement at pose ``q``; updates the shape estimate."""
@@ -466,7 +526,6 @@ class Tracker:
                 yield self.result(index, fit.q, residual_px={"init": fit.rms_px},
                                   timings={"init": ms})
             else:
-                kp = None if detections is None else detections.at(index)
-                world = getattr(detections, "world_at", lambda i: None)(index)
-                yield self.step(image, index, kp, world3d=world)
+                kp, world, score = detections_at(detections, index)
+                yield self.step(image, index, kp, world3d=world, score=score)
             n += 1

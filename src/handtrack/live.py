@@ -1,0 +1,83 @@
+"""The built-in detector run alongside the tracker: per-frame detections and the start.
+
+:class:`LiveDetections` runs the detector (:mod:`handtrack.detect`) on each frame as the
+frames are read and answers the tracker's questions about that frame, as a
+``keypoints.json`` would: the 21 landmarks (all NaN where it found no hand, so the frame
+is flagged lost), the world landmarks and the presence score. :func:`first_hand` finds
+the frame to start on when the user gave no clicks.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator
+
+import numpy as np
+
+from .detect import Detector, HandFrame, TrackState, step
+from .io import InitKeypoints
+
+__all__ = ["LiveDetections", "first_hand"]
+
+_NO_HAND = np.full((21, 2), np.nan)
+
+
+class LiveDetections:
+    """The detector's findings of the frames read so far, by frame index.
+
+    Parameters
+    ----------
+    detector : Detector
+    """
+
+    #: What :func:`handtrack.pipeline.check_inputs` asks of a detections file: the live
+    #: detector sees the frames themselves and takes the start's handedness.
+    image_size = None
+    handedness = None
+
+    def __init__(self, detector: Detector):
+        self.detector = detector
+        self._state = TrackState()
+        self._hands: dict[int, HandFrame | None] = {}
+
+    def read(self, frames: Iterable[tuple[int, np.ndarray]]) -> Iterator[tuple[int, np.ndarray]]:
+        """Pass ``(index, image)`` on, the detector run on each image first."""
+        for index, image in frames:
+            hand, self._state = step(self.detector, self._state, image)
+            self._hands = {index: hand}  # the tracker asks about the frame just read
+            yield index, image
+
+    def hand(self, index: int) -> HandFrame | None:
+        """The hand found in frame ``index`` (None: none, or the frame not read)."""
+        return self._hands.get(index)
+
+    def at(self, index: int) -> np.ndarray:
+        """The 21 landmarks of frame ``index``, px; all NaN where no hand was found."""
+        hand = self.hand(index)
+        return _NO_HAND if hand is None else hand.keypoints2d
+
+    def world_at(self, index: int) -> np.ndarray | None:
+        """The world landmarks of frame ``index``, mm (None: no hand)."""
+        hand = self.hand(index)
+        return None if hand is None else hand.world3d
+
+    def score_at(self, index: int) -> float:
+        """The hand-presence score of frame ``index`` (0: no hand)."""
+        hand = self.hand(index)
+        return 0.0 if hand is None else float(hand.presence)
+
+
+def first_hand(detector: Detector, frames: Iterable[tuple[int, np.ndarray]],
+               max_frames: int | None = None) -> InitKeypoints | None:
+    """The start from the first frame the detector finds a hand in, or None.
+
+    The landmarks stand in for the user's clicks; the handedness is the detector's
+    (anatomical, for the camera's mirroring as ``detector.mirrored`` says).
+    """
+    state = TrackState()
+    for n, (index, image) in enumerate(frames):
+        if max_frames is not None and n >= max_frames:
+            return None
+        hand, state = step(detector, state, image)
+        if hand is not None:
+            return InitKeypoints(np.asarray(hand.keypoints2d, float), hand.handedness, index)
+    return None
