@@ -140,9 +140,9 @@ def test_a_hidden_finger_loses_its_speed():
     q[18:26] = np.deg2rad([0, 85, 90, 45] * 2)  # ring and little flexed behind the palm
     q = model.clip(q)
     tracker._render = render_model(model, q, tracker.shape, cam)
-    from handtrack.tracking.tracker import _finger_pixels
+    from handtrack.tracking.steps import finger_pixels
 
-    assert list(_finger_pixels(tracker._render) < 30) == [False] * 3 + [True] * 2
+    assert list(finger_pixels(tracker._render) < 30) == [False] * 3 + [True] * 2
     qd = np.zeros(26)
     qd[6:] = 0.5  # every joint moving at 0.5 rad/s when the image goes blank
     tracker.state = replace(DynState.at_rest(q), qd=qd)

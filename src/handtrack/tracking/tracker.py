@@ -37,21 +37,21 @@ from ..cues import (
     SilhouetteCue,
     WorldLandmarkCue,
     detections_in,
-    force_rows,
 )
 from ..dynamics import DynState, HandDynamics
 from ..fit import FitResult
 from ..kinematics import forward_kinematics, keypoints3d, points_world
-from ..model import N_GLOBAL, HandModel, default_shape
+from ..model import HandModel, default_shape
 from ..render import occluding_contours, render_model
 from . import recovery
 from .config import TrackerConfig
 from .frame import Appearance, FrameContext, ModelView, Stopwatch, to_gray
 from .shape import refine_step, shape_blocks
-from .solve import Block, dynamics_step, unobserved_fingers
+from .solve import dynamics_step
 from .start import start
+from .steps import cue_blocks, detections_at, frame_confidence, hold_hidden, huber_k_of
 
-__all__ = ["LOST_MISS", "FrameResult", "Tracker", "cue_blocks", "frame_confidence", "hold_hidden"]
+__all__ = ["FrameResult", "Tracker"]
 
 log = logging.getLogger("handtrack.tracker")
 
@@ -59,14 +59,6 @@ log = logging.getLogger("handtrack.tracker")
 _ORDER = (EdgeCue, SilhouetteCue, FlowCue, KeypointCue, WorldLandmarkCue, ShadingCue)
 #: Sampling of the model's occluding contours, px.
 CONTOUR_SPACING_PX = 3.0
-#: A pose whose keypoints miss the detector's landmarks by more than this fraction of the
-#: hand's size in the image (their median) is lost.
-LOST_MISS = 0.25
-#: A finger with fewer visible pixels than this in the model's rendering, and no row of
-#: any cue, is hidden: it keeps its angles and loses its speed (Sec. 3.1).
-HIDDEN_PX = 30
-
-
 @dataclass(frozen=True)
 class FrameResult:
     """The tracker's output for one frame.
@@ -125,112 +117,6 @@ class FrameResult:
     restarted: bool = False
     confidence: float = float("nan")
     lost: bool = False
-
-
-def _finger_pixels(render) -> np.ndarray:
-    """Visible pixels of each of the five fingers in a rendering, shape (5,)."""
-    part = np.asarray(render.part).ravel()
-    counts = np.bincount(part[part > 0], minlength=16)[1:16]
-    return counts.reshape(5, 3).sum(axis=1)
-
-
-def _huber_k(cue, huber_k: float) -> float:
-    """A cue's Huber threshold in its rows' sigmas: its own, else the image cues' one."""
-    return cue.huber_k(huber_k) if hasattr(cue, "huber_k") else huber_k
-
-
-def cue_blocks(cues, ctx: FrameContext, view: ModelView, measured: dict, *,
-               huber_k: float) -> dict:
-    """Each cue's rows at pose ``view``, by cue name, in the order of ``cues``.
-
-    A cue with ``rows`` gives rows linear in the pose; any other its forces, which
-    :func:`handtrack.cues.force_rows` turns into rows (Sec. 3.3).
-    """
-    blocks = {}
-    for cue in cues:
-        m = measured[cue.name]
-        if hasattr(cue, "rows"):
-            rows = cue.rows(ctx, view, m)
-        else:
-            fs = cue.forces(ctx, view, m)
-            rows = None if fs is None or not len(fs) else \
-                force_rows(ctx.model, view.frames, ctx.camera, fs, cue.weight)
-        if rows is not None:
-            blocks[cue.name] = Block(*rows, _huber_k(cue, huber_k))
-    return blocks
-
-
-def hold_hidden(q, q_k, state: DynState, blocks: dict, rr, model: HandModel, shape,
-                camera: Camera):
-    """Sec. 3.1: a finger no cue sees follows the palm's rigid motion.
-
-    Its joint angles keep frame k's values and lose their speed, but only when the model
-    shows it hidden: a finger in view whose cues failed this frame (a fast motion, a
-    missed edge) keeps its momentum.
-
-    Returns
-    -------
-    q : ndarray, shape (26,)
-    state : DynState
-    """
-    hidden = unobserved_fingers(blocks)
-    if hidden.any():
-        seen = rr if rr is not None else render_model(model, q, shape, camera,
-                                                      need_normals=False, need_local=False)
-        hidden &= _finger_pixels(seen) < HIDDEN_PX
-    if not hidden.any():
-        return q, state
-    cols = N_GLOBAL + np.flatnonzero(np.repeat(hidden, 4))
-    q = q.copy()
-    q[cols] = q_k[cols]
-    qd = np.array(state.qd, float)
-    qd[cols] = 0.0
-    return q, replace(state, q=q, qd=qd)
-
-
-def detections_at(detections, index: int):
-    """``(keypoints2d, world3d, score)`` of frame ``index`` from per-frame detections.
-
-    ``detections`` has ``at(index)`` (the (21, 2) keypoints, or None) and optionally
-    ``world_at(index)`` and ``score_at(index)``; None: no detector, ``(None, None, 1.0)``.
-    """
-    if detections is None:
-        return None, None, 1.0
-    world = getattr(detections, "world_at", lambda i: None)(index)
-    score = getattr(detections, "score_at", lambda i: 1.0)(index)
-    return detections.at(index), world, score
-
-
-def frame_confidence(uv: np.ndarray, keypoints2d, score: float, diverged: bool):
-    """A frame's confidence and lost flag from the detector's landmarks (if any).
-
-    Parameters
-    ----------
-    uv : ndarray, shape (21, 2), px
-        The tracked keypoints (recorded image).
-    keypoints2d : ndarray, shape (21, 2), px, or None
-        The detector's landmarks (NaN rows: not found; all NaN: no hand); None: no
-        detector ran.
-    score : float
-        The detector's confidence.
-    diverged : bool
-        The step was rejected.
-
-    Returns
-    -------
-    confidence : float
-    lost : bool
-    """
-    if keypoints2d is None:
-        return (0.0 if diverged else float("nan")), bool(diverged)
-    kp = np.asarray(keypoints2d, float)
-    ok = np.isfinite(kp).all(axis=1)
-    if ok.sum() < 2:
-        return 0.0, True
-    size = max(float(np.ptp(kp[ok], axis=0).max()), 1.0)
-    miss = float(np.median(np.linalg.norm(uv[ok] - kp[ok], axis=1))) / size
-    confidence = 0.0 if diverged else float(score) * max(0.0, 1.0 - miss / LOST_MISS)
-    return confidence, bool(diverged or miss > LOST_MISS)
 
 
 class Tracker:
@@ -482,7 +368,7 @@ class Tracker:
                                                            spacing_px=CONTOUR_SPACING_PX))
         palm = cfg.refine.palm_length
         forces = [(cue, cue.shape_forces(ctx, view, measured[cue.name], palm_length=palm),
-                   _huber_k(cue, cfg.solve.huber_k))
+                   huber_k_of(cue, cfg.solve.huber_k))
                   for cue in cues if hasattr(cue, "shape_forces")]
         blocks = shape_blocks(model, cam, frames, forces, cfg.refine)
         self.shape_state, q = refine_step(self.shape_state, q, blocks, model, cam, cfg.refine,

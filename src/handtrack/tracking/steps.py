@@ -1,0 +1,137 @@
+"""The pieces of one tracker step, as free functions of what they read.
+
+:func:`cue_blocks` gathers the cues' rows at a pose, :func:`hold_hidden` keeps a finger no
+cue sees where it was (Sec. 3.1), :func:`detections_at` reads a frame's detections and
+:func:`frame_confidence` says how far the frame's pose can be trusted.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from ..camera import Camera
+from ..cues import force_rows
+from ..dynamics import DynState
+from ..model import N_GLOBAL, HandModel
+from ..render import render_model
+from .frame import FrameContext, ModelView
+from .solve import Block, unobserved_fingers
+
+__all__ = ["HIDDEN_PX", "LOST_MISS", "cue_blocks", "detections_at", "finger_pixels", "huber_k_of",
+           "frame_confidence", "hold_hidden"]
+
+#: A pose whose keypoints miss the detector's landmarks by more than this fraction of the
+#: hand's size in the image (their median) is lost.
+LOST_MISS = 0.25
+#: A finger with fewer visible pixels than this in the model's rendering, and no row of
+#: any cue, is hidden: it keeps its angles and loses its speed (Sec. 3.1).
+HIDDEN_PX = 30
+
+
+
+def finger_pixels(render) -> np.ndarray:
+    """Visible pixels of each of the five fingers in a rendering, shape (5,)."""
+    part = np.asarray(render.part).ravel()
+    counts = np.bincount(part[part > 0], minlength=16)[1:16]
+    return counts.reshape(5, 3).sum(axis=1)
+
+
+def huber_k_of(cue, huber_k: float) -> float:
+    """A cue's Huber threshold in its rows' sigmas: its own, else the image cues' one."""
+    return cue.huber_k(huber_k) if hasattr(cue, "huber_k") else huber_k
+
+
+def cue_blocks(cues, ctx: FrameContext, view: ModelView, measured: dict, *,
+               huber_k: float) -> dict:
+    """Each cue's rows at pose ``view``, by cue name, in the order of ``cues``.
+
+    A cue with ``rows`` gives rows linear in the pose; any other its forces, which
+    :func:`handtrack.cues.force_rows` turns into rows (Sec. 3.3).
+    """
+    blocks = {}
+    for cue in cues:
+        m = measured[cue.name]
+        if hasattr(cue, "rows"):
+            rows = cue.rows(ctx, view, m)
+        else:
+            fs = cue.forces(ctx, view, m)
+            rows = None if fs is None or not len(fs) else \
+                force_rows(ctx.model, view.frames, ctx.camera, fs, cue.weight)
+        if rows is not None:
+            blocks[cue.name] = Block(*rows, huber_k_of(cue, huber_k))
+    return blocks
+
+
+def hold_hidden(q, q_k, state: DynState, blocks: dict, rr, model: HandModel, shape,
+                camera: Camera):
+    """Sec. 3.1: a finger no cue sees follows the palm's rigid motion.
+
+    Its joint angles keep frame k's values and lose their speed, but only when the model
+    shows it hidden: a finger in view whose cues failed this frame (a fast motion, a
+    missed edge) keeps its momentum.
+
+    Returns
+    -------
+    q : ndarray, shape (26,)
+    state : DynState
+    """
+    hidden = unobserved_fingers(blocks)
+    if hidden.any():
+        seen = rr if rr is not None else render_model(model, q, shape, camera,
+                                                      need_normals=False, need_local=False)
+        hidden &= finger_pixels(seen) < HIDDEN_PX
+    if not hidden.any():
+        return q, state
+    cols = N_GLOBAL + np.flatnonzero(np.repeat(hidden, 4))
+    q = q.copy()
+    q[cols] = q_k[cols]
+    qd = np.array(state.qd, float)
+    qd[cols] = 0.0
+    return q, replace(state, q=q, qd=qd)
+
+
+def detections_at(detections, index: int):
+    """``(keypoints2d, world3d, score)`` of frame ``index`` from per-frame detections.
+
+    ``detections`` has ``at(index)`` (the (21, 2) keypoints, or None) and optionally
+    ``world_at(index)`` and ``score_at(index)``; None: no detector, ``(None, None, 1.0)``.
+    """
+    if detections is None:
+        return None, None, 1.0
+    world = getattr(detections, "world_at", lambda i: None)(index)
+    score = getattr(detections, "score_at", lambda i: 1.0)(index)
+    return detections.at(index), world, score
+
+
+def frame_confidence(uv: np.ndarray, keypoints2d, score: float, diverged: bool):
+    """A frame's confidence and lost flag from the detector's landmarks (if any).
+
+    Parameters
+    ----------
+    uv : ndarray, shape (21, 2), px
+        The tracked keypoints (recorded image).
+    keypoints2d : ndarray, shape (21, 2), px, or None
+        The detector's landmarks (NaN rows: not found; all NaN: no hand); None: no
+        detector ran.
+    score : float
+        The detector's confidence.
+    diverged : bool
+        The step was rejected.
+
+    Returns
+    -------
+    confidence : float
+    lost : bool
+    """
+    if keypoints2d is None:
+        return (0.0 if diverged else float("nan")), bool(diverged)
+    kp = np.asarray(keypoints2d, float)
+    ok = np.isfinite(kp).all(axis=1)
+    if ok.sum() < 2:
+        return 0.0, True
+    size = max(float(np.ptp(kp[ok], axis=0).max()), 1.0)
+    miss = float(np.median(np.linalg.norm(uv[ok] - kp[ok], axis=1))) / size
+    confidence = 0.0 if diverged else float(score) * max(0.0, 1.0 - miss / LOST_MISS)
+    return confidence, bool(diverged or miss > LOST_MISS)
