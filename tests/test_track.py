@@ -812,7 +812,9 @@ def test_track_keypoints_flag_gives_the_apis_poses(seq, tmp_path, cli):
                 "--camera", seq / "camera.json", "--init",
                 seq / "init.json", "--out", out, "--max-frames", "4", "--keypoints", kp_path,
                 "--keypoint-weight", "2", "--quiet"]) == 0
-    cfg = config(w_keypoint=2.0)
+    # with detections the command starts from the detector's settings
+    cfg = TrackerConfig.with_detector()
+    cfg = replace(cfg, keypoints=replace(cfg.keypoints, weight=2.0))
     ref = track_sequence(seq / "frames", cam, init, cfg, max_frames=4, detections=det)
     np.testing.assert_allclose(read_poses(out / "poses.json").q, ref.poses.q, atol=1e-9)
     plain = track_sequence(seq / "frames", cam, init, cfg, max_frames=4)
@@ -841,7 +843,8 @@ def test_track_starts_from_the_keypoints_without_an_init(seq, tmp_path, cli):
                 "--camera", seq / "camera.json", "--out", out,
                 "--max-frames", "3", "--keypoints", kp_path, "--quiet"]) == 0
     init = InitKeypoints(det.keypoints2d[0], "right", 0)  # the first detected frame
-    ref = track_sequence(seq / "frames", cam, init, max_frames=3, detections=det)
+    ref = track_sequence(seq / "frames", cam, init, TrackerConfig.with_detector(), max_frames=3,
+                         detections=det)
     np.testing.assert_allclose(read_poses(out / "poses.json").q, ref.poses.q, atol=1e-9)
     base = ["track", seq / "frames", "--detector", "off",
             "--camera", seq / "camera.json", "--out", tmp_path / "x"]

@@ -35,13 +35,17 @@ OUTPUTS = ("poses.json", "overlay.mp4")
 DEFAULT_FOV = 60.0
 #: The tracker's defaults, which every option below shows and starts from.
 _DEFAULTS = TrackerConfig()
+#: The defaults with a detector's landmarks in every frame.
+_DETECTOR = TrackerConfig.with_detector()
 
 
-def tracker_config(args: argparse.Namespace) -> TrackerConfig:
+def tracker_config(args: argparse.Namespace, base: TrackerConfig = _DEFAULTS) -> TrackerConfig:
     """The tracker configuration of the command's options.
 
-    Each option changes one setting of :class:`handtrack.tracking.TrackerConfig`, whose
-    sections check the values.
+    Each option changes one setting of ``base`` (:class:`handtrack.tracking.TrackerConfig`
+    or its :meth:`~handtrack.tracking.TrackerConfig.with_detector`), whose sections check
+    the values; ``--cues``, ``--keypoint-weight`` and ``--dynamics`` left out keep the
+    base's.
 
     Raises
     ------
@@ -62,13 +66,19 @@ def tracker_config(args: argparse.Namespace) -> TrackerConfig:
         "--keypoint-weight": lambda c: replace(c, keypoints=replace(c.keypoints,
                                                                     weight=args.keypoint_weight)),
     }
-    config = _DEFAULTS
+    config = base
     for option, change in changes.items():
+        if getattr(args, option[2:].replace("-", "_")) is None and option in _BY_MODE:
+            continue
         try:
             config = change(config)
         except ValueError as err:
             raise InputError(option, str(err)) from None
     return config
+
+
+#: The options whose default is the mode's: the detector's settings or the image cues'.
+_BY_MODE = ("--cues", "--keypoint-weight", "--dynamics")
 
 
 def _cues(text: str) -> tuple[str, ...]:
@@ -115,9 +125,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--mirrored", action="store_true",
                         help="the video is mirrored (a selfie camera): the detector's "
                              "handedness is swapped")
-    parser.add_argument("--cues", type=_cues, default=_DEFAULTS.cue_names,
+    parser.add_argument("--cues", type=_cues, default=None,
                         help=f"comma-separated subset of {','.join(CUE_NAMES)} (default "
-                             f"{_cue_list(_DEFAULTS.cue_names)}; {','.join(PAPER_CUES)} is the "
+                             f"{_cue_list(_DEFAULTS.cue_names)}, with the detector or "
+                             f"--keypoints {_cue_list(_DETECTOR.cue_names)}; "
+                             f"{','.join(PAPER_CUES)} is the "
                              "paper's system)")
     parser.add_argument("--refine-frames", type=int, default=_DEFAULTS.refine.frames,
                         help="frames of shape refinement, Sec. 6 "
@@ -140,10 +152,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--handedness", choices=("right", "left"), default=None,
                         help="the hand's own side, for a start from --keypoints without "
                              "--init (default: the keypoints file's label)")
-    parser.add_argument("--keypoint-weight", type=float, default=_DEFAULTS.keypoints.weight,
+    parser.add_argument("--keypoint-weight", type=float, default=None,
                         metavar="W",
                         help="weight of the detections, 1 / sigma^2 in px^-2 "
-                             f"(default {_DEFAULTS.keypoints.weight:g})")
+                             f"(default {_DETECTOR.keypoints.weight:g})")
     parser.add_argument("--hand-length", type=float, default=_DEFAULTS.refine.hand_length_mm,
                         metavar="MM",
                         help="the hand's length in mm, wrist crease to the tip of the middle "
@@ -154,9 +166,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help=f"model the fingertips rounded (default {_on(_DEFAULTS.rounded_tips)}"
                              "; --no-rounded-tips: the paper's flat-ended cylinders)")
     parser.add_argument("--dynamics", choices=("first", "second"),
-                        default=_DEFAULTS.dynamics.mode,
+                        default=None,
                         help="second-order model (predicts) or the first-order law of Eq. 10 "
-                             f"(default {_DEFAULTS.dynamics.mode})")
+                             f"(default {_DEFAULTS.dynamics.mode}, with the detector or "
+                             f"--keypoints {_DETECTOR.dynamics.mode})")
     parser.add_argument("--smooth", type=float, default=DEFAULT_SMOOTH, metavar="FRAMES",
                         help="smooth the poses over time, a Gaussian window of this standard "
                              "deviation in frames; 0: the tracker's own, frame by frame "
@@ -214,7 +227,8 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--fps", f"must be a frame rate in [1, 1000], got {args.fps}")
     if not (math.isfinite(args.smooth) and 0.0 <= args.smooth <= MAX_SMOOTH):
         raise InputError("--smooth", f"must be 0 to {MAX_SMOOTH:g} frames, got {args.smooth}")
-    if not (math.isfinite(args.keypoint_weight) and 0.0 < args.keypoint_weight <= 1e4):
+    if args.keypoint_weight is not None and not (math.isfinite(args.keypoint_weight)
+                                                 and 0.0 < args.keypoint_weight <= 1e4):
         raise InputError("--keypoint-weight", f"must be in (0, 10000], got {args.keypoint_weight}")
     if args.init is not None and args.handedness is not None:
         raise InputError("--handedness", "is for a start from --keypoints; with --init, "
@@ -235,7 +249,8 @@ def run(args: argparse.Namespace) -> int:
     detector = None
     if args.detector != "off" and detections is None:
         detector = Detector.load(model=args.detector, mirrored=args.mirrored)
-    config = tracker_config(args)
+    config = tracker_config(args, _DETECTOR if detector is not None or detections is not None
+                            else _DEFAULTS)
     pkg_log = logging.getLogger("handtrack")
     level = pkg_log.level
     if args.quiet:  # errors only: Python's last-resort handler would print the warnings

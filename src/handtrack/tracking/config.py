@@ -11,7 +11,7 @@ recovery from a lost hand (:class:`RecoverySettings`) and the dynamics
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from ..cues import EdgeCue, FlowCue, KeypointCue, ShadingCue, SilhouetteCue, WorldLandmarkCue
 from ..dynamics import DynamicsConfig
@@ -254,6 +254,19 @@ class TrackerConfig:
         kinds = [type(c) for c in self.cues]
         if any(k not in CUE_TYPES.values() for k in kinds) or len(set(kinds)) != len(kinds):
             raise ValueError(f"cues must be distinct objects of {', '.join(CUE_TYPES)}")
+
+    @classmethod
+    def with_detector(cls) -> TrackerConfig:
+        """The settings for a detector's landmarks in every frame (``handtrack track VIDEO``).
+
+        Measured on the real TI1K clips with MediaPipe's landmarks (docs/benchmarks.md):
+        there the edges, flow and silhouette pull the model off the landmarks onto the
+        clutter, so only the shading rows stay beside them; the landmarks weigh more, and
+        the first-order law (no inertia) follows them without overshoot.
+        """
+        base = cls()
+        return replace(base, cues=(ShadingCue(),), keypoints=replace(base.keypoints, weight=8.0),
+                       dynamics=replace(base.dynamics, mode="first"))
 
     def cue(self, kind):
         """The configured cue of class ``kind``, or None when it is off."""
