@@ -65,3 +65,27 @@ def test_no_world_landmarks_no_rows():
     ctx.detections = Detections(np.arange(21), np.zeros((21, 2)), np.zeros((21, 2)))
     assert cue.measure(ctx) is None
     assert cue.rows(ctx, ModelView(q, forward_kinematics(model, q)), None) is None
+
+
+def test_a_pose_from_world_landmarks_takes_their_articulation():
+    """The start from a detector's 3D landmarks: a left hand, back to the camera, ring and
+    little folded into the palm, the landmarks at another hand's size, placed by the 2D
+    landmarks; the pose takes their articulation, and the fit to the clicks keeps it."""
+    from handtrack.fit import fit_keypoints, pose_from_world_landmarks
+
+    model = HandModel.default("left")
+    camera = Camera.from_fov(640, 480, 60)
+    q = model.rest_pose(translation=(20, 10, 420), rotvec=(0, np.pi, 0))
+    q[6:] = 0.15
+    q[18:26] = [0.1, 1.4, 1.4, 0.6, -0.1, 1.4, 1.4, 0.6]
+    q = model.clip(q)
+    x = camera.world_to_camera(keypoints3d(model, q))
+    uv = camera.project_camera(x)
+    q0 = pose_from_world_landmarks(model, camera, uv, 0.82 * (x - x.mean(axis=0)))
+    a = camera.world_to_camera(keypoints3d(model, q0))
+    s, R, t = similarity(a, x)
+    assert np.linalg.norm(a @ (s * R).T + t - x, axis=1).mean() < 0.5  # mm
+    assert np.linalg.norm(camera.project_camera(a) - uv, axis=1).mean() < 5.0  # px: placed
+    clicks = uv + np.random.default_rng(0).normal(0, 2, uv.shape)
+    fit = fit_keypoints(model, camera, clicks, also=[q0])
+    assert fit.candidates == 5 and fit.median_px < 3.0

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 from scipy.optimize import least_squares
+from scipy.spatial.transform import Rotation
 
 from .camera import Camera
 from .kinematics import (
@@ -29,7 +30,7 @@ from .kinematics import (
 from .model import N_DOF, N_GLOBAL, N_PARTS, HandModel
 
 __all__ = ["FitError", "FitResult", "OPEN_HAND_FACTORS", "PALM_KEYPOINTS", "fit_keypoints",
-           "fit_open_hand"]
+           "fit_open_hand", "pose_from_world_landmarks"]
 
 #: Keypoints fixed to the palm whatever the joint angles: wrist and the four finger MCPs.
 PALM_KEYPOINTS = (0, 5, 9, 13, 17)
@@ -156,6 +157,7 @@ def fit_keypoints(
     prior_weight: float = 6.0,
     max_error: float = 0.12,
     starts: list[np.ndarray] | None = None,
+    also: list[np.ndarray] = (),
 ) -> FitResult:
     """Fit all 26 DOF of the model to 21 image keypoints.
 
@@ -183,6 +185,9 @@ def fit_keypoints(
         Starting poses to descend from, as given, instead of the four default starts
         (the palm's two IPPE candidates, each with relaxed and with curled fingers):
         one start is enough where the tracker knows roughly where the hand is.
+    also : list of ndarray (26,)
+        More starting poses beside those (say :func:`pose_from_world_landmarks` of a
+        detector's 3D landmarks): the fit keeps the best descent of all.
 
     Returns
     -------
@@ -222,6 +227,7 @@ def fit_keypoints(
             q0[:3], q0[3:6] = t, r
             q0[N_GLOBAL:] = flex
             starts.append(_into_bounds(q0, lo, hi))
+    starts += [_into_bounds(np.asarray(q0, float), lo, hi) for q0 in also]
     if not starts:
         starts.append(model.rest_pose())
 
@@ -240,6 +246,64 @@ def fit_keypoints(
     used = None if shape is None else np.asarray(shape, float).copy()
     return FitResult(q=q, residual_px=err, rms_px=float(np.sqrt(np.mean(err**2))),
                      candidates=len(starts), shape=used)
+
+
+def pose_from_world_landmarks(model: HandModel, camera: Camera, keypoints2d: np.ndarray,
+                              world3d: np.ndarray, shape: np.ndarray | None = None) -> np.ndarray:
+    """A pose whose keypoints take a detector's 3D landmarks, placed by its 2D ones.
+
+    The landmarks (hand-centred, the camera's axes, an average hand's size) are scaled to
+    the model's hand (the summed bone lengths), put at the depth where their extent
+    projects to the 2D landmarks' and on the ray through their centre; the model is
+    turned onto them (a Procrustes rotation of the rest pose) and its 26 DOF fitted to them
+    within the joint limits. A start for :func:`fit_keypoints` that knows each finger's
+    bend in depth, which the 2D keypoints leave open.
+
+    Parameters
+    ----------
+    keypoints2d : ndarray, shape (21, 2), px
+    world3d : ndarray, shape (21, 3), mm
+    shape : ndarray, shape (16, 3), optional
+
+    Returns
+    -------
+    q : ndarray, shape (26,)
+    """
+    uv, _ = _image_keypoints(camera, keypoints2d)
+    w = np.asarray(world3d, float)
+    bones = [(p, c) for p, c in zip(range(20), range(1, 21), strict=True)
+             if c not in (5, 9, 13, 17)] + [(0, 5), (0, 9), (0, 13), (0, 17)]
+    rest = camera.world_to_camera(keypoints3d(model, model.rest_pose(), shape))
+    length = sum(np.linalg.norm(rest[c] - rest[p]) for p, c in bones)
+    w = w * length / max(sum(np.linalg.norm(w[c] - w[p]) for p, c in bones), 1e-9)
+    w = w - w.mean(axis=0)
+    extent2 = max(float(np.ptp(uv, axis=0).max()), 1.0)
+    z = max(camera.fx * float(np.ptp(w[:, :2], axis=0).max()) / extent2, _min_depth(camera))
+    c = uv.mean(axis=0)
+    cx, cy = camera.K[0, 2], camera.K[1, 2]
+    centre = np.array([(c[0] - cx) * z / camera.fx, (c[1] - cy) * z / camera.fy, z])
+    target = camera.camera_to_world(w + centre)
+    q0 = model.rest_pose()
+    x0 = keypoints3d(model, q0, shape)
+    a, b = x0 - x0.mean(axis=0), target - target.mean(axis=0)
+    U, _, Vt = np.linalg.svd(b.T @ a)
+    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))])
+    turn = Rotation.from_matrix(U @ D @ Vt)
+    q0[3:6] = (turn * Rotation.from_rotvec(q0[3:6])).as_rotvec()
+    q0[:3] = target.mean(axis=0) - turn.apply(x0.mean(axis=0) - q0[:3])
+    lo = np.full(N_DOF, -np.inf)
+    hi = np.full(N_DOF, np.inf)
+    lo[N_GLOBAL:], hi[N_GLOBAL:] = model.dof_limits.T
+    links, local = model.keypoint_link, model.keypoint_local
+
+    def residuals(q):
+        return (keypoints3d(model, q, shape) - target).ravel()
+
+    def jacobian(q):
+        frames = forward_kinematics(model, q, shape)
+        return point_jacobian(model, frames, links, local).reshape(-1, N_DOF)
+
+    return model.clip(_descend(residuals, jacobian, _into_bounds(q0, lo, hi), lo, hi, 5.0).x)
 
 
 #: The factors (part, axis) of the shape that an open hand's keypoints measure: the palm's

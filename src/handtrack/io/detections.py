@@ -73,6 +73,14 @@ class KeypointDetections:
         kp = self.keypoints2d[i]
         return kp if np.isfinite(kp).all() else None
 
+    def world_at(self, index: int) -> np.ndarray | None:
+        """Frame ``index``'s world landmarks, shape (21, 3), mm, or None where there are none."""
+        i = int(np.searchsorted(self.index, index))
+        if self.world3d is None or i == len(self.index) or self.index[i] != index:
+            return None
+        w = self.world3d[i]
+        return w if np.isfinite(w).all() else None
+
     def first(self) -> int | None:
         """Index of the first frame with a detection, or None."""
         ok = np.isfinite(self.keypoints2d).all(axis=(1, 2))

@@ -25,7 +25,7 @@ from ..cues import (
     estimate_light,
     snap_fingertips,
 )
-from ..fit import FitError, FitResult, fit_keypoints, fit_open_hand
+from ..fit import FitError, FitResult, fit_keypoints, fit_open_hand, pose_from_world_landmarks
 from ..kinematics import forward_kinematics, hand_length
 from ..model import HandModel
 from ..render import render_model
@@ -134,7 +134,7 @@ def learn_appearance(model: HandModel, camera: Camera, gray, color, q, shape, co
 
 
 def start(model: HandModel, camera: Camera, image, clicks, config: TrackerConfig,
-          shape: np.ndarray, *, shape_given: bool) -> Start:
+          shape: np.ndarray, *, shape_given: bool, world3d: np.ndarray | None = None) -> Start:
     """Fit the model to the user's 21 clicks on the first frame (Sec. 3.1).
 
     Parameters
@@ -146,6 +146,10 @@ def start(model: HandModel, camera: Camera, image, clicks, config: TrackerConfig
         The starting proportions when they are not measured.
     shape_given : bool
         ``shape`` is known in advance: it is not measured from the clicks.
+    world3d : ndarray, shape (21, 3), mm, optional
+        A detector's 3D landmarks of this frame: one more start for the fit
+        (:func:`handtrack.fit.pose_from_world_landmarks`), which knows the fingers' bend
+        in depth.
 
     Raises
     ------
@@ -174,7 +178,11 @@ def start(model: HandModel, camera: Camera, image, clicks, config: TrackerConfig
         state = initial_shape(fit.shape, settings, fit.shape_sigma)
         source = "proportions measured from the open hand's clicks"
     else:
-        fit = fit_keypoints(model, camera, clicks, shape, prior_weight=config.start.prior_weight)
+        also = []
+        if world3d is not None and np.isfinite(world3d).all():
+            also.append(pose_from_world_landmarks(model, camera, clicks, world3d, shape))
+        fit = fit_keypoints(model, camera, clicks, shape, prior_weight=config.start.prior_weight,
+                            also=also)
         state = initial_shape(shape, settings)
     if settings.hand_length_mm is not None:
         c = settings.hand_length_mm / hand_length(model, state.shape)

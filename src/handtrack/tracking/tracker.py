@@ -178,7 +178,8 @@ class Tracker:
         return FrameResult(index=index, q=q.copy(), joints3d=xc, joints2d=uv,
                            shape=self.shape.copy(), **kw)
 
-    def initialise(self, image: np.ndarray, keypoints2d: np.ndarray, index: int = 0) -> FitResult:
+    def initialise(self, image: np.ndarray, keypoints2d: np.ndarray, index: int = 0, *,
+                   world3d: np.ndarray | None = None) -> FitResult:
         """Fit the model to the user's 21 keypoints on the first frame (Sec. 3.1).
 
         See :func:`handtrack.tracking.start.start`.
@@ -190,7 +191,7 @@ class Tracker:
             "open") when they are not those of an open hand.
         """
         s = start(self.model, self.camera, image, keypoints2d, self.config,
-                  self._initial_shape.copy(), shape_given=self._shape_given)
+                  self._initial_shape.copy(), shape_given=self._shape_given, world3d=world3d)
         self.shape_state, self.appearance = s.shape, s.appearance
         self.dyn.set_shape(s.shape.shape)
         self.init_shape_source = s.source
@@ -406,7 +407,8 @@ class Tracker:
                 return
             if n == 0:
                 t0 = time.perf_counter()
-                fit = self.initialise(image, keypoints2d, index)
+                fit = self.initialise(image, keypoints2d, index,
+                                      world3d=detections_at(detections, index)[1])
                 ms = 1e3 * (time.perf_counter() - t0)
                 log.info("initial fit: median %.2f px, rms %.2f px", fit.median_px, fit.rms_px)
                 yield self.result(index, fit.q, residual_px={"init": fit.rms_px},
