@@ -32,24 +32,13 @@ from dataclasses import replace  # noqa: E402
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
+from handtrack.bench.machine import time_ms  # noqa: E402
 from handtrack.datasets import find_ti1k  # noqa: E402
 from handtrack.datasets.ti1k import KINDS  # noqa: E402
 from handtrack.detect import Detector, TrackState, landmarks_rect, run_landmarks, step  # noqa: E402
 from handtrack.detect._runtime import run  # noqa: E402
 from handtrack.detect.palm import detect_palms, palm_rect  # noqa: E402
 from handtrack.io import open_frames, read_keypoints  # noqa: E402
-
-
-def time_ms(fn, repeat: int) -> tuple[float, float]:
-    """Median and minimum wall time of ``fn()``, ms."""
-    for _ in range(3):
-        fn()
-    t = np.empty(repeat)
-    for i in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        t[i] = time.perf_counter() - t0
-    return 1e3 * float(np.median(t)), 1e3 * float(t.min())
 
 
 def compare(ours, ref, sides, i, d2, dw, counts):

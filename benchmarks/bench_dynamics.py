@@ -13,11 +13,11 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUME
     os.environ[_var] = "1"
 
 import argparse  # noqa: E402
-import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 import pinocchio as pin  # noqa: E402
 
+from handtrack.bench.machine import time_ms  # noqa: E402
 from handtrack.dynamics import DynamicsConfig, DynState, HandDynamics  # noqa: E402
 from handtrack.dynamics._kernels import limit_procedure  # noqa: E402
 from handtrack.model import HandModel  # noqa: E402
@@ -28,14 +28,7 @@ STIFFNESS = 1e3
 
 
 def median_us(fn, repeat: int) -> float:
-    for _ in range(min(200, repeat)):  # warm up
-        fn()
-    t = np.empty(repeat)
-    for i in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        t[i] = time.perf_counter() - t0
-    return float(np.median(t) * 1e6)
+    return 1e3 * time_ms(fn, repeat, warmup=min(200, repeat))[0]
 
 
 def scenarios(model: HandModel):

@@ -12,11 +12,11 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUME
     os.environ[_var] = "1"
 
 import argparse  # noqa: E402
-import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 
 from handtrack import Camera, HandModel  # noqa: E402
+from handtrack.bench.machine import time_ms  # noqa: E402
 from handtrack.kinematics import forward_kinematics  # noqa: E402
 from handtrack.render import (  # noqa: E402
     Light,
@@ -26,18 +26,6 @@ from handtrack.render import (  # noqa: E402
     render,
     visible,
 )
-
-
-def time_ms(fn, repeat: int) -> tuple[float, float]:
-    """Median and minimum wall time of ``fn()``, ms."""
-    for _ in range(3):  # warm up
-        fn()
-    t = np.empty(repeat)
-    for i in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        t[i] = time.perf_counter() - t0
-    return 1e3 * float(np.median(t)), 1e3 * float(t.min())
 
 
 def poses(model: HandModel) -> dict[str, np.ndarray]:

@@ -21,7 +21,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-__all__ = ["code_version", "machine_info", "rss_mb", "single_thread"]
+__all__ = ["code_version", "machine_info", "rss_mb", "single_thread", "time_ms"]
 
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS")
 
@@ -178,3 +178,19 @@ def code_version(where: str | Path | None = None) -> dict:
     info["commit"] = commit.stdout.strip()
     info["modified"] = sorted(ln[3:] for ln in status.stdout.splitlines() if ln.strip())
     return info
+
+
+def time_ms(fn, repeat: int, warmup: int = 3) -> tuple[float, float]:
+    """Median and minimum wall time of ``fn()`` over ``repeat`` calls, ms (after a warm-up)."""
+    import time
+
+    import numpy as np
+
+    for _ in range(warmup):
+        fn()
+    t = np.empty(repeat)
+    for i in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        t[i] = time.perf_counter() - t0
+    return 1e3 * float(np.median(t)), 1e3 * float(t.min())

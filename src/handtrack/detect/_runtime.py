@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import contextlib
-import os
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from .._stderr import quiet_stderr
 
 __all__ = ["MODEL_DIR", "MODEL_VARIANTS", "Network", "load_network", "model_path", "run"]
 
@@ -62,7 +61,7 @@ def load_network(path: str | Path, *, num_threads: int = 1) -> Network:
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such model file")
-    with _quiet_stderr():  # LiteRT logs "INFO: Created ... XNNPACK delegate" on fd 2
+    with quiet_stderr():  # LiteRT logs "INFO: Created ... XNNPACK delegate" on fd 2
         interpreter = Interpreter(model_path=str(path), num_threads=num_threads)
         interpreter.allocate_tensors()
     (inp,) = interpreter.get_input_details()
@@ -71,19 +70,6 @@ def load_network(path: str | Path, *, num_threads: int = 1) -> Network:
     return Network(path.stem, interpreter, int(inp["index"]), (w, h), outputs)
 
 
-@contextlib.contextmanager
-def _quiet_stderr():
-    """Point file descriptor 2 at ``os.devnull`` for the duration (C-level logging)."""
-    sys.stderr.flush()
-    saved = os.dup(2)
-    devnull = os.open(os.devnull, os.O_WRONLY)
-    try:
-        os.dup2(devnull, 2)
-        yield
-    finally:
-        os.dup2(saved, 2)
-        os.close(saved)
-        os.close(devnull)
 
 
 def run(network: Network, tensor: np.ndarray) -> list[np.ndarray]:

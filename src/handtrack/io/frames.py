@@ -8,15 +8,14 @@ from __future__ import annotations
 
 import contextlib
 import math
-import os
 import re
-import sys
 from collections.abc import Iterator
 from pathlib import Path
 
 import cv2
 import numpy as np
 
+from .._stderr import quiet_stderr
 from ..errors import InputError
 
 __all__ = ["IMAGE_SUFFIXES", "FrameSource", "open_frames"]
@@ -34,23 +33,15 @@ def _natural_key(path: Path):
 def _quiet_opencv():
     """Silence OpenCV's and FFmpeg's own stderr logging; our errors say what went wrong.
 
-    FFmpeg writes to the C-level stderr and reads its log level only once, so file
-    descriptor 2 is pointed at ``os.devnull`` for the duration (Python's ``sys.stderr``
-    is flushed first and restored after).
+    FFmpeg writes to the C-level stderr and reads its log level only once.
     """
     logging = cv2.utils.logging
     level = logging.getLogLevel()
     logging.setLogLevel(logging.LOG_LEVEL_SILENT)
-    sys.stderr.flush()
-    saved = os.dup(2)
-    devnull = os.open(os.devnull, os.O_WRONLY)
     try:
-        os.dup2(devnull, 2)
-        yield
+        with quiet_stderr():
+            yield
     finally:
-        os.dup2(saved, 2)
-        os.close(saved)
-        os.close(devnull)
         logging.setLogLevel(level)
 
 
