@@ -407,12 +407,13 @@ class Tracker:
                 return
             if n == 0:
                 t0 = time.perf_counter()
-                fit = self.initialise(image, keypoints2d, index,
-                                      world3d=detections_at(detections, index)[1])
+                kp, world, score = detections_at(detections, index)
+                fit = self.initialise(image, keypoints2d, index, world3d=world)
                 ms = 1e3 * (time.perf_counter() - t0)
                 log.info("initial fit: median %.2f px, rms %.2f px", fit.median_px, fit.rms_px)
+                confidence, lost = frame_confidence(self.keypoints(fit.q)[1], kp, score, False)
                 yield self.result(index, fit.q, residual_px={"init": fit.rms_px},
-                                  timings={"init": ms})
+                                  timings={"init": ms}, confidence=confidence, lost=lost)
             else:
                 kp, world, score = detections_at(detections, index)
                 yield self.step(image, index, kp, world3d=world, score=score)
