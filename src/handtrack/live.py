@@ -3,8 +3,11 @@
 :class:`LiveDetections` runs the detector (:mod:`handtrack.detect`) on each frame as the
 frames are read and answers the tracker's questions about that frame, as a
 ``keypoints.json`` would: the 21 landmarks (all NaN where it found no hand, so the frame
-is flagged lost), the world landmarks and the presence score. :func:`first_hand` finds
-the frame to start on when the user gave no clicks.
+is flagged lost), the world landmarks and the presence score. After the start the crop
+the landmark network reads comes from the tracked model (:meth:`LiveDetections.guide`),
+not from the detector's own last landmarks; the palm detector runs to start and to find
+a lost hand again. :func:`first_hand` finds the frame to start on when the user gave no
+clicks.
 """
 
 from __future__ import annotations
@@ -13,7 +16,7 @@ from collections.abc import Iterable, Iterator
 
 import numpy as np
 
-from .detect import Detector, HandFrame, TrackState, step
+from .detect import Detector, HandFrame, TrackState, landmarks_rect, step
 from .io import InitKeypoints
 
 __all__ = ["LiveDetections", "first_hand"]
@@ -45,6 +48,20 @@ class LiveDetections:
             hand, self._state = step(self.detector, self._state, image)
             self._hands = {index: hand}  # the tracker asks about the frame just read
             yield index, image
+
+    def guide(self, keypoints2d: np.ndarray | None) -> None:
+        """The next frame's crop from the tracked model's keypoints (None: its own).
+
+        Parameters
+        ----------
+        keypoints2d : ndarray, shape (21, 2), px, or None
+            The model's keypoints of the frame just tracked, in the recorded image; the
+            landmark network then reads the next frame where the model is. None keeps
+            the detector's own crop (from its landmarks, or the palm detector's after a
+            loss).
+        """
+        if keypoints2d is not None and self._state.rect is not None:
+            self._state = TrackState(landmarks_rect(np.asarray(keypoints2d, float)))
 
     def hand(self, index: int) -> HandFrame | None:
         """The hand found in frame ``index`` (None: none, or the frame not read)."""

@@ -190,6 +190,8 @@ def track_sequence(
     detector : handtrack.detect.Detector, optional
         Run this detector on every frame as the frames are read, its landmarks the
         detections (:class:`handtrack.live.LiveDetections`; ignored with ``detections``).
+        After the start the landmark network reads each frame where the tracked model
+        was in the last (the palm detector runs to start and after a loss).
 
     Returns
     -------
@@ -254,6 +256,8 @@ def track_sequence(
             except FitError as err:
                 raise InputError(sources.get("init", "init.json"), str(err)) from None
             n_tracked += 1
+            if live is not None:  # the next crop where the model is, unless it is lost
+                live.guide(None if r.lost else r.joints2d)
             first = t_start is None
             if not first:
                 for k, v in r.timings.items():
