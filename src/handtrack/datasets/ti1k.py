@@ -18,7 +18,7 @@ import numpy as np
 
 from ..camera import Camera
 from ..errors import InputError
-from ..io import KeypointDetections
+from ..io import KeypointDetections, read_keypoints
 
 __all__ = ["KINDS", "Ti1kClip", "find_ti1k", "load_clip", "ti1k_clips"]
 
@@ -83,6 +83,13 @@ class Ti1kClip:
         T = len(self.mediapipe)
         return KeypointDetections(np.arange(T), self.mediapipe, np.ones(T), self.handedness,
                                   (self.width, self.height))
+
+    def mediapipe3d(self) -> KeypointDetections:
+        """MediaPipe 0.10.21's 2D and world landmarks of every frame (``N.mediapipe3d.json``).
+
+        The reference the built-in detector is measured against; ``world3d`` is in mm.
+        """
+        return read_keypoints(self.video.with_suffix(".mediapipe3d.json"))
 
     @property
     def init_keypoints(self) -> np.ndarray:
