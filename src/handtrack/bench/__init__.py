@@ -4,7 +4,8 @@
   shape refinement, dynamics order) and the matrices that list them.
 * :mod:`~handtrack.bench.suite`: running them against ground truth, per-stage timing.
 * :mod:`~handtrack.bench.scaling`: cost per frame against image size and sequence length.
-* :mod:`~handtrack.bench.real`: the TI1K real videos, fingertips against their labels.
+* :mod:`~handtrack.bench.real`: the TI1K real videos, fingertips against their labels
+  (from clicks, with MediaPipe's landmarks, with the built-in detector).
 * :mod:`~handtrack.bench.plots`, :mod:`~handtrack.bench.report`: figures, Markdown, JSON.
 * :mod:`~handtrack.bench.machine`: one thread, the machine, the code version, memory.
 * :mod:`handtrack.cli.bench`: the command (``handtrack bench``).
@@ -12,7 +13,17 @@
 The results of a full run and how to read them are in ``docs/benchmarks.md``.
 """
 
-from .real import LOST_PX, RealClipResult, real_overall, run_clip, run_real
+from .real import (
+    LOST_PX,
+    DetectorClipResult,
+    RealClipResult,
+    detector_overall,
+    real_overall,
+    run_clip,
+    run_detector_clip,
+    run_real,
+    run_real_detector,
+)
 from .scaling import LoopedFrames, length_scaling, pingpong_index, resolution_scaling
 from .specs import CUE_SETS, RunSpec, full_matrix, quick_matrix, short_matrix
 from .suite import STAGES, RunResult, SequenceCache, run_one, run_suite, summarise
@@ -20,12 +31,14 @@ from .suite import STAGES, RunResult, SequenceCache, run_one, run_suite, summari
 __all__ = [
     "CUE_SETS",
     "LOST_PX",
+    "DetectorClipResult",
     "STAGES",
     "LoopedFrames",
     "RealClipResult",
     "RunResult",
     "RunSpec",
     "SequenceCache",
+    "detector_overall",
     "full_matrix",
     "length_scaling",
     "pingpong_index",
@@ -34,8 +47,10 @@ __all__ = [
     "real_overall",
     "resolution_scaling",
     "run_clip",
+    "run_detector_clip",
     "run_one",
     "run_real",
+    "run_real_detector",
     "run_suite",
     "summarise",
 ]

@@ -15,13 +15,14 @@ import numpy as np
 
 from ..io import write_json
 from ..metrics import LOST_MM
-from .real import LOST_PX, real_overall_rows
+from .real import LOST_PX, detector_overall, real_overall_rows
 from .specs import CUE_SETS, RunSpec
 from .suite import STAGES, RunResult, summarise
 
 __all__ = [
     "STAGE_NOTE",
     "ERROR_PARTS_NOTE",
+    "REAL_DETECTOR_NOTE",
     "accuracy_table",
     "bench_sections",
     "error_parts_table",
@@ -29,6 +30,7 @@ __all__ = [
     "length_table",
     "markdown_table",
     "pivot_table",
+    "real_detector_table",
     "real_table",
     "resolution_table",
     "runs_table",
@@ -200,6 +202,53 @@ def real_table(summaries: list[dict], overall: list[dict]) -> str:
     return table + ("\n\nFailed clips:\n\n" + "\n".join(failures) if failures else "")
 
 
+def real_detector_table(summaries: list[dict], overall: list[dict]) -> str:
+    """The clips tracked with the built-in detector: tips, lost frames and 3D, per clip and pooled.
+
+    ``summaries`` and ``overall`` are :meth:`~handtrack.bench.real.DetectorClipResult.summary`
+    and :func:`~handtrack.bench.real.detector_overall` rows.
+    """
+    header = ["clip", "hand", "start", "thumb med/mean (px)", "index med/mean (px)",
+              "MediaPipe thumb med/mean", "MediaPipe index med/mean",
+              f"lost (no pose / >{LOST_PX:.0f} px)", "MediaPipe lost (no hand / >50 px)",
+              "flagged", "root-rel 3D vs MP med/mean (mm)", "PA med/mean (mm)", "fps"]
+
+    def pair(s, key, unit="px"):
+        return f"{_f(s[f'{key}_median_{unit}'])} / {_f(s[f'{key}_mean_{unit}'])}"
+
+    def row(s, bold=False):
+        name = f"**{s['clip']}**" if bold else s["clip"]
+        lost = f"{s['lost']}/{s['frames']} ({s['no_pose']} / {s['over']})"
+        mp = f"{s['mp_lost']} ({s['mp_missing']} / {s['mp_over']})"
+        start = "-" if s["start"] is None or s["start"] < 0 else str(s["start"])
+        if s.get("error"):
+            return [name, "-", "-", "failed", "-", "-", "-", lost, mp, "-", "-", "-", "-"]
+        return [name, s["hand"], start,
+                pair(s, "track_thumb"), pair(s, "track_index"), pair(s, "mp_thumb"),
+                pair(s, "mp_index"), lost, mp, str(s["flagged"]), pair(s, "rr3d", "mm"),
+                pair(s, "pa3d", "mm"),
+                _f(s["fps"])]
+
+    body = [row(s) for s in summaries] + [row(s, True) for s in overall]
+    table = markdown_table(header, body, "ll" + "r" * 11)
+    failures = [f"- {s['clip']}: {s['error']}" for s in summaries if s.get("error")]
+    return table + ("\n\nFailed clips:\n\n" + "\n".join(failures) if failures else "")
+
+
+#: How to read :func:`real_detector_table`.
+REAL_DETECTOR_NOTE = (
+    "`handtrack track VIDEO` with nothing else: the built-in detector finds the hand (start: "
+    "its first frame), its landmarks enter every frame (`TrackerConfig.with_detector()`), the "
+    "camera is the data set's 60 degree pinhole. Every frame after the first is evaluated; "
+    "a frame with no pose is lost, not an error. MediaPipe is 0.10.21's own landmarks "
+    "(`*.mediapipe3d.json`) on the same frames, lost the same way. 3D: the fused hand's joints "
+    "against MediaPipe's world landmarks (a reference, not ground truth), both relative to "
+    "the wrist, and after a similarity alignment (PA). flagged: frames the tracker itself "
+    "marked lost. fps: frames tracked per second after the start, decoding and the detector "
+    "included, no overlay."
+)
+
+
 def json_ready(obj):
     """Numbers, lists and dicts only; NaN/inf -> None, numpy scalars and arrays converted."""
     if isinstance(obj, dict):
@@ -297,7 +346,7 @@ def write_report(out: str | Path, payload: dict, sections: list[tuple[str, str]]
 def bench_sections(meta: dict, results: list[RunResult], resolution: list | None,
                    length: dict | None, real: list | None, real_skip: str | None,
                    figures: list[Path], out: Path, real_kp: list | None = None,
-                   ) -> list[tuple[str, str]]:
+                   real_det: list | None = None) -> list[tuple[str, str]]:
     """The ``(heading, Markdown)`` sections of ``bench.md``, in order.
 
     Parameters
@@ -311,6 +360,8 @@ def bench_sections(meta: dict, results: list[RunResult], resolution: list | None
         The scaling runs' results, or None when skipped.
     real, real_kp : list of RealClipResult or None
         The TI1K clips tracked without and with MediaPipe's landmarks as a cue.
+    real_det : list of DetectorClipResult or None
+        The TI1K clips tracked with the built-in detector (``handtrack track VIDEO``).
     real_skip : str or None
         Why the real videos were skipped.
     figures : list of Path
@@ -355,6 +406,12 @@ def bench_sections(meta: dict, results: list[RunResult], resolution: list | None
         sections.append(("Real video with MediaPipe's landmarks of every frame as a cue "
                          "(`handtrack track --keypoints`)",
                          real_table(summaries, real_overall_rows(real_kp))))
+    if real_det is not None:
+        summaries = [r.summary() for r in real_det]
+        sections.append(("Real video with the built-in detector (`handtrack track VIDEO`)",
+                         real_detector_table(summaries, real_overall_rows(real_det,
+                                                                          detector_overall))
+                         + "\n\n" + REAL_DETECTOR_NOTE))
     if real is None and real_skip:
         sections.append(("Real video", f"Skipped: {real_skip}."))
     if figures:
