@@ -202,7 +202,8 @@ def plot_length_scaling(length: dict, path: str | Path) -> Path:
     return _save(fig, path)
 
 
-def plot_real(summaries: list[dict], path: str | Path) -> Path:
+def plot_real(summaries: list[dict], path: str | Path,
+              title: str = "TI1K fingertips: 640x480, labels of the data set") -> Path:
     """Median fingertip error per TI1K clip, the tracker beside MediaPipe."""
     plt = _plt()
     fig, ax = plt.subplots(figsize=(10, 3.4))
@@ -222,7 +223,7 @@ def plot_real(summaries: list[dict], path: str | Path) -> Path:
     ax.set_ylim(bottom=1.0)
     ax.grid(axis="y", alpha=0.3)
     ax.legend(fontsize=8, frameon=False, ncol=2)
-    ax.set_title("TI1K fingertips: 640x480, labels of the data set", fontsize=10)
+    ax.set_title(title, fontsize=10)
     return _save(fig, path)
 
 
@@ -231,7 +232,7 @@ def plot_real_per_frame(results: list, path: str | Path, lost_px: float = 50.0) 
 
     Parameters
     ----------
-    results : list of RealClipResult
+    results : list of RealClipResult or DetectorClipResult
     lost_px : float
         Drawn as a dotted line (the lost-frame threshold).
     """
@@ -267,7 +268,8 @@ def plot_real_per_frame(results: list, path: str | Path, lost_px: float = 50.0) 
 
 
 def write_figures(folder: Path, results: list[RunResult], resolution: list | None,
-                  length: dict | None, real: list | None, log) -> list[Path]:
+                  length: dict | None, real: list | None, log,
+                  real_det: list | None = None) -> list[Path]:
     """Every figure of a benchmark run that has data, into ``folder``; their paths.
 
     Parameters
@@ -282,6 +284,8 @@ def write_figures(folder: Path, results: list[RunResult], resolution: list | Non
     real : list of RealClipResult or None
     log : callable
         Receives one line (or the reason there are no figures: matplotlib missing).
+    real_det : list of DetectorClipResult or None
+        The clips tracked with the built-in detector.
     """
     if not have_matplotlib():
         log("plots skipped: matplotlib is not installed (pip install 'handtrack[viz]')")
@@ -313,5 +317,10 @@ def write_figures(folder: Path, results: list[RunResult], resolution: list | Non
         summaries = [r.summary() for r in real]
         figs.append(plot_real(summaries, folder / "real.png"))
         figs.append(plot_real_per_frame(real, folder / "real_per_frame.png", LOST_PX))
+    if real_det:
+        figs.append(plot_real([r.summary() for r in real_det], folder / "real_detector.png",
+                              "TI1K fingertips, handtrack track VIDEO (the built-in detector)"))
+        figs.append(plot_real_per_frame(real_det, folder / "real_detector_per_frame.png",
+                                        LOST_PX))
     log(f"plots: {len(figs)} PNG in {folder}")
     return figs

@@ -6,8 +6,10 @@ Runs, in order, on one thread (:func:`handtrack.bench.machine.single_thread`):
    scenarios x lights x cue sets x refinement x dynamics order against ground truth;
 2. scaling (:mod:`handtrack.bench.scaling`): cost per frame at 320x240, 640x480 and
    1280x720, and along 100, 1,000 and 10,000 frames;
-3. the TI1K real videos (:mod:`handtrack.bench.real`), skipped with a reason when the
-   data set is absent;
+3. the TI1K real videos (:mod:`handtrack.bench.real`) three ways: from the first frame's
+   clicks, with MediaPipe's landmarks of every frame (``--keypoints``), and with nothing
+   but the video (the built-in detector, ``handtrack track VIDEO``); skipped with a reason
+   when the data set is absent;
 
 then writes ``DIR/bench.md``, ``DIR/bench.json`` and ``DIR/plots/*.png``. ``--quick`` is a
 subset that finishes in about a minute on a 2-core machine (``make bench-quick``).
@@ -25,7 +27,13 @@ from pathlib import Path
 
 from ..bench.machine import code_version, machine_info, single_thread
 from ..bench.plots import write_figures
-from ..bench.real import LOST_PX, real_overall_rows, run_real
+from ..bench.real import (
+    LOST_PX,
+    detector_overall,
+    real_overall_rows,
+    run_real,
+    run_real_detector,
+)
 from ..bench.report import accuracy_table, bench_sections, write_report
 from ..bench.scaling import length_scaling, resolution_scaling
 from ..bench.specs import LIGHTS, full_matrix, quick_matrix, short_matrix
@@ -228,7 +236,7 @@ def _run(args: argparse.Namespace, threads: dict) -> int:
             log(f"  FAILED: {length['error']}")
         wall["length"] = time.perf_counter() - t
 
-    real, real_kp, real_skip = None, None, None
+    real, real_kp, real_det, real_skip = None, None, None, None
     if args.no_real:
         real_skip = "--no-real"
     else:
@@ -249,6 +257,11 @@ def _run(args: argparse.Namespace, threads: dict) -> int:
             real_kp = run_real(clips, max_frames=plan["real"]["max_frames"], log=log,
                                keypoints=True, smooth=args.smooth)
             wall["real_keypoints"] = time.perf_counter() - t
+            log("real video with the built-in detector (handtrack track VIDEO)")
+            t = time.perf_counter()
+            real_det = run_real_detector(clips, max_frames=plan["real"]["max_frames"], log=log,
+                                         smooth=args.smooth)
+            wall["real_detector"] = time.perf_counter() - t
     if real_skip:
         log(f"real video skipped: {real_skip}")
 
@@ -256,12 +269,13 @@ def _run(args: argparse.Namespace, threads: dict) -> int:
     figures = []
     if not args.no_plots:
         t = time.perf_counter()
-        figures = write_figures(out / "plots", results, resolution, length, real, log)
+        figures = write_figures(out / "plots", results, resolution, length, real, log,
+                                real_det)
         wall["plots"] = time.perf_counter() - t
     wall["total"] = time.perf_counter() - t_start
 
     sections = bench_sections(meta, results, resolution, length, real, real_skip, figures, out,
-                         real_kp)
+                              real_kp, real_det)
     payload = {
         "meta": meta,
         "suite": {"runs": [r.to_dict() for r in results],
@@ -273,6 +287,9 @@ def _run(args: argparse.Namespace, threads: dict) -> int:
         "real_keypoints": None if real_kp is None else {
             "lost_px": LOST_PX, "clips": [r.to_dict() for r in real_kp],
             "overall": real_overall_rows(real_kp)},
+        "real_detector": None if real_det is None else {
+            "lost_px": LOST_PX, "clips": [r.to_dict() for r in real_det],
+            "overall": real_overall_rows(real_det, detector_overall)},
         "real_skipped": real_skip,
         "plots": [str(f.relative_to(out)) for f in figures],
     }
@@ -282,7 +299,7 @@ def _run(args: argparse.Namespace, threads: dict) -> int:
     print()
     log(f"report: {md_path} and {json_path} ({wall['total']:.0f} s wall)")
     failed = sum(r.evaluation is None for r in results) + sum(
-        r.error is not None for r in (real or []) + (real_kp or [])
+        r.error is not None for r in (real or []) + (real_kp or []) + (real_det or [])
     )
     failed += int(bool(length and "error" in length))
     failed += sum(r.get("error") is not None for r in resolution or ())
