@@ -274,3 +274,44 @@ def test_per_frame_keypoints_hold_a_clip_the_local_cues_lose():
     assert plain.lost >= 5
     assert with_kp.lost == 0
     assert np.median(with_kp.err_px) < 15.0
+
+
+@pytest.mark.skipif(TI1K is None, reason="../shared/data/ti1k is not present")
+def test_detector_section_counts_lost_frames_and_errors_consistently():
+    """``handtrack track VIDEO`` on a clip: every frame after the first is evaluated, a
+    frame without a pose or a tip over 50 px is lost, MediaPipe's on the same frames."""
+    from handtrack.bench import LOST_PX, detector_overall, run_detector_clip
+    from handtrack.bench.real import real_overall_rows
+    from handtrack.bench.report import real_detector_table
+    from handtrack.detect import Detector
+
+    clip = ti1k_clips(TI1K)[0]
+    r = run_detector_clip(clip, Detector.load(), max_frames=4)
+    assert r.error is None and r.start >= 0
+    T = r.start + 3  # frames 1 .. start + 3: the run's three frames after its start
+    assert list(r.index) == list(range(1, T + 1))
+    assert r.err_px.shape == r.mp_err_px.shape == (T, 2)
+    assert r.flagged.shape == r.rr3d_mm.shape == r.pa3d_mm.shape == (T,)
+    s = r.summary()
+    posed = ~np.isnan(r.err_px[:, 0])
+    over = int((r.err_px[posed].max(axis=1) > LOST_PX).sum())
+    assert s["frames"] == T and s["posed"] == int(posed.sum())
+    assert s["lost"] == s["no_pose"] + s["over"] and s["over"] == over
+    assert s["no_pose"] == max(r.start - 1, 0)  # nothing before the detector's first hand
+    assert s["mp_lost"] == s["mp_missing"] + s["mp_over"] <= T
+    assert np.all(r.pa3d_mm[posed] <= r.rr3d_mm[posed] + 1e-9)  # aligning can only bring closer
+    assert s["frames3d"] <= s["posed"] and s["flagged"] <= s["posed"]
+    for key in ("track_thumb", "track_index", "mp_thumb", "mp_index"):
+        assert np.isfinite(s[f"{key}_median_px"]) and np.isfinite(s[f"{key}_mean_px"])
+    assert s["track_index_median_px"] < LOST_PX  # the detector's landmarks hold the hand
+    for key in ("rr3d_median_mm", "rr3d_mean_mm", "pa3d_median_mm", "pa3d_mean_mm", "fps"):
+        assert np.isfinite(s[key]) and s[key] > 0
+    (pooled,) = real_overall_rows([r], detector_overall)
+    for key in ("frames", "lost", "no_pose", "mp_lost", "flagged", "track_index_median_px",
+                "rr3d_median_mm"):
+        assert pooled[key] == s[key]
+    table = real_detector_table([s], [pooled])
+    assert f"{s['lost']}/{T} ({s['no_pose']} / {s['over']})" in table
+    d = r.to_dict()
+    assert len(d["err_px"]) == len(d["rr3d_mm"]) == T
+    json.dumps(json_ready(d), allow_nan=False)  # bench.json: plain numbers and nulls
