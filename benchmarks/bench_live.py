@@ -29,11 +29,8 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from handtrack.bench.real import (  # noqa: E402
-    detector_overall,
-    real_overall_rows,
-    run_real_detector,
-)
+from handtrack.bench.real import real_overall_rows  # noqa: E402
+from handtrack.bench.real_detector import detector_overall, run_real_detector  # noqa: E402
 from handtrack.bench.report import markdown_table, real_detector_table  # noqa: E402
 from handtrack.datasets import find_ti1k, ti1k_clips  # noqa: E402
 from handtrack.detect import Detector  # noqa: E402

@@ -13,15 +13,11 @@
 The results of a full run and how to read them are in ``docs/benchmarks.md``.
 """
 
-from .real import (
-    LOST_PX,
+from .real import LOST_PX, RealClipResult, real_overall, run_clip, run_real
+from .real_detector import (
     DetectorClipResult,
-    RealClipResult,
     detector_overall,
-    real_overall,
-    run_clip,
     run_detector_clip,
-    run_real,
     run_real_detector,
 )
 from .scaling import LoopedFrames, length_scaling, pingpong_index, resolution_scaling

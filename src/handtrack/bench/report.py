@@ -15,7 +15,8 @@ import numpy as np
 
 from ..io import write_json
 from ..metrics import LOST_MM
-from .real import LOST_PX, detector_overall, real_overall_rows
+from .real import LOST_PX, real_overall_rows
+from .real_detector import detector_overall
 from .specs import CUE_SETS, RunSpec
 from .suite import STAGES, RunResult, summarise
 

@@ -27,13 +27,8 @@ from pathlib import Path
 
 from ..bench.machine import code_version, machine_info, single_thread
 from ..bench.plots import write_figures
-from ..bench.real import (
-    LOST_PX,
-    detector_overall,
-    real_overall_rows,
-    run_real,
-    run_real_detector,
-)
+from ..bench.real import LOST_PX, real_overall_rows, run_real
+from ..bench.real_detector import detector_overall, run_real_detector
 from ..bench.report import accuracy_table, bench_sections, write_report
 from ..bench.scaling import length_scaling, resolution_scaling
 from ..bench.specs import LIGHTS, full_matrix, quick_matrix, short_matrix
