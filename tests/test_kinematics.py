@@ -166,3 +166,23 @@ def test_hand_length_is_the_wrist_to_the_middle_tip_and_scales(model):
     assert hand_length(model, longer) == pytest.approx(hand_length(model))
     k = keypoints3d(model, np.zeros(N_DOF))
     assert hand_length(model) == pytest.approx(np.linalg.norm(k[12] - k[0]))
+
+
+@pytest.mark.parametrize("hand", ["right", "left"])
+def test_compiled_chain_equals_the_array_version(hand):
+    """The numba chain gives the numpy chain's frames to rounding, small angles included."""
+    from handtrack import kinematics
+
+    m = HandModel.default(hand)
+    rng = np.random.default_rng(0)
+    for scale in (1.0, 1e-5, 0.0):  # the root's rotation: ordinary, series branch, none
+        q = m.rest_pose() + np.r_[rng.normal(0, 50, 3), rng.normal(0, 2, 3),
+                                  rng.normal(0, 0.5, 20)]
+        q[3:6] *= scale
+        shape = rng.uniform(0.7, 1.4, (16, 3))
+        got = forward_kinematics(m, q, shape)
+        R, p = np.empty((21, 3, 3)), np.empty((21, 3))
+        axis = kinematics._chain_arrays(m, q, got.dims, R, p)
+        np.testing.assert_allclose(got.R, R, atol=1e-13)
+        np.testing.assert_allclose(got.p, p, atol=1e-10)  # mm
+        np.testing.assert_allclose(got.joint_axis, axis, atol=1e-13)

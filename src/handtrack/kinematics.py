@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._fk_kernel import HAVE_NUMBA, chain
 from .model import N_DOF, N_GLOBAL, N_JOINTS, N_LINKS, N_PARTS, HandModel, default_shape
 
 __all__ = [
@@ -162,6 +163,29 @@ def forward_kinematics(
 
     R = np.empty((N_LINKS, 3, 3))
     p = np.empty((N_LINKS, 3))
+    if HAVE_NUMBA:
+        axis_world = np.empty((N_JOINTS, 3))
+        chain(q, dims, model.joint_rotation, model.joint_axis, model.joint_offset,
+              model.joint_parent_link, R, p, axis_world)
+    else:
+        axis_world = _chain_arrays(model, q, dims, R, p)
+    return LinkFrames(
+        R=R,
+        p=p,
+        dims=dims,
+        joint_axis=axis_world,
+        joint_origin=p[1:].copy(),
+        translation=q[:3].copy(),
+        rotvec=q[3:6].copy(),
+    )
+
+
+def _chain_arrays(model: HandModel, q: np.ndarray, dims: np.ndarray, R: np.ndarray,
+                  p: np.ndarray) -> np.ndarray:
+    """The chain of :func:`forward_kinematics` in numpy: fills ``R``, ``p``; the joint axes.
+
+    What :func:`handtrack._fk_kernel.chain` computes; used without numba.
+    """
     R[0] = rotvec_to_matrix(q[3:6])
     p[0] = q[:3]
     # Joint j = 4 f + k has depth k in its finger: chain the five fingers together.
@@ -172,16 +196,7 @@ def forward_kinematics(
         par = model.joint_parent_link[js]
         p[js + 1] = p[par] + np.einsum("nij,nj->ni", R[par], offsets[js])
         R[js + 1] = R[par] @ local[js]
-    axis_world = np.einsum("nij,nj->ni", R[1:], model.joint_axis)
-    return LinkFrames(
-        R=R,
-        p=p,
-        dims=dims,
-        joint_axis=axis_world,
-        joint_origin=p[1:].copy(),
-        translation=q[:3].copy(),
-        rotvec=q[3:6].copy(),
-    )
+    return np.einsum("nij,nj->ni", R[1:], model.joint_axis)
 
 
 def points_world(frames: LinkFrames, links: np.ndarray, local_unit: np.ndarray) -> np.ndarray:
