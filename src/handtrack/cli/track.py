@@ -25,6 +25,7 @@ from ..kinematics import hand_length
 from ..model import HandModel
 from ..pipeline import DEFAULT_SMOOTH, MAX_SMOOTH, stderr_progress, track_sequence
 from ..tracking import CUE_TYPES, PAPER_CUES, TrackerConfig, cues_named
+from ..viz.rerun import record_track, require_rerun
 
 CUE_NAMES = tuple(CUE_TYPES)
 
@@ -180,6 +181,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="frame rate of the input, for the dynamics' time step and the "
                         "overlay video (default: the video's, else 30)")
     parser.add_argument("--png", action="store_true", help="also write overlay PNGs")
+    parser.add_argument("--rerun", default=None, metavar="FILE.rrd",
+                        help="also record the video, the wire frame, the 3D model and the "
+                             "per-frame scalars for the rerun viewer (`rerun FILE.rrd`; needs "
+                             "the rerun extra)")
     parser.add_argument("--force", action="store_true", help="overwrite earlier outputs in OUT")
     parser.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
 
@@ -223,6 +228,10 @@ def run(args: argparse.Namespace) -> int:
             raise InputError(target, "exists; use --force to overwrite")
         if name != "overlay" and target.is_dir():
             raise InputError(target, "is a folder, not a file to overwrite")
+    if args.rerun is not None:
+        require_rerun()
+        if Path(args.rerun).exists() and not args.force:
+            raise InputError(args.rerun, "exists; use --force to overwrite")
     if args.fps is not None and not (math.isfinite(args.fps) and 1.0 <= args.fps <= 1000.0):
         raise InputError("--fps", f"must be a frame rate in [1, 1000], got {args.fps}")
     if not (math.isfinite(args.smooth) and 0.0 <= args.smooth <= MAX_SMOOTH):
@@ -273,6 +282,11 @@ def run(args: argparse.Namespace) -> int:
     finally:
         close()
         pkg_log.setLevel(level)
+    if args.rerun is not None:
+        model = replace(HandModel.default(result.poses.handedness),
+                        rounded_tips=config.rounded_tips)
+        record_track(args.rerun, result.results, open_frames(args.input), model, camera,
+                     fps=args.fps or frames.fps or 30.0)
     if not args.quiet:
         shape = result.poses.shape
         stages = ", ".join(f"{k} {v:.1f}" for k, v in result.stage_ms.items())
@@ -296,4 +310,6 @@ def run(args: argparse.Namespace) -> int:
             print(f"poses smoothed over time: a Gaussian window, sigma {args.smooth:g} {unit} "
                   "(--smooth 0: the tracker's own)")
         print(f"wrote {out / 'poses.json'} and {out / 'overlay.mp4'}")
+        if args.rerun is not None:
+            print(f"wrote {args.rerun} (open it with: rerun {args.rerun})")
     return 0
