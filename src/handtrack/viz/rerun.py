@@ -17,6 +17,7 @@ are logged in degrees. The entity paths are in docs/formats.md.
 
 from __future__ import annotations
 
+import logging
 import os
 from collections.abc import Iterable
 from pathlib import Path
@@ -31,6 +32,8 @@ from ..kinematics import forward_kinematics
 from ..model import DOF_NAMES, FINGER_NAMES, JOINT_NAMES, N_GLOBAL, HandModel
 from ..overlay import BONES, COLORS, wireframe
 from ..render import model_primitives
+
+log = logging.getLogger("handtrack.viz.rerun")
 
 __all__ = ["INSTALL_HINT", "RerunRecorder", "record_track", "require_rerun"]
 
@@ -327,7 +330,10 @@ class RerunRecorder:
             if self.frames:
                 rec.send_property("handtrack", rr.AnyValues(complete=bool(ok),
                                                             frames=self.frames))
-            rec.flush()
+            try:
+                rec.flush()
+            except RuntimeError as err:  # a viewer unreachable: the file is written all the same
+                log.warning("rerun: %s", err)
             rec.disconnect()  # closes the file with its footer
             if self._tmp is not None and self.frames:
                 self._tmp.replace(self.target)
