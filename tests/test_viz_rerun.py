@@ -11,7 +11,7 @@ from handtrack.errors import InputError
 from handtrack.io import read_camera, read_poses
 from handtrack.model import HandModel
 from handtrack.tracking import Tracker
-from handtrack.viz.rerun import INSTALL_HINT, RerunRecorder
+from handtrack.viz.rerun import INSTALL_HINT, RerunRecorder, record_track
 
 rr = pytest.importorskip("rerun", reason="rerun-sdk (the rerun extra) is not installed")
 pytest.importorskip("datafusion", reason="the read-back needs rerun-sdk[catalog]")
@@ -193,6 +193,28 @@ def test_without_rerun_sdk_the_error_names_the_extra(scene, tmp_path, monkeypatc
     with pytest.raises(InputError, match="rerun extra") as err:
         RerunRecorder(tmp_path / "x.rrd", model, cam, fps=FPS)
     assert INSTALL_HINT in str(err.value) and "\n" not in str(err.value)
+
+
+def test_record_track_puts_each_result_over_the_frame_of_its_index(scene, tmp_path):
+    model, cam, results, _ = scene
+    # frames 8..16 (results are 10..14), frame 12 missing: its result has no picture
+    frames = [(i, np.full((240, 320, 3), 10 * i, np.uint8)) for i in range(8, 17) if i != 12]
+    record_track(tmp_path / "run.rrd", results, iter(frames), model, cam, fps=FPS)
+    table, _, _ = read_back(tmp_path / "run.rrd")
+    assert list(table["frame"]) == [r.index for r in results]
+    for r in results:
+        blob = table.loc[table["frame"] == r.index, "/camera/image:EncodedImage:blob"].iloc[0]
+        if r.index == 12:
+            assert blob is None
+            continue
+        image = cv2.imdecode(np.asarray(blob[0], np.uint8), cv2.IMREAD_GRAYSCALE)
+        assert abs(float(image.mean()) - 10 * r.index) < 2
+
+
+def test_a_recorder_needs_somewhere_to_record(scene):
+    model, cam, _, _ = scene
+    with pytest.raises(ValueError, match="nothing to record to"):
+        RerunRecorder(None, model, cam, fps=FPS)
 
 
 # --------------------------------------------------------------- handtrack track --rerun

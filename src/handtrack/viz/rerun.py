@@ -60,6 +60,7 @@ _POINT_RADIUS_PX = 2.5
 # A rotation that turns rerun's cylinder and capsule axis (+z) into a part's axis (+y).
 _Z_TO_Y = Rotation.from_euler("x", -90, degrees=True).as_quat()  # x, y, z, w
 _HALF_PIXEL = 0.5  # rerun's pixel centres minus OpenCV's
+_PLANE_MM = 400.0  # the image plane's distance when the first hand has no depth in front
 #: Each finger's four joint angles, one plot (and one entity) a finger.
 _FINGER_DOFS = {f: DOF_NAMES[N_GLOBAL + 4 * i:N_GLOBAL + 4 * i + 4]
                 for i, f in enumerate(FINGER_NAMES)}
@@ -142,12 +143,14 @@ class RerunRecorder:
         ``rerun+http://127.0.0.1:9876/relay``, rerun-sdk's default).
     jpeg_quality : int or None
         Store the video frames as JPEG of this quality (1..100); None: raw pixels,
-        lossless but about 10 times larger.
+        lossless, ``H * W * 3`` bytes a frame.
 
     Raises
     ------
     InputError
-        rerun-sdk is not installed, ``target`` is a folder, or nothing to record to.
+        rerun-sdk is not installed, or ``target`` is a folder.
+    ValueError
+        Nothing to record to (no ``target``, ``spawn`` or ``connect``), or a bad setting.
     """
 
     def __init__(self, target: str | Path | None, model: HandModel, camera: Camera, *,
@@ -155,7 +158,7 @@ class RerunRecorder:
                  jpeg_quality: int | None = 85):
         rr = require_rerun()
         if target is None and not spawn and connect is None:
-            raise InputError("--rerun", "give a file to write, spawn=True or connect=URL")
+            raise ValueError("nothing to record to: give a target file, spawn=True or connect=URL")
         if not fps > 0:
             raise ValueError(f"fps must be > 0, got {fps}")
         if jpeg_quality is not None and not 1 <= jpeg_quality <= 100:
@@ -300,7 +303,8 @@ class RerunRecorder:
         rec.set_time("frame", sequence=int(result.index))
         rec.set_time("video_time", duration=int(result.index) / self.fps)
         if self.frames == 0:
-            self._pinhole(float(np.median(np.asarray(result.joints3d)[:, 2])))
+            depth = float(np.median(np.asarray(result.joints3d)[:, 2]))
+            self._pinhole(depth if np.isfinite(depth) and depth > 0 else _PLANE_MM)
         if image is not None:
             self._image(np.asarray(image))
         self._wireframe(result)
