@@ -195,6 +195,17 @@ def test_without_rerun_sdk_the_error_names_the_extra(scene, tmp_path, monkeypatc
     assert INSTALL_HINT in str(err.value) and "\n" not in str(err.value)
 
 
+def test_a_lost_frame_draws_the_model_grey(scene, recording):
+    _, _, results, _ = scene
+    _, table, _, _ = recording
+    column = "/hand/parts/index_proximal:Cylinders3D:colors"
+    lost = {r.index for r in results if r.lost}
+    colours = {r.index: int(table.loc[table["frame"] == r.index, column].iloc[0][0])
+               for r in results}
+    assert len(lost) == 1 and len(set(colours.values())) == 2
+    assert all((colours[i] == colours[min(lost)]) == (i in lost) for i in colours)
+
+
 def test_record_track_puts_each_result_over_the_frame_of_its_index(scene, tmp_path):
     model, cam, results, _ = scene
     # frames 8..16 (results are 10..14), frame 12 missing: its result has no picture

@@ -60,14 +60,20 @@ _POINT_RADIUS_PX = 2.5
 # A rotation that turns rerun's cylinder and capsule axis (+z) into a part's axis (+y).
 _Z_TO_Y = Rotation.from_euler("x", -90, degrees=True).as_quat()  # x, y, z, w
 _HALF_PIXEL = 0.5  # rerun's pixel centres minus OpenCV's
+_LOST_RGB = (110, 110, 110)  # the solids of a lost frame's model
 _PLANE_MM = 400.0  # the image plane's distance when the first hand has no depth in front
 #: Each finger's four joint angles, one plot (and one entity) a finger.
 _FINGER_DOFS = {f: DOF_NAMES[N_GLOBAL + 4 * i:N_GLOBAL + 4 * i + 4]
                 for i, f in enumerate(FINGER_NAMES)}
 
 
-def require_rerun():
+def require_rerun(option: str | None = "--rerun"):
     """The ``rerun`` module, or the one-line error that names the extra to install.
+
+    Parameters
+    ----------
+    option : str or None
+        The command-line option that asked for rerun, to start the message.
 
     Raises
     ------
@@ -77,7 +83,7 @@ def require_rerun():
     try:
         import rerun
     except ImportError:
-        raise InputError("--rerun", f"needs rerun-sdk, the rerun extra: {INSTALL_HINT}") from None
+        raise InputError(option, f"needs rerun-sdk, the rerun extra: {INSTALL_HINT}") from None
     return rerun
 
 
@@ -156,7 +162,7 @@ class RerunRecorder:
     def __init__(self, target: str | Path | None, model: HandModel, camera: Camera, *,
                  fps: float, spawn: bool = False, connect: str | None = None,
                  jpeg_quality: int | None = 85):
-        rr = require_rerun()
+        rr = require_rerun(None)
         if target is None and not spawn and connect is None:
             raise ValueError("nothing to record to: give a target file, spawn=True or connect=URL")
         if not fps > 0:
@@ -249,7 +255,7 @@ class RerunRecorder:
             R = cam.R @ prim.R @ prim.R_local
             p = cam.world_to_camera(prim.p[None] + (prim.R @ prim.p_local)[None])[0]
             w, length, t = prim.size
-            color = _rgb(_finger_of_part(prim.part))
+            color = _LOST_RGB if result.lost else _rgb(_finger_of_part(prim.part))
             path = f"{PARTS}/{self.model.part_names[prim.part]}"
             if prim.kind == "box":
                 solid = rr.Boxes3D(centers=[[0.0, length / 2, 0.0]], half_sizes=[prim.size / 2],
