@@ -151,6 +151,22 @@ def test_overlay_writes_the_video(sequence, tmp_path, capsys):
     assert out.stat().st_mtime_ns != before and len(list(open_frames(out))) == 3
 
 
+def test_overlay_keeps_the_source_videos_frame_rate(sequence, tmp_path):
+    """A 12 fps video gives a 12 fps overlay (it was always 30); --fps still overrides."""
+    video = tmp_path / "clip.mp4"
+    images = [img for _, img in open_frames(sequence / "frames")]
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"mp4v"), 12.0,
+                             images[0].shape[1::-1])
+    for img in images:
+        writer.write(img)
+    writer.release()
+    out = tmp_path / "o.mp4"
+    assert run_cli(overlay_args(sequence, out, frames=video)) == 0
+    assert open_frames(out).fps == pytest.approx(12.0)
+    assert run_cli([*overlay_args(sequence, out, frames=video), "--fps", "25", "--force"]) == 0
+    assert open_frames(out).fps == pytest.approx(25.0)
+
+
 def write(path, text):
     path.write_text(text)
     return path

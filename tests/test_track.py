@@ -839,9 +839,12 @@ def test_track_starts_from_the_keypoints_without_an_init(seq, tmp_path, cli):
     det = replace(_detections(read_poses(seq / "groundtruth.json")), handedness="right")
     kp_path = write_keypoints(tmp_path / "keypoints.json", det)
     out = tmp_path / "run"
+    cli.capsys.readouterr()
     assert cli(["track", seq / "frames", "--detector", "off",
                 "--camera", seq / "camera.json", "--out", out,
-                "--max-frames", "3", "--keypoints", kp_path, "--quiet"]) == 0
+                "--max-frames", "3", "--keypoints", kp_path]) == 0
+    summary = cli.capsys.readouterr().out
+    assert "over the detected landmarks" in summary and "clicks" not in summary, summary
     init = InitKeypoints(det.keypoints2d[0], "right", 0)  # the first detected frame
     ref = track_sequence(seq / "frames", cam, init, TrackerConfig.with_detector(), max_frames=3,
                          detections=det)

@@ -12,7 +12,10 @@ from ..io import open_frames, read_camera, read_init, read_poses
 from ..model import HandModel
 from ..overlay import draw_clicks, write_overlay_video
 
-__all__ = ["configure", "run"]
+__all__ = ["DEFAULT_FPS", "configure", "run"]
+
+#: The frame rate written for a folder of images (which has none of its own), fps.
+DEFAULT_FPS = 30.0
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -25,7 +28,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, metavar="OUT.mp4", help="the video to write")
     parser.add_argument("--png", metavar="DIR", help="also write the frames as PNG into DIR")
     parser.add_argument("--init", metavar="INIT", help="init.json: draw its clicks as crosses")
-    parser.add_argument("--fps", type=float, default=30.0, help="frame rate (default 30)")
+    parser.add_argument("--fps", type=float, default=None,
+                        help=f"frame rate of the video written (default: the source video's, "
+                             f"else {DEFAULT_FPS:g})")
     parser.add_argument("--force", action="store_true", help="overwrite OUT")
 
 
@@ -38,7 +43,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(out, "exists (use --force to overwrite)")
     if out.is_dir():
         raise InputError(out, "is a folder, expected a video file name")
-    if not args.fps > 0:
+    if args.fps is not None and not args.fps > 0:
         raise InputError("--fps", f"must be positive, got {args.fps}")
     camera = read_camera(camera_path)
     poses = read_poses(args.poses)
@@ -57,6 +62,7 @@ def run(args: argparse.Namespace) -> int:
         def extra(index: int, image: np.ndarray) -> np.ndarray:
             return draw_clicks(image, init.keypoints2d) if index == init.frame else image
 
-    write_overlay_video(source, poses, model, camera, out, args.fps, args.png, extra=extra)
+    fps = args.fps or source.fps or DEFAULT_FPS  # the source's rate unless told
+    write_overlay_video(source, poses, model, camera, out, fps, args.png, extra=extra)
     print(f"wrote {out}" + (f" and {args.png}/*.png" if args.png else ""))
     return 0

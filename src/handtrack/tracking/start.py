@@ -176,7 +176,7 @@ def start(model: HandModel, camera: Camera, image, clicks, config: TrackerConfig
         # The refinement starts from the measured proportions: its prior is centred on
         # them, as firm as the fit's posterior where the clicks measured a factor.
         state = initial_shape(fit.shape, settings, fit.shape_sigma)
-        source = "proportions measured from the open hand's clicks"
+        source = "proportions measured from the open hand's keypoints"
     else:
         also = []
         if world3d is not None and np.isfinite(world3d).all():
