@@ -239,6 +239,16 @@ def test_poses_round_trip_is_exact(tmp_path, kind):
     assert_poses_equal(read_poses(path), seq)
 
 
+def test_poses_carry_the_frame_rate(tmp_path):
+    """``fps`` is optional: written when known, read back as it was, absent otherwise."""
+    seq = dataclasses.replace(pose_sequence("poses"), fps=12.5)
+    path = write_poses(tmp_path / "p.json", seq)
+    assert json.loads(path.read_text())["fps"] == 12.5
+    assert_poses_equal(read_poses(path), seq)
+    plain = write_poses(tmp_path / "q.json", pose_sequence("poses"))
+    assert "fps" not in json.loads(plain.read_text()) and read_poses(plain).fps is None
+
+
 def test_poses_without_format_read_as_poses(tmp_path):
     seq = pose_sequence("poses")
     path = write_poses(tmp_path / "p.json", seq)
@@ -285,6 +295,8 @@ def _mutate(data, where, value):
         ("frames.1.index", 0, "strictly increasing"),
         ("frames.1.index", "one", "frames[1].index must be an integer"),
         ("format", "handtrack/camera/1", "format is 'handtrack/camera/1'"),
+        ("fps", 0, "fps must be a frame rate"),
+        ("fps", "30", "fps must be a frame rate"),
     ],
 )
 def test_poses_bad_content(tmp_path, where, value, fragment):

@@ -279,7 +279,7 @@ def track_sequence(
         if not results:
             raise InputError(sources.get("frames", src.path), f"no frame at or after {init.frame}")
         seconds = time.perf_counter() - t_start
-        sequence = _poses(model, results, tracker.shape)
+        sequence = replace(_poses(model, results, tracker.shape), fps=fps)
         if poses is not None:
             write_poses(poses, sequence)
     except BaseException:

@@ -62,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
         def extra(index: int, image: np.ndarray) -> np.ndarray:
             return draw_clicks(image, init.keypoints2d) if index == init.frame else image
 
-    fps = args.fps or source.fps or DEFAULT_FPS  # the source's rate unless told
+    fps = args.fps or source.fps or poses.fps or DEFAULT_FPS  # the source's rate unless told
     write_overlay_video(source, poses, model, camera, out, fps, args.png, extra=extra)
     print(f"wrote {out}" + (f" and {args.png}/*.png" if args.png else ""))
     return 0

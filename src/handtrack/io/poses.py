@@ -50,6 +50,9 @@ class PoseSequence:
         run; None in ground truth).
     lost : ndarray, shape (F,), bool, optional
         The frames the tracker could not trust: their poses are not confident ones.
+    fps : float, optional
+        Frame rate of the video the poses were tracked in, frames per second (the time of
+        frame ``index`` is ``index / fps`` s); None where unknown.
     """
 
     index: np.ndarray
@@ -64,6 +67,7 @@ class PoseSequence:
     joint_names: tuple[str, ...] = field(default=JOINT_NAMES)
     confidence: np.ndarray | None = None
     lost: np.ndarray | None = None
+    fps: float | None = None
 
     def __len__(self) -> int:
         return len(self.index)
@@ -108,6 +112,7 @@ class PoseSequence:
         limits = [None if not np.all(np.isfinite(lim)) else lim.tolist() for lim in self.dof_limits]
         return {
             "format": format_tag(self.kind),
+            **({} if self.fps is None else {"fps": float(self.fps)}),
             "joint_names": list(self.joint_names),
             "model": {
                 "dof_names": list(self.dof_names),
@@ -155,10 +160,15 @@ class PoseSequence:
             conf.append(np.nan if c is None else float(c))
             lost.append(bool(fr.get("lost", False)))
         index = increasing(index, source)
+        fps = data.get("fps")
+        if fps is not None and not (isinstance(fps, (int, float)) and not isinstance(fps, bool)
+                                    and 0.0 < fps <= 1000.0):
+            raise InputError(source, "fps must be a frame rate in (0, 1000]")
         have = any("confidence" in fr or "lost" in fr for fr in data["frames"])
         return cls(index, np.stack(qs), np.stack(j3s), np.stack(j2s), hand, shape, limits, kind,
                    confidence=np.array(conf) if have else None,
-                   lost=np.array(lost, bool) if have else None)
+                   lost=np.array(lost, bool) if have else None,
+                   fps=None if fps is None else float(fps))
 
 
 def _model_from_dict(model, source) -> tuple[str, np.ndarray, np.ndarray]:
