@@ -1,0 +1,65 @@
+"""Exports of a pose sequence for other tools: BVH, CSV and a flat JSON (``docs/formats.md``).
+
+Free functions over a :class:`~handtrack.io.PoseSequence` (what ``poses.json`` holds):
+:func:`write_bvh` (the skeleton and its motion, :mod:`handtrack.export.bvh`),
+:func:`write_csv` and :func:`write_table_json` (a row a frame,
+:mod:`handtrack.export.table`), and :func:`write_export`, which picks one by name. They need
+the ``export`` extra (``bvhio``, ``pandas``); without it they raise
+:class:`~handtrack.errors.InputError` naming the missing library and the extra.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..io import PoseSequence
+from ._files import DEFAULT_FPS, EXTRA, require
+from .bvh import CAMERA_TO_BVH, BvhMotion, bvh_motion, write_bvh
+from .table import pose_table, table_columns, write_csv, write_table_json
+
+__all__ = [
+    "CAMERA_TO_BVH",
+    "DEFAULT_FPS",
+    "EXTRA",
+    "FORMATS",
+    "BvhMotion",
+    "bvh_motion",
+    "check_installed",
+    "pose_table",
+    "table_columns",
+    "write_bvh",
+    "write_csv",
+    "write_export",
+    "write_table_json",
+]
+
+#: Export format -> the libraries it needs.
+FORMATS = {"bvh": ("bvhio",), "csv": ("pandas",), "json": ("pandas",)}
+
+
+def check_installed(formats) -> None:
+    """Raise :class:`~handtrack.errors.InputError` unless every format's library is installed.
+
+    Called before a long job (``handtrack track --export``) so that it fails at once.
+    """
+    for fmt in formats:
+        for module in FORMATS[fmt]:
+            require(module)
+
+
+def write_export(fmt: str, path: str | Path, poses: PoseSequence, *, fps: float | None = None,
+                 camera_rotation: np.ndarray | None = None) -> Path:
+    """Write ``poses`` in format ``fmt`` (a key of :data:`FORMATS`) to ``path``, atomically.
+
+    ``fps`` (default ``poses.fps``, else 30) sets the BVH's frame time and the tables'
+    ``time_s``; ``camera_rotation`` is for the BVH (:func:`bvh_motion`).
+    """
+    if fmt == "bvh":
+        return write_bvh(path, poses, fps=fps, camera_rotation=camera_rotation)
+    if fmt == "csv":
+        return write_csv(path, poses, fps=fps)
+    if fmt == "json":
+        return write_table_json(path, poses, fps=fps)
+    raise ValueError(f"unknown export format {fmt!r}; one of {', '.join(FORMATS)}")
