@@ -14,7 +14,7 @@ import sys
 
 from .. import __version__
 from ..errors import InputError
-from . import bench, demo, detect, evaluate, overlay, synth, track
+from . import bench, demo, detect, evaluate, export, overlay, report, synth, track
 
 __all__ = ["COMMANDS", "build_parser", "main"]
 
@@ -26,6 +26,8 @@ COMMANDS = {
     "track": (track, "track a hand through a video or a folder of images"),
     "eval": (evaluate, "compare tracked poses with ground truth"),
     "overlay": (overlay, "draw the model wire frame of poses over frames (mp4)"),
+    "export": (export, "write poses as BVH (animation), CSV or flat JSON"),
+    "report": (report, "write a run's self-contained HTML report"),
     "bench": (bench, "accuracy and speed: synthetic suite, scaling, real video"),
 }
 

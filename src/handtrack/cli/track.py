@@ -86,6 +86,17 @@ def _cues(text: str) -> tuple[str, ...]:
     return tuple(c.strip() for c in text.split(",") if c.strip())
 
 
+def _exports(text: str) -> tuple[str, ...]:
+    """``"bvh,csv"`` -> ``("bvh", "csv")``, each one of ``handtrack export``'s formats."""
+    from .export import FORMATS
+
+    names = tuple(dict.fromkeys(f.strip() for f in text.split(",") if f.strip()))
+    bad = [f for f in names if f not in FORMATS]
+    if bad or not names:
+        raise argparse.ArgumentTypeError(f"{text!r}: give formats of {','.join(FORMATS)}")
+    return names
+
+
 def _positive(text: str) -> int:
     try:
         v = int(text)
@@ -179,6 +190,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--fps", type=float, default=None,
                         help="frame rate of the input, for the dynamics' time step and the "
                         "overlay video (default: the video's, else 30)")
+    parser.add_argument("--export", type=_exports, default=(), metavar="FORMATS",
+                        help="also write DIR/poses.<format> for each of the comma-separated "
+                             "bvh,csv,json (handtrack export; needs the 'export' extra)")
     parser.add_argument("--png", action="store_true", help="also write overlay PNGs")
     parser.add_argument("--force", action="store_true", help="overwrite earlier outputs in OUT")
     parser.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
@@ -216,7 +230,8 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out is not None else Path("out") / Path(args.input).stem
     if out.exists() and not out.is_dir():
         raise InputError(out, "exists and is not a folder")
-    outputs = OUTPUTS + (("overlay",) if args.png else ())
+    exports = tuple(f"poses.{fmt}" for fmt in args.export)
+    outputs = OUTPUTS + exports + (("overlay",) if args.png else ())
     for name in outputs:
         target = out / name
         if target.exists() and not args.force:
@@ -237,6 +252,10 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--init", "is required with --detector off (or give --keypoints)")
     if not (math.isfinite(args.fov) and 20.0 <= args.fov <= 160.0):
         raise InputError("--fov", f"must be a field of view in [20, 160] degrees, got {args.fov}")
+    if args.export:
+        from ..export import check_installed
+
+        check_installed(args.export)  # before the tracking, not after it
     detections = None if args.keypoints is None else read_keypoints(args.keypoints)
     init = None
     if args.init is not None:
@@ -273,6 +292,11 @@ def run(args: argparse.Namespace) -> int:
     finally:
         close()
         pkg_log.setLevel(level)
+    if args.export:  # beside poses.json, once it is written
+        from ..export import write_export
+
+        for fmt in args.export:
+            write_export(fmt, out / f"poses.{fmt}", result.poses, camera_rotation=camera.R)
     if not args.quiet:
         shape = result.poses.shape
         stages = ", ".join(f"{k} {v:.1f}" for k, v in result.stage_ms.items())
@@ -295,5 +319,6 @@ def run(args: argparse.Namespace) -> int:
             unit = "frame" if args.smooth == 1 else "frames"
             print(f"poses smoothed over time: a Gaussian window, sigma {args.smooth:g} {unit} "
                   "(--smooth 0: the tracker's own)")
-        print(f"wrote {out / 'poses.json'} and {out / 'overlay.mp4'}")
+        also = "".join(f", {out / name}" for name in exports)
+        print(f"wrote {out / 'poses.json'}{also} and {out / 'overlay.mp4'}")
     return 0
