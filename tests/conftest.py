@@ -38,3 +38,21 @@ class CLI:
 def cli(capsys):
     """The command line, with ``cli.one_line_error(argv, *fragments)``."""
     return CLI(capsys)
+
+
+@pytest.fixture(scope="session")
+def tracked_run(tmp_path_factory):
+    """A small tracked run with its exports: ``handtrack track --export bvh,csv,json``.
+
+    rotate-flex at 160x120, 8 frames from the noisy clicks, the shape refined over the
+    first 4 (so that the early frames' joints3d were computed with other bones than the
+    final shape's). Returns the run folder (poses.json, overlay.mp4, poses.bvh/csv/json).
+    """
+    root = tmp_path_factory.mktemp("run")
+    seq, out = root / "seq", root / "run"
+    assert run_cli(["synth", "rotate-flex", seq, "--frames", "8", "--size", "160x120",
+                    "--seed", "3", "--quiet"]) == 0
+    assert run_cli(["track", seq / "frames", "--camera", seq / "camera.json", "--init",
+                    seq / "init.json", "--detector", "off", "--refine-frames", "4",
+                    "--out", out, "--export", "bvh,csv,json", "--quiet"]) == 0
+    return out

@@ -10,23 +10,22 @@ import math
 from pathlib import Path
 
 from ..errors import InputError
+from ..export import FORMATS
 from ..io import read_camera, read_poses
 
-__all__ = ["FORMATS", "check_fps", "configure", "run"]
-
-FORMATS = ("bvh", "csv", "json")
+__all__ = ["check_fps", "configure", "run"]
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
     """Add the arguments of ``handtrack export``."""
     parser.add_argument("poses", metavar="POSES", help="poses.json (or groundtruth.json)")
-    parser.add_argument("--format", required=True, choices=FORMATS,
+    parser.add_argument("--format", required=True, choices=tuple(FORMATS),
                         help="bvh: the skeleton and its motion (Blender, Unity, ...); csv: a "
                              "row a frame (joints in mm and px, angles in degrees); json: "
                              "the same table as a list of objects")
     parser.add_argument("--out", default=None, metavar="FILE",
-                        help="the file to write (default: POSES with the format's suffix, "
-                             "e.g. poses.bvh beside poses.json)")
+                        help="the file to write (default beside POSES: poses.bvh, poses.csv, "
+                             "poses.table.json)")
     parser.add_argument("--fps", type=float, default=None,
                         help="frame rate, for the BVH's frame time and the tables' time_s "
                              "(default: the poses file's, else 30)")
@@ -45,10 +44,10 @@ def check_fps(fps: float | None) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Check the inputs, then write one export of the poses file."""
-    from ..export import check_installed, write_export
+    from ..export import check_installed, export_path, write_export
 
     source = Path(args.poses)
-    out = Path(args.out) if args.out is not None else source.with_suffix(f".{args.format}")
+    out = Path(args.out) if args.out is not None else export_path(source, args.format)
     if out.resolve() == source.resolve():
         raise InputError(out, "is the poses file itself; give another --out")
     if out.is_dir():

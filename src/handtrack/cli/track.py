@@ -20,6 +20,8 @@ import numpy as np
 from ..camera import Camera
 from ..detect import Detector
 from ..errors import InputError
+from ..export import SUFFIXES as EXPORT_SUFFIXES
+from ..export import check_installed, write_export
 from ..io import InitKeypoints, open_frames, read_camera, read_init, read_keypoints
 from ..kinematics import hand_length
 from ..model import HandModel
@@ -88,12 +90,9 @@ def _cues(text: str) -> tuple[str, ...]:
 
 def _exports(text: str) -> tuple[str, ...]:
     """``"bvh,csv"`` -> ``("bvh", "csv")``, each one of ``handtrack export``'s formats."""
-    from .export import FORMATS
-
     names = tuple(dict.fromkeys(f.strip() for f in text.split(",") if f.strip()))
-    bad = [f for f in names if f not in FORMATS]
-    if bad or not names:
-        raise argparse.ArgumentTypeError(f"{text!r}: give formats of {','.join(FORMATS)}")
+    if not names or any(f not in EXPORT_SUFFIXES for f in names):
+        raise argparse.ArgumentTypeError(f"{text!r}: give formats of {','.join(EXPORT_SUFFIXES)}")
     return names
 
 
@@ -191,8 +190,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="frame rate of the input, for the dynamics' time step and the "
                         "overlay video (default: the video's, else 30)")
     parser.add_argument("--export", type=_exports, default=(), metavar="FORMATS",
-                        help="also write DIR/poses.<format> for each of the comma-separated "
-                             "bvh,csv,json (handtrack export; needs the 'export' extra)")
+                        help="also write DIR/poses.bvh, poses.csv, poses.table.json for each "
+                             "of the comma-separated bvh,csv,json (handtrack export; needs the "
+                             "'export' extra)")
     parser.add_argument("--png", action="store_true", help="also write overlay PNGs")
     parser.add_argument("--force", action="store_true", help="overwrite earlier outputs in OUT")
     parser.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
@@ -230,7 +230,7 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out is not None else Path("out") / Path(args.input).stem
     if out.exists() and not out.is_dir():
         raise InputError(out, "exists and is not a folder")
-    exports = tuple(f"poses.{fmt}" for fmt in args.export)
+    exports = tuple(f"poses{EXPORT_SUFFIXES[fmt]}" for fmt in args.export)
     outputs = OUTPUTS + exports + (("overlay",) if args.png else ())
     for name in outputs:
         target = out / name
@@ -253,8 +253,6 @@ def run(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.fov) and 20.0 <= args.fov <= 160.0):
         raise InputError("--fov", f"must be a field of view in [20, 160] degrees, got {args.fov}")
     if args.export:
-        from ..export import check_installed
-
         check_installed(args.export)  # before the tracking, not after it
     detections = None if args.keypoints is None else read_keypoints(args.keypoints)
     init = None
@@ -293,10 +291,8 @@ def run(args: argparse.Namespace) -> int:
         close()
         pkg_log.setLevel(level)
     if args.export:  # beside poses.json, once it is written
-        from ..export import write_export
-
-        for fmt in args.export:
-            write_export(fmt, out / f"poses.{fmt}", result.poses, camera_rotation=camera.R)
+        for fmt, name in zip(args.export, exports, strict=True):
+            write_export(fmt, out / name, result.poses, camera_rotation=camera.R)
     if not args.quiet:
         shape = result.poses.shape
         stages = ", ".join(f"{k} {v:.1f}" for k, v in result.stage_ms.items())

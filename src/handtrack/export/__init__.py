@@ -24,9 +24,11 @@ __all__ = [
     "DEFAULT_FPS",
     "EXTRA",
     "FORMATS",
+    "SUFFIXES",
     "BvhMotion",
     "bvh_motion",
     "check_installed",
+    "export_path",
     "pose_table",
     "table_columns",
     "write_bvh",
@@ -37,6 +39,18 @@ __all__ = [
 
 #: Export format -> the libraries it needs.
 FORMATS = {"bvh": ("bvhio",), "csv": ("pandas",), "json": ("pandas",)}
+#: Export format -> the suffix of its file beside the poses file (``poses.bvh``, ...): the
+#: flat JSON is ``poses.table.json``, so that it never takes ``poses.json``'s place.
+SUFFIXES = {"bvh": ".bvh", "csv": ".csv", "json": ".table.json"}
+
+
+def export_path(poses_path: str | Path, fmt: str) -> Path:
+    """The export's default file beside a poses file.
+
+    ``DIR/poses.json`` -> ``DIR/poses.bvh``, ``DIR/poses.csv``, ``DIR/poses.table.json``.
+    """
+    poses_path = Path(poses_path)
+    return poses_path.with_name(poses_path.name.split(".")[0] + SUFFIXES[fmt])
 
 
 def check_installed(formats) -> None:
