@@ -20,7 +20,14 @@ $(DEVSTAMP): $(STAMP) pyproject.toml
 demo: $(STAMP)
 	$(BIN)/handtrack demo --out out/demo
 
+# The report's browser test drives the system's Chromium: installed here when it is missing
+# and this runs as root with apt (CI's fresh machine); if that cannot be, the test skips
+# with its reason and the build goes on.
 test: $(DEVSTAMP)
+	@command -v chromium >/dev/null 2>&1 || { [ "$$(id -u)" = 0 ] && command -v apt-get \
+	  >/dev/null 2>&1 && { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get \
+	  install -y -qq --no-install-recommends chromium; } >/dev/null 2>&1; } \
+	  || echo "chromium is not installed: the report's browser test will skip"
 	$(BIN)/ruff check src tests benchmarks
 	$(BIN)/pytest -q
 

@@ -25,7 +25,7 @@ from .io import PoseSequence, open_frames, read_poses
 from .kinematics import hand_length
 from .model import FINGER_NAMES, N_GLOBAL, HandModel, default_shape
 
-__all__ = ["PLOT_IDS", "STILL_IDS", "frame_runs", "report_html", "write_report"]
+__all__ = ["PLOT_IDS", "STILL_IDS", "STILL_WIDTH", "frame_runs", "report_html", "write_report"]
 
 #: The ``id`` of each plot's ``<img>`` (what a test or a script looks for).
 PLOT_IDS = ("plot-confidence", "plot-motion", "plot-angles", "plot-shape")
@@ -34,7 +34,8 @@ STILL_IDS = ("still-best", "still-worst")
 #: Finger colours of the plots, those of the overlay (``overlay.COLORS``, as RGB).
 _FINGER_RGB = {"thumb": "#ff3c3c", "index": "#e0b000", "middle": "#46b446",
                "ring": "#2890e0", "little": "#d050e0"}
-_STILL_WIDTH = 480  # px: the stills' width (a small video is enlarged 3 times at most)
+#: The stills' width, px (two side by side on the page; a small video is enlarged 3x at most).
+STILL_WIDTH = 440
 
 
 @dataclass(frozen=True)
@@ -183,7 +184,7 @@ def _stills(poses: PoseSequence, overlay: Path) -> tuple[list[_Still], str]:
     # the overlay of handtrack track has one frame per pose, in order: the n-th is row n
     for n, (_, image) in enumerate(source):
         if n in wanted:
-            scale = min(_STILL_WIDTH / image.shape[1], 3.0)  # small videos shown larger
+            scale = min(STILL_WIDTH / image.shape[1], 3.0)  # small videos shown larger
             if scale != 1.0:
                 image = cv2.resize(image, None, fx=scale, fy=scale,
                                    interpolation=cv2.INTER_AREA if scale < 1 else cv2.INTER_CUBIC)
