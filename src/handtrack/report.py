@@ -337,6 +337,7 @@ def write_report(run_dir: str | Path, *, out: str | Path | None = None) -> Path:
     if not run_dir.is_dir():
         raise InputError(run_dir, "no such folder (give a folder handtrack track wrote)")
     poses = read_poses(run_dir / "poses.json")
-    page = report_html(poses, run_dir / "overlay.mp4", title=f"handtrack run {run_dir.name}")
+    page = report_html(poses, run_dir / "overlay.mp4",
+                       title=f"handtrack report: {run_dir.resolve().name}")
     out = run_dir / "report.html" if out is None else Path(out)
     return write_atomically(out, lambda tmp: tmp.write_text(page, encoding="utf-8"))
