@@ -4,6 +4,7 @@ import base64
 import dataclasses
 import re
 import shutil
+import sys
 
 import cv2
 import numpy as np
@@ -67,6 +68,14 @@ def test_report_summarises_lost_frames_and_confidence(tracked_run, tmp_path):
     assert "min 0.10, median 0.50" in page
     assert "most confident: frame 0" in page and "least confident: frame 7" in page
     assert "overlay.mp4 not found" in page  # no video here: said, not failed
+
+
+def test_report_without_matplotlib_names_the_extra(tracked_run, tmp_path, cli, monkeypatch):
+    run = tmp_path / "run"
+    shutil.copytree(tracked_run, run)
+    monkeypatch.setitem(sys.modules, "matplotlib.figure", None)  # the import now fails
+    cli.one_line_error(["report", run], "matplotlib", "pip install 'handtrack[viz]'")
+    assert not (run / "report.html").exists()
 
 
 def test_report_bad_input(tracked_run, tmp_path, cli):
