@@ -20,6 +20,8 @@ import numpy as np
 from ..camera import Camera
 from ..detect import Detector
 from ..errors import InputError
+from ..export import SUFFIXES as EXPORT_SUFFIXES
+from ..export import check_installed, write_export
 from ..io import InitKeypoints, open_frames, read_camera, read_init, read_keypoints
 from ..kinematics import hand_length
 from ..model import HandModel
@@ -85,6 +87,14 @@ _BY_MODE = ("--cues", "--keypoint-weight", "--dynamics")
 def _cues(text: str) -> tuple[str, ...]:
     """``"edges, flow"`` -> ``("edges", "flow")`` (the tracker checks the names)."""
     return tuple(c.strip() for c in text.split(",") if c.strip())
+
+
+def _exports(text: str) -> tuple[str, ...]:
+    """``"bvh,csv"`` -> ``("bvh", "csv")``, each one of ``handtrack export``'s formats."""
+    names = tuple(dict.fromkeys(f.strip() for f in text.split(",") if f.strip()))
+    if not names or any(f not in EXPORT_SUFFIXES for f in names):
+        raise argparse.ArgumentTypeError(f"{text!r}: give formats of {','.join(EXPORT_SUFFIXES)}")
+    return names
 
 
 def _positive(text: str) -> int:
@@ -180,6 +190,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--fps", type=float, default=None,
                         help="frame rate of the input, for the dynamics' time step and the "
                         "overlay video (default: the video's, else 30)")
+    parser.add_argument("--export", type=_exports, default=(), metavar="FORMATS",
+                        help="also write DIR/poses.bvh, poses.csv, poses.table.json for each "
+                             "of the comma-separated bvh,csv,json (handtrack export; needs the "
+                             "'export' extra)")
     parser.add_argument("--png", action="store_true", help="also write overlay PNGs")
     parser.add_argument("--rerun", default=None, metavar="FILE.rrd",
                         help="also record the video, the wire frame, the 3D model and the "
@@ -221,7 +235,8 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out is not None else Path("out") / Path(args.input).stem
     if out.exists() and not out.is_dir():
         raise InputError(out, "exists and is not a folder")
-    outputs = OUTPUTS + (("overlay",) if args.png else ())
+    exports = tuple(f"poses{EXPORT_SUFFIXES[fmt]}" for fmt in args.export)
+    outputs = OUTPUTS + exports + (("overlay",) if args.png else ())
     for name in outputs:
         target = out / name
         if target.exists() and not args.force:
@@ -246,6 +261,8 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--init", "is required with --detector off (or give --keypoints)")
     if not (math.isfinite(args.fov) and 20.0 <= args.fov <= 160.0):
         raise InputError("--fov", f"must be a field of view in [20, 160] degrees, got {args.fov}")
+    if args.export:
+        check_installed(args.export)  # before the tracking, not after it
     detections = None if args.keypoints is None else read_keypoints(args.keypoints)
     init = None
     if args.init is not None:
@@ -282,6 +299,9 @@ def run(args: argparse.Namespace) -> int:
     finally:
         close()
         pkg_log.setLevel(level)
+    if args.export:  # beside poses.json, once it is written
+        for fmt, name in zip(args.export, exports, strict=True):
+            write_export(fmt, out / name, result.poses, camera_rotation=camera.R)
     if args.rerun is not None:
         model = replace(HandModel.default(result.poses.handedness),
                         rounded_tips=config.rounded_tips)
@@ -309,7 +329,8 @@ def run(args: argparse.Namespace) -> int:
             unit = "frame" if args.smooth == 1 else "frames"
             print(f"poses smoothed over time: a Gaussian window, sigma {args.smooth:g} {unit} "
                   "(--smooth 0: the tracker's own)")
-        print(f"wrote {out / 'poses.json'} and {out / 'overlay.mp4'}")
+        also = "".join(f", {out / name}" for name in exports)
+        print(f"wrote {out / 'poses.json'}{also} and {out / 'overlay.mp4'}")
         if args.rerun is not None:
             print(f"wrote {args.rerun} (open it with: rerun {args.rerun})")
     return 0
