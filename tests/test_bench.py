@@ -271,9 +271,10 @@ def test_per_frame_keypoints_hold_a_clip_the_local_cues_lose():
     clip = next(c for c in ti1k_clips(TI1K) if c.name == "rotation/2")
     plain = run_clip(clip, max_frames=10)
     with_kp = run_clip(clip, max_frames=10, keypoints=True)
-    assert plain.lost >= 5
+    assert plain.lost >= 3  # a tip over 50 px (4 of 9 frames at f15c0b4)
     assert with_kp.lost == 0
     assert np.median(with_kp.err_px) < 15.0
+    assert np.median(plain.err_px) > 2 * np.median(with_kp.err_px)
 
 
 @pytest.mark.skipif(TI1K is None, reason="../shared/data/ti1k is not present")

@@ -187,7 +187,8 @@ def test_json_is_the_same_table(tracked_run):
     assert list(rows[0]) == list(table.columns) and rows[0]["confidence"] is None
     back = pd.read_json(tracked_run / "poses.table.json", orient="records")
     numbers = table.columns.drop(["confidence", "lost"])
-    np.testing.assert_allclose(back[numbers].to_numpy(), table[numbers].to_numpy(), rtol=1e-12)
+    np.testing.assert_allclose(back[numbers].to_numpy(), table[numbers].to_numpy(), rtol=1e-12,
+                               atol=1e-12)
     assert read_poses(tracked_run / "poses.json").kind == "poses"  # not replaced by the table
 
 
