@@ -276,10 +276,11 @@ class Tracker:
         if jump is not None:
             use_shading = False  # Eq. (9) linearises a small motion
         # The last pose's contours serve only a first iteration that starts there (a hand
-        # at rest); a prediction that moves renders its own.
+        # at rest); a prediction that moves renders its own. Only the edge and silhouette
+        # cues read contours.
         still = np.array_equal(pred.q, q_k)
         cont_k = None
-        if still:
+        if still and (cfg.cue(EdgeCue) is not None or cfg.cue(SilhouetteCue) is not None):
             with clock("render"):
                 cont_k = occluding_contours(model, frames_k, cam, self._render,
                                             spacing_px=CONTOUR_SPACING_PX)
