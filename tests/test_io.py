@@ -366,6 +366,7 @@ PUBLIC_NAMES = [
     "PoseSequence",
     "camera_from_dict",
     "format_tag",
+    "open_device",
     "open_frames",
     "read_camera",
     "read_init",

@@ -1,10 +1,12 @@
 """Track a whole sequence from files: what ``handtrack track``, the demo and the benchmark run.
 
-Reads the frames (a video or a folder of images), the camera and the user's clicks, runs
-:class:`handtrack.Tracker` over them, smooths the poses over time
-(:mod:`handtrack.smoothing`, a few frames behind the tracker), draws the projected
-wireframe over every frame as it goes (Fig. 3-4) and returns the poses in the
-``poses.json`` format.
+Reads the frames (a video, a folder of images, a live stream), the camera and the user's
+clicks, runs :class:`handtrack.Tracker` over them, smooths the poses over time
+(:mod:`handtrack.smoothing`, a few frames behind the tracker), hands every smoothed frame
+to the run's sinks as it goes (:mod:`handtrack.sinks`: the projected wireframe over the
+frame, Fig. 3-4, drawn in its own thread; JSON lines) and returns the poses in the
+``poses.json`` format. A run stopped by ``stop()`` or Ctrl-C writes the frames done,
+marked incomplete.
 """
 
 from __future__ import annotations
@@ -12,8 +14,10 @@ from __future__ import annotations
 import logging
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field, replace
+from functools import partial
+from itertools import chain
 from pathlib import Path
 
 import numpy as np
@@ -31,7 +35,7 @@ from .io import (
 )
 from .live import LiveDetections, first_hand
 from .model import HandModel
-from .overlay import OverlayWriter, draw_wireframe
+from .sinks import OverlaySink, SinkFactory
 from .smoothing import LagSmoother
 from .tracking import FrameResult, Tracker, TrackerConfig
 
@@ -48,7 +52,7 @@ DEFAULT_SMOOTH = 1.0
 #: The largest ``--smooth`` taken, frames.
 MAX_SMOOTH = 10.0
 
-__all__ = ["TrackRun", "check_inputs", "stderr_progress", "track_sequence"]
+__all__ = ["TrackRun", "check_inputs", "overlay_sinks", "stderr_progress", "track_sequence"]
 
 
 @dataclass
@@ -71,9 +75,15 @@ class TrackRun:
         Wall time of tracking (reading and overlay drawing included), the initial fit
         excluded.
     stage_ms : dict
-        Mean milliseconds per frame of each stage after the first: ``render``, ``cues``,
-        ``solve``, ``refine`` (the tracker's) and ``io+overlay`` (reading, drawing and
-        writing, the rest of the frame's wall time).
+        Mean milliseconds per frame of the tracking thread's stages after the first:
+        ``render``, ``cues``, ``solve``, ``refine`` (the tracker's), ``output`` (handing
+        the frame to the sinks; the overlay's drawing and encoding run in its own thread,
+        :attr:`OverlaySink.busy_ms`) and ``io`` (reading and decoding, the detector's
+        reading, smoothing: the rest of the frame's wall time).
+    sinks : list
+        The run's sinks, closed.
+    ended_early : str or None
+        Why a video stopped before its header's frame count (``FrameSource.ended_early``).
     """
 
     results: list
@@ -82,6 +92,13 @@ class TrackRun:
     seconds: float
     stage_ms: dict = field(default_factory=dict)
     init_shape: str = ""
+    sinks: list = field(default_factory=list)
+    ended_early: str | None = None
+
+    @property
+    def incomplete(self) -> bool:
+        """The run was stopped before the end of its input."""
+        return self.poses.incomplete
 
     @property
     def fps(self) -> float:
@@ -134,6 +151,11 @@ def _poses(model: HandModel, results: list[FrameResult], shape: np.ndarray) -> P
     )
 
 
+def overlay_sinks(overlay: str | Path | None, png: str | Path | None = None) -> list:
+    """The sink factories of an overlay video (and PNG folder): none without ``overlay``."""
+    return [] if overlay is None else [partial(OverlaySink, overlay, png_dir=png)]
+
+
 def track_sequence(
     frames: str | Path | FrameSource,
     camera: Camera,
@@ -143,6 +165,7 @@ def track_sequence(
     poses: str | Path | None = None,
     overlay: str | Path | None = None,
     overlay_png: str | Path | None = None,
+    sinks: Sequence[SinkFactory] = (),
     max_frames: int | None = None,
     progress: Callable[[int, float], None] | None = None,
     sources: dict | None = None,
@@ -150,25 +173,33 @@ def track_sequence(
     smooth: float = DEFAULT_SMOOTH,
     fps: float | None = None,
     detector=None,
+    stop: Callable[[], bool] | None = None,
 ) -> TrackRun:
     """Track the hand through a sequence.
 
     Parameters
     ----------
     frames : path or FrameSource
-        A video file or a folder of images.
+        A video file or a folder of images (or any :class:`~handtrack.io.FrameSource`:
+        a live stream, images). Frames it cannot decode are skipped and listed.
     camera : Camera
     init : InitKeypoints or None
         The user's 21 joint locations, handedness and the frame they were given on; None
         with a ``detector``: the start is the first frame it finds a hand in.
     config : TrackerConfig, optional
     poses : path, optional
-        Write the ``poses.json`` here (before the overlay is committed, so that a run
-        leaves either both outputs or neither).
+        Write the ``poses.json`` here, atomically, before the sinks are closed (so that a
+        run leaves either every output or none).
     overlay : path, optional
-        Write the wireframe over each frame to this mp4 (as it tracks).
+        Write the wireframe over each frame to this mp4: shorthand for the sink
+        ``partial(OverlaySink, overlay, png_dir=overlay_png)`` (:mod:`handtrack.sinks`).
     overlay_png : path, optional
         Also write the overlay frames as PNGs into this folder.
+    sinks : sequence of callables
+        More per-frame outputs: factories ``factory(model, camera, *, fps) -> sink``
+        called once the hand is known; each sink gets ``write(image, result)`` for every
+        written frame (the smoothed :class:`FrameResult`, in order) and ``close(ok)`` at
+        the end (:mod:`handtrack.sinks`).
     max_frames : int, optional
         Track at most this many frames (the initial one included).
     progress : callable, optional
@@ -182,8 +213,8 @@ def track_sequence(
     smooth : float
         Smooth the poses over time with a Gaussian window of this standard deviation,
         frames (:mod:`handtrack.smoothing`); 0 keeps the tracker's causal poses. The
-        poses written, returned and drawn are the smoothed ones, each frame drawn
-        ``window_radius(smooth)`` frames after it was tracked.
+        poses written, returned and given to the sinks are the smoothed ones, each frame
+        given out ``window_radius(smooth)`` frames after it was tracked.
     fps : float, optional
         The frame rate, for the dynamics' time step and the overlay video; default the
         video's, else 30.
@@ -191,7 +222,13 @@ def track_sequence(
         Run this detector on every frame as the frames are read, its landmarks the
         detections (:class:`handtrack.live.LiveDetections`; ignored with ``detections``).
         After the start the landmark network reads each frame where the tracked model
-        was in the last (the palm detector runs to start and after a loss).
+        was in the last (the palm detector runs to start and after a loss). The frames
+        are read once, so a live stream works.
+    stop : callable, optional
+        ``stop()`` is asked before each frame; True ends the run there, as at the end of
+        the input, with the result marked ``incomplete`` (what ``handtrack track`` does
+        on SIGINT and SIGTERM). A ``KeyboardInterrupt`` during the run is handled the
+        same way, the outputs written, and then raised again.
 
     Returns
     -------
@@ -203,17 +240,23 @@ def track_sequence(
         Unreadable frames, inputs that disagree, or clicks no hand fits.
     ValueError
         ``smooth`` outside 0 to :data:`MAX_SMOOTH`.
+    KeyboardInterrupt
+        After the outputs of the frames done were written (none before the first).
     """
     sources = sources or {}
+    stop = stop or (lambda: False)
     if not 0 <= smooth <= MAX_SMOOTH:
         raise ValueError(f"smooth must be 0 to {MAX_SMOOTH:g} frames, got {smooth}")
     src = frames if isinstance(frames, FrameSource) else open_frames(frames)
+    reader = iter(src)
     live = None
     if detector is not None and detections is None:
         live = detections = LiveDetections(detector)
-        if init is None:
-            init = first_hand(detector, src, max_frames)
+        if init is None:  # the start frame is read once, so that a live stream works
+            init, reader = _detector_start(detector, reader, max_frames, stop)
             if init is None:
+                if stop():
+                    raise KeyboardInterrupt
                 raise InputError(sources.get("frames", src.path),
                                  "the detector found no hand in any frame")
     if init is None:
@@ -225,12 +268,14 @@ def track_sequence(
     results: list[FrameResult] = []
     totals: dict[str, float] = {}
     t_start = None
-    writer = OverlayWriter(overlay, fps, overlay_png) if overlay else None
+    outs = [make(tracker.model, camera, fps=fps)
+            for make in [*overlay_sinks(overlay, overlay_png), *sinks]]
+    interrupted: BaseException | None = None
     try:
         last: dict = {}
 
         def keep_last():
-            for index, image in (src if live is None else live.read(src)):
+            for index, image in (reader if live is None else live.read(reader)):
                 last["image"] = image
                 yield index, image
 
@@ -239,59 +284,91 @@ def track_sequence(
         smoother = LagSmoother(smooth, tracker.model.dof_limits)
 
         def give_out(ready):
+            t0 = time.perf_counter()
             for (r, image), q in ready:
                 r = _with_pose(tracker, r, q) if smooth > 0 else r
                 results.append(r)
-                if writer is not None:
-                    writer.write(draw_wireframe(image, tracker.model, r.q, camera, r.shape,
-                                                text=f"frame {r.index}"), r.index)
+                for sink in outs:
+                    sink.write(image, r)
+            return 1e3 * (time.perf_counter() - t0)
 
         t_io = time.perf_counter()
         n_tracked = 0
-        while True:
-            try:
-                r = next(stream)
-            except StopIteration:
-                break
-            except FitError as err:
-                raise InputError(sources.get("init", "init.json"), str(err)) from None
-            n_tracked += 1
-            if live is not None:  # the next crop where the model is, unless it is lost
-                live.guide(None if r.lost else r.joints2d)
-            first = t_start is None
-            if not first:
-                for k, v in r.timings.items():
-                    totals[k] = totals.get(k, 0.0) + v
-            give_out(smoother.push((r, last["image"] if writer is not None else None), r.q,
-                                   r.restarted))
-            t_now = time.perf_counter()
-            if first:
-                t_start = t_now  # the clock starts after the initial fit and its frame
-            else:
-                rest = 1e3 * (t_now - t_io) - sum(r.timings.values())
-                totals["io+overlay"] = totals.get("io+overlay", 0.0) + rest
-            t_io = t_now
-            if progress is not None and t_start is not None:
-                n = n_tracked - 1
-                dt = t_now - t_start
-                progress(n_tracked, n / dt if dt > 0 and n else 0.0)
+        try:
+            while not stop():
+                try:
+                    r = next(stream)
+                except StopIteration:
+                    break
+                except FitError as err:
+                    raise InputError(sources.get("init", "init.json"), str(err)) from None
+                n_tracked += 1
+                if live is not None:  # the next crop where the model is, unless it is lost
+                    live.guide(None if r.lost else r.joints2d)
+                first = t_start is None
+                if not first:
+                    for k, v in r.timings.items():
+                        totals[k] = totals.get(k, 0.0) + v
+                out_ms = give_out(smoother.push((r, last["image"] if outs else None), r.q,
+                                                r.restarted))
+                t_now = time.perf_counter()
+                if first:
+                    t_start = t_now  # the clock starts after the initial fit and its frame
+                else:  # this thread's wall time beside the tracker's stages
+                    rest = 1e3 * (t_now - t_io) - sum(r.timings.values())
+                    totals["output"] = totals.get("output", 0.0) + out_ms
+                    totals["io"] = totals.get("io", 0.0) + rest - out_ms
+                t_io = t_now
+                if progress is not None and t_start is not None:
+                    n = n_tracked - 1
+                    dt = t_now - t_start
+                    progress(n_tracked, n / dt if dt > 0 and n else 0.0)
+        except KeyboardInterrupt as err:
+            interrupted = err
+        incomplete = interrupted is not None or stop()
+        stream.close()
         give_out(smoother.flush())
         if not results:
+            if incomplete:
+                raise KeyboardInterrupt
             raise InputError(sources.get("frames", src.path), f"no frame at or after {init.frame}")
-        seconds = time.perf_counter() - t_start
-        sequence = _poses(model, results, tracker.shape)
+        seconds = time.perf_counter() - (t_start or time.perf_counter())
+        first_index = results[0].index
+        skipped = np.array([i for i in src.skipped if first_index < i < results[-1].index], int)
+        sequence = replace(_poses(model, results, tracker.shape), incomplete=incomplete,
+                           skipped=skipped)
         if poses is not None:
             write_poses(poses, sequence)
     except BaseException:
-        if writer is not None:
-            writer.close(ok=False)
+        for sink in outs:
+            sink.close(ok=False)
         raise
-    if writer is not None:
-        writer.close(ok=True)
+    for sink in outs:
+        sink.close(ok=True)
     n = max(len(results) - 1, 1)
     stage_ms = {k: v / n for k, v in totals.items()}
     init_rms = results[0].residual_px.get("init", float("nan"))
-    return TrackRun(results, sequence, init_rms, seconds, stage_ms, tracker.init_shape_source)
+    run = TrackRun(results, sequence, init_rms, seconds, stage_ms, tracker.init_shape_source,
+                   sinks=outs, ended_early=src.ended_early)
+    if interrupted is not None:
+        raise interrupted
+    return run
+
+
+def _detector_start(detector, reader: Iterator, max_frames: int | None,
+                    stop: Callable[[], bool]) -> tuple[InitKeypoints | None, Iterator]:
+    """The detector's start (:func:`first_hand`) and the frames from the start frame on."""
+    seen: dict = {}
+
+    def remember():
+        for item in reader:
+            if stop():
+                return
+            seen["item"] = item
+            yield item
+
+    init = first_hand(detector, remember(), max_frames)
+    return init, (chain([seen["item"]], reader) if init is not None else reader)
 
 
 def stderr_progress(total: int | None):

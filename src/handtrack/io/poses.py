@@ -50,6 +50,12 @@ class PoseSequence:
         run; None in ground truth).
     lost : ndarray, shape (F,), bool, optional
         The frames the tracker could not trust: their poses are not confident ones.
+    incomplete : bool
+        The run was stopped (Ctrl-C, SIGTERM) before the end of its input: the frames
+        are those done.
+    skipped : ndarray, shape (S,), int
+        Indices of input frames that could not be decoded and were left out (none in
+        ``frames``).
     """
 
     index: np.ndarray
@@ -64,6 +70,8 @@ class PoseSequence:
     joint_names: tuple[str, ...] = field(default=JOINT_NAMES)
     confidence: np.ndarray | None = None
     lost: np.ndarray | None = None
+    incomplete: bool = False
+    skipped: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
 
     def __len__(self) -> int:
         return len(self.index)
@@ -106,8 +114,12 @@ class PoseSequence:
     def to_dict(self) -> dict:
         """The ``poses.json`` / ``groundtruth.json`` content."""
         limits = [None if not np.all(np.isfinite(lim)) else lim.tolist() for lim in self.dof_limits]
+        run = {"incomplete": True} if self.incomplete else {}
+        if len(self.skipped):
+            run["skipped"] = [int(i) for i in self.skipped]
         return {
             "format": format_tag(self.kind),
+            **run,
             "joint_names": list(self.joint_names),
             "model": {
                 "dof_names": list(self.dof_names),
@@ -155,10 +167,22 @@ class PoseSequence:
             conf.append(np.nan if c is None else float(c))
             lost.append(bool(fr.get("lost", False)))
         index = increasing(index, source)
+        incomplete = data.get("incomplete", False)
+        if not isinstance(incomplete, bool):
+            raise InputError(source, "incomplete must be true or false")
+        skipped = data.get("skipped", [])
+        if not isinstance(skipped, list):
+            raise InputError(source, "skipped must be a list of frame indices")
+        skipped = increasing([integer(i, f"skipped[{n}]", source, 0)
+                              for n, i in enumerate(skipped)], source) if skipped else \
+            np.zeros(0, int)
+        if np.isin(skipped, index).any():
+            raise InputError(source, "skipped lists a frame that frames holds")
         have = any("confidence" in fr or "lost" in fr for fr in data["frames"])
         return cls(index, np.stack(qs), np.stack(j3s), np.stack(j2s), hand, shape, limits, kind,
                    confidence=np.array(conf) if have else None,
-                   lost=np.array(lost, bool) if have else None)
+                   lost=np.array(lost, bool) if have else None,
+                   incomplete=incomplete, skipped=np.asarray(skipped, int))
 
 
 def _model_from_dict(model, source) -> tuple[str, np.ndarray, np.ndarray]:
