@@ -14,7 +14,7 @@ from __future__ import annotations
 import logging
 import sys
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Generator, Iterator, Sequence
 from dataclasses import dataclass, field, replace
 from functools import partial
 from itertools import chain
@@ -52,7 +52,8 @@ DEFAULT_SMOOTH = 1.0
 #: The largest ``--smooth`` taken, frames.
 MAX_SMOOTH = 10.0
 
-__all__ = ["TrackRun", "check_inputs", "overlay_sinks", "stderr_progress", "track_sequence"]
+__all__ = ["Setup", "StreamEnd", "TrackRun", "check_inputs", "given_out", "overlay_sinks",
+           "prepare", "stderr_progress", "track_sequence"]
 
 
 @dataclass
@@ -244,9 +245,121 @@ def track_sequence(
         After the outputs of the frames done were written (none before the first).
     """
     sources = sources or {}
-    stop = stop or (lambda: False)
     if not 0 <= smooth <= MAX_SMOOTH:
         raise ValueError(f"smooth must be 0 to {MAX_SMOOTH:g} frames, got {smooth}")
+    setup = prepare(frames, camera, init, config, sources=sources, detections=detections,
+                    detector=detector, max_frames=max_frames, fps=fps, stop=stop)
+    tracker = setup.tracker
+    outs = [make(tracker.model, camera, fps=tracker.fps)
+            for make in [*overlay_sinks(overlay, overlay_png), *sinks]]
+    results: list[FrameResult] = []
+    out_ms = 0.0
+    halt = {"now": False}  # a KeyboardInterrupt in a sink: the stream ends at its next frame
+    interrupted: BaseException | None = None
+    try:
+        stream = given_out(setup, smooth=smooth, progress=progress, keep_images=bool(outs),
+                           stop=lambda: halt["now"] or setup.stop())
+        while True:
+            try:
+                image, r = next(stream)
+            except StopIteration as done:
+                end = done.value
+                break
+            except KeyboardInterrupt as err:  # in a sink: the stream still holds frames
+                interrupted, halt["now"] = err, True
+                continue
+            results.append(r)
+            t0 = time.perf_counter()
+            try:
+                for sink in outs:
+                    sink.write(image, r)
+            except KeyboardInterrupt as err:
+                interrupted, halt["now"] = err, True
+            out_ms += 1e3 * (time.perf_counter() - t0)
+        interrupted = interrupted or end.interrupted
+        incomplete = interrupted is not None or end.stopped
+        if not results:
+            if incomplete:
+                raise KeyboardInterrupt
+            raise InputError(sources.get("frames", setup.source.path),
+                             f"no frame at or after {setup.init.frame}")
+        first, last = results[0].index, results[-1].index
+        skipped = np.array([i for i in setup.source.skipped if first < i < last], int)
+        sequence = replace(_poses(tracker.model, results, tracker.shape),
+                           incomplete=incomplete, skipped=skipped)
+        if poses is not None:
+            write_poses(poses, sequence)
+    except BaseException:
+        for sink in outs:
+            sink.close(ok=False)
+        raise
+    for sink in outs:
+        sink.close(ok=True)
+    n = max(end.tracked - 1, 1)
+    stage_ms = {k: v / n for k, v in end.totals.items()}
+    if results[1:]:  # this thread's wall time beside the tracker's stages
+        stage_ms["output"] = out_ms / n
+        stage_ms["io"] = stage_ms.pop("rest") - stage_ms["output"]
+    else:
+        stage_ms.pop("rest", None)
+    init_rms = results[0].residual_px.get("init", float("nan"))
+    run = TrackRun(results, sequence, init_rms, end.seconds, stage_ms, tracker.init_shape_source,
+                   sinks=outs, ended_early=setup.source.ended_early)
+    if interrupted is not None:
+        raise interrupted
+    return run
+
+
+@dataclass(frozen=True)
+class Setup:
+    """A run ready to track (:func:`prepare`): its frames, start, tracker and detections.
+
+    Attributes
+    ----------
+    source : FrameSource
+    reader : iterator of (index, image)
+        The frames from the start on (the detector's start frame read once).
+    init : InitKeypoints
+        The start: the user's clicks or the detector's landmarks.
+    tracker : Tracker
+    detections : KeypointDetections or LiveDetections or None
+    live : LiveDetections or None
+        The detector run on each frame as it is read.
+    max_frames : int or None
+    sources : dict
+    stop : callable
+    """
+
+    source: FrameSource
+    reader: Iterator
+    init: InitKeypoints
+    tracker: Tracker
+    detections: object
+    live: LiveDetections | None
+    max_frames: int | None
+    sources: dict
+    stop: Callable[[], bool]
+
+
+def prepare(frames: str | Path | FrameSource, camera: Camera, init: InitKeypoints | None,
+            config: TrackerConfig | None = None, *, sources: dict | None = None,
+            detections: KeypointDetections | None = None, detector=None,
+            max_frames: int | None = None, fps: float | None = None,
+            stop: Callable[[], bool] | None = None) -> Setup:
+    """Open the frames, find the start and make the tracker.
+
+    The start is the clicks, or the detector's first hand; the arguments are
+    :func:`track_sequence`'s.
+
+    Raises
+    ------
+    InputError
+        Unreadable frames, inputs that disagree, or no hand found by the detector.
+    KeyboardInterrupt
+        ``stop()`` turned true before the start was found.
+    """
+    sources = sources or {}
+    stop = stop or (lambda: False)
     src = frames if isinstance(frames, FrameSource) else open_frames(frames)
     reader = iter(src)
     live = None
@@ -262,97 +375,104 @@ def track_sequence(
     if init is None:
         raise ValueError("init is required without a detector")
     check_inputs(src, camera, init, sources, detections)
-    model = HandModel.default(init.handedness)
-    fps = fps or src.fps or 30.0
-    tracker = Tracker(model, camera, config, fps=fps)
-    results: list[FrameResult] = []
+    tracker = Tracker(HandModel.default(init.handedness), camera, config,
+                      fps=fps or src.fps or 30.0)
+    return Setup(src, reader, init, tracker, detections, live, max_frames, sources, stop)
+
+
+@dataclass(frozen=True)
+class StreamEnd:
+    """What :func:`given_out` returns when its stream ends.
+
+    Attributes
+    ----------
+    tracked : int
+        Frames tracked (the initial one included).
+    seconds : float
+        Wall time after the initial fit's frame.
+    totals : dict
+        Summed ms of the tracker's stages after the first frame, and ``rest``: the rest of
+        those frames' wall time on this thread (reading, smoothing, the consumer's work).
+    stopped : bool
+        ``stop()`` ended the stream before its input did.
+    interrupted : KeyboardInterrupt or None
+        A Ctrl-C caught while tracking (the frames held were given out after it).
+    """
+
+    tracked: int
+    seconds: float
+    totals: dict
+    stopped: bool
+    interrupted: BaseException | None
+
+
+def given_out(setup: Setup, *, smooth: float = DEFAULT_SMOOTH,
+              progress: Callable[[int, float], None] | None = None, keep_images: bool = True,
+              stop: Callable[[], bool] | None = None,
+              ) -> Generator[tuple[np.ndarray | None, FrameResult], None, StreamEnd]:
+    """Track the frames of ``setup`` and yield each written frame as it is ready.
+
+    Yields ``(image, result)``: the frame (None without ``keep_images``) and its
+    :class:`FrameResult` with the smoothed pose, ``window_radius(smooth)`` frames after
+    it was tracked, in order. ``stop()`` (default ``setup.stop``) is asked before each
+    frame; a ``KeyboardInterrupt`` while tracking ends the stream too; either way the
+    frames the smoother holds are given out before it returns its :class:`StreamEnd`.
+    """
+    if not 0 <= smooth <= MAX_SMOOTH:
+        raise ValueError(f"smooth must be 0 to {MAX_SMOOTH:g} frames, got {smooth}")
+    stop = stop or setup.stop
+    tracker, live, last = setup.tracker, setup.live, {}
+
+    def keep_last():
+        for index, image in (setup.reader if live is None else live.read(setup.reader)):
+            last["image"] = image
+            yield index, image
+
+    stream = tracker.track(keep_last(), setup.init.keypoints2d, start=setup.init.frame,
+                           max_frames=setup.max_frames, detections=setup.detections)
+    smoother = LagSmoother(smooth, tracker.model.dof_limits)
+
+    def ready(pairs):
+        for (r, image), q in pairs:
+            yield image, (_with_pose(tracker, r, q) if smooth > 0 else r)
+
     totals: dict[str, float] = {}
-    t_start = None
-    outs = [make(tracker.model, camera, fps=fps)
-            for make in [*overlay_sinks(overlay, overlay_png), *sinks]]
-    interrupted: BaseException | None = None
+    t_start, n_tracked, interrupted, stopped = None, 0, None, False
+    t_io = time.perf_counter()
     try:
-        last: dict = {}
-
-        def keep_last():
-            for index, image in (reader if live is None else live.read(reader)):
-                last["image"] = image
-                yield index, image
-
-        stream = tracker.track(keep_last(), init.keypoints2d, start=init.frame,
-                               max_frames=max_frames, detections=detections)
-        smoother = LagSmoother(smooth, tracker.model.dof_limits)
-
-        def give_out(ready):
-            t0 = time.perf_counter()
-            for (r, image), q in ready:
-                r = _with_pose(tracker, r, q) if smooth > 0 else r
-                results.append(r)
-                for sink in outs:
-                    sink.write(image, r)
-            return 1e3 * (time.perf_counter() - t0)
-
-        t_io = time.perf_counter()
-        n_tracked = 0
-        try:
-            while not stop():
-                try:
-                    r = next(stream)
-                except StopIteration:
-                    break
-                except FitError as err:
-                    raise InputError(sources.get("init", "init.json"), str(err)) from None
-                n_tracked += 1
-                if live is not None:  # the next crop where the model is, unless it is lost
-                    live.guide(None if r.lost else r.joints2d)
-                first = t_start is None
-                if not first:
-                    for k, v in r.timings.items():
-                        totals[k] = totals.get(k, 0.0) + v
-                out_ms = give_out(smoother.push((r, last["image"] if outs else None), r.q,
-                                                r.restarted))
-                t_now = time.perf_counter()
-                if first:
-                    t_start = t_now  # the clock starts after the initial fit and its frame
-                else:  # this thread's wall time beside the tracker's stages
-                    rest = 1e3 * (t_now - t_io) - sum(r.timings.values())
-                    totals["output"] = totals.get("output", 0.0) + out_ms
-                    totals["io"] = totals.get("io", 0.0) + rest - out_ms
-                t_io = t_now
-                if progress is not None and t_start is not None:
-                    n = n_tracked - 1
-                    dt = t_now - t_start
-                    progress(n_tracked, n / dt if dt > 0 and n else 0.0)
-        except KeyboardInterrupt as err:
-            interrupted = err
-        incomplete = interrupted is not None or stop()
-        stream.close()
-        give_out(smoother.flush())
-        if not results:
-            if incomplete:
-                raise KeyboardInterrupt
-            raise InputError(sources.get("frames", src.path), f"no frame at or after {init.frame}")
-        seconds = time.perf_counter() - (t_start or time.perf_counter())
-        first_index = results[0].index
-        skipped = np.array([i for i in src.skipped if first_index < i < results[-1].index], int)
-        sequence = replace(_poses(model, results, tracker.shape), incomplete=incomplete,
-                           skipped=skipped)
-        if poses is not None:
-            write_poses(poses, sequence)
-    except BaseException:
-        for sink in outs:
-            sink.close(ok=False)
-        raise
-    for sink in outs:
-        sink.close(ok=True)
-    n = max(len(results) - 1, 1)
-    stage_ms = {k: v / n for k, v in totals.items()}
-    init_rms = results[0].residual_px.get("init", float("nan"))
-    run = TrackRun(results, sequence, init_rms, seconds, stage_ms, tracker.init_shape_source,
-                   sinks=outs, ended_early=src.ended_early)
-    if interrupted is not None:
-        raise interrupted
-    return run
+        while not (stopped := stop()):
+            try:
+                r = next(stream)
+            except StopIteration:
+                break
+            except FitError as err:
+                raise InputError(setup.sources.get("init", "init.json"), str(err)) from None
+            n_tracked += 1
+            if live is not None:  # the next crop where the model is, unless it is lost
+                live.guide(None if r.lost else r.joints2d)
+            first = t_start is None
+            if not first:
+                for k, v in r.timings.items():
+                    totals[k] = totals.get(k, 0.0) + v
+            yield from ready(smoother.push((r, last["image"] if keep_images else None), r.q,
+                                           r.restarted))
+            t_now = time.perf_counter()
+            if first:
+                t_start = t_now  # the clock starts after the initial fit and its frame
+            else:
+                rest = 1e3 * (t_now - t_io) - sum(r.timings.values())
+                totals["rest"] = totals.get("rest", 0.0) + rest
+            t_io = t_now
+            if progress is not None:
+                n = n_tracked - 1
+                dt = t_now - t_start
+                progress(n_tracked, n / dt if dt > 0 and n else 0.0)
+    except KeyboardInterrupt as err:
+        interrupted = err
+    stream.close()
+    yield from ready(smoother.flush())
+    seconds = time.perf_counter() - t_start if t_start is not None else 0.0
+    return StreamEnd(n_tracked, seconds, totals, stopped, interrupted)
 
 
 def _detector_start(detector, reader: Iterator, max_frames: int | None,
