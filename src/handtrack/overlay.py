@@ -14,6 +14,8 @@ docs/conventions.md). Lines of parts behind the camera are left out.
 
 from __future__ import annotations
 
+import functools
+import math
 import os
 import shutil
 from collections.abc import Callable, Iterable
@@ -64,6 +66,8 @@ _BOX_EDGES = (
     (0, 4), (1, 5), (2, 6), (3, 7),  # along x
 )
 _NEAR_MM = 1.0
+#: The palm box's 8 corners in its unit-local coordinates.
+_BOX_CORNERS = np.array([[x, y, z] for x in (-0.5, 0.5) for y in (0.0, 1.0) for z in (-0.5, 0.5)])
 _SHIFT = 4  # sub-pixel drawing: coordinates in 1/16 px
 
 
@@ -116,12 +120,28 @@ class Wireframe:
     keypoint_visible: np.ndarray
 
 
-def _project(camera: Camera, x: np.ndarray) -> tuple[np.ndarray, bool]:
-    """Pixels of world points (N, 3) and whether all of them are in front of the camera."""
-    xc = camera.world_to_camera(x)
-    if np.any(xc[:, 2] <= _NEAR_MM):
-        return np.zeros((len(x), 2)), False
-    return camera.project_camera(xc, distort=True), True
+@functools.cache
+def _circle(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The cosines and sines of n angles around the circle, shape (n, 1) each, read-only."""
+    th = np.linspace(0.0, 2 * np.pi, n, endpoint=False)[:, None]
+    cos, sin = np.cos(th), np.sin(th)
+    cos.flags.writeable = sin.flags.writeable = False
+    return cos, sin
+
+
+@functools.cache
+def _ring(n: int) -> np.ndarray:
+    """The unit cylinder's end ellipse, n points (n, 3) in the y = 0 plane, read-only."""
+    cos, sin = _circle(n)
+    ring = np.concatenate([0.5 * cos, np.zeros((n, 1)), 0.5 * sin], 1)
+    ring.flags.writeable = False
+    return ring
+
+
+def _cross(a, b) -> np.ndarray:
+    """The cross product of two 3-vectors (np.cross's checks cost more than it)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                     a[0] * b[1] - a[1] * b[0]])
 
 
 def _cylinder_lines(frames: LinkFrames, link: int, camera: Camera, n: int, rounded: bool = False):
@@ -134,8 +154,7 @@ def _cylinder_lines(frames: LinkFrames, link: int, camera: Camera, n: int, round
     w, length, t = frames.dims[link]
     rounded = rounded and length > 0.75 * w
     y_end = 1.0 - w / (2 * length) if rounded else 1.0
-    th = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
-    ring = np.stack([0.5 * np.cos(th), np.zeros(n), 0.5 * np.sin(th)], 1)
+    ring = _ring(n)
     lines = [(ring, True), (ring + [0.0, y_end, 0.0], True)]
     # Silhouette generators: (o_x/a) cos th + (o_z/b) sin th = 1, with o the camera
     # centre in the link frame and (a, b) the semi-axes (render.contour_points uses the
@@ -169,11 +188,11 @@ def _tip_outline(o: np.ndarray, w: float, length: float, t: float, n: int):
     if d <= r * 1.001:
         return []
     u = eye / d
-    e1 = np.cross(u, [0.0, 0.0, 1.0] if abs(u[2]) < 0.9 else [1.0, 0.0, 0.0])
-    e1 /= np.linalg.norm(e1)
-    e2 = np.cross(u, e1)
-    th = np.linspace(0.0, 2 * np.pi, 2 * n, endpoint=False)[:, None]
-    pts = c + (r * r / d) * u + r * np.sqrt(1 - (r / d) ** 2) * (np.cos(th) * e1 + np.sin(th) * e2)
+    e1 = _cross(u, (0.0, 0.0, 1.0) if abs(u[2]) < 0.9 else (1.0, 0.0, 0.0))
+    e1 /= math.sqrt(e1 @ e1)
+    e2 = _cross(u, e1)
+    cos, sin = _circle(2 * n)
+    pts = c + (r * r / d) * u + r * math.sqrt(1 - (r / d) ** 2) * (cos * e1 + sin * e2)
     keep = pts[:, 1] >= c[1]
     if not keep.any():
         return []
@@ -206,20 +225,25 @@ def wireframe(
         Points per end ellipse of a cylinder.
     """
     frames = forward_kinematics(model, q, shape)
-    outlines = []
-    # palm box: corners in unit-local coordinates
-    corners = np.array([[x, y, z] for x in (-0.5, 0.5) for y in (0.0, 1.0) for z in (-0.5, 0.5)])
-    uv, ok = _project(camera, points_world(frames, np.zeros(8, int), corners))
-    if ok:
-        for i, j in _BOX_EDGES:
-            outlines.append(Polyline(uv[[i, j]], False, 0, "palm"))
+    # every line's points in its link's unit-local coordinates, projected in one call
+    lines = [(_BOX_CORNERS[[i, j]], 0, False, 0) for i, j in _BOX_EDGES]
     for part in range(1, len(model.part_link)):
         link = int(model.part_link[part])
         tip = model.rounded_tips and part % 3 == 0
-        for u, closed in _cylinder_lines(frames, link, camera, n_ellipse, rounded=tip):
-            uv, ok = _project(camera, points_world(frames, np.full(len(u), link), u))
-            if ok:
-                outlines.append(Polyline(uv, closed, part, _finger_of_part(part)))
+        lines += [(u, link, closed, part)
+                  for u, closed in _cylinder_lines(frames, link, camera, n_ellipse, rounded=tip)]
+    links = np.concatenate([np.full(len(u), link) for u, link, _, _ in lines])
+    xc = camera.world_to_camera(points_world(frames, links, np.concatenate([u for u, *_ in lines])))
+    front = xc[:, 2] > _NEAR_MM
+    uv_all = np.zeros((len(xc), 2))
+    uv_all[front] = camera.project_camera(xc[front], distort=True)
+    ends = np.cumsum([len(u) for u, *_ in lines])
+    outlines = []
+    palm_ok = front[: ends[len(_BOX_EDGES) - 1]].all()  # the box is drawn whole or not at all
+    for n, ((_, _, closed, part), stop) in enumerate(zip(lines, ends, strict=True)):
+        start = stop - len(lines[n][0])
+        if front[start:stop].all() and (part != 0 or palm_ok):
+            outlines.append(Polyline(uv_all[start:stop], closed, part, _finger_of_part(part)))
     kp3 = points_world(frames, model.keypoint_link, model.keypoint_local)
     kpc = camera.world_to_camera(kp3)
     vis = kpc[:, 2] > _NEAR_MM
