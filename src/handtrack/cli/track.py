@@ -10,33 +10,33 @@ command's one-line error. What the configuration does not check (files, ``--fps`
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
 import math
+import signal
+import sys
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
-from ..camera import Camera
-from ..detect import Detector
+from ..api import DEFAULT_FOV, base_config, track_run
 from ..errors import InputError
-from ..io import InitKeypoints, open_frames, read_camera, read_init, read_keypoints
+from ..io import open_device, open_frames
 from ..kinematics import hand_length
 from ..model import HandModel
-from ..pipeline import DEFAULT_SMOOTH, MAX_SMOOTH, stderr_progress, track_sequence
+from ..pipeline import DEFAULT_SMOOTH, MAX_SMOOTH, overlay_sinks, stderr_progress
+from ..sinks import JsonLinesSink, OverlaySink
 from ..tracking import CUE_TYPES, PAPER_CUES, TrackerConfig, cues_named
 
 CUE_NAMES = tuple(CUE_TYPES)
 
 __all__ = ["configure", "run", "tracker_config"]
 
-OUTPUTS = ("poses.json", "overlay.mp4")
-#: The horizontal field of view taken without a camera.json, degrees.
-DEFAULT_FOV = 60.0
 #: The tracker's defaults, which every option below shows and starts from.
-_DEFAULTS = TrackerConfig()
+_DEFAULTS = base_config(detecting=False)
 #: The defaults with a detector's landmarks in every frame.
-_DETECTOR = TrackerConfig.with_detector()
+_DETECTOR = base_config(detecting=True)
 
 
 def tracker_config(args: argparse.Namespace, base: TrackerConfig = _DEFAULTS) -> TrackerConfig:
@@ -106,7 +106,17 @@ def _on(flag: bool) -> str:
 
 def configure(parser: argparse.ArgumentParser) -> None:
     """Add the arguments of ``handtrack track``."""
-    parser.add_argument("input", help="a video file (what OpenCV reads) or a folder of images")
+    parser.add_argument("input", nargs="?", default=None,
+                        help="a video file (what OpenCV reads) or a folder of images")
+    parser.add_argument("--device", default=None, metavar="N",
+                        help="track a camera live instead: its number (cv2.VideoCapture(N)), "
+                             "or a video file or stream address read as a camera would be; one "
+                             "JSON line a frame on stdout, the summary on stderr, no smoothing "
+                             "by default; Ctrl-C stops (exit status 130, outputs written)")
+    parser.add_argument("--jsonl", action="store_true",
+                        help="also print one JSON line a frame on stdout (frame, time, "
+                             "confidence, lost, joints3d mm, joints2d px, angles rad; "
+                             "docs/formats.md), the summary on stderr (always on with --device)")
     parser.add_argument("--camera", default=None,
                         help="camera.json (docs/formats.md); default: a pinhole camera of "
                              "--fov, principal point at the image centre")
@@ -170,29 +180,21 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="second-order model (predicts) or the first-order law of Eq. 10 "
                              f"(default {_DEFAULTS.dynamics.mode}, with the detector or "
                              f"--keypoints {_DETECTOR.dynamics.mode})")
-    parser.add_argument("--smooth", type=float, default=DEFAULT_SMOOTH, metavar="FRAMES",
+    parser.add_argument("--smooth", type=float, default=None, metavar="FRAMES",
                         help="smooth the poses over time, a Gaussian window of this standard "
                              "deviation in frames; 0: the tracker's own, frame by frame "
-                             f"(default {DEFAULT_SMOOTH:g})")
+                             f"(default {DEFAULT_SMOOTH:g}; with --device 0, no lag)")
     parser.add_argument("--max-frames", type=_positive, default=None,
                         help="track at most this many frames")
     parser.add_argument("--fps", type=float, default=None,
                         help="frame rate of the input, for the dynamics' time step and the "
                         "overlay video (default: the video's, else 30)")
+    parser.add_argument("--overlay", action=argparse.BooleanOptionalAction, default=True,
+                        help="write OUT/overlay.mp4, drawn and encoded in its own thread "
+                             "(default on; --no-overlay: poses.json alone)")
     parser.add_argument("--png", action="store_true", help="also write overlay PNGs")
     parser.add_argument("--force", action="store_true", help="overwrite earlier outputs in OUT")
     parser.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
-
-
-def _init_from(detections, args) -> InitKeypoints:
-    """The start from the first detected frame of ``--keypoints`` (no ``--init`` given)."""
-    first = detections.first()
-    if first is None:
-        raise InputError(args.keypoints, "no frame has keypoints to start from")
-    hand = args.handedness or detections.handedness
-    if hand is None:
-        raise InputError(args.keypoints, "gives no handedness: add --handedness right|left")
-    return InitKeypoints(detections.at(first), hand, first)
 
 
 def _lost_summary(poses) -> str:
@@ -211,21 +213,65 @@ def _lost_summary(poses) -> str:
     return f"lost frames: {len(lost)} of {len(poses)} ({spans}{more}; flagged in poses.json)"
 
 
-def run(args: argparse.Namespace) -> int:
-    """Track, write DIR/poses.json and DIR/overlay.mp4, print a summary."""
-    out = Path(args.out) if args.out is not None else Path("out") / Path(args.input).stem
+@contextlib.contextmanager
+def _stop_on_signals():
+    """SIGINT and SIGTERM ask the run to stop after its frame (``stop()``).
+
+    A second signal interrupts at once (the outputs are still written).
+    """
+    asked = {"stop": False}
+
+    def handler(signum, frame):
+        if asked["stop"]:
+            raise KeyboardInterrupt
+        asked["stop"] = True
+
+    previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield lambda: asked["stop"]
+    finally:
+        for sig, old in previous.items():
+            signal.signal(sig, old)
+
+
+def _check_out(out: Path, args, outputs: tuple[str, ...]) -> None:
+    """Refuse an output folder in the input folder, a file in the way, or an earlier run."""
     if out.exists() and not out.is_dir():
         raise InputError(out, "exists and is not a folder")
-    outputs = OUTPUTS + (("overlay",) if args.png else ())
+    if args.input is not None and Path(args.input).is_dir():
+        inside = Path(args.input).resolve()
+        if out.resolve() == inside or inside in out.resolve().parents:
+            raise InputError("--out", f"{out} is inside the input folder {args.input}; "
+                             "give a folder outside it")
     for name in outputs:
         target = out / name
         if target.exists() and not args.force:
             raise InputError(target, "exists; use --force to overwrite")
         if name != "overlay" and target.is_dir():
             raise InputError(target, "is a folder, not a file to overwrite")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Track, write DIR/poses.json and DIR/overlay.mp4, print a summary.
+
+    With ``--device`` (or ``--jsonl``) one JSON line a frame goes to stdout and the
+    summary to stderr. SIGINT or SIGTERM stops the run after its frame: the outputs of
+    the frames done are written, ``poses.json`` marked incomplete, exit status 130.
+    """
+    if (args.input is None) == (args.device is None):
+        raise InputError("--device", "give either INPUT (a video or a folder) or --device N")
+    name = Path(args.input).stem if args.input is not None else \
+        f"device{args.device}" if str(args.device).isdigit() else Path(args.device).stem
+    out = Path(args.out) if args.out is not None else Path("out") / name
+    outputs = ("poses.json",) + (("overlay.mp4",) if args.overlay else ()) + \
+        (("overlay",) if args.png and args.overlay else ())
+    _check_out(out, args, outputs)
+    if args.png and not args.overlay:
+        raise InputError("--png", "writes the overlay's frames; it cannot go with --no-overlay")
     if args.fps is not None and not (math.isfinite(args.fps) and 1.0 <= args.fps <= 1000.0):
         raise InputError("--fps", f"must be a frame rate in [1, 1000], got {args.fps}")
-    if not (math.isfinite(args.smooth) and 0.0 <= args.smooth <= MAX_SMOOTH):
+    if args.smooth is not None and not (math.isfinite(args.smooth)
+                                        and 0.0 <= args.smooth <= MAX_SMOOTH):
         raise InputError("--smooth", f"must be 0 to {MAX_SMOOTH:g} frames, got {args.smooth}")
     if args.keypoint_weight is not None and not (math.isfinite(args.keypoint_weight)
                                                  and 0.0 < args.keypoint_weight <= 1e4):
@@ -237,63 +283,87 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--init", "is required with --detector off (or give --keypoints)")
     if not (math.isfinite(args.fov) and 20.0 <= args.fov <= 160.0):
         raise InputError("--fov", f"must be a field of view in [20, 160] degrees, got {args.fov}")
-    detections = None if args.keypoints is None else read_keypoints(args.keypoints)
-    init = None
-    if args.init is not None:
-        init = read_init(args.init)
-    elif detections is not None:
-        init = _init_from(detections, args)
-    frames = open_frames(args.input)
-    camera = (read_camera(args.camera) if args.camera is not None
-              else Camera.from_fov(frames.width, frames.height, args.fov))
-    detector = None
-    if args.detector != "off" and detections is None:
-        detector = Detector.load(model=args.detector, mirrored=args.mirrored)
-    config = tracker_config(args, _DETECTOR if detector is not None or detections is not None
-                            else _DEFAULTS)
+    detecting = args.detector != "off" or args.keypoints is not None
+    config = tracker_config(args, base_config(detecting))
+    source = open_frames(args.input) if args.input is not None else open_device(args.device)
+    jsonl = args.jsonl or source.kind == "device"
+    info = sys.stderr if jsonl else sys.stdout
     pkg_log = logging.getLogger("handtrack")
     level = pkg_log.level
     if args.quiet:  # errors only: Python's last-resort handler would print the warnings
         pkg_log.setLevel(logging.ERROR)
     else:
         logging.basicConfig(level=logging.WARNING, format="%(message)s")
-    total = len(frames) - (init.frame if init else 0) if frames.kind == "folder" else None
+    total = len(source) if source.kind == "folder" else None
     if args.max_frames is not None and total is not None:
         total = min(total, args.max_frames)
     update, close = (None, lambda: None) if args.quiet else stderr_progress(total)
+    sinks = overlay_sinks(out / "overlay.mp4" if args.overlay else None,
+                          (out / "overlay") if args.png else None)
+    if jsonl:
+        sinks.append(JsonLinesSink)
     try:
-        result = track_sequence(
-            frames, camera, init, config, poses=out / "poses.json",
-            overlay=out / "overlay.mp4", overlay_png=(out / "overlay") if args.png else None,
-            max_frames=args.max_frames, progress=update,
-            sources={"camera": args.camera or "--fov", "init": args.init or args.keypoints,
-                     "frames": args.input, "keypoints": args.keypoints},
-            detections=detections, smooth=args.smooth, fps=args.fps, detector=detector,
-        )
+        with _stop_on_signals() as stop:
+            result = track_run(
+                source, args.camera, init=args.init, keypoints=args.keypoints,
+                handedness=args.handedness, mirrored=args.mirrored, config=config,
+                detector=None if args.detector == "off" else args.detector, fov=args.fov,
+                poses=out / "poses.json", sinks=sinks, max_frames=args.max_frames,
+                progress=update, stop=stop, smooth=args.smooth, fps=args.fps,
+                sources={"camera": args.camera or "--fov", "init": args.init or args.keypoints,
+                         "frames": args.input or f"--device {args.device}",
+                         "keypoints": args.keypoints},
+            )
     finally:
         close()
         pkg_log.setLevel(level)
     if not args.quiet:
-        shape = result.poses.shape
-        stages = ", ".join(f"{k} {v:.1f}" for k, v in result.stage_ms.items())
-        hand = result.poses.handedness
-        print(f"tracked {len(result.results)} frames of {args.input} ({hand} hand, from "
-              f"frame {result.poses.index[0]})")
-        where = "the clicks" if args.init is not None else "the detected landmarks"
-        print(f"initial fit: {result.init_rms_px:.2f} px rms over {where}; "
-              f"{result.init_shape}")
-        print(_lost_summary(result.poses))
-        print(f"speed: {result.fps:.1f} fps after the initial fit (ms per frame: {stages})")
-        refined = min(config.refine.frames, len(result.results) - 1)
-        length = hand_length(HandModel.default(hand), shape)
-        given = config.refine.hand_length_mm is not None
-        size = "given" if given else "from the average hand's size"
-        print(f"shape: scale factors {shape.min():.3f} .. {shape.max():.3f} "
-              f"(mean {shape.mean():.3f}) after {refined} frames of refinement; "
-              f"hand length {length:.1f} mm ({size})")
-        if args.smooth > 0:
-            unit = "frame" if args.smooth == 1 else "frames"
-            print(f"poses smoothed over time: a Gaussian window, sigma {args.smooth:g} {unit} "
-                  "(--smooth 0: the tracker's own)")
-        print(f"wrote {out / 'poses.json'} and {out / 'overlay.mp4'}")
+        _summary(result, args, config, out, info)
+    if result.incomplete:
+        sys.stderr.write(f"handtrack track: interrupted after {len(result.results)} frames; "
+                         f"wrote them to {out / 'poses.json'} (marked incomplete)\n")
+        return 130
     return 0
+
+
+def _summary(result, args, config, out: Path, info) -> None:
+    """The run's summary lines on ``info``."""
+    def say(line: str) -> None:
+        info.write(line + "\n")
+
+    shape = result.poses.shape
+    stages = ", ".join(f"{k} {v:.1f}" for k, v in result.stage_ms.items())
+    hand = result.poses.handedness
+    where_from = args.input if args.input is not None else f"--device {args.device}"
+    say(f"tracked {len(result.results)} frames of {where_from} ({hand} hand, from "
+        f"frame {result.poses.index[0]})")
+    where = "the clicks" if args.init is not None else "the detected landmarks"
+    say(f"initial fit: {result.init_rms_px:.2f} px rms over {where}; {result.init_shape}")
+    say(_lost_summary(result.poses))
+    skipped = result.poses.skipped
+    if len(skipped):
+        listed = ", ".join(map(str, skipped[:10])) + (" ..." if len(skipped) > 10 else "")
+        say(f"skipped frames: {len(skipped)} that could not be decoded ({listed}; listed in "
+            "poses.json)")
+    if result.ended_early:
+        say(result.ended_early)
+    say(f"speed: {result.fps:.1f} fps after the initial fit (ms per frame on the tracking "
+        f"thread: {stages})")
+    for sink in result.sinks:
+        if isinstance(sink, OverlaySink) and sink.frames:
+            say(f"overlay: drawn and encoded in its own thread, {sink.busy_ms / sink.frames:.1f}"
+                " ms of CPU a frame (--no-overlay: none)")
+    refined = min(config.refine.frames, len(result.results) - 1)
+    length = hand_length(HandModel.default(hand), shape)
+    given = config.refine.hand_length_mm is not None
+    size = "given" if given else "from the average hand's size"
+    say(f"shape: scale factors {shape.min():.3f} .. {shape.max():.3f} "
+        f"(mean {shape.mean():.3f}) after {refined} frames of refinement; "
+        f"hand length {length:.1f} mm ({size})")
+    smooth = args.smooth if args.smooth is not None else DEFAULT_SMOOTH * (args.input is not None)
+    if smooth > 0:
+        unit = "frame" if smooth == 1 else "frames"
+        say(f"poses smoothed over time: a Gaussian window, sigma {smooth:g} {unit} "
+            "(--smooth 0: the tracker's own)")
+    wrote = [out / "poses.json"] + ([out / "overlay.mp4"] if args.overlay else [])
+    say(f"wrote {' and '.join(map(str, wrote))}")
