@@ -250,8 +250,14 @@ def track_sequence(
     setup = prepare(frames, camera, init, config, sources=sources, detections=detections,
                     detector=detector, max_frames=max_frames, fps=fps, stop=stop)
     tracker = setup.tracker
-    outs = [make(tracker.model, camera, fps=tracker.fps)
-            for make in [*overlay_sinks(overlay, overlay_png), *sinks]]
+    outs = []
+    try:
+        for make in [*overlay_sinks(overlay, overlay_png), *sinks]:
+            outs.append(make(tracker.model, camera, fps=tracker.fps))
+    except BaseException:
+        for sink in outs:  # the ones made already: their threads and temporary files
+            sink.close(ok=False)
+        raise
     results: list[FrameResult] = []
     out_ms = 0.0
     halt = {"now": False}  # a KeyboardInterrupt in a sink: the stream ends at its next frame
