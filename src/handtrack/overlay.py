@@ -374,6 +374,8 @@ class OverlayWriter:
                 self._writer.release()
                 self._writer = None
                 if ok:
+                    with open(self._tmp, "rb") as f:
+                        os.fsync(f.fileno())  # on disk before the rename
                     self._tmp.replace(self.path)
                     if self._png_tmp is not None and self._png_tmp.is_dir():
                         if self.png_dir.is_dir():

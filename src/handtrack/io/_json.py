@@ -76,7 +76,10 @@ def write_json(path: str | Path, data: dict) -> Path:
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp.write_text(text, encoding="utf-8")
+        with open(tmp, "w", encoding="utf-8") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())  # on disk before the rename: a crash leaves old or new
         tmp.replace(path)
     except OSError as err:
         tmp.unlink(missing_ok=True)
