@@ -53,6 +53,12 @@ class PoseSequence:
     fps : float, optional
         Frame rate of the video the poses were tracked in, frames per second (the time of
         frame ``index`` is ``index / fps`` s); None where unknown.
+    incomplete : bool
+        The run was stopped (Ctrl-C, SIGTERM) before the end of its input: the frames
+        are those done.
+    skipped : ndarray, shape (S,), int
+        Indices of input frames that could not be decoded and were left out (none in
+        ``frames``).
     """
 
     index: np.ndarray
@@ -68,6 +74,8 @@ class PoseSequence:
     confidence: np.ndarray | None = None
     lost: np.ndarray | None = None
     fps: float | None = None
+    incomplete: bool = False
+    skipped: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
 
     def __len__(self) -> int:
         return len(self.index)
@@ -110,9 +118,13 @@ class PoseSequence:
     def to_dict(self) -> dict:
         """The ``poses.json`` / ``groundtruth.json`` content."""
         limits = [None if not np.all(np.isfinite(lim)) else lim.tolist() for lim in self.dof_limits]
+        run = {"incomplete": True} if self.incomplete else {}
+        if len(self.skipped):
+            run["skipped"] = [int(i) for i in self.skipped]
         return {
             "format": format_tag(self.kind),
             **({} if self.fps is None else {"fps": float(self.fps)}),
+            **run,
             "joint_names": list(self.joint_names),
             "model": {
                 "dof_names": list(self.dof_names),
@@ -164,11 +176,23 @@ class PoseSequence:
         if fps is not None and not (isinstance(fps, (int, float)) and not isinstance(fps, bool)
                                     and 0.0 < fps <= 1000.0):
             raise InputError(source, "fps must be a frame rate in (0, 1000]")
+        incomplete = data.get("incomplete", False)
+        if not isinstance(incomplete, bool):
+            raise InputError(source, "incomplete must be true or false")
+        skipped = data.get("skipped", [])
+        if not isinstance(skipped, list):
+            raise InputError(source, "skipped must be a list of frame indices")
+        skipped = increasing([integer(i, f"skipped[{n}]", source, 0)
+                              for n, i in enumerate(skipped)], source) if skipped else \
+            np.zeros(0, int)
+        if np.isin(skipped, index).any():
+            raise InputError(source, "skipped lists a frame that frames holds")
         have = any("confidence" in fr or "lost" in fr for fr in data["frames"])
         return cls(index, np.stack(qs), np.stack(j3s), np.stack(j2s), hand, shape, limits, kind,
                    confidence=np.array(conf) if have else None,
                    lost=np.array(lost, bool) if have else None,
-                   fps=None if fps is None else float(fps))
+                   fps=None if fps is None else float(fps),
+                   incomplete=incomplete, skipped=np.asarray(skipped, int))
 
 
 def _model_from_dict(model, source) -> tuple[str, np.ndarray, np.ndarray]:
