@@ -262,11 +262,13 @@ class TrackerConfig:
         Measured on the real TI1K clips with MediaPipe's landmarks (docs/benchmarks.md):
         there the edges, flow and silhouette pull the model off the landmarks onto the
         clutter, so only the shading rows stay beside them; the landmarks weigh more, and
-        the first-order law (no inertia) follows them without overshoot.
+        the first-order law (no inertia) follows them without overshoot. The template search
+        for fast jumps is off: the landmarks find the hand wherever it went.
         """
         base = cls()
         return replace(base, cues=(ShadingCue(),), keypoints=replace(base.keypoints, weight=8.0),
-                       dynamics=replace(base.dynamics, mode="first"))
+                       dynamics=replace(base.dynamics, mode="first"),
+                       recovery=replace(base.recovery, coarse_search=False))
 
     def cue(self, kind):
         """The configured cue of class ``kind``, or None when it is off."""
