@@ -25,7 +25,8 @@ from .io import PoseSequence, open_frames, read_poses
 from .kinematics import hand_length
 from .model import FINGER_NAMES, N_GLOBAL, HandModel, default_shape
 
-__all__ = ["PLOT_IDS", "STILL_IDS", "STILL_WIDTH", "frame_runs", "report_html", "write_report"]
+__all__ = ["PLOT_IDS", "STILL_IDS", "STILL_WIDTH", "frame_runs", "report_html", "runs_text",
+           "write_report"]
 
 #: The ``id`` of each plot's ``<img>`` (what a test or a script looks for).
 PLOT_IDS = ("plot-confidence", "plot-motion", "plot-angles", "plot-shape")
@@ -58,7 +59,8 @@ def frame_runs(index: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(starts.tolist(), ends.tolist(), strict=True))
 
 
-def _runs_text(runs: list[tuple[int, int]], most: int = 12) -> str:
+def runs_text(runs: list[tuple[int, int]], most: int = 12) -> str:
+    """``[(3, 5), (9, 9)]`` -> ``"3-5, 9"``, at most ``most`` runs and a count of the rest."""
     spans = ", ".join(f"{a}" if a == b else f"{a}-{b}" for a, b in runs[:most])
     return spans + (f" and {len(runs) - most} more runs" if len(runs) > most else "")
 
@@ -204,7 +206,7 @@ def _summary_rows(poses: PoseSequence, model: HandModel, fps: float, fps_note: s
         rows.append(("lost frames", "not recorded in poses.json"))
     else:
         lost = poses.index[poses.lost]
-        where = f" ({_runs_text(frame_runs(lost))})" if len(lost) else ""
+        where = f" ({runs_text(frame_runs(lost))})" if len(lost) else ""
         rows.append(("lost frames", f"{len(lost)} of {n}{where}"))
     conf = poses.confidence
     if conf is not None and np.isfinite(conf).any():

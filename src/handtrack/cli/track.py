@@ -29,6 +29,7 @@ from ..io import open_device, open_frames
 from ..kinematics import hand_length
 from ..model import HandModel
 from ..pipeline import DEFAULT_SMOOTH, MAX_SMOOTH, overlay_sinks, stderr_progress
+from ..report import frame_runs, runs_text
 from ..sinks import JsonLinesSink, OverlaySink
 from ..tracking import CUE_TYPES, PAPER_CUES, TrackerConfig, cues_named
 from ..viz.rerun import RerunRecorder, require_rerun
@@ -214,15 +215,8 @@ def _lost_summary(poses) -> str:
     lost = poses.index[poses.lost] if poses.lost is not None else np.zeros(0, int)
     if not len(lost):
         return "lost frames: none"
-    runs, start = [], lost[0]
-    for a, b in zip(lost[:-1], lost[1:], strict=True):
-        if b != a + 1:
-            runs.append((start, a))
-            start = b
-    runs.append((start, lost[-1]))
-    spans = ", ".join(f"{a}" if a == b else f"{a}-{b}" for a, b in runs[:8])
-    more = f" and {len(runs) - 8} more runs" if len(runs) > 8 else ""
-    return f"lost frames: {len(lost)} of {len(poses)} ({spans}{more}; flagged in poses.json)"
+    spans = runs_text(frame_runs(lost), most=8)
+    return f"lost frames: {len(lost)} of {len(poses)} ({spans}; flagged in poses.json)"
 
 
 @contextlib.contextmanager
