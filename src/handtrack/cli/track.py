@@ -83,7 +83,7 @@ def tracker_config(args: argparse.Namespace, base: TrackerConfig = _DEFAULTS) ->
 
 
 #: The options whose default is the mode's: the detector's settings or the image cues'.
-_BY_MODE = ("--cues", "--keypoint-weight", "--dynamics")
+_BY_MODE = ("--cues", "--keypoint-weight", "--dynamics", "--refine-frames")
 
 
 def _cues(text: str) -> tuple[str, ...]:
@@ -146,9 +146,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              f"--keypoints {_cue_list(_DETECTOR.cue_names)}; "
                              f"{','.join(PAPER_CUES)} is the "
                              "paper's system)")
-    parser.add_argument("--refine-frames", type=int, default=_DEFAULTS.refine.frames,
+    parser.add_argument("--refine-frames", type=int, default=None,
                         help="frames of shape refinement, Sec. 6 "
-                             f"(default {_DEFAULTS.refine.frames}; 0 for none)")
+                             f"(default {_DEFAULTS.refine.frames}; with the detector or "
+                             f"--keypoints {_DETECTOR.refine.frames}, as its cues do not inform "
+                             "the shape; 0 for none)")
     parser.add_argument("--init-shape", choices=("auto", "open", "average"),
                         default=_DEFAULTS.start.shape,
                         help="the hand's proportions at the start: measured from the clicks "

@@ -264,11 +264,14 @@ class TrackerConfig:
         clutter, so only the shading rows stay beside them; the landmarks weigh more, and
         the first-order law (no inertia) follows them without overshoot. The template search
         for fast jumps is off: the landmarks find the hand wherever it went.
+        No Sec. 6 refinement: none of these cues informs the shape (``informs_shape``), so
+        it would only add a small pose correction over the first frames.
         """
         base = cls()
         return replace(base, cues=(ShadingCue(),), keypoints=replace(base.keypoints, weight=8.0),
                        dynamics=replace(base.dynamics, mode="first"),
-                       recovery=replace(base.recovery, coarse_search=False))
+                       recovery=replace(base.recovery, coarse_search=False),
+                       refine=replace(base.refine, frames=0))
 
     def cue(self, kind):
         """The configured cue of class ``kind``, or None when it is off."""
