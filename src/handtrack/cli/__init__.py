@@ -14,7 +14,7 @@ import sys
 
 from .. import __version__
 from ..errors import InputError
-from . import bench, demo, detect, evaluate, overlay, synth, track
+from . import batch, bench, demo, detect, evaluate, overlay, synth, track
 
 __all__ = ["COMMANDS", "build_parser", "main"]
 
@@ -24,6 +24,7 @@ COMMANDS = {
     "demo": (demo, "the main job on the embedded synthetic default"),
     "detect": (detect, "find the hand's 21 landmarks in a video (MediaPipe Hands' networks)"),
     "track": (track, "track a hand through a video or a folder of images"),
+    "batch": (batch, "track many videos into one folder, resumably, on local cores or a cluster"),
     "eval": (evaluate, "compare tracked poses with ground truth"),
     "overlay": (overlay, "draw the model wire frame of poses over frames (mp4)"),
     "bench": (bench, "accuracy and speed: synthetic suite, scaling, real video"),
