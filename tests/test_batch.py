@@ -295,3 +295,11 @@ def test_without_dask_it_runs_in_this_process_and_says_so(seqs, clean, tmp_path,
 def test_the_batch_leaves_its_inputs_alone(seqs, clean):
     """The reference run wrote nothing beside the inputs (no stray outputs in seqs/)."""
     assert sorted(p.name for p in seqs.iterdir()) == sorted([*SEQS, "corrupt.mp4"])
+
+
+def test_an_unreachable_cluster_is_a_one_line_error(seqs, cli, tmp_path):
+    import dask
+
+    with dask.config.set({"distributed.comm.timeouts.connect": "1s"}):
+        cli.one_line_error(["batch", seqs / "a", "--out", tmp_path / "o", "--cluster",
+                            "tcp://127.0.0.1:9", *TRACK], "--cluster", "no Dask scheduler")

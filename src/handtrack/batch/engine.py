@@ -16,6 +16,7 @@ import os
 import uuid
 from collections.abc import Callable, Sequence
 
+from ..errors import InputError
 from .task import VideoResult, VideoTask, _now, run_video
 
 __all__ = ["THREAD_ENV", "default_workers", "have_dask", "run_tasks"]
@@ -71,7 +72,13 @@ def _dask(tasks: Sequence[VideoTask], on_result: Callable[[VideoResult], None], 
                                    env=THREAD_ENV)
             client = Client(cluster)
         else:
-            client = Client(address)
+            try:
+                client = Client(address)
+            except (OSError, ValueError, TypeError) as err:
+                text = str(err).strip().splitlines()
+                problem = text[0] if text else type(err).__name__
+                raise InputError("--cluster", f"no Dask scheduler reached at {address}: "
+                                 f"{problem}") from None
     try:
         run = uuid.uuid4().hex[:8]
         futures = {client.submit(run_video, t, key=f"handtrack-{t.name}-{run}", pure=False,
@@ -110,10 +117,16 @@ def run_tasks(tasks: Sequence[VideoTask], on_result: Callable[[VideoResult], Non
     -------
     str
         The engine, as the index records it.
+
+    Raises
+    ------
+    InputError
+        No scheduler answers at ``address``.
     """
     if workers == 0 and address is None:
         _in_process(tasks, on_result)
         return "in this process, one input after another"
+    workers = min(workers, len(tasks))  # no idle worker started for a short batch
     _dask(tasks, on_result, workers=workers, address=address, retries=retries)
     where = f"Dask cluster at {address}" if address else f"Dask LocalCluster, {workers} workers"
     return f"{where}, 1 thread each, retries {retries}"
