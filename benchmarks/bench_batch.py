@@ -120,7 +120,16 @@ def summary(name: str, out: Path, wall: float) -> dict:
             "videos_per_hour": 3600.0 * len(r) / wall, "task_s_mean": statistics.mean(task),
             "rss_end_mb_max": max(x["rss_mb"] for x in r),
             "rss_peak_mb_max": max(x["rss_peak_mb"] for x in r),
-            "rss_end_first_last": (r[0]["rss_mb"], r[-1]["rss_mb"])}
+            "rss_growth": growth(r)}
+
+
+def growth(r: list[dict]) -> str:
+    """Each worker's RSS at the end of its first and of its last task, MB, and tasks run."""
+    by: dict[str, list[dict]] = {}
+    for x in sorted(r, key=lambda x: x["finished"]):
+        by.setdefault(x["worker"], []).append(x)
+    return "; ".join(f"{xs[0]['rss_mb']:.0f} -> {xs[-1]['rss_mb']:.0f} over {len(xs)}"
+                     for xs in by.values())
 
 
 def main() -> None:
@@ -146,12 +155,12 @@ def main() -> None:
     print(f"\n## handtrack batch, {len(inputs)} TI1K clips ({args.copies} copies of 12), "
           f"{os.cpu_count()} cores\n")
     print("| run | videos | frames (lost) | wall s | videos/hour | mean task s | "
-          "worker RSS at task end, max MB | peak MB |")
-    print("|---|---|---|---|---|---|---|---|")
+          "RSS at task end, max MB | peak MB | each worker's RSS, first -> last task, MB |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for r in results:
         print(f"| {r['run']} | {r['videos']} | {r['frames']} ({r['lost']}) | {r['wall_s']:.1f} | "
               f"{r['videos_per_hour']:.0f} | {r['task_s_mean']:.2f} | {r['rss_end_mb_max']:.0f} | "
-              f"{r['rss_peak_mb_max']:.0f} |")
+              f"{r['rss_peak_mb_max']:.0f} | {r['rss_growth']} |")
     print(f"\nscaling 2 workers / 1 worker: {two['videos_per_hour'] / one['videos_per_hour']:.2f}x")
     per_task = (one["wall_s"] - seq["wall_s"]) / seq["videos"]
     print(f"engine overhead, 1 worker against in-process: {per_task:+.2f} s a video "

@@ -303,3 +303,23 @@ def test_an_unreachable_cluster_is_a_one_line_error(seqs, cli, tmp_path):
     with dask.config.set({"distributed.comm.timeouts.connect": "1s"}):
         cli.one_line_error(["batch", seqs / "a", "--out", tmp_path / "o", "--cluster",
                             "tcp://127.0.0.1:9", *TRACK], "--cluster", "no Dask scheduler")
+
+
+def test_the_progress_bar_counts_videos_and_frames(monkeypatch):
+    import io
+
+    from handtrack.batch import VideoResult
+    from handtrack.batch.run import _progress
+
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+
+    err = Terminal()
+    monkeypatch.setattr(sys, "stderr", err)
+    update, close = _progress(2, quiet=False)
+    update(VideoResult("a", "a.mp4", "done", frames=50))
+    close()
+    shown = err.getvalue()
+    assert "1/2" in shown and "50 frames" in shown and "frames/s" in shown
+    assert _progress(2, quiet=True)[0](VideoResult("b", "b.mp4", "done")) is None
