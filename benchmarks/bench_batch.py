@@ -28,6 +28,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 TI1K = ROOT / ".." / "shared" / "data" / "ti1k"
 KINDS = ("rotation", "scale", "translation")
+#: The 1-minute load average before and after each run: the machine is shared.
+LOAD: list[float] = []
 
 
 def console() -> str:
@@ -51,10 +53,12 @@ def make_inputs(work: Path, copies: int) -> list[str]:
 
 def batch(inputs: list[str], out: Path, *extra: str) -> float:
     """Run ``handtrack batch``; its wall time, seconds."""
+    LOAD.append(os.getloadavg()[0])
     t0 = time.perf_counter()
     proc = subprocess.run([console(), "batch", *inputs, "--out", str(out), "--quiet", *extra],
                           capture_output=True, text=True)
     wall = time.perf_counter() - t0
+    LOAD.append(os.getloadavg()[0])
     if proc.returncode != 0:
         sys.exit(f"handtrack batch failed ({proc.returncode}): {proc.stderr.strip()}")
     return wall
@@ -118,6 +122,8 @@ def summary(name: str, out: Path, wall: float) -> dict:
     return {"run": name, "videos": len(r), "frames": sum(x["frames"] for x in r),
             "lost": sum(x["lost"] for x in r), "wall_s": wall,
             "videos_per_hour": 3600.0 * len(r) / wall, "task_s_mean": statistics.mean(task),
+            "cpu_s_mean": statistics.mean(x["cpu_s"] for x in r),
+            "load": f"{LOAD[-2]:.1f} / {LOAD[-1]:.1f}",
             "rss_end_mb_max": max(x["rss_mb"] for x in r),
             "rss_peak_mb_max": max(x["rss_peak_mb"] for x in r),
             "rss_growth": growth(r)}
@@ -154,18 +160,29 @@ def main() -> None:
     seq, one, two = results
     print(f"\n## handtrack batch, {len(inputs)} TI1K clips ({args.copies} copies of 12), "
           f"{os.cpu_count()} cores\n")
-    print("| run | videos | frames (lost) | wall s | videos/hour | mean task s | "
-          "RSS at task end, max MB | peak MB | each worker's RSS, first -> last task, MB |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("| run | videos | frames (lost) | wall s | videos/hour | task wall s, mean | "
+          "task CPU s, mean | load before / after | RSS at task end, max MB | peak MB | "
+          "each worker's RSS, first -> last task, MB |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for r in results:
         print(f"| {r['run']} | {r['videos']} | {r['frames']} ({r['lost']}) | {r['wall_s']:.1f} | "
-              f"{r['videos_per_hour']:.0f} | {r['task_s_mean']:.2f} | {r['rss_end_mb_max']:.0f} | "
-              f"{r['rss_peak_mb_max']:.0f} | {r['rss_growth']} |")
+              f"{r['videos_per_hour']:.0f} | {r['task_s_mean']:.2f} | {r['cpu_s_mean']:.2f} | "
+              f"{r['load']} | {r['rss_end_mb_max']:.0f} | {r['rss_peak_mb_max']:.0f} | "
+              f"{r['rss_growth']} |")
     print(f"\nscaling 2 workers / 1 worker: {two['videos_per_hour'] / one['videos_per_hour']:.2f}x")
+    cpu = seq["cpu_s_mean"]
+    print(f"one video's CPU time in this process: {cpu:.2f} s; on N free cores that is "
+          f"{3600 / cpu:.0f} x N videos/hour")
     per_task = (one["wall_s"] - seq["wall_s"]) / seq["videos"]
     print(f"engine overhead, 1 worker against in-process: {per_task:+.2f} s a video "
           f"({one['wall_s'] - seq['wall_s']:+.1f} s over {seq['videos']}, cluster start "
-          "included)")
+          "included; the tasks' own times vary with the load)")
+    outside = {r["run"]: r["wall_s"] - r["videos"] * r["task_s_mean"] for r in (seq, one)}
+    extra = outside[one["run"]] - outside[seq["run"]]
+    print(f"time outside the tasks: in-process {outside[seq['run']]:.1f} s, 1 worker "
+          f"{outside[one['run']]:.1f} s: the engine adds {extra:.1f} s, "
+          f"{extra / seq['videos']:.2f} s a video (cluster start, scheduling, the worker's "
+          "imports)")
     for w in ("1", "2"):
         eq, n = same(ref[w], ref["0"])
         print(f"poses.json of the {w}-worker run identical to the in-process run's: {eq} of {n}")

@@ -19,7 +19,7 @@ __all__ = ["COLUMNS", "write_index"]
 
 #: The columns of ``index.csv``, in order (``outputs`` joined with ``;``).
 COLUMNS = ("name", "status", "reason", "frames", "lost", "video_fps", "fps", "wall_s",
-           "rss_mb", "rss_peak_mb", "attempt", "worker", "input", "outputs", "finished")
+           "cpu_s", "rss_mb", "rss_peak_mb", "attempt", "worker", "input", "outputs", "finished")
 
 
 def _cell(value) -> str:

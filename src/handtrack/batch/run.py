@@ -37,8 +37,9 @@ def options_hash(options: dict, files: dict) -> str:
 
 
 def _skipped(marker: dict, reason: str) -> VideoResult:
-    keep = {k: marker.get(k) for k in ("frames", "lost", "video_fps", "fps", "wall_s", "rss_mb",
-                                       "rss_peak_mb", "attempt", "worker", "finished")}
+    keys = ("frames", "lost", "video_fps", "fps", "wall_s", "cpu_s", "rss_mb", "rss_peak_mb",
+            "attempt", "worker", "finished")
+    keep = {k: marker.get(k) for k in keys}
     return VideoResult(marker.get("name", ""), marker.get("input", ""), "skipped", reason,
                        outputs=list(marker.get("outputs", [])), **keep)
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import os
 import re
+import resource
 import shutil
 import socket
 import time
@@ -82,6 +83,9 @@ class VideoResult:
         Frames tracked per second of ``wall_s``.
     wall_s : float or None
         The task's wall time, seconds (reading, detection, tracking, writing).
+    cpu_s : float or None
+        The CPU time (user and system) of the task's process over the task, seconds: what
+        a video costs on a core of its own, however loaded the machine.
     rss_mb, rss_peak_mb : float or None
         The worker's resident memory at the task's end and its peak so far, MB.
     attempt : int or None
@@ -103,6 +107,7 @@ class VideoResult:
     video_fps: float | None = None
     fps: float | None = None
     wall_s: float | None = None
+    cpu_s: float | None = None
     rss_mb: float | None = None
     rss_peak_mb: float | None = None
     attempt: int | None = None
@@ -113,6 +118,11 @@ class VideoResult:
     def row(self) -> dict:
         """The row as plain JSON values."""
         return asdict(self)
+
+
+def _cpu_s() -> float:
+    use = resource.getrusage(resource.RUSAGE_SELF)
+    return use.ru_utime + use.ru_stime
 
 
 def _now() -> str:
@@ -172,7 +182,7 @@ def run_video(task: VideoTask) -> VideoResult:
     from ..cli import track
     from ..io import open_frames, read_poses, write_json
 
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), _cpu_s()
     out = Path(task.out)
     partial = out / PARTIAL
     attempt = 1 + _earlier_attempts(partial, task.name)
@@ -206,6 +216,7 @@ def run_video(task: VideoTask) -> VideoResult:
         task.name, task.input, "done", frames=len(poses), attempt=attempt, worker=worker,
         lost=int(poses.lost.sum()) if poses.lost is not None else 0,
         video_fps=fps_in, fps=len(poses) / wall if wall > 0 else None, wall_s=wall,
+        cpu_s=_cpu_s() - cpu0,
         rss_mb=None if rss != rss else round(rss, 1), rss_peak_mb=round(peak, 1),
         outputs=[f"{task.name}/{o}" for o in outputs], finished=_now(),
     )
