@@ -323,3 +323,21 @@ def test_the_progress_bar_counts_videos_and_frames(monkeypatch):
     shown = err.getvalue()
     assert "1/2" in shown and "50 frames" in shown and "frames/s" in shown
     assert _progress(2, quiet=True)[0](VideoResult("b", "b.mp4", "done")) is None
+
+
+def test_cluster_address_runs_the_tasks_on_that_cluster(seqs, clean, tmp_path):
+    """``--cluster tcp://...``: the tasks run on the given scheduler's workers."""
+    from distributed import Client, LocalCluster
+
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                      dashboard_address=None) as cluster, Client(cluster) as client:
+        (pid,) = client.run(os.getpid).values()  # the one worker process
+        proc = subprocess.run(_batch(tmp_path / "o", ["a"], seqs, "--cluster",
+                                     cluster.scheduler_address),
+                              capture_output=True, text=True, timeout=DEADLINE_S)
+        assert proc.returncode == 0, proc.stderr
+    (row,) = _index(tmp_path / "o").values()
+    assert row["status"] == "done" and row["worker"].endswith(f":{pid}")  # that cluster's
+    assert f"cluster at {cluster.scheduler_address}" in json.loads(
+        (tmp_path / "o" / "index.json").read_text())["engine"]
+    _same_outputs(tmp_path / "o", clean, ["a"])
