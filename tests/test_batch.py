@@ -258,15 +258,20 @@ def test_inputs_globs_lists_sidecars_and_unique_names(tmp_path):
     (tmp_path / "seq" / "camera.json").write_text("{}")
     listing = tmp_path / "inputs.txt"
     listing.write_text("# the scale clips\nscale/*.mp4\n\nseq  # a synth sequence\n")
+    (tmp_path / "copy").mkdir()
+    (tmp_path / "copy" / "1.mp4").symlink_to(tmp_path / "rotation" / "1.mp4")
     items = expand_inputs([str(tmp_path / "rotation" / "*.mp4"), str(listing),
-                           str(tmp_path / "rotation" / "1.mp4")])  # listed twice: once
-    assert [i.name for i in items] == ["rotation_1", "rotation_2", "scale_1", "scale_2", "seq"]
+                           str(tmp_path / "scale" / ".." / "rotation" / "1.mp4"),  # again: once
+                           str(tmp_path / "copy" / "1.mp4")])  # a link: an input of its own
+    assert [i.name for i in items] == ["rotation_1", "rotation_2", "scale_1", "scale_2", "seq",
+                                       "copy_1"]
     assert items[0].files == {"init": tmp_path / "rotation" / "1.init.json"}
     assert items[1].files == {}
     assert items[4].path == frames
     assert items[4].files == {"init": tmp_path / "seq" / "init.json",
                               "camera": tmp_path / "seq" / "camera.json"}
-    again = expand_inputs([str(tmp_path / "rotation" / "*.mp4"), str(listing)])
+    again = expand_inputs([str(tmp_path / "rotation" / "*.mp4"), str(listing),
+                           str(tmp_path / "copy" / "1.mp4")])
     assert [i.name for i in again] == [i.name for i in items]  # deterministic
 
 

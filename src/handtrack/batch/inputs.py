@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import glob
 import hashlib
+import os
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -163,6 +164,9 @@ def unique_names(paths: list[Path], bases: list[str]) -> list[str]:
 def expand_inputs(items: list[str]) -> list[BatchInput]:
     """The batch's inputs from the command line's items, in order, each path once.
 
+    A path given twice (``a/../a/x.mp4`` and ``a/x.mp4`` alike) is one input; a symbolic
+    link is an input of its own, named after the link.
+
     Raises
     ------
     InputError
@@ -174,11 +178,11 @@ def expand_inputs(items: list[str]) -> list[BatchInput]:
     seen = set()
     for item in items:
         for p in _expand_one(str(item), in_list=False):
-            path = Path(p).absolute()
+            path = Path(os.path.abspath(p))  # symlinks kept: a link is an input of its own
             home = None
             if path.is_dir() and (path / "frames").is_dir() and not _has_images(path):
                 home, path = path, path / "frames"
-            key = str(path.resolve()) if path.exists() else str(path)
+            key = str(path)
             if key in seen:
                 continue
             seen.add(key)
