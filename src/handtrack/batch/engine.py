@@ -21,7 +21,12 @@ from .task import VideoResult, VideoTask, _now, run_video
 
 __all__ = ["THREAD_ENV", "default_workers", "have_dask", "run_tasks"]
 
-#: The environment of a local worker: one thread for every pool the tracker can reach.
+#: The environment of a local worker, set before it starts (Dask's
+#: ``distributed.nanny.pre-spawn-environ``): one thread for every pool the tracker can
+#: reach. Dask's own default there also sets ``MALLOC_TRIM_THRESHOLD_=65536``, which turns
+#: off glibc's adaptive mmap threshold: every image-sized array is then mapped and
+#: unmapped afresh, and a TI1K clip took 0.8-1.5 s more CPU (of about 4.5 s; the system time
+#: 0.45 -> 1.2 s), so it is left out.
 THREAD_ENV = {var: "1" for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS",
                                    "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS",
                                    "NUMBA_NUM_THREADS")}
@@ -65,11 +70,11 @@ def _dask(tasks: Sequence[VideoTask], on_result: Callable[[VideoResult], None], 
     from distributed import Client, LocalCluster, as_completed
 
     cluster = None
-    with dask.config.set({"distributed.scheduler.allowed-failures": retries}):
+    with dask.config.set({"distributed.scheduler.allowed-failures": retries,
+                          "distributed.nanny.pre-spawn-environ": THREAD_ENV}):
         if address is None:
             cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                   dashboard_address=None, silence_logs=logging.ERROR,
-                                   env=THREAD_ENV)
+                                   dashboard_address=None, silence_logs=logging.ERROR)
             client = Client(cluster)
         else:
             try:
