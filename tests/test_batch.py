@@ -335,7 +335,7 @@ def test_cluster_address_runs_the_tasks_on_that_cluster(seqs, clean, tmp_path):
     from distributed import Client, LocalCluster
 
     with LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
-                      dashboard_address=None) as cluster, Client(cluster) as client:
+                      dashboard_address=":0") as cluster, Client(cluster) as client:
         (pid,) = client.run(os.getpid).values()  # the one worker process
         proc = subprocess.run(_batch(tmp_path / "o", ["a"], seqs, "--cluster",
                                      cluster.scheduler_address),

@@ -74,7 +74,8 @@ def _dask(tasks: Sequence[VideoTask], on_result: Callable[[VideoResult], None], 
                           "distributed.nanny.pre-spawn-environ": THREAD_ENV}):
         if address is None:
             cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                   dashboard_address=None, silence_logs=logging.ERROR)
+                                   # a free port: Dask's 8787 may be another cluster's
+                                   dashboard_address=":0", silence_logs=logging.ERROR)
             client = Client(cluster)
         else:
             try:
