@@ -15,6 +15,7 @@ import logging
 import math
 import signal
 import sys
+import threading
 from dataclasses import replace
 from functools import partial
 from pathlib import Path
@@ -225,9 +226,14 @@ def _lost_summary(poses) -> str:
 def _stop_on_signals():
     """SIGINT and SIGTERM ask the run to stop after its frame (``stop()``).
 
-    A second signal interrupts at once (the outputs are still written).
+    A second signal interrupts at once (the outputs are still written). Outside the main
+    thread (a batch worker's task thread), where Python cannot take signals, the run is
+    not stopped by them: the worker's process is its engine's to stop.
     """
     asked = {"stop": False}
+    if threading.current_thread() is not threading.main_thread():
+        yield lambda: False
+        return
 
     def handler(signum, frame):
         if asked["stop"]:
