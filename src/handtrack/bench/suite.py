@@ -115,8 +115,9 @@ class SequenceCache:
     def key(cfg: SynthConfig) -> str:
         """Folder name of a configuration."""
         frames = "default" if cfg.frames is None else str(cfg.frames)
+        focal = "" if cfg.focal is None else f"-fl{cfg.focal:g}"
         return (f"{cfg.scenario}-{cfg.light}-s{cfg.seed}-{cfg.width}x{cfg.height}-f{frames}"
-                f"-e{cfg.shape_error:g}")
+                f"-e{cfg.shape_error:g}{focal}")
 
     def get(self, cfg: SynthConfig) -> tuple[SyntheticSequence, Path]:
         """The sequence (ground truth in memory) and its folder on disk."""

@@ -45,6 +45,14 @@ def configure(parser: argparse.ArgumentParser) -> None:
         help="image size (default 640x480; 60 degree horizontal field of view)",
     )
     parser.add_argument(
+        "--focal",
+        type=float,
+        default=None,
+        metavar="PX",
+        help="focal length in pixels instead of the 60 degree field of view: the hand keeps "
+        "its size in pixels at any --size (554.3 is 640x480's)",
+    )
+    parser.add_argument(
         "--hold",
         type=int,
         default=0,
@@ -103,6 +111,7 @@ def run(args: argparse.Namespace) -> int:
         noise=args.noise,
         background=args.background,
         handedness=args.hand,
+        focal=args.focal,
     ).validate()
     seq = synthesize(config)
     progress = None

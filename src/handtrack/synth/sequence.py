@@ -67,7 +67,12 @@ class SynthConfig:
         Frames after the motion that hold its last pose (>= 0): time for the tracker to
         settle, say to pick up a finger that reappeared at the end (Sec. 3.1).
     width, height : int
-        Image size, px; the camera is ``Camera.from_fov(width, height, 60)``.
+        Image size, px; the camera is ``Camera.from_fov(width, height, 60)`` unless
+        ``focal`` is given.
+    focal : float or None
+        Focal length, px (square pixels, principal point at the image centre); None: a
+        60 degree horizontal field of view. A fixed focal length keeps the hand's size in
+        pixels across image sizes (a larger sensor behind the same lens).
     light : {"top", "side"}
     shape_error : float
         Fraction in [0, 0.5] by which every part of the true hand differs from the
@@ -92,6 +97,7 @@ class SynthConfig:
     noise: float = 2.0
     background: str = "plain"
     handedness: str = "right"
+    focal: float | None = None
 
     def validate(self) -> SynthConfig:
         """Check every option; raise :class:`InputError` naming the bad one."""
@@ -110,6 +116,8 @@ class SynthConfig:
             ("--background", self.background in BACKGROUNDS,
              f"must be one of {', '.join(BACKGROUNDS)}"),
             ("--hand", self.handedness in ("right", "left"), "must be right or left"),
+            ("--focal", self.focal is None or 1.0 <= self.focal <= 100.0 * MAX_SIDE,
+             f"must be between 1 and {100 * MAX_SIDE} px"),
         ]
         for option, ok, problem in checks:
             if not ok:
@@ -188,6 +196,10 @@ def synthesize(config: SynthConfig) -> SyntheticSequence:
 
     model = HandModel.default(config.handedness)
     camera = Camera.from_fov(config.width, config.height, 60.0)
+    if config.focal is not None:
+        K = camera.K.copy()
+        K[0, 0] = K[1, 1] = config.focal
+        camera = Camera(config.width, config.height, K)
     shape = true_shape(rng("shape"), config.shape_error)
     seed = int(rng("scenario").integers(2**31))
     q = trajectory(config.scenario, config.frames, model, seed=seed)
