@@ -19,9 +19,10 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import platform
 import time
-from dataclasses import replace
+from dataclasses import asdict, replace
 from datetime import UTC, datetime
 from pathlib import Path
 
@@ -29,12 +30,14 @@ from ..bench.machine import code_version, machine_info, single_thread
 from ..bench.plots import write_figures
 from ..bench.real import LOST_PX, real_overall_rows, run_real
 from ..bench.real_detector import detector_overall, run_real_detector
-from ..bench.report import accuracy_table, bench_sections, write_report
+from ..bench.report import accuracy_table, bench_sections, json_ready, write_report
 from ..bench.scaling import length_scaling, resolution_scaling
 from ..bench.specs import LIGHTS, full_matrix, quick_matrix, short_matrix
+from ..bench.speed import SpeedPlan, plot_speed, run_speed, speed_markdown
 from ..bench.suite import SequenceCache, describe_error, run_suite, summarise
 from ..datasets import find_ti1k, ti1k_clips
 from ..errors import InputError
+from ..io import write_json
 from ..pipeline import DEFAULT_SMOOTH, MAX_SMOOTH
 from ..synth import SCENARIOS
 
@@ -70,6 +73,10 @@ def _ints(text: str) -> tuple[int, ...]:
     except ValueError:
         msg = f"expected comma-separated integers, got {text!r}"
         raise argparse.ArgumentTypeError(msg) from None
+
+
+def _sizes(text: str) -> tuple[tuple[int, int], ...]:
+    return tuple(_size(t) for t in text.split(","))
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -126,6 +133,25 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="smooth the tracked poses over time, as handtrack track "
                              f"--smooth does (default {DEFAULT_SMOOTH:g}; 0: the tracker's "
                              "frame-by-frame poses)")
+    speed = SpeedPlan()
+    parser.add_argument("--speed", action="store_true",
+                        help="instead of the suite: time the whole handtrack track command as "
+                             "a process on one core, from clicks (--scenarios, --frames, "
+                             "--size; default every scenario, "
+                             f"{speed.frames} frames, {speed.size[0]}x{speed.size[1]}) and with "
+                             "the built-in detector on TI1K, beside the detector alone "
+                             "(handtrack bench.speed); default out folder out/bench-speed")
+    parser.add_argument("--speed-sizes", type=_sizes, default=speed.sizes, metavar="WxH,WxH",
+                        help="--speed: image sizes of the size curve, the hand the same size in "
+                             "pixels (default "
+                             f"{','.join(f'{w}x{h}' for w, h in speed.sizes)})")
+    parser.add_argument("--speed-frames", type=_ints, default=speed.lengths, metavar="N,N",
+                        help="--speed: input lengths of the length runs, frames (default "
+                             f"{','.join(map(str, speed.lengths))}; 10000 takes about 20 min)")
+    parser.add_argument("--speed-clips", default=None, metavar="KIND/N,KIND/N",
+                        help="--speed: TI1K clips of the detector runs (default all)")
+    parser.add_argument("--speed-core", type=int, default=0, metavar="N",
+                        help="--speed: the core of the one-core runs (default 0)")
     parser.add_argument("--matrix", choices=("full", "short"), default="full",
                         help="the suite's settings: all 16 (cue sets x refinement x "
                              "dynamics order), or short: each cue set, and the default "
@@ -134,7 +160,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def _command(args: argparse.Namespace) -> str:
     parts = ["handtrack bench"]
-    for flag in ("quick", "no_real", "no_scaling", "no_plots"):
+    for flag in ("quick", "speed", "no_real", "no_scaling", "no_plots"):
         if getattr(args, flag):
             parts.append("--" + flag.replace("_", "-"))
     if getattr(args, "matrix", "full") != "full":
@@ -176,6 +202,8 @@ def _specs(args: argparse.Namespace, plan: dict) -> list:
 
 def run(args: argparse.Namespace) -> int:
     """Run the benchmark on one thread and write its report."""
+    if getattr(args, "speed", False):
+        return _run_speed(args)
     with single_thread() as threads:
         return _run(args, threads)
 
@@ -301,3 +329,83 @@ def _run(args: argparse.Namespace, threads: dict) -> int:
     if failed:
         log(f"{failed} run(s) failed: see the report")
     return 1 if failed else 0
+
+
+def _run_speed(args: argparse.Namespace) -> int:
+    """``handtrack bench --speed``: time the commands as processes, write the report."""
+    t_start = time.perf_counter()
+    default = SpeedPlan()
+    names = tuple(args.scenarios.split(",")) if args.scenarios else default.scenarios
+    for n in names:
+        if n not in SCENARIOS:
+            raise InputError("--scenarios", f"{n!r} is not one of {', '.join(SCENARIOS)}")
+    frames = args.frames if args.frames is not None else default.frames
+    if frames < 2:
+        raise InputError("--frames", f"must be at least 2 for --speed, got {frames}")
+    if min(args.speed_frames) < 2:
+        raise InputError("--speed-frames", f"must be at least 2, got {min(args.speed_frames)}")
+    plan = replace(default, scenarios=names, frames=frames, size=args.size or default.size,
+                   sizes=args.speed_sizes, lengths=args.speed_frames,
+                   clips=tuple(args.speed_clips.split(",")) if args.speed_clips else None)
+    out = Path(args.out or "out/bench-speed")
+    if out.exists() and not out.is_dir():
+        raise InputError(out, "exists and is not a folder")
+    out.mkdir(parents=True, exist_ok=True)
+    clips, skipped = [], None
+    if args.no_real:
+        skipped = "--no-real"
+    elif find_ti1k() is None:
+        skipped = "the TI1K videos are absent (looked for ../shared/data/ti1k and $HANDTRACK_TI1K)"
+    else:
+        clips = ti1k_clips()
+        known = {c.name for c in clips}
+        for name in plan.clips or ():
+            if name not in known:
+                raise InputError("--speed-clips", f"{name!r} is not a TI1K clip")
+        clips = [c for c in clips if plan.clips is None or c.name in plan.clips]
+
+    def log(msg: str) -> None:
+        print(msg, flush=True)
+
+    log(f"handtrack bench --speed -> {out}")
+    if skipped:
+        log(f"detector runs skipped: {skipped}")
+    cache = SequenceCache(args.cache or out / "sequences", log)
+    if args.speed_core not in os.sched_getaffinity(0):
+        raise InputError("--speed-core", f"core {args.speed_core} is not one this process may use")
+    result = run_speed(plan, out, cache, clips=clips, core=args.speed_core, log=log)
+    result["detector_skipped"] = skipped
+    figures = [] if args.no_plots else [plot_speed(result, out / "plots" / "speed.png")]
+    meta = {"command": _command(args) + _speed_options(args), "plan": asdict(plan),
+            "started": datetime.now(UTC).isoformat(timespec="seconds"),
+            "code": code_version(), "machine": machine_info(), "node": platform.node(),
+            "wall_seconds": time.perf_counter() - t_start}
+    table = speed_markdown(result)
+    lines = ["# handtrack bench --speed", "", f"`{meta['command']}` at "
+             f"{meta['code'].get('commit')}, {meta['machine']['cpu']}, "
+             f"{meta['machine']['cores']} cores", "", table]
+    lines += [f"![{f.stem}]({f.relative_to(out)})" for f in figures]
+    (out / "speed.md").write_text("\n".join(lines) + "\n")
+    write_json(out / "speed.json", json_ready({"meta": meta, **result}))
+    print()
+    print(table)
+    log(f"report: {out / 'speed.md'} and {out / 'speed.json'} ({meta['wall_seconds']:.0f} s wall)")
+    rows = result["clicks"] + result["sizes"] + result["lengths"] + result["detector_clips"]
+    failed = [r for r in rows if r["returncode"] != 0]
+    for r in failed:
+        log(f"failed: {r['mode']} {r['input']}: {r['error']}")
+    return 1 if failed else 0
+
+
+def _speed_options(args: argparse.Namespace) -> str:
+    default = SpeedPlan()
+    parts = ""
+    if args.speed_sizes != default.sizes:
+        parts += " --speed-sizes " + ",".join(f"{w}x{h}" for w, h in args.speed_sizes)
+    if args.speed_frames != default.lengths:
+        parts += " --speed-frames " + ",".join(map(str, args.speed_frames))
+    if args.speed_core:
+        parts += f" --speed-core {args.speed_core}"
+    if args.speed_clips:
+        parts += f" --speed-clips {args.speed_clips}"
+    return parts
