@@ -46,6 +46,7 @@ from .suite import SequenceCache
 
 __all__ = [
     "MEDIAPIPE_FPS",
+    "PARTS",
     "REFERENCE_FOCAL",
     "SpeedPlan",
     "SpeedRun",
@@ -90,6 +91,8 @@ class SpeedPlan:
         played forwards and backwards (:func:`pingpong_folder`).
     clips : tuple of str or None
         TI1K clips of the detector runs (None: all twelve).
+    parts : tuple of str
+        Which of :data:`PARTS` to run.
     """
 
     scenarios: tuple = SCENARIOS
@@ -99,6 +102,11 @@ class SpeedPlan:
     size_scenario: str = "random"
     lengths: tuple = (100, 1000)
     clips: tuple | None = None
+    parts: tuple = ("clicks", "sizes", "lengths", "detector")
+
+
+#: The parts of ``handtrack bench --speed``, in the order they run.
+PARTS = SpeedPlan().parts
 
 
 @dataclass
@@ -352,7 +360,7 @@ def run_speed(plan: SpeedPlan, out: Path, cache: SequenceCache, *, clips: list |
 
     # from clicks: every scenario, overlay on and off, one core
     starts: dict = {}
-    for scenario in plan.scenarios:
+    for scenario in plan.scenarios if "clicks" in plan.parts else ():
         s, folder = seq(scenario, plan.size, plan.frames)
         det = detect(folder / "frames", f"clicks-{scenario}")
         for overlay in (True, False):
@@ -366,7 +374,7 @@ def run_speed(plan: SpeedPlan, out: Path, cache: SequenceCache, *, clips: list |
             say(row)
 
     # image sizes, the hand the same size in pixels (where it fits)
-    for w, h in plan.sizes:
+    for w, h in plan.sizes if "sizes" in plan.parts else ():
         focal = None if (w, h) == (640, 480) else REFERENCE_FOCAL
         if h < 480 or w < 640:  # the hand would not fit: the 60 degree camera, hand smaller
             focal = None
@@ -383,10 +391,12 @@ def run_speed(plan: SpeedPlan, out: Path, cache: SequenceCache, *, clips: list |
         r["vs_640x480"] = r["whole_ms"] / ref["whole_ms"] if ref else float("nan")
 
     # length: one sequence played forwards and backwards
-    s, folder = seq(plan.size_scenario, plan.size, plan.frames)
-    extra = clicks_args(folder, True)
-    start = track(folder / "frames", "start-length", extra, max_frames=1)
-    for n in plan.lengths:
+    lengths = plan.lengths if "lengths" in plan.parts else ()
+    if lengths:
+        s, folder = seq(plan.size_scenario, plan.size, plan.frames)
+        extra = clicks_args(folder, True)
+        start = track(folder / "frames", "start-length", extra, max_frames=1)
+    for n in lengths:
         frames = pingpong_folder(folder / "frames", n, out / "long" / f"{n}")
         run = track(frames, f"length-{n}", extra)
         row = _row("length", f"{plan.size_scenario} looped", run.tracked or n, run, start, None,
@@ -398,7 +408,7 @@ def run_speed(plan: SpeedPlan, out: Path, cache: SequenceCache, *, clips: list |
     # two cores
     for pinned, overlay in ((True, True), (True, False), (False, True)):
         rows = []
-        for clip in clips or ():
+        for clip in clips if "detector" in plan.parts else ():
             extra = [] if overlay else ["--no-overlay"]
             name = clip.name.replace("/", "-")
             tag = f"{name}-{overlay}-{'pin' if pinned else 'all'}"

@@ -33,7 +33,7 @@ from ..bench.real_detector import detector_overall, run_real_detector
 from ..bench.report import accuracy_table, bench_sections, json_ready, write_report
 from ..bench.scaling import length_scaling, resolution_scaling
 from ..bench.specs import LIGHTS, full_matrix, quick_matrix, short_matrix
-from ..bench.speed import SpeedPlan, plot_speed, run_speed, speed_markdown
+from ..bench.speed import PARTS, SpeedPlan, plot_speed, run_speed, speed_markdown
 from ..bench.suite import SequenceCache, describe_error, run_suite, summarise
 from ..datasets import find_ti1k, ti1k_clips
 from ..errors import InputError
@@ -150,6 +150,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              f"{','.join(map(str, speed.lengths))}; 10000 takes about 20 min)")
     parser.add_argument("--speed-clips", default=None, metavar="KIND/N,KIND/N",
                         help="--speed: TI1K clips of the detector runs (default all)")
+    parser.add_argument("--speed-parts", default=",".join(speed.parts), metavar="A,B",
+                        help="--speed: which of clicks, sizes, lengths, detector to run "
+                             f"(default {','.join(speed.parts)})")
     parser.add_argument("--speed-core", type=int, default=0, metavar="N",
                         help="--speed: the core of the one-core runs (default 0)")
     parser.add_argument("--matrix", choices=("full", "short"), default="full",
@@ -344,8 +347,13 @@ def _run_speed(args: argparse.Namespace) -> int:
         raise InputError("--frames", f"must be at least 2 for --speed, got {frames}")
     if min(args.speed_frames) < 2:
         raise InputError("--speed-frames", f"must be at least 2, got {min(args.speed_frames)}")
-    plan = replace(default, scenarios=names, frames=frames, size=args.size or default.size,
-                   sizes=args.speed_sizes, lengths=args.speed_frames,
+    parts = tuple(p.strip() for p in args.speed_parts.split(",") if p.strip())
+    for p in parts:
+        if p not in PARTS:
+            raise InputError("--speed-parts", f"{p!r} is not one of {', '.join(PARTS)}")
+    plan = replace(default, scenarios=names, parts=parts, frames=frames,
+                   size=args.size or default.size, sizes=args.speed_sizes,
+                   lengths=args.speed_frames,
                    clips=tuple(args.speed_clips.split(",")) if args.speed_clips else None)
     out = Path(args.out or "out/bench-speed")
     if out.exists() and not out.is_dir():
@@ -404,6 +412,8 @@ def _speed_options(args: argparse.Namespace) -> str:
         parts += " --speed-sizes " + ",".join(f"{w}x{h}" for w, h in args.speed_sizes)
     if args.speed_frames != default.lengths:
         parts += " --speed-frames " + ",".join(map(str, args.speed_frames))
+    if args.speed_parts != ",".join(default.parts):
+        parts += f" --speed-parts {args.speed_parts}"
     if args.speed_core:
         parts += f" --speed-core {args.speed_core}"
     if args.speed_clips:
