@@ -6,6 +6,7 @@ import pytest
 from scipy.ndimage import map_coordinates
 
 from handtrack.camera import Camera
+from handtrack.errors import InputError
 from handtrack.kinematics import forward_kinematics, keypoints3d
 from handtrack.model import JOINT_NAMES, HandModel
 from handtrack.render import model_primitives, occluding_contours, render, render_model
@@ -410,3 +411,14 @@ def test_backgrounds(background):
     bg = s.background
     assert bg.shape == (120, 160, 3) and bg.min() >= 0 and bg.max() <= 1
     assert (np.ptp(bg, axis=(0, 1)).max() == 0) == (background == "plain")
+
+
+def test_a_fixed_focal_length_keeps_the_hands_pixel_size():
+    small = synthesize(SynthConfig(frames=3))
+    large = synthesize(SynthConfig(frames=3, width=1920, height=1080, focal=small.camera.fx))
+    centre = np.array([[(w - 1) / 2, (h - 1) / 2] for w, h in ((640, 480), (1920, 1080))])
+    a = small.groundtruth.joints2d - centre[0]
+    b = large.groundtruth.joints2d - centre[1]
+    np.testing.assert_allclose(a, b, atol=1e-6)  # the same pixels about the image centre
+    with pytest.raises(InputError, match="--focal"):
+        SynthConfig(focal=0.0).validate()
