@@ -495,6 +495,7 @@ def plot_speed(result: dict, path: Path) -> Path:
         axes[0].plot(mp, [r["whole_ms"] for r in sz], "C0o-", label="whole command")
         axes[0].plot(mp, [1e3 / r["thread_fps"] for r in sz], "C1s--",
                      label="tracking thread")
+        axes[0].plot(mp, [r["cpu_ms"] for r in sz], "C2d:", label="CPU, every thread")
         for x, r in zip(mp, sz, strict=True):
             axes[0].annotate(f"{r['size'][0]}x{r['size'][1]}\n{r['vs_640x480']:.2f}x",
                              (x, r["whole_ms"]), fontsize=7, textcoords="offset points",
@@ -505,7 +506,9 @@ def plot_speed(result: dict, path: Path) -> Path:
     ln = [r for r in result["lengths"] if r["returncode"] == 0]
     if ln:
         n = [r["frames"] for r in ln]
-        axes[1].semilogx(n, [r["whole_ms"] for r in ln], "C0o-", label="ms per frame")
+        axes[1].semilogx(n, [r["whole_ms"] for r in ln], "C0o-", label="whole command")
+        axes[1].semilogx(n, [r["cpu_ms"] for r in ln], "C2d:", label="CPU, every thread")
+        axes[1].legend(fontsize=8, loc="lower left")
         axes[1].set_ylabel("ms per frame, one core")
         twin = axes[1].twinx()
         twin.semilogx(n, [r["peak_rss_mb"] for r in ln], "C3^:", label="peak RSS")
