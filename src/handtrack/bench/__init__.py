@@ -4,6 +4,8 @@
   shape refinement, dynamics order) and the matrices that list them.
 * :mod:`~handtrack.bench.suite`: running them against ground truth, per-stage timing.
 * :mod:`~handtrack.bench.scaling`: cost per frame against image size and sequence length.
+* :mod:`~handtrack.bench.speed`: the whole ``handtrack track`` command timed as a process
+  on one core, beside the detector alone (``handtrack bench --speed``).
 * :mod:`~handtrack.bench.real`: the TI1K real videos, fingertips against their labels
   (from clicks, with MediaPipe's landmarks, with the built-in detector).
 * :mod:`~handtrack.bench.plots`, :mod:`~handtrack.bench.report`: figures, Markdown, JSON.

@@ -13,6 +13,10 @@ Runs, in order, on one thread (:func:`handtrack.bench.machine.single_thread`):
 
 then writes ``DIR/bench.md``, ``DIR/bench.json`` and ``DIR/plots/*.png``. ``--quick`` is a
 subset that finishes in about a minute on a 2-core machine (``make bench-quick``).
+
+``--speed`` runs instead the whole ``handtrack track`` command as child processes on one
+core (:mod:`handtrack.bench.speed`) and writes ``DIR/speed.md``, ``DIR/speed.json`` and
+``DIR/plots/speed.png`` (default ``DIR`` out/bench-speed).
 """
 
 from __future__ import annotations
