@@ -10,7 +10,9 @@ Every figure here is of a command a user runs, started as a child process:
   resident memory come from ``os.wait4`` (this child's own ``ru_utime + ru_stime`` and
   ``ru_maxrss``);
 * **start-up** is the same command with ``--max-frames 1``: Python, the imports, the
-  networks' loading, the first frame's decode and the initial fit, the outputs written. The
+  networks' loading, the first frame's decode and the initial fit, the outputs written
+  (measured once for the from-clicks runs with and once without the overlay, on the first
+  scenario; once per image size, per length series and per clip). The
   *whole command's* cost per frame is ``(wall - start-up wall) / (frames - 1)``, so the
   frames after the first carry every cost that grows with the video;
 * the command's own summary line (``speed: X fps after the initial fit (ms per frame on the
@@ -136,6 +138,9 @@ class SpeedRun:
     load : tuple of float
         ``os.getloadavg()`` (1, 5, 15 min) before the process started.
     load_after : tuple of float
+        ``os.getloadavg()`` after it exited.
+    stderr_tail : str
+        The last 600 characters of what it printed (stdout and stderr).
     """
 
     argv: list
