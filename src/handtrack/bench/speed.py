@@ -86,7 +86,9 @@ class SpeedPlan:
     size : (int, int)
         Image size of the from-clicks runs, px.
     sizes : tuple of (int, int)
-        The size curve's image sizes, px (``size_scenario``, overlay on).
+        The size curve's image sizes, px (``size_scenario``, overlay on); from 640x480 up
+        the camera keeps :data:`REFERENCE_FOCAL`, below it the hand would not fit and the
+        camera is the 60 degree one.
     size_scenario : str
     lengths : tuple of int
         Lengths of the length runs, frames: ``size_scenario``'s sequence at ``size``

@@ -144,10 +144,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "--size; default every scenario, "
                              f"{speed.frames} frames, {speed.size[0]}x{speed.size[1]}) and with "
                              "the built-in detector on TI1K, beside the detector alone "
-                             "(handtrack bench.speed); default out folder out/bench-speed")
+                             "(handtrack.bench.speed); default out folder out/bench-speed")
     parser.add_argument("--speed-sizes", type=_sizes, default=speed.sizes, metavar="WxH,WxH",
                         help="--speed: image sizes of the size curve, the hand the same size in "
-                             "pixels (default "
+                             "pixels as at 640x480 (smaller sizes: the 60 degree camera) (default "
                              f"{','.join(f'{w}x{h}' for w, h in speed.sizes)})")
     parser.add_argument("--speed-frames", type=_ints, default=speed.lengths, metavar="N,N",
                         help="--speed: input lengths of the length runs, frames (default "
