@@ -1,11 +1,17 @@
 """Benchmark the whole tracker, frame by frame, on one core.
 
-Run: ``python benchmarks/bench_tracker.py [--repeat N] [--frames N] [--size WxH]``.
+Run: ``python benchmarks/bench_tracker.py [--repeat N] [--frames N] [--size WxH]``
+or ``python benchmarks/bench_tracker.py --sizes 320x240,640x480,1280x720,1920x1080``.
 Draws ``rotate-flex`` (side light, 12 % shape error) once, holds its frames in memory,
 then tracks them ``--repeat`` times with each cue set of the tracker (the default, the
 paper's three) and prints, per cue set, the median over the repeats of the milliseconds
 per frame of each stage the tracker times and of the whole step, and the frames per second
 that gives. Decoding a PNG is timed apart (it is the reader's cost, not the tracker's).
+
+``--sizes`` draws the sequence at each size with the focal length of 640x480 (the hand
+the same size in pixels, ``handtrack synth --focal``) and prints, for the default cues,
+the CPU ms of the whole step (``time.thread_time``) and the stage timers' ms, with the
+ratio of each size's step to 640x480's: the cost should follow the hand, not the image.
 
 ``handtrack bench`` times the same stages inside its accuracy matrix, one run per setting;
 on a shared machine a single run varies by 15-20 %, which is why this one repeats.
@@ -34,22 +40,72 @@ DEFAULT_CUES = tuple(CUE_TYPES)
 STAGES = ("render", "cues", "solve", "refine")
 
 
-def track_once(frames, camera, clicks, cues):
-    """Per-frame wall time of ``Tracker.step`` and its stage timers, ms (mean over frames)."""
+#: The focal length of ``Camera.from_fov(640, 480, 60)``, px: ``--sizes`` keeps it.
+FOCAL_640 = 320.0 / np.tan(np.deg2rad(30.0))
+
+
+def track_once(frames, camera, clicks, cues, poses=None):
+    """Per-frame time of ``Tracker.step`` and its stage timers, ms (mean over frames).
+
+    ``step`` is wall time, ``cpu`` the thread's CPU time; ``poses`` (a list), when given,
+    receives each frame's pose.
+    """
     tracker = Tracker(HandModel.default("right"), camera, TrackerConfig(cues=cues_named(cues)))
     tracker.initialise(frames[0], clicks)
-    wall, stages = [], {k: 0.0 for k in STAGES}
+    wall, cpu, stages = [], [], {k: 0.0 for k in STAGES}
     for i, image in enumerate(frames[1:], 1):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         r = tracker.step(image, i)
         wall.append(time.perf_counter() - t0)
+        cpu.append(time.thread_time() - c0)
+        if poses is not None:
+            poses.append(r.q)
         for k in STAGES:
             stages[k] += r.timings.get(k, 0.0)
     n = len(frames) - 1
     out = {k: v / n for k, v in stages.items()}
     out["step"] = 1e3 * float(np.mean(wall))
+    out["cpu"] = 1e3 * float(np.mean(cpu))
     out["other"] = out["step"] - sum(out[k] for k in STAGES)
     return out
+
+
+def draw(frames: int, w: int, h: int, focal_px: float | None = None):
+    """rotate-flex (side light, 12 % shape error) at ``w x h``: frames, camera, clicks."""
+    with tempfile.TemporaryDirectory() as tmp:
+        cfg = SynthConfig(scenario="rotate-flex", frames=frames, width=w, height=h,
+                          focal_px=focal_px, light="side", shape_error=0.12)
+        write_sequence(synthesize(cfg), tmp)
+        camera, init = read_camera(f"{tmp}/camera.json"), read_init(f"{tmp}/init.json")
+        t0 = time.perf_counter()
+        images = [img for _, img in open_frames(f"{tmp}/frames")]
+        read_ms = 1e3 * (time.perf_counter() - t0) / len(images)
+    return images, camera, init.keypoints2d, read_ms
+
+
+def size_curve(sizes, frames: int, repeat: int) -> None:
+    """Print the cost per frame of the default cues at each size, the hand's size fixed."""
+    rows, base = [], None
+    for w, h in sizes:
+        images, camera, clicks, _ = draw(frames, w, h, FOCAL_640)
+        track_once(images[:4], camera, clicks, DEFAULT_CUES)  # compiled kernels load
+        runs = [track_once(images, camera, clicks, DEFAULT_CUES) for _ in range(repeat)]
+        med = {k: float(np.median([r[k] for r in runs])) for k in runs[0]}
+        rows.append(((w, h), med))
+        if (w, h) == (640, 480):
+            base = med["cpu"]
+    table = []
+    for (w, h), med in rows:
+        ratio = f"{med['cpu'] / base:.2f}" if base else "-"
+        table.append([f"{w}x{h}", *(f"{med[k]:.1f}" for k in (*STAGES, "step", "cpu")),
+                      f"{1e3 / med['cpu']:.1f}", ratio])
+    load = " ".join(f"{x:.1f}" for x in os.getloadavg())
+    print(f"rotate-flex, side light, focal {FOCAL_640:.1f} px at every size (the hand's size "
+          f"in pixels fixed), default cues, {frames} frames, median of {repeat} runs, one "
+          f"thread; load average {load}\n")
+    print(markdown_table(["size", "rendering ms", "image cues ms", "forces+dynamics ms",
+                          "refinement ms", "step ms (wall)", "step ms (CPU)", "fps (CPU)",
+                          "CPU / 640x480"], table))
 
 
 def main() -> None:
@@ -57,21 +113,20 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--frames", type=int, default=60)
     ap.add_argument("--size", default="640x480")
+    ap.add_argument("--sizes", default=None, metavar="WxH,...",
+                    help="the cost at several sizes, the hand's size in pixels fixed")
     args = ap.parse_args()
     cv2.setNumThreads(1)
+    if args.sizes:
+        sizes = [tuple(int(x) for x in s.lower().split("x")) for s in args.sizes.split(",")]
+        size_curve(sizes, args.frames, args.repeat)
+        return
     w, h = (int(x) for x in args.size.lower().split("x"))
-    with tempfile.TemporaryDirectory() as tmp:
-        cfg = SynthConfig(scenario="rotate-flex", frames=args.frames, width=w, height=h,
-                          light="side", shape_error=0.12)
-        write_sequence(synthesize(cfg), tmp)
-        camera, init = read_camera(f"{tmp}/camera.json"), read_init(f"{tmp}/init.json")
-        t0 = time.perf_counter()
-        frames = [img for _, img in open_frames(f"{tmp}/frames")]
-        read_ms = 1e3 * (time.perf_counter() - t0) / len(frames)
-    track_once(frames[:4], camera, init.keypoints2d, DEFAULT_CUES)  # compiled kernels load
+    frames, camera, clicks, read_ms = draw(args.frames, w, h)
+    track_once(frames[:4], camera, clicks, DEFAULT_CUES)  # compiled kernels load
     rows = []
     for name, cues in (("default (+ silhouette)", DEFAULT_CUES), ("the paper's three", PAPER_CUES)):
-        runs = [track_once(frames, camera, init.keypoints2d, cues) for _ in range(args.repeat)]
+        runs = [track_once(frames, camera, clicks, cues) for _ in range(args.repeat)]
         med = {k: float(np.median([r[k] for r in runs])) for k in runs[0]}
         fps, fps_io = 1e3 / med["step"], 1e3 / (med["step"] + read_ms)
         rows.append([name, *(f"{med[k]:.1f}" for k in (*STAGES, "other", "step")),

@@ -45,6 +45,14 @@ def configure(parser: argparse.ArgumentParser) -> None:
         help="image size (default 640x480; 60 degree horizontal field of view)",
     )
     parser.add_argument(
+        "--focal",
+        type=float,
+        default=None,
+        metavar="PX",
+        help="focal length in px in place of the 60 degree field of view: the hand keeps "
+        "its size in pixels at any --size (640x480's is 554.3)",
+    )
+    parser.add_argument(
         "--hold",
         type=int,
         default=0,
@@ -97,6 +105,7 @@ def run(args: argparse.Namespace) -> int:
         hold=args.hold,
         width=width,
         height=height,
+        focal_px=args.focal,
         light=args.light,
         shape_error=args.shape_error,
         init_noise=args.init_noise,

@@ -68,6 +68,9 @@ class SynthConfig:
         settle, say to pick up a finger that reappeared at the end (Sec. 3.1).
     width, height : int
         Image size, px; the camera is ``Camera.from_fov(width, height, 60)``.
+    focal_px : float or None
+        The focal length, px, in place of the 60 degree field of view: the hand then keeps
+        its size in pixels whatever the image size (the principal point stays central).
     light : {"top", "side"}
     shape_error : float
         Fraction in [0, 0.5] by which every part of the true hand differs from the
@@ -86,6 +89,7 @@ class SynthConfig:
     hold: int = 0
     width: int = 640
     height: int = 480
+    focal_px: float | None = None
     light: str = "top"
     shape_error: float = 0.1
     init_noise: float = 3.0
@@ -103,6 +107,8 @@ class SynthConfig:
             ("--hold", 0 <= self.hold <= MAX_FRAMES, f"must be between 0 and {MAX_FRAMES}"),
             ("--size", 16 <= self.width <= MAX_SIDE and 16 <= self.height <= MAX_SIDE,
              f"width and height must be between 16 and {MAX_SIDE} px"),
+            ("--focal", self.focal_px is None or 10.0 <= self.focal_px <= 1e5,
+             "must be between 10 and 100000 px"),
             ("--light", self.light in LIGHTS, f"must be one of {', '.join(LIGHTS)}"),
             ("--shape-error", 0.0 <= self.shape_error <= 0.5, "must be in [0, 0.5]"),
             ("--init-noise", 0.0 <= self.init_noise <= 100.0, "must be in [0, 100] px"),
@@ -188,6 +194,10 @@ def synthesize(config: SynthConfig) -> SyntheticSequence:
 
     model = HandModel.default(config.handedness)
     camera = Camera.from_fov(config.width, config.height, 60.0)
+    if config.focal_px is not None:
+        K = camera.K.copy()
+        K[0, 0] = K[1, 1] = float(config.focal_px)
+        camera = Camera(config.width, config.height, K)
     shape = true_shape(rng("shape"), config.shape_error)
     seed = int(rng("scenario").integers(2**31))
     q = trajectory(config.scenario, config.frames, model, seed=seed)
