@@ -5,7 +5,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-__all__ = ["as_float", "as_u8", "bbox", "sample_bilinear", "smoothed"]
+__all__ = ["as_float", "as_u8", "bbox", "sample_bilinear", "sample_smoothed", "smoothed"]
 
 #: A jump of the model's depth between neighbouring pixels larger than this is a depth
 #: discontinuity (a self-occlusion edge), mm.
@@ -70,3 +70,34 @@ def sample_bilinear(img: np.ndarray, uv: np.ndarray) -> np.ndarray:
     i10 = img[y0 + 1, x0]
     i11 = img[y0 + 1, x0 + 1]
     return (i00 * (1 - ax) + i01 * ax) * (1 - ay) + (i10 * (1 - ax) + i11 * ax) * ay
+
+
+def sample_smoothed(gray: np.ndarray, uv: np.ndarray, sigma: float) -> np.ndarray:
+    """``sample_bilinear(smoothed(gray, sigma), uv)``, smoothing only the window read.
+
+    The window holds the samples' pixels and a margin of the kernel's half width, so
+    its smoothed pixels are the whole frame's: the cost follows the points, not the
+    frame.
+
+    Parameters
+    ----------
+    gray : ndarray, shape (H, W), uint8 or float in [0, 1]
+    uv : ndarray, shape (N, 2), px
+    sigma : float, px
+
+    Returns
+    -------
+    samples : ndarray, shape (N,), intensity in [0, 1]
+    """
+    gray = np.asarray(gray)
+    uv = np.asarray(uv, float).reshape(-1, 2)
+    if not len(uv) or not np.isfinite(uv).all():
+        return sample_bilinear(smoothed(gray, sigma), uv)
+    h, w = gray.shape
+    m = int(np.ceil(2 * sigma)) + 1 if sigma > 0 else 0
+    u = np.clip(uv[:, 0], 0, w - 1.000001)
+    v = np.clip(uv[:, 1], 0, h - 1.000001)
+    x0, y0 = max(int(u.min()) - m, 0), max(int(v.min()) - m, 0)
+    x1, y1 = min(int(u.max()) + 2 + m, w), min(int(v.max()) + 2 + m, h)
+    g = smoothed(gray[y0:y1, x0:x1], sigma)
+    return sample_bilinear(g, uv - np.array([x0, y0], float))

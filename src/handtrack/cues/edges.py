@@ -19,7 +19,7 @@ from typing import ClassVar
 import cv2
 import numpy as np
 
-from ._image import DEPTH_JUMP_MM, SMOOTH_SIGMA, as_u8, bbox, sample_bilinear, smoothed
+from ._image import DEPTH_JUMP_MM, SMOOTH_SIGMA, as_u8, bbox, sample_bilinear, sample_smoothed
 from .forces import EdgeForces
 
 __all__ = [
@@ -209,9 +209,13 @@ def contour_polarity(
         +1 where the outside is brighter than the inside, -1 where darker, 0 where the
         contrast is below ``POLARITY_MIN`` (either polarity is then accepted).
     """
-    g = prev_gray if presmoothed else smoothed(prev_gray, SMOOTH_SIGMA)
     d = PROBE_PX * np.asarray(normal, float)
-    diff = sample_bilinear(g, uv + d) - sample_bilinear(g, uv - d)
+    probes = np.vstack([uv + d, uv - d])
+    if presmoothed:
+        s = sample_bilinear(prev_gray, probes)
+    else:  # the frame smoothed around the probes only
+        s = sample_smoothed(prev_gray, probes, SMOOTH_SIGMA)
+    diff = s[: len(uv)] - s[len(uv):]
     return np.where(np.abs(diff) >= POLARITY_MIN, np.sign(diff), 0.0)
 
 

@@ -44,13 +44,14 @@ def patch_means(gray: np.ndarray, uv: np.ndarray, radius: int) -> np.ndarray:
     -------
     means : ndarray, shape (n,), intensity in [0, 1]; NaN for a patch off the frame.
     """
-    g = as_float(gray)
+    g = np.asarray(gray)
     h, w = g.shape
     out = np.full(len(uv), np.nan)
     c = np.rint(np.asarray(uv, float)).astype(int)
     for i, (x, y) in enumerate(c):
-        if radius <= x < w - radius and radius <= y < h - radius:
-            out[i] = float(g[y - radius : y + radius + 1, x - radius : x + radius + 1].mean())
+        if radius <= x < w - radius and radius <= y < h - radius:  # only the patch to float
+            patch = as_float(g[y - radius : y + radius + 1, x - radius : x + radius + 1])
+            out[i] = float(patch.mean())
     return out
 
 

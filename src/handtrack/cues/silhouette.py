@@ -72,10 +72,23 @@ class SilhouetteCue:
         skin = frame.appearance.skin
         if skin is None or frame.color is None:
             return None
-        sil = np.asarray(frame.render_k.part) >= 0
-        mask = skin.mask(frame.color, sil, pad=self.window + 20)
-        iou = np.count_nonzero(mask & sil) / max(np.count_nonzero(mask | sil), 1)
-        return mask if iou >= self.min_iou else None
+        part = np.asarray(frame.render_k.part)
+        h, w = part.shape
+        pad = self.window + 20
+        # Only the silhouette's box grown by the pad is segmented: read just that window.
+        x0, y0, x1, y1 = _silhouette_box(frame.render_k, pad)
+        if x1 <= x0 or y1 <= y0:
+            return None  # no silhouette: no overlap
+        win = (slice(y0, y1), slice(x0, x1))
+        sil = part[win] >= 0
+        sub = skin.mask(frame.color[win], sil, pad=pad)
+        both = np.count_nonzero(sub & sil)
+        iou = both / max(np.count_nonzero(sub) + np.count_nonzero(sil) - both, 1)
+        if iou < self.min_iou:
+            return None
+        mask = np.zeros((h, w), bool)
+        mask[win] = sub
+        return mask
 
     def forces(self, frame, view, measured) -> EdgeForces | None:
         """Forces from the model's outline at pose ``view`` to the mask's boundary."""
@@ -91,6 +104,23 @@ class SilhouetteCue:
         if not (self.weight > 0 and self.window >= 1 and 0 <= self.min_iou <= 1):
             raise ValueError("SilhouetteCue: weight > 0, window >= 1 and min_iou in [0, 1] "
                              f"are required, got {self}")
+
+
+def _silhouette_box(render, pad: int) -> tuple[int, int, int, int]:
+    """Box ``(x0, y0, x1, y1)`` holding every foreground pixel of ``render``, grown by ``pad``.
+
+    From the renderer's per-primitive windows when it has them, else the whole image.
+    """
+    h, w = np.asarray(render.part).shape
+    b = getattr(render, "bboxes", None)
+    if b is None:
+        return 0, 0, w, h
+    b = np.asarray(b).reshape(-1, 4)
+    b = b[(b[:, 1] > b[:, 0]) & (b[:, 3] > b[:, 2])]
+    if not len(b):
+        return 0, 0, 0, 0
+    return (max(int(b[:, 2].min()) - pad, 0), max(int(b[:, 0].min()) - pad, 0),
+            min(int(b[:, 3].max()) + pad, w), min(int(b[:, 1].max()) + pad, h))
 
 
 def _chroma(bgr: np.ndarray) -> np.ndarray:
