@@ -111,3 +111,18 @@ def test_the_thumb_parts_are_the_thumbs_phalanges():
     names = HandModel.default().part_names
     assert [names[p] for p in THUMB_PARTS] == [n for n in names if n.startswith("thumb")]
     assert len(THUMB_PARTS) == 3
+
+
+def test_polarity_smoothed_around_the_probes_equals_the_whole_frame_smoothed():
+    from handtrack.cues._image import SMOOTH_SIGMA, sample_bilinear, sample_smoothed, smoothed
+
+    rng = np.random.default_rng(0)
+    img = _rect_image(200, 150, 400, 330, rng)
+    uv = _rect_contour(200, 150, 400, 330).uv
+    # points in the hand's box, at the image's edges and off the image (clamped)
+    uv = np.vstack([uv, [[0.0, 0.0], [639.4, 479.7], [-5.2, 100.3], [700.0, 500.0]]])
+    uv = uv + rng.uniform(-0.5, 0.5, uv.shape)
+    want = sample_bilinear(smoothed(img, SMOOTH_SIGMA), uv)
+    np.testing.assert_allclose(sample_smoothed(img, uv, SMOOTH_SIGMA), want, rtol=0, atol=1e-6)
+    inside = slice(0, -4)  # in the box the window's pixels are the whole frame's, bit for bit
+    assert np.array_equal(sample_smoothed(img, uv[inside], SMOOTH_SIGMA), want[inside])

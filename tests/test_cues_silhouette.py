@@ -131,3 +131,18 @@ def test_snap_fingertips_moves_tips_to_the_end_of_the_mask():
     assert np.isnan(moved[4]) and np.array_equal(snapped[20], kp[20])  # 14 px: out of reach
     keep = np.setdiff1d(np.arange(21), [4, 8, 12, 16, 20])
     np.testing.assert_array_equal(snapped[keep], kp[keep])
+
+
+def test_the_measured_mask_in_the_hands_window_equals_the_whole_image_one():
+    rng = np.random.default_rng(4)
+    img, disc = _hand_image(300, 240, 80, rng)
+    skin = SkinModel.learn(img, disc)
+    again, _ = _hand_image(315, 235, 80, rng)
+    ys, xs = np.nonzero(disc)
+    render_k = SimpleNamespace(part=np.where(disc, 0, -1).astype(np.int16),
+                               bboxes=np.array([[ys.min(), ys.max() + 1, xs.min(), xs.max() + 1]]))
+    cue = SilhouetteCue()
+    frame = SimpleNamespace(appearance=SimpleNamespace(skin=skin), color=again, render_k=render_k)
+    mask = cue.measure(frame)
+    assert mask is not None and mask.shape == disc.shape
+    assert np.array_equal(mask, skin.mask(again, disc, pad=cue.window + 20))

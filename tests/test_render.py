@@ -506,3 +506,29 @@ def test_compiled_zbuffer_matches_the_array_version(model, skew):
         np.testing.assert_array_equal(p1, p0)
         np.testing.assert_array_equal(q1, q0)
         np.testing.assert_array_equal(z1, z0)
+
+
+def test_a_rendering_on_recycled_buffers_equals_a_fresh_one(model):
+    # the hand fills a small window of a large image: the memory of a collected
+    # rendering is re-used with only its window reset to the background
+    cam = Camera.from_fov(960, 720, 30.0)
+    q_a, q_b = hand_pose(model), hand_pose(model, np.random.default_rng(3))
+    q_b[:3] += [40.0, -30.0, 0.0]  # elsewhere in the image
+    raycast._POOL.clear()
+    fresh = render_model(model, q_b, None, cam)
+    fresh = {k: getattr(fresh, k).copy() for k in ("depth", "prim", "part")}
+    a = render_model(model, q_a, None, cam)
+    del a  # its buffers go back to the pool
+    assert raycast._POOL[(cam.height, cam.width)]
+    again = render_model(model, q_b, None, cam)
+    for k, want in fresh.items():
+        assert np.array_equal(getattr(again, k), want), k
+
+
+def test_the_foreground_box_holds_every_foreground_pixel(cam, model):
+    res = render_model(model, hand_pose(model), None, cam)
+    x0, y0, x1, y1 = raycast.foreground_box(res)
+    inside = np.zeros(res.shape, bool)
+    inside[y0:y1, x0:x1] = True
+    assert res.silhouette.any() and not (res.silhouette & ~inside).any()
+    assert inside.sum() < 0.5 * inside.size  # a window, not the image

@@ -34,6 +34,7 @@ import cv2
 import numpy as np
 from scipy import ndimage
 
+from ..render import foreground_box
 from .edges import PROBE_PX
 from .forces import EdgeForces
 
@@ -76,9 +77,10 @@ class SilhouetteCue:
         h, w = part.shape
         pad = self.window + 20
         # Only the silhouette's box grown by the pad is segmented: read just that window.
-        x0, y0, x1, y1 = _silhouette_box(frame.render_k, pad)
+        x0, y0, x1, y1 = foreground_box(frame.render_k)
         if x1 <= x0 or y1 <= y0:
             return None  # no silhouette: no overlap
+        x0, y0, x1, y1 = max(x0 - pad, 0), max(y0 - pad, 0), min(x1 + pad, w), min(y1 + pad, h)
         win = (slice(y0, y1), slice(x0, x1))
         sil = part[win] >= 0
         sub = skin.mask(frame.color[win], sil, pad=pad)
@@ -104,23 +106,6 @@ class SilhouetteCue:
         if not (self.weight > 0 and self.window >= 1 and 0 <= self.min_iou <= 1):
             raise ValueError("SilhouetteCue: weight > 0, window >= 1 and min_iou in [0, 1] "
                              f"are required, got {self}")
-
-
-def _silhouette_box(render, pad: int) -> tuple[int, int, int, int]:
-    """Box ``(x0, y0, x1, y1)`` holding every foreground pixel of ``render``, grown by ``pad``.
-
-    From the renderer's per-primitive windows when it has them, else the whole image.
-    """
-    h, w = np.asarray(render.part).shape
-    b = getattr(render, "bboxes", None)
-    if b is None:
-        return 0, 0, w, h
-    b = np.asarray(b).reshape(-1, 4)
-    b = b[(b[:, 1] > b[:, 0]) & (b[:, 3] > b[:, 2])]
-    if not len(b):
-        return 0, 0, 0, 0
-    return (max(int(b[:, 2].min()) - pad, 0), max(int(b[:, 0].min()) - pad, 0),
-            min(int(b[:, 3].max()) + pad, w), min(int(b[:, 1].max()) + pad, h))
 
 
 def _chroma(bgr: np.ndarray) -> np.ndarray:

@@ -49,7 +49,7 @@ Public API
 
 from .contours import ContourPoints, contour_points, occluding_contours
 from .primitives import KINDS, Primitive, model_primitives
-from .raycast import RenderResult, render, render_model, visible
+from .raycast import RenderResult, foreground_box, render, render_model, visible
 from .shading import Light, lambertian, lambertian_intensity, lambertian_jacobian
 
 __all__ = [
@@ -59,6 +59,7 @@ __all__ = [
     "Primitive",
     "RenderResult",
     "contour_points",
+    "foreground_box",
     "lambertian",
     "lambertian_intensity",
     "lambertian_jacobian",

@@ -6,10 +6,17 @@ into the primitive frame and intersected in closed form; a z-buffer keeps the ne
 hit. Normals and unit-local coordinates are computed afterwards, from the depth buffer,
 for the pixels read only (:class:`.surface.SurfaceBuffer`). :func:`visible` is the
 visibility check of Sec. 3.1.
+
+The buffers are image-sized, but their cost follows the model: a rendering's memory is
+recycled once nothing holds it, and only the window its primitives were cast into is
+reset to the background (:func:`_background_buffers`); filling three image-sized buffers
+afresh cost more than the casting at 1920x1080.
 """
 
 from __future__ import annotations
 
+import threading
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -21,7 +28,8 @@ from . import _kernels
 from .primitives import Primitive, model_primitives
 from .surface import SurfaceBuffer
 
-__all__ = ["RenderResult", "SurfaceBuffer", "render", "render_model", "visible"]
+__all__ = ["RenderResult", "SurfaceBuffer", "foreground_box", "render", "render_model",
+           "visible"]
 
 
 @dataclass(frozen=True)
@@ -82,6 +90,71 @@ class RenderResult:
         v, u = np.nonzero(self.silhouette)
         uv = np.stack([u, v], 1).astype(float)
         return uv, camera.unproject(uv, self.depth[v, u])
+
+
+def foreground_box(render) -> tuple[int, int, int, int]:
+    """Pixel box ``(x0, y0, x1, y1)`` (exclusive ends) holding every foreground pixel.
+
+    The union of a :class:`RenderResult`'s per-primitive windows; the whole image for a
+    rendering without them; ``(0, 0, 0, 0)`` when nothing was cast.
+    """
+    h, w = np.asarray(render.part).shape
+    b = getattr(render, "bboxes", None)
+    if b is None:
+        return 0, 0, w, h
+    b = np.asarray(b).reshape(-1, 4)
+    b = b[(b[:, 1] > b[:, 0]) & (b[:, 3] > b[:, 2])]
+    if not len(b):
+        return 0, 0, 0, 0
+    return (max(int(b[:, 2].min()), 0), max(int(b[:, 0].min()), 0),
+            min(int(b[:, 3].max()), w), min(int(b[:, 1].max()), h))
+
+
+# ---------------------------------------------------------------------- recycled buffers
+#: Free buffer sets a size keeps for re-use.
+_POOL_KEEP = 8
+_POOL: dict[tuple[int, int], list] = {}
+_POOL_LOCK = threading.Lock()
+_BACKGROUND = ((np.float32, np.inf), (np.int16, -1), (np.int16, -1))  # zbuf, pbuf, qbuf
+
+
+def _give_back(key, raws, dirty, left) -> None:
+    """A finaliser of one of a set's three arrays: the set is free when all three are."""
+    with _POOL_LOCK:
+        left[0] -= 1
+        if left[0] == 0:
+            free = _POOL.setdefault(key, [])
+            if len(free) < _POOL_KEEP:
+                free.append((raws, dirty))
+
+
+def _background_buffers(H: int, W: int, box: tuple[int, int, int, int]):
+    """``zbuf`` (inf), ``pbuf`` and ``qbuf`` (-1), shape (H, W), for a cast inside ``box``.
+
+    Memory a collected rendering held is re-used, and only the window ``(v0, v1, u0,
+    u1)`` it was cast into is reset; the arrays give it back when all three are gone.
+    The cast must write only inside ``box``.
+    """
+    key = (H, W)
+    with _POOL_LOCK:
+        free = _POOL.get(key)
+        got = free.pop() if free else None
+    if got is None:
+        raws = tuple(bytearray(H * W * np.dtype(t).itemsize) for t, _ in _BACKGROUND)
+        bufs = [np.frombuffer(r, t).reshape(H, W) for r, (t, _) in zip(raws, _BACKGROUND,
+                                                                       strict=True)]
+        for b, (_, value) in zip(bufs, _BACKGROUND, strict=True):
+            b.fill(value)
+    else:
+        raws, (v0, v1, u0, u1) = got
+        bufs = [np.frombuffer(r, t).reshape(H, W) for r, (t, _) in zip(raws, _BACKGROUND,
+                                                                       strict=True)]
+        for b, (_, value) in zip(bufs, _BACKGROUND, strict=True):
+            b[v0:v1, u0:u1] = value
+    left = [len(bufs)]
+    for b in bufs:
+        weakref.finalize(b, _give_back, key, raws, tuple(box), left).atexit = False
+    return bufs
 
 
 # ---------------------------------------------------------------------- geometry helpers
@@ -321,15 +394,18 @@ def render(
             raise TypeError(f"render expects Primitive objects, got {type(pr).__name__}")
     H, W = camera.height, camera.width
     P = len(primitives)
-    zbuf = np.full((H, W), np.inf, np.float32)  # the depth buffer returned, as is
-    pbuf = np.full((H, W), -1, np.int16)
-    qbuf = np.full((H, W), -1, np.int16)
     if P == 0:
+        zbuf, pbuf, qbuf = _background_buffers(H, W, (0, 0, 0, 0))
         return RenderResult(zbuf, pbuf, qbuf, None, None, (),
                             np.zeros((0, 4), int))
     xu, yv, kskew = pixel_rays(camera)
     Rc, pc = camera_poses(primitives, camera)
     bboxes = _bboxes(primitives, Rc, pc, camera, near_mm)
+    cast = bboxes[(bboxes[:, 1] > bboxes[:, 0]) & (bboxes[:, 3] > bboxes[:, 2])]
+    box = ((int(cast[:, 0].min()), int(cast[:, 1].max()), int(cast[:, 2].min()),
+            int(cast[:, 3].max())) if len(cast) else (0, 0, 0, 0))
+    # the depth buffer is returned as is
+    zbuf, pbuf, qbuf = _background_buffers(H, W, box)
     if _kernels.HAVE_NUMBA:
         kinds, par, M, o = _kernel_params(primitives, Rc, pc)
         parts = np.array([pr.part for pr in primitives], np.int64)

@@ -15,7 +15,7 @@ from ..camera import Camera
 from ..cues import force_rows
 from ..dynamics import DynState
 from ..model import N_GLOBAL, HandModel
-from ..render import render_model
+from ..render import foreground_box, render_model
 from .frame import FrameContext, ModelView
 from .solve import Block, unobserved_fingers
 
@@ -33,7 +33,8 @@ HIDDEN_PX = 30
 
 def finger_pixels(render) -> np.ndarray:
     """Visible pixels of each of the five fingers in a rendering, shape (5,)."""
-    part = np.asarray(render.part).ravel()
+    x0, y0, x1, y1 = foreground_box(render)
+    part = np.asarray(render.part)[y0:y1, x0:x1].ravel()
     counts = np.bincount(part[part > 0], minlength=16)[1:16]
     return counts.reshape(5, 3).sum(axis=1)
 
