@@ -10,8 +10,8 @@ that gives. Decoding a PNG is timed apart (it is the reader's cost, not the trac
 
 ``--sizes`` draws the sequence at each size with the focal length of 640x480 (the hand
 the same size in pixels, ``handtrack synth --focal``) and prints, for the default cues,
-the CPU ms of the whole step (``time.thread_time``) and the stage timers' ms, with the
-ratio of each size's step to 640x480's: the cost should follow the hand, not the image.
+the CPU ms (``time.thread_time``) of the whole step and of each stage, with the ratio of
+each size's step to 640x480's: the cost should follow the hand, not the image.
 
 ``handtrack bench`` times the same stages inside its accuracy matrix, one run per setting;
 on a shared machine a single run varies by 15-20 %, which is why this one repeats.
@@ -34,6 +34,7 @@ from handtrack.io import open_frames, read_camera, read_init  # noqa: E402
 from handtrack.model import HandModel  # noqa: E402
 from handtrack.synth import SynthConfig, synthesize, write_sequence  # noqa: E402
 from handtrack.tracking import CUE_TYPES, PAPER_CUES, Tracker, TrackerConfig, cues_named  # noqa: E402, E501
+from handtrack.tracking import frame as tracking_frame  # noqa: E402
 
 DEFAULT_CUES = tuple(CUE_TYPES)
 
@@ -83,8 +84,19 @@ def draw(frames: int, w: int, h: int, focal_px: float | None = None):
     return images, camera, init.keypoints2d, read_ms
 
 
+class _ThreadClock:
+    """What ``handtrack.tracking.frame`` reads as ``time``: the stage timers on CPU time."""
+
+    perf_counter = staticmethod(time.thread_time)
+
+
 def size_curve(sizes, frames: int, repeat: int) -> None:
-    """Print the cost per frame of the default cues at each size, the hand's size fixed."""
+    """Print the cost per frame of the default cues at each size, the hand's size fixed.
+
+    The stage timers read the thread's CPU time here (on a shared machine the wall time
+    counts the other processes' turns).
+    """
+    tracking_frame.time = _ThreadClock
     rows, base = [], None
     for w, h in sizes:
         images, camera, clicks, _ = draw(frames, w, h, FOCAL_640)
@@ -97,15 +109,16 @@ def size_curve(sizes, frames: int, repeat: int) -> None:
     table = []
     for (w, h), med in rows:
         ratio = f"{med['cpu'] / base:.2f}" if base else "-"
-        table.append([f"{w}x{h}", *(f"{med[k]:.1f}" for k in (*STAGES, "step", "cpu")),
-                      f"{1e3 / med['cpu']:.1f}", ratio])
+        other = med["cpu"] - sum(med[k] for k in STAGES)
+        table.append([f"{w}x{h}", *(f"{med[k]:.1f}" for k in STAGES), f"{other:.1f}",
+                      f"{med['cpu']:.1f}", f"{1e3 / med['cpu']:.1f}", ratio])
     load = " ".join(f"{x:.1f}" for x in os.getloadavg())
     print(f"rotate-flex, side light, focal {FOCAL_640:.1f} px at every size (the hand's size "
           f"in pixels fixed), default cues, {frames} frames, median of {repeat} runs, one "
-          f"thread; load average {load}\n")
+          f"thread, CPU ms (thread_time); load average {load}\n")
     print(markdown_table(["size", "rendering ms", "image cues ms", "forces+dynamics ms",
-                          "refinement ms", "step ms (wall)", "step ms (CPU)", "fps (CPU)",
-                          "CPU / 640x480"], table))
+                          "refinement ms", "other ms", "step ms", "fps", "step / 640x480"],
+                         table))
 
 
 def main() -> None:
