@@ -1,7 +1,8 @@
 """Benchmark the whole tracker, frame by frame, on one core.
 
 Run: ``python benchmarks/bench_tracker.py [--repeat N] [--frames N] [--size WxH]``
-or ``python benchmarks/bench_tracker.py --sizes 320x240,640x480,1280x720,1920x1080``.
+or ``python benchmarks/bench_tracker.py --sizes 320x240,640x480,1280x720,1920x1080
+[--keep-fov]``.
 Draws ``rotate-flex`` (side light, 12 % shape error) once, holds its frames in memory,
 then tracks them ``--repeat`` times with each cue set of the tracker (the default, the
 paper's three) and prints, per cue set, the median over the repeats of the milliseconds
@@ -90,16 +91,17 @@ class _ThreadClock:
     perf_counter = staticmethod(time.thread_time)
 
 
-def size_curve(sizes, frames: int, repeat: int) -> None:
+def size_curve(sizes, frames: int, repeat: int, *, keep_fov: bool = False) -> None:
     """Print the cost per frame of the default cues at each size, the hand's size fixed.
 
     The stage timers read the thread's CPU time here (on a shared machine the wall time
-    counts the other processes' turns).
+    counts the other processes' turns). ``keep_fov``: the 60 degree field of view at
+    every size instead (the hand grows with the image, as in ``handtrack bench``).
     """
     tracking_frame.time = _ThreadClock
     rows, base = [], None
     for w, h in sizes:
-        images, camera, clicks, _ = draw(frames, w, h, FOCAL_640)
+        images, camera, clicks, _ = draw(frames, w, h, None if keep_fov else FOCAL_640)
         track_once(images[:4], camera, clicks, DEFAULT_CUES)  # compiled kernels load
         runs = [track_once(images, camera, clicks, DEFAULT_CUES) for _ in range(repeat)]
         med = {k: float(np.median([r[k] for r in runs])) for k in runs[0]}
@@ -113,9 +115,11 @@ def size_curve(sizes, frames: int, repeat: int) -> None:
         table.append([f"{w}x{h}", *(f"{med[k]:.1f}" for k in STAGES), f"{other:.1f}",
                       f"{med['cpu']:.1f}", f"{1e3 / med['cpu']:.1f}", ratio])
     load = " ".join(f"{x:.1f}" for x in os.getloadavg())
-    print(f"rotate-flex, side light, focal {FOCAL_640:.1f} px at every size (the hand's size "
-          f"in pixels fixed), default cues, {frames} frames, median of {repeat} runs, one "
-          f"thread, CPU ms (thread_time); load average {load}\n")
+    view = ("a 60 degree field of view at every size (the hand grows with the image)"
+            if keep_fov else f"focal {FOCAL_640:.1f} px at every size (the hand's size in "
+            "pixels fixed)")
+    print(f"rotate-flex, side light, {view}, default cues, {frames} frames, median of "
+          f"{repeat} runs, one thread, CPU ms (thread_time); load average {load}\n")
     print(markdown_table(["size", "rendering ms", "image cues ms", "forces+dynamics ms",
                           "refinement ms", "other ms", "step ms", "fps", "step / 640x480"],
                          table))
@@ -128,11 +132,13 @@ def main() -> None:
     ap.add_argument("--size", default="640x480")
     ap.add_argument("--sizes", default=None, metavar="WxH,...",
                     help="the cost at several sizes, the hand's size in pixels fixed")
+    ap.add_argument("--keep-fov", action="store_true",
+                    help="with --sizes: the 60 degree field of view, the hand growing")
     args = ap.parse_args()
     cv2.setNumThreads(1)
     if args.sizes:
         sizes = [tuple(int(x) for x in s.lower().split("x")) for s in args.sizes.split(",")]
-        size_curve(sizes, args.frames, args.repeat)
+        size_curve(sizes, args.frames, args.repeat, keep_fov=args.keep_fov)
         return
     w, h = (int(x) for x in args.size.lower().split("x"))
     frames, camera, clicks, read_ms = draw(args.frames, w, h)
