@@ -96,3 +96,14 @@ def test_monitor_sees_the_side_light_shading_change_of_fig_2d(light, motion, on)
         img, _ = textured_frame(model, q, camera, LIGHTS[light], texture=0.1, noise=0.01, rng=rng)
         use.append(mon.update(img, forward_kinematics(model, q), camera).use_shading)
     assert use == [on] * 4
+
+
+def test_patch_means_of_a_uint8_frame_are_those_of_its_float_image():
+    from handtrack.cues._image import as_float
+
+    rng = np.random.default_rng(0)
+    img = rng.integers(0, 256, (120, 160), dtype=np.uint8)
+    uv = np.array([[10.2, 20.7], [80.0, 60.0], [158.0, 5.0], [1.0, 1.0]])
+    want = patch_means(as_float(img), uv, 2)  # the whole frame converted first
+    assert np.isnan(want[2:]).all()  # off the frame
+    np.testing.assert_array_equal(patch_means(img, uv, 2), want)
