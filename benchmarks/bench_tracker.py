@@ -99,12 +99,16 @@ def size_curve(sizes, frames: int, repeat: int, *, keep_fov: bool = False) -> No
     every size instead (the hand grows with the image, as in ``handtrack bench``).
     """
     tracking_frame.time = _ThreadClock
+    seqs = {(w, h): draw(frames, w, h, None if keep_fov else FOCAL_640)[:3] for w, h in sizes}
+    images, camera, clicks = seqs[tuple(sizes[0])]
+    track_once(images[:4], camera, clicks, DEFAULT_CUES)  # compiled kernels load
+    runs = {size: [] for size in seqs}
+    for _ in range(repeat):  # the sizes in turn, so a change of load falls on every one
+        for size, (images, camera, clicks) in seqs.items():
+            runs[size].append(track_once(images, camera, clicks, DEFAULT_CUES))
     rows, base = [], None
-    for w, h in sizes:
-        images, camera, clicks, _ = draw(frames, w, h, None if keep_fov else FOCAL_640)
-        track_once(images[:4], camera, clicks, DEFAULT_CUES)  # compiled kernels load
-        runs = [track_once(images, camera, clicks, DEFAULT_CUES) for _ in range(repeat)]
-        med = {k: float(np.median([r[k] for r in runs])) for k in runs[0]}
+    for (w, h), rs in runs.items():
+        med = {k: float(np.median([r[k] for r in rs])) for k in rs[0]}
         rows.append(((w, h), med))
         if (w, h) == (640, 480):
             base = med["cpu"]
