@@ -11,8 +11,9 @@ that gives. Decoding a PNG is timed apart (it is the reader's cost, not the trac
 
 ``--sizes`` draws the sequence at each size with the focal length of 640x480 (the hand
 the same size in pixels, ``handtrack synth --focal``) and prints, for the default cues,
-the CPU ms (``time.thread_time``) of the whole step and of each stage, with the ratio of
-each size's step to 640x480's: the cost should follow the hand, not the image.
+the CPU ms (``time.thread_time``) of the whole step and of each stage, each frame's least
+over the repeats, with the ratio of each size's step to 640x480's: the cost should follow
+the hand, not the image.
 
 ``handtrack bench`` times the same stages inside its accuracy matrix, one run per setting;
 on a shared machine a single run varies by 15-20 %, which is why this one repeats.
@@ -46,15 +47,16 @@ STAGES = ("render", "cues", "solve", "refine")
 FOCAL_640 = 320.0 / np.tan(np.deg2rad(30.0))
 
 
-def track_once(frames, camera, clicks, cues, poses=None):
+def track_once(frames, camera, clicks, cues, poses=None, *, per_frame=False):
     """Per-frame time of ``Tracker.step`` and its stage timers, ms (mean over frames).
 
     ``step`` is wall time, ``cpu`` the thread's CPU time; ``poses`` (a list), when given,
-    receives each frame's pose.
+    receives each frame's pose. ``per_frame``: ``cpu`` and the stages of every frame,
+    arrays of shape (F - 1,).
     """
     tracker = Tracker(HandModel.default("right"), camera, TrackerConfig(cues=cues_named(cues)))
     tracker.initialise(frames[0], clicks)
-    wall, cpu, stages = [], [], {k: 0.0 for k in STAGES}
+    wall, cpu, stages = [], [], {k: [] for k in STAGES}
     for i, image in enumerate(frames[1:], 1):
         t0, c0 = time.perf_counter(), time.thread_time()
         r = tracker.step(image, i)
@@ -63,9 +65,10 @@ def track_once(frames, camera, clicks, cues, poses=None):
         if poses is not None:
             poses.append(r.q)
         for k in STAGES:
-            stages[k] += r.timings.get(k, 0.0)
-    n = len(frames) - 1
-    out = {k: v / n for k, v in stages.items()}
+            stages[k].append(r.timings.get(k, 0.0))
+    if per_frame:
+        return {"cpu": 1e3 * np.array(cpu)} | {k: np.array(v) for k, v in stages.items()}
+    out = {k: float(np.mean(v)) for k, v in stages.items()}
     out["step"] = 1e3 * float(np.mean(wall))
     out["cpu"] = 1e3 * float(np.mean(cpu))
     out["other"] = out["step"] - sum(out[k] for k in STAGES)
@@ -105,25 +108,26 @@ def size_curve(sizes, frames: int, repeat: int, *, keep_fov: bool = False) -> No
     runs = {size: [] for size in seqs}
     for _ in range(repeat):  # the sizes in turn, so a change of load falls on every one
         for size, (images, camera, clicks) in seqs.items():
-            runs[size].append(track_once(images, camera, clicks, DEFAULT_CUES))
+            runs[size].append(track_once(images, camera, clicks, DEFAULT_CUES, per_frame=True))
     rows, base = [], None
     for (w, h), rs in runs.items():
-        med = {k: float(np.median([r[k] for r in rs])) for k in rs[0]}
+        # each frame's least time over the repeats: the run other processes disturbed least
+        med = {k: float(np.min([r[k] for r in rs], axis=0).mean()) for k in rs[0]}
         rows.append(((w, h), med))
         if (w, h) == (640, 480):
             base = med["cpu"]
     table = []
     for (w, h), med in rows:
         ratio = f"{med['cpu'] / base:.2f}" if base else "-"
-        other = med["cpu"] - sum(med[k] for k in STAGES)
+        other = med["cpu"] - sum(med[k] for k in STAGES)  # the untimed rest of the step
         table.append([f"{w}x{h}", *(f"{med[k]:.1f}" for k in STAGES), f"{other:.1f}",
                       f"{med['cpu']:.1f}", f"{1e3 / med['cpu']:.1f}", ratio])
     load = " ".join(f"{x:.1f}" for x in os.getloadavg())
     view = ("a 60 degree field of view at every size (the hand grows with the image)"
             if keep_fov else f"focal {FOCAL_640:.1f} px at every size (the hand's size in "
             "pixels fixed)")
-    print(f"rotate-flex, side light, {view}, default cues, {frames} frames, median of "
-          f"{repeat} runs, one thread, CPU ms (thread_time); load average {load}\n")
+    print(f"rotate-flex, side light, {view}, default cues, {frames} frames, each frame's "
+          f"least over {repeat} runs, one thread, CPU ms (thread_time); load average {load}\n")
     print(markdown_table(["size", "rendering ms", "image cues ms", "forces+dynamics ms",
                           "refinement ms", "other ms", "step ms", "fps", "step / 640x480"],
                          table))
