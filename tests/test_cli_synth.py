@@ -314,3 +314,13 @@ def test_console_script_errors_without_traceback(tmp_path, argv, fragment):
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr
     assert proc.stderr.count("\n") == 1 and fragment in proc.stderr
+
+
+def test_a_given_focal_length_keeps_the_hand_size_in_pixels():
+    from handtrack.synth import SynthConfig, synthesize
+
+    small = synthesize(SynthConfig(frames=1, focal_px=554.3))
+    large = synthesize(SynthConfig(frames=1, width=1920, height=1080, focal_px=554.3))
+    span = [np.ptp(s.groundtruth.joints2d[0], axis=0) for s in (small, large)]
+    np.testing.assert_allclose(span[0], span[1], rtol=1e-9)  # the same hand, in pixels
+    assert large.camera.fx == 554.3 and large.camera.K[0, 2] == (1920 - 1) / 2
