@@ -34,6 +34,7 @@ import cv2
 import numpy as np
 from scipy import ndimage
 
+from ..render import foreground_box
 from .edges import PROBE_PX
 from .forces import EdgeForces
 
@@ -72,10 +73,24 @@ class SilhouetteCue:
         skin = frame.appearance.skin
         if skin is None or frame.color is None:
             return None
-        sil = np.asarray(frame.render_k.part) >= 0
-        mask = skin.mask(frame.color, sil, pad=self.window + 20)
-        iou = np.count_nonzero(mask & sil) / max(np.count_nonzero(mask | sil), 1)
-        return mask if iou >= self.min_iou else None
+        part = np.asarray(frame.render_k.part)
+        h, w = part.shape
+        pad = self.window + 20
+        # Only the silhouette's box grown by the pad is segmented: read just that window.
+        x0, y0, x1, y1 = foreground_box(frame.render_k)
+        if x1 <= x0 or y1 <= y0:
+            return None  # no silhouette: no overlap
+        x0, y0, x1, y1 = max(x0 - pad, 0), max(y0 - pad, 0), min(x1 + pad, w), min(y1 + pad, h)
+        win = (slice(y0, y1), slice(x0, x1))
+        sil = part[win] >= 0
+        sub = skin.mask(frame.color[win], sil, pad=pad)
+        both = np.count_nonzero(sub & sil)
+        iou = both / max(np.count_nonzero(sub) + np.count_nonzero(sil) - both, 1)
+        if iou < self.min_iou:
+            return None
+        mask = np.zeros((h, w), bool)
+        mask[win] = sub
+        return mask
 
     def forces(self, frame, view, measured) -> EdgeForces | None:
         """Forces from the model's outline at pose ``view`` to the mask's boundary."""
