@@ -40,16 +40,6 @@ _CHANGED_HELP = {
 }
 
 
-def _workers(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError("must be 0 or more")
-    return v
-
-
 def configure(parser: argparse.ArgumentParser) -> None:
     """Add the arguments of ``handtrack batch``: ``handtrack track``'s adapted, the engine's."""
     track.configure(parser)
@@ -62,7 +52,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
             action.required, action.metavar = True, "DIR"
         if action.dest in _CHANGED_HELP:
             action.help = _CHANGED_HELP[action.dest]
-    parser.add_argument("--workers", type=_workers, default=None, metavar="N",
+    parser.add_argument("--workers", type=track.whole_number(0), default=None, metavar="N",
                         help="worker processes of the local Dask cluster, one thread each "
                              "(default: this machine's cores); 0: one input after another "
                              "in this process")
@@ -70,7 +60,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="run on an existing Dask cluster, its scheduler's address "
                              "(tcp://host:8786); DIR and the inputs must be on a file "
                              "system every worker sees (docs/batch.md)")
-    parser.add_argument("--retries", type=_workers, default=DEFAULT_RETRIES, metavar="N",
+    parser.add_argument("--retries", type=track.whole_number(0), default=DEFAULT_RETRIES,
+                        metavar="N",
                         help="run a task again up to N times after its worker died "
                              f"(default {DEFAULT_RETRIES})")
 

@@ -92,14 +92,18 @@ def _cues(text: str) -> tuple[str, ...]:
     return tuple(c.strip() for c in text.split(",") if c.strip())
 
 
-def _positive(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError("must be at least 1")
-    return v
+def whole_number(minimum: int):
+    """An argparse ``type``: a whole number of at least ``minimum``."""
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+        if v < minimum:
+            raise argparse.ArgumentTypeError(f"must be at least {minimum}")
+        return v
+
+    return parse
 
 
 def _cue_list(cues: tuple[str, ...]) -> str:
@@ -192,7 +196,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="smooth the poses over time, a Gaussian window of this standard "
                              "deviation in frames; 0: the tracker's own, frame by frame "
                              f"(default {DEFAULT_SMOOTH:g}; with --device 0, no lag)")
-    parser.add_argument("--max-frames", type=_positive, default=None,
+    parser.add_argument("--max-frames", type=whole_number(1), default=None,
                         help="track at most this many frames")
     parser.add_argument("--fps", type=float, default=None,
                         help="frame rate of the input, for the dynamics' time step and the "
