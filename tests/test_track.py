@@ -817,8 +817,9 @@ def test_track_keypoints_flag_gives_the_apis_poses(seq, tmp_path, cli):
     cfg = replace(cfg, keypoints=replace(cfg.keypoints, weight=2.0))
     ref = track_sequence(seq / "frames", cam, init, cfg, max_frames=4, detections=det)
     np.testing.assert_allclose(read_poses(out / "poses.json").q, ref.poses.q, atol=1e-9)
-    plain = track_sequence(seq / "frames", cam, init, cfg, max_frames=4)
-    assert np.abs(plain.poses.q - ref.poses.q).max() > 1e-6  # the detections were used
+    moved = replace(det, keypoints2d=det.keypoints2d + [4.0, 0.0])
+    other = track_sequence(seq / "frames", cam, init, cfg, max_frames=4, detections=moved)
+    assert np.abs(other.poses.q - ref.poses.q).max() > 1e-6  # the detections were used
     base = ["track", seq / "frames", "--detector", "off", "--camera", seq / "camera.json", "--init",
             seq / "init.json", "--out", tmp_path / "x"]
     bad = tmp_path / "bad.json"
@@ -830,6 +831,34 @@ def test_track_keypoints_flag_gives_the_apis_poses(seq, tmp_path, cli):
     other = write_keypoints(tmp_path / "hd.json", replace(det, image_size=(1280, 720)))
     cli.one_line_error(base + ["--keypoints", other], "hd.json", "image_size is 1280x720")
     assert not (tmp_path / "x" / "poses.json").exists()
+
+
+def test_the_detector_settings_track_on_the_landmarks_alone(seq, tmp_path, cli):
+    """``with_detector()`` has no image cue: the tracker renders nothing after the start,
+    a frame the detections miss is lost (nothing saw it), and without detections at all
+    the settings are refused, in the library and on the command line."""
+    cam, init = read_camera(seq / "camera.json"), read_init(seq / "init.json")
+    gt = read_poses(seq / "groundtruth.json")
+    cfg = TrackerConfig.with_detector()
+    assert cfg.cues == () and not cfg.reads_render
+    det = _detections(gt)
+    gap = replace(det, index=det.index[det.index != 2], keypoints2d=det.keypoints2d[det.index != 2],
+                  score=det.score[det.index != 2])
+    tracker = Tracker(HandModel.default(init.handedness), cam, cfg)
+    results = list(tracker.track(enumerate(_first_frames(seq, 4)), init.keypoints2d,
+                                 detections=gap))
+    assert [r.lost for r in results] == [False, False, True, False]
+    assert results[2].confidence == 0.0
+    assert all("render" not in r.timings for r in results[1:]) and tracker._render is None
+    ev = evaluate(np.array([r.joints3d for r in results]), gt.joints3d[:4],
+                  np.array([r.joints2d for r in results]), gt.joints2d[:4])
+    assert ev.err2d_px < 6.0, ev  # the 2 px detections hold the model on the hand
+    with pytest.raises(ValueError, match="no image cue"):
+        track_sequence(seq / "frames", cam, init, cfg, max_frames=2)
+    cli.one_line_error(["track", seq / "frames", "--detector", "off", "--cues", "none",
+                        "--init", seq / "init.json", "--camera", seq / "camera.json",
+                        "--out", tmp_path / "x"], "--cues", "needs the detector or --keypoints")
+    assert not (tmp_path / "x").exists()
 
 
 def test_track_starts_from_the_keypoints_without_an_init(seq, tmp_path, cli):

@@ -88,7 +88,10 @@ _BY_MODE = ("--cues", "--keypoint-weight", "--dynamics", "--refine-frames")
 
 
 def _cues(text: str) -> tuple[str, ...]:
-    """``"edges, flow"`` -> ``("edges", "flow")`` (the tracker checks the names)."""
+    """``"edges, flow"`` -> ``("edges", "flow")``, ``"none"`` -> ``()`` (the tracker checks
+    the names)."""
+    if text.strip() == "none":
+        return ()
     return tuple(c.strip() for c in text.split(",") if c.strip())
 
 
@@ -107,7 +110,7 @@ def whole_number(minimum: int):
 
 
 def _cue_list(cues: tuple[str, ...]) -> str:
-    return "all" if set(cues) == set(CUE_NAMES) else ",".join(cues)
+    return "all" if set(cues) == set(CUE_NAMES) else ",".join(cues) or "none"
 
 
 def _on(flag: bool) -> str:
@@ -146,7 +149,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="the video is mirrored (a selfie camera): the detector's "
                              "handedness is swapped")
     parser.add_argument("--cues", type=_cues, default=None,
-                        help=f"comma-separated subset of {','.join(CUE_NAMES)} (default "
+                        help=f"comma-separated subset of {','.join(CUE_NAMES)}, or none (default "
                              f"{_cue_list(_DEFAULTS.cue_names)}, with the detector or "
                              f"--keypoints {_cue_list(_DETECTOR.cue_names)}; "
                              f"{','.join(PAPER_CUES)} is the "
@@ -318,6 +321,9 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--fov", f"must be a field of view in [20, 160] degrees, got {args.fov}")
     detecting = args.detector != "off" or args.keypoints is not None
     config = tracker_config(args, base_config(detecting))
+    if not config.cues and not detecting:
+        raise InputError("--cues", "none needs the detector or --keypoints: with neither, "
+                         "no cue sees the hand")
     source = open_frames(args.input) if args.input is not None else open_device(args.device)
     jsonl = args.jsonl or source.kind == "device"
     info = sys.stderr if jsonl else sys.stdout

@@ -34,12 +34,15 @@ PAPER_CUES = ("edges", "flow", "shading")
 
 
 def cues_named(names) -> tuple:
-    """The cues of ``names`` (any of :data:`CUE_TYPES`), each at its default settings."""
+    """The cues of ``names`` (any of :data:`CUE_TYPES`), each at its default settings.
+
+    No names: no image cue, the detector's landmarks alone (:meth:`TrackerConfig.with_detector`).
+    """
     names = tuple(names)
     unknown = [n for n in names if n not in CUE_TYPES]
-    if unknown or not names:
-        raise ValueError(f"cues must be a non-empty subset of {', '.join(CUE_TYPES)}, "
-                         f"got {', '.join(names) or 'none'}")
+    if unknown:
+        raise ValueError(f"cues must be a subset of {', '.join(CUE_TYPES)}, "
+                         f"got {', '.join(names)}")
     return tuple(CUE_TYPES[n]() for n in names)
 
 
@@ -218,7 +221,8 @@ class TrackerConfig:
         The image cues (:data:`CUE_TYPES`): the paper's edges, flow and shading
         (:data:`PAPER_CUES`) and, beyond the paper, the hand's colour silhouette, which
         needs colour frames (on grey ones it is off). :func:`cues_named` builds them
-        from names.
+        from names. Empty: the detector's landmarks alone, which then must be given in
+        every frame (a frame without them is lost).
     keypoints : KeypointCue
         The cue of a detector's per-frame keypoints, active in the frames that have them.
     landmarks3d : WorldLandmarkCue or None
@@ -249,8 +253,6 @@ class TrackerConfig:
     rounded_tips: bool = True
 
     def __post_init__(self):
-        if not self.cues:
-            raise ValueError("at least one cue is required")
         kinds = [type(c) for c in self.cues]
         if any(k not in CUE_TYPES.values() for k in kinds) or len(set(kinds)) != len(kinds):
             raise ValueError(f"cues must be distinct objects of {', '.join(CUE_TYPES)}")
@@ -259,16 +261,18 @@ class TrackerConfig:
     def with_detector(cls) -> TrackerConfig:
         """The settings for a detector's landmarks in every frame (``handtrack track VIDEO``).
 
-        Measured on the real TI1K clips with MediaPipe's landmarks (docs/benchmarks.md):
+        Measured on the real TI1K clips (docs/benchmarks.md, the detector and the fusion):
         there the edges, flow and silhouette pull the model off the landmarks onto the
-        clutter, so only the shading rows stay beside them; the landmarks weigh more, and
-        the first-order law (no inertia) follows them without overshoot. The template search
-        for fast jumps is off: the landmarks find the hand wherever it went.
-        No Sec. 6 refinement: none of these cues informs the shape (``informs_shape``), so
-        it would only add a small pose correction over the first frames.
+        clutter, and the shading rows, the last image cue kept, did not measurably help
+        beside them, so no image cue is on and the tracker renders nothing; one Huber
+        reweighting a solve does as well as two. The landmarks weigh more, and the
+        first-order law (no inertia) follows them without overshoot. The template search for
+        fast jumps is off: the landmarks find the hand wherever it went. No Sec. 6
+        refinement: no cue of these settings informs the shape (``informs_shape``).
         """
         base = cls()
-        return replace(base, cues=(ShadingCue(),), keypoints=replace(base.keypoints, weight=8.0),
+        return replace(base, cues=(), keypoints=replace(base.keypoints, weight=8.0),
+                       solve=replace(base.solve, irls_iters=1),
                        dynamics=replace(base.dynamics, mode="first"),
                        recovery=replace(base.recovery, coarse_search=False),
                        refine=replace(base.refine, frames=0))
@@ -276,6 +280,12 @@ class TrackerConfig:
     def cue(self, kind):
         """The configured cue of class ``kind``, or None when it is off."""
         return next((c for c in self.cues if isinstance(c, kind)), None)
+
+    @property
+    def reads_render(self) -> bool:
+        """Whether a frame's cues read the last frame's rendering (flow and shading points,
+        contours, the template search for jumps): if not, the tracker renders none."""
+        return bool(self.cues) or self.recovery.coarse_search
 
     @property
     def cue_names(self) -> tuple[str, ...]:

@@ -344,15 +344,20 @@ class Tracker:
                 q = self._refine(ctx, cues, measured, q)
                 new_state = replace(new_state, q=q)
         self.state = new_state
-        with clock("render"):
-            if converged and rr is not None and refit is None and not (refine or diverged):
-                # the last step moved no keypoint by converge_px: the rendering it was
-                # linearised at stands for the final pose in the next frame's cues
-                self._render = rr
-            else:
-                self._render = render_model(model, q, self.shape, cam)
+        if not cfg.reads_render:
+            self._render = None
+        else:
+            with clock("render"):
+                if converged and rr is not None and refit is None and not (refine or diverged):
+                    # the last step moved no keypoint by converge_px: the rendering it was
+                    # linearised at stands for the final pose in the next frame's cues
+                    self._render = rr
+                else:
+                    self._render = render_model(model, q, self.shape, cam)
         self._gray, self.frame = gray, index
         confidence, lost = frame_confidence(self.keypoints(q)[1], keypoints2d, score, diverged)
+        if not cues:  # no image cue and no detection: nothing saw this frame
+            confidence, lost = 0.0, True
         return self.result(
             index, q, shading=use_shading, iterations=it,
             residual_px={k: bl.rms for k, bl in blocks.items()},
