@@ -316,6 +316,24 @@ def test_write_json_is_atomic_and_refuses_nan(tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["x.json"]
 
 
+def test_write_json_takes_a_list_as_an_iterator(tmp_path):
+    """A long list (a run's frames) may come as an iterator, written an item at a time: the
+    same text as the list, and a nan part-way still leaves the old file as it was."""
+    frames = [{"index": i, "q": [0.5 * i, 1.0], "m": [[1, 2], [3, 4]] * 2} for i in range(5)]
+    write_json(tmp_path / "a.json", {"format": "x", "frames": frames, "empty": []})
+    write_json(tmp_path / "b.json", {"format": "x", "frames": iter(frames), "empty": iter([])})
+    assert (tmp_path / "a.json").read_text() == (tmp_path / "b.json").read_text()
+    assert json.loads((tmp_path / "b.json").read_text())["frames"] == frames
+    bad = iter([*frames[:3], {"index": 3, "q": [float("nan")]}])
+    with pytest.raises(ValueError):
+        write_json(tmp_path / "a.json", {"frames": bad})
+    assert json.loads((tmp_path / "a.json").read_text())["frames"] == frames
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.json", "b.json"]
+    seq = pose_sequence(n=3)
+    write_poses(tmp_path / "p.json", seq)
+    assert json.loads((tmp_path / "p.json").read_text()) == seq.to_dict()
+
+
 # ---------------------------------------------------------------------- frames
 def write_pngs(folder, n, size=(32, 24)):
     folder.mkdir(parents=True, exist_ok=True)

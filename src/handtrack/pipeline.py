@@ -383,7 +383,7 @@ def prepare(frames: str | Path | FrameSource, camera: Camera, init: InitKeypoint
                                  "the detector found no hand in any frame")
     if init is None:
         raise ValueError("init is required without a detector")
-    if not config.cues and detections is None:
+    if config is not None and not config.cues and detections is None:
         raise ValueError("with no image cue the tracker needs a detector's landmarks "
                          "(a detector or per-frame keypoints)")
     check_inputs(src, camera, init, sources, detections)

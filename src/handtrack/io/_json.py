@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import json
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import TypeVar
 
@@ -68,22 +68,27 @@ def write_json(path: str | Path, data: dict) -> Path:
     """Write ``data`` as indented JSON, atomically (a temporary file, then a rename).
 
     Floats are written with ``repr`` precision, so reading gives back the same numbers.
-    The text is built before the disk is touched, so a value JSON cannot hold (nan)
-    leaves an existing file as it was.
+    A value JSON cannot hold (nan) leaves an existing file as it was. A list may be given
+    as an iterator (say, of a long run's frames), written an item at a time.
     """
     path = Path(path)
-    text = _dumps(data) + "\n"
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         with open(tmp, "w", encoding="utf-8") as f:
-            f.write(text)
+            # written a piece at a time: a long run's poses.json never stands whole in
+            # memory (10,000 frames built as one string held about 200 MB at once)
+            f.writelines(_pieces(data))
+            f.write("\n")
             f.flush()
             os.fsync(f.fileno())  # on disk before the rename: a crash leaves old or new
         tmp.replace(path)
     except OSError as err:
         tmp.unlink(missing_ok=True)
         raise InputError(path, f"cannot write: {err.strerror or err}") from None
+    except BaseException:  # a value JSON cannot hold (nan): the old file stays as it was
+        tmp.unlink(missing_ok=True)
+        raise
     return path
 
 
@@ -97,6 +102,44 @@ def load(path: str | Path, kinds: str | tuple[str, ...], from_dict: Callable[...
 
 def _is_scalar(x) -> bool:
     return x is None or isinstance(x, (bool, int, float, str))
+
+
+def _pieces(obj, level: int = 0) -> Iterator[str]:
+    """The text of :func:`_dumps` in pieces: objects and lists of objects (or an iterator,
+    taken as a list) an item at a time, everything smaller whole."""
+    pad, inner = " " * level, " " * (level + 1)
+    if isinstance(obj, dict) and obj:
+        yield "{\n"
+        for n, (k, v) in enumerate(obj.items()):
+            yield ",\n" + inner if n else inner
+            yield f"{json.dumps(str(k))}: "
+            yield from _pieces(v, level + 1)
+        yield "\n" + pad + "}"
+    elif isinstance(obj, Iterator) or (isinstance(obj, (list, tuple)) and _nested(obj)):
+        items = iter(obj)
+        first = next(items, _END)
+        if first is _END:
+            yield "[]"
+            return
+        yield "[\n" + inner
+        yield from _pieces(first, level + 1)
+        for x in items:
+            yield ",\n" + inner
+            yield from _pieces(x, level + 1)
+        yield "\n" + pad + "]"
+    else:
+        yield _dumps(obj, level)
+
+
+_END = object()
+
+
+def _nested(obj) -> bool:
+    """A list that :func:`_dumps` writes an item a line (not a vector or a small matrix)."""
+    if not obj or all(_is_scalar(x) for x in obj):
+        return False
+    rows = all(isinstance(x, (list, tuple)) and all(map(_is_scalar, x)) for x in obj)
+    return not (rows and len(obj) <= 3)
 
 
 def _dumps(obj, level: int = 0) -> str:

@@ -117,6 +117,10 @@ class PoseSequence:
 
     def to_dict(self) -> dict:
         """The ``poses.json`` / ``groundtruth.json`` content."""
+        return {**self._header(), "frames": [self._frame(n) for n in range(len(self.index))]}
+
+    def _header(self) -> dict:
+        """Everything of :meth:`to_dict` but the frames."""
         limits = [None if not np.all(np.isfinite(lim)) else lim.tolist() for lim in self.dof_limits]
         run = {"incomplete": True} if self.incomplete else {}
         if len(self.skipped):
@@ -132,7 +136,6 @@ class PoseSequence:
                 "handedness": self.handedness,
                 "shape": np.asarray(self.shape, float).tolist(),
             },
-            "frames": [self._frame(n) for n in range(len(self.index))],
         }
 
     def _frame(self, n: int) -> dict:
@@ -231,5 +234,9 @@ def read_poses(path: str | Path) -> PoseSequence:
 
 
 def write_poses(path: str | Path, poses: PoseSequence) -> Path:
-    """Write a ``poses.json`` or ``groundtruth.json`` (by ``poses.kind``)."""
-    return write_json(path, poses.to_dict())
+    """Write a ``poses.json`` or ``groundtruth.json`` (by ``poses.kind``).
+
+    The frames are made as they are written, so memory stays flat with the run's length.
+    """
+    frames = (poses._frame(n) for n in range(len(poses.index)))
+    return write_json(path, {**poses._header(), "frames": frames})
