@@ -342,6 +342,35 @@ def write_pngs(folder, n, size=(32, 24)):
         cv2.imwrite(str(folder / f"f{i}.png"), img)
 
 
+def test_prefetched_reads_ahead_in_order_and_hands_on_errors(tmp_path):
+    """The reader thread gives every frame in order; its error comes out at the frame it
+    stopped at; an early stop ends it."""
+    import threading
+
+    from handtrack.io import prefetched
+
+    write_pngs(tmp_path / "frames", 6)
+    plain = [(i, img.copy()) for i, img in open_frames(tmp_path / "frames")]
+    ahead = list(prefetched(iter(open_frames(tmp_path / "frames"))))
+    assert [i for i, _ in ahead] == [i for i, _ in plain] == list(range(6))
+    assert all(np.array_equal(a, b) for (_, a), (_, b) in zip(ahead, plain, strict=True))
+
+    def failing():
+        yield 0
+        yield 1
+        raise InputError("clip.mp4", "cannot be read")
+
+    got = []
+    with pytest.raises(InputError, match="clip.mp4: cannot be read"):
+        for item in prefetched(failing()):
+            got.append(item)
+    assert got == [0, 1]
+    stream = prefetched(iter(range(1000)), depth=2)
+    assert next(stream) == 0
+    stream.close()  # the reader stops and its thread ends
+    assert not any(t.name == "handtrack-reader" for t in threading.enumerate())
+
+
 def test_frame_folder_sorted_naturally(tmp_path):
     write_pngs(tmp_path / "frames", 12)
     (tmp_path / "frames" / "notes.txt").write_text("not a frame")
@@ -398,6 +427,7 @@ PUBLIC_NAMES = [
     "format_tag",
     "open_device",
     "open_frames",
+    "prefetched",
     "read_camera",
     "read_init",
     "read_json",

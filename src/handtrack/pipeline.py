@@ -31,6 +31,7 @@ from .io import (
     KeypointDetections,
     PoseSequence,
     open_frames,
+    prefetched,
     write_poses,
 )
 from .live import LiveDetections, first_hand
@@ -370,7 +371,7 @@ def prepare(frames: str | Path | FrameSource, camera: Camera, init: InitKeypoint
     sources = sources or {}
     stop = stop or (lambda: False)
     src = frames if isinstance(frames, FrameSource) else open_frames(frames)
-    reader = iter(src)
+    reader = prefetched(iter(src))
     live = None
     if detector is not None and detections is None:
         live = detections = LiveDetections(detector)

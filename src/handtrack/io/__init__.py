@@ -23,7 +23,7 @@ Any handtrack JSON file: :func:`read_json`, :func:`write_json`, :func:`format_ta
 
 from ._json import format_tag, read_json, write_json
 from .detections import KeypointDetections, read_keypoints, write_keypoints
-from .frames import IMAGE_SUFFIXES, FrameSource, open_device, open_frames
+from .frames import IMAGE_SUFFIXES, FrameSource, open_device, open_frames, prefetched
 from .inputs import (
     InitKeypoints,
     camera_from_dict,
@@ -44,6 +44,7 @@ __all__ = [
     "format_tag",
     "open_device",
     "open_frames",
+    "prefetched",
     "read_camera",
     "read_init",
     "read_json",

@@ -9,7 +9,9 @@ from __future__ import annotations
 import contextlib
 import logging
 import math
+import queue
 import re
+import threading
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -21,7 +23,7 @@ from ..errors import InputError
 
 log = logging.getLogger("handtrack.io")
 
-__all__ = ["IMAGE_SUFFIXES", "FrameSource", "open_device", "open_frames"]
+__all__ = ["IMAGE_SUFFIXES", "FrameSource", "open_device", "open_frames", "prefetched"]
 
 #: Image files a frame folder may hold (case-insensitive).
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
@@ -283,3 +285,60 @@ def open_frames(path: str | Path) -> FrameSource:
         raise InputError(path, "video has no readable frames")
     fps = float(fps) if fps and math.isfinite(fps) and fps > 0 else None
     return FrameSource(path, "video", [], first, fps)
+
+
+#: Frames :func:`prefetched` reads ahead: enough to hide a slow decode behind the tracker on
+#: a second core, few enough that a live stream lags by at most this many frames.
+PREFETCH = 2
+
+
+class _End:
+    """The reader's last item: the error it stopped at, or None at the end."""
+
+    def __init__(self, error: BaseException | None):
+        self.error = error
+
+
+def prefetched(frames: Iterator, *, depth: int = PREFETCH) -> Iterator:
+    """The items of ``frames``, read ``depth`` ahead in a background thread.
+
+    OpenCV releases the GIL while it decodes, so with a second core the reading and
+    decoding of the next frames run beside the tracking of this one; on one core the order
+    of the work is all that changes. An error of the reader is raised here, at the item it
+    stopped at; closing this generator (an early stop) ends the reader too.
+    """
+    items: queue.Queue = queue.Queue(maxsize=depth)
+    stop = threading.Event()
+
+    def offer(item) -> bool:
+        while not stop.is_set():
+            try:
+                items.put(item, timeout=0.1)
+                return True
+            except queue.Full:
+                continue
+        return False
+
+    def read():
+        try:
+            for item in frames:
+                if not offer(item):
+                    return
+        except BaseException as err:  # noqa: BLE001 - handed to the consumer
+            offer(_End(err))
+            return
+        offer(_End(None))
+
+    thread = threading.Thread(target=read, name="handtrack-reader", daemon=True)
+    thread.start()
+    try:
+        while True:
+            item = items.get()
+            if isinstance(item, _End):
+                if item.error is not None:
+                    raise item.error
+                return
+            yield item
+    finally:
+        stop.set()
+        thread.join()
