@@ -197,8 +197,7 @@ def test_config_rejects_bad_values():
         cues_named(("edges", "colour"))
     with pytest.raises(ValueError, match="cues"):
         TrackerConfig(cues=(EdgeCue(), EdgeCue()))
-    with pytest.raises(ValueError, match="cue"):
-        TrackerConfig(cues=())
+    assert TrackerConfig(cues=()).cues == ()  # the landmarks alone (with_detector)
     with pytest.raises(ValueError, match="mode"):
         config(dynamics="third")
     with pytest.raises(ValueError, match="snap_reach_px"):
