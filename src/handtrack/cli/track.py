@@ -88,8 +88,10 @@ _BY_MODE = ("--cues", "--keypoint-weight", "--dynamics", "--refine-frames")
 
 
 def _cues(text: str) -> tuple[str, ...]:
-    """``"edges, flow"`` -> ``("edges", "flow")``, ``"none"`` -> ``()`` (the tracker checks
-    the names)."""
+    """``"edges, flow"`` -> ``("edges", "flow")``, ``"none"`` -> ``()``.
+
+    The tracker checks the names.
+    """
     if text.strip() == "none":
         return ()
     return tuple(c.strip() for c in text.split(",") if c.strip())

@@ -105,8 +105,11 @@ def _is_scalar(x) -> bool:
 
 
 def _pieces(obj, level: int = 0) -> Iterator[str]:
-    """The text of :func:`_dumps` in pieces: objects and lists of objects (or an iterator,
-    taken as a list) an item at a time, everything smaller whole."""
+    """The text of :func:`_dumps` in pieces.
+
+    Objects and lists of objects (or an iterator, taken as a list) an item at a time,
+    everything smaller whole.
+    """
     pad, inner = " " * level, " " * (level + 1)
     if isinstance(obj, dict) and obj:
         yield "{\n"

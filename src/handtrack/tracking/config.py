@@ -283,8 +283,11 @@ class TrackerConfig:
 
     @property
     def reads_render(self) -> bool:
-        """Whether a frame's cues read the last frame's rendering (flow and shading points,
-        contours, the template search for jumps): if not, the tracker renders none."""
+        """Whether a frame's cues read the last frame's rendering.
+
+        Flow and shading points, contours and the template search for jumps do; without
+        them the tracker renders none.
+        """
         return bool(self.cues) or self.recovery.coarse_search
 
     @property
