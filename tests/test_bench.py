@@ -152,13 +152,12 @@ def _thread_state():
     import os
 
     import cv2
-    import numba
 
     from handtrack.bench.machine import _THREAD_VARS, _openblas_threads
 
     return ({v: os.environ.get(v) for v in _THREAD_VARS},
             [(name, int(get())) for name, _, get in _openblas_threads()],
-            cv2.getNumThreads(), numba.get_num_threads())
+            cv2.getNumThreads())
 
 
 def test_single_thread_holds_only_inside_its_block():
@@ -171,7 +170,7 @@ def test_single_thread_holds_only_inside_its_block():
     before = _thread_state()
     with single_thread() as done:
         assert cv2.getNumThreads() == 1 and done["opencv"] == 1
-        env, blas, _, _ = _thread_state()
+        env, blas, _ = _thread_state()
         assert set(env.values()) == {"1"} and all(n == 1 for _, n in blas)
     assert _thread_state() == before
 

@@ -2,7 +2,7 @@
 
 Speed is measured on one core: :func:`single_thread` limits, for the duration of a
 ``with`` block, every thread pool the tracker can reach (OpenBLAS through NumPy/SciPy,
-OpenCV, numba) to one thread, and sets ``OMP_NUM_THREADS`` / ``OPENBLAS_NUM_THREADS`` /
+OpenCV) to one thread, and sets ``OMP_NUM_THREADS`` / ``OPENBLAS_NUM_THREADS`` /
 ``MKL_NUM_THREADS`` for any library loaded meanwhile. NumPy's OpenBLAS is already
 loaded by the time a sub-command runs (and reads its environment only when it loads), so
 its thread count is set through its own ``*openblas_set_num_threads*`` entry point (what
@@ -67,8 +67,12 @@ def single_thread() -> Iterator[dict]:
     Yields
     ------
     dict
-        ``{"env": {...}, "openblas": [library: threads before -> after], "opencv": n,
-        "numba": n}``, recorded in the benchmark's JSON.
+        ``{"env": {...}, "openblas": [library: threads before -> after], "opencv": n}``,
+        recorded in the benchmark's JSON.
+
+    numba is left alone: none of the tracker's kernels is parallel, so its thread pool
+    never starts, and starting it (as ``numba.set_num_threads`` does) loads its TBB
+    layer, which can hang the interpreter at exit.
     """
     import cv2
 
@@ -90,15 +94,6 @@ def single_thread() -> Iterator[dict]:
         undo.append(lambda: cv2.setNumThreads(cv_before))
         cv2.setNumThreads(1)
         done["opencv"] = int(cv2.getNumThreads())
-        try:
-            import numba
-
-            nb_before = numba.get_num_threads()
-            undo.append(lambda: numba.set_num_threads(nb_before))
-            numba.set_num_threads(1)
-            done["numba"] = int(numba.get_num_threads())
-        except (ImportError, ValueError):  # pragma: no cover - numba is a dependency
-            done["numba"] = None
         yield done
     finally:
         for step in reversed(undo):

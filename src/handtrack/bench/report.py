@@ -381,7 +381,7 @@ def bench_sections(meta: dict, results: list[RunResult], resolution: list | None
         f"- machine: {m['cpu']}, {m['cores']} cores, {m['ram_gb']} GB RAM; {m['os']}; "
         f"Python {m['python']}, NumPy {m['numpy']}, SciPy {m['scipy']}, OpenCV {m['opencv']}",
         f"- threads: one (OpenBLAS {'; '.join(meta['threads']['openblas']) or 'not loaded'}, "
-        f"OpenCV {meta['threads']['opencv']}, numba {meta['threads']['numba']})",
+        f"OpenCV {meta['threads']['opencv']})",
     ])
     sections = [("Run", head)] + suite_sections(results)
     if resolution:
