@@ -12,19 +12,24 @@ sink``: a sink class whose first arguments are bound with :func:`functools.parti
 for example ``partial(OverlaySink, "out/overlay.mp4")``. A run that is interrupted
 (Ctrl-C, SIGTERM) closes its sinks with ``ok=True``: what they hold is the frames done.
 
+- :class:`ThreadedSink`: any sink run in a background thread, off the tracking thread
+  (:func:`threaded` wraps a factory: ``threaded(partial(RerunRecorder, "run.rrd"))``).
 - :class:`OverlaySink`: the projected wire frame over each frame as an mp4 (and PNGs),
-  drawn and encoded in a background thread, off the tracking thread.
+  drawn and encoded in a background thread.
 - :class:`JsonLinesSink`: one JSON line a frame (joints and angles), for a live stream.
 """
 
 from __future__ import annotations
 
+import copy
 import json
 import queue
 import sys
 import threading
 import time
+from functools import partial
 from pathlib import Path
+from types import SimpleNamespace
 from typing import IO, Protocol
 
 import numpy as np
@@ -33,11 +38,10 @@ from .camera import Camera
 from .model import DOF_NAMES, N_GLOBAL, HandModel
 from .overlay import OverlayWriter, draw_wireframe
 
-__all__ = ["FrameSink", "JsonLinesSink", "OverlaySink", "SinkFactory"]
+__all__ = ["FrameSink", "JsonLinesSink", "OverlaySink", "SinkFactory", "ThreadedSink",
+           "threaded"]
 
-#: Frames an :class:`OverlaySink` holds waiting for its thread: memory stays flat (about
-#: 1 MB a 640x480 frame) and the tracking thread waits only when drawing falls behind.
-OVERLAY_QUEUE = 8
+_CLOSE = object()  # the queue's last item: (_CLOSE, ok)
 
 
 class FrameSink(Protocol):
@@ -57,15 +61,146 @@ class SinkFactory(Protocol):
         """The sink for a run of ``model`` seen by ``camera`` at ``fps`` frames a second."""
 
 
-class OverlaySink:
+class ThreadedSink:
+    """A sink whose writes and close run in a background thread, behind a bounded queue.
+
+    The calling (tracking) thread only copies what the sink reads, the image and the
+    :class:`~handtrack.tracking.FrameResult` fields named by ``sink.reads``, onto a queue
+    of ``queue_size`` frames; a background thread hands them to ``sink.write`` in order.
+    An exception there is raised in the calling thread at its next :meth:`write` or at
+    :meth:`close`; the frames after it are drained unwritten (the calling thread never
+    waits on a dead worker) and the sink is closed with ``ok=False``.
+
+    Parameters
+    ----------
+    sink : FrameSink
+        The sink to run, with ``reads``: a tuple of the FrameResult field names its
+        ``write`` reads (each is copied). Once wrapped, only the background thread calls
+        its ``write`` and ``close``.
+    queue_size : int
+        Frames waiting for the thread: memory stays flat (about 1 MB a 640x480 frame)
+        and the calling thread waits only when the sink falls behind.
+    name : str
+        The thread's name.
+
+    Attributes
+    ----------
+    sink : FrameSink
+        The wrapped sink.
+    busy_ms : float
+        The thread's own CPU time in ``sink.write`` so far, ms (``time.thread_time``).
+    frames : int
+        Frames handed over.
+    """
+
+    def __init__(self, sink: FrameSink, *, queue_size: int = 8, name: str = "handtrack-sink"):
+        if queue_size < 1:
+            raise ValueError(f"queue_size must be >= 1, got {queue_size}")
+        self.sink = sink
+        self._reads = tuple(sink.reads)
+        self._queue: queue.Queue = queue.Queue(maxsize=queue_size)
+        self._error: BaseException | None = None
+        self.busy_ms = 0.0
+        self.frames = 0
+        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while (item := self._queue.get())[0] is not _CLOSE:
+            if self._error is not None:
+                continue  # drain: the calling thread must never block on a dead worker
+            t0 = time.thread_time()
+            try:
+                self.sink.write(*item)
+            except BaseException as err:  # noqa: BLE001 - raised in the calling thread
+                self._error = err
+            self.busy_ms += 1e3 * (time.thread_time() - t0)
+        try:
+            self.sink.close(ok=item[1] and self._error is None)
+        except BaseException as err:  # noqa: BLE001 - raised in the calling thread
+            self._error = self._error or err
+
+    def _raise(self) -> None:
+        if self._error is not None:
+            raise self._error
+
+    def write(self, image: np.ndarray | None, result) -> None:
+        """Queue a copy of the frame and of the fields read (waits while the queue is full).
+
+        Parameters
+        ----------
+        image : ndarray, shape (H, W, 3) uint8 BGR, or None
+        result : FrameResult
+        """
+        self._raise()
+        if not self._thread.is_alive():
+            raise RuntimeError(f"{self._thread.name}: the sink is closed")
+        fields = SimpleNamespace(**{f: copy.deepcopy(getattr(result, f)) for f in self._reads})
+        self._queue.put((None if image is None else np.array(image), fields))
+        self.frames += 1
+
+    def close(self, ok: bool) -> None:
+        """Write what is queued, then close the sink with ``ok`` (False after an error).
+
+        Raises
+        ------
+        BaseException
+            With ``ok``, the thread's error, if any (the sink was closed with ``ok=False``).
+        """
+        if self._thread.is_alive():
+            self._queue.put((_CLOSE, bool(ok)))
+            self._thread.join()
+        if ok:
+            self._raise()
+
+
+def threaded(factory: SinkFactory, **options) -> SinkFactory:
+    """The factory of ``factory``'s sink run in a :class:`ThreadedSink`.
+
+    Parameters
+    ----------
+    factory : SinkFactory
+        For example ``partial(RerunRecorder, "run.rrd")``; the sink is made on the
+        calling thread (its errors raised there) and must have ``reads``.
+    **options
+        ``queue_size``, ``name``: as :class:`ThreadedSink`.
+    """
+    return partial(_threaded, factory, options)
+
+
+def _threaded(factory: SinkFactory, options: dict, model: HandModel, camera: Camera, *,
+              fps: float) -> ThreadedSink:
+    return ThreadedSink(factory(model, camera, fps=fps), **options)
+
+
+class _Overlay:
+    """The overlay drawn and encoded inline: what :class:`OverlaySink`'s thread runs."""
+
+    reads = ("q", "shape", "index")
+
+    def __init__(self, path: str | Path, model: HandModel, camera: Camera, *, fps: float,
+                 png_dir: str | Path | None = None):
+        self.model, self.camera = model, camera
+        self._writer = OverlayWriter(path, fps, png_dir)
+
+    def write(self, image: np.ndarray, result) -> None:
+        out = draw_wireframe(image, self.model, result.q, self.camera, result.shape,
+                             text=f"frame {int(result.index)}")
+        self._writer.write(out, int(result.index))
+
+    def close(self, ok: bool) -> None:
+        self._writer.close(ok=ok)
+
+
+class OverlaySink(ThreadedSink):
     """The wire frame of each written pose over its frame, an mp4 written in a thread.
 
-    The tracking thread only hands the frame and the pose over (a bounded queue of
-    :data:`OVERLAY_QUEUE` frames); a background thread draws
-    (:func:`handtrack.overlay.draw_wireframe`, caption ``frame N``) and encodes
-    (:class:`handtrack.overlay.OverlayWriter`: a temporary file renamed on a good close,
-    so no half-written video is ever at ``path``). OpenCV releases the GIL while it draws
-    and encodes, so with a second core the overlay costs the tracker nearly nothing.
+    A :class:`ThreadedSink`: the tracking thread only hands the frame and the pose over;
+    the background thread draws (:func:`handtrack.overlay.draw_wireframe`, caption
+    ``frame N``) and encodes (:class:`handtrack.overlay.OverlayWriter`: a temporary file
+    renamed on a good close, so no half-written video is ever at ``path``). OpenCV
+    releases the GIL while it draws and encodes, so with a second core the overlay costs
+    the tracker nearly nothing.
 
     Parameters
     ----------
@@ -77,61 +212,12 @@ class OverlaySink:
         The video's frame rate.
     png_dir : str or Path, optional
         Also write each frame as ``png_dir/000000.png ...`` (by frame index).
-
-    Attributes
-    ----------
-    busy_ms : float
-        The drawing thread's own CPU time so far, ms (``time.thread_time``).
-    frames : int
-        Frames handed over.
     """
 
     def __init__(self, path: str | Path, model: HandModel, camera: Camera, *, fps: float,
                  png_dir: str | Path | None = None):
-        self.model, self.camera = model, camera
-        self._writer = OverlayWriter(path, fps, png_dir)
-        self._queue: queue.Queue = queue.Queue(maxsize=OVERLAY_QUEUE)
-        self._error: BaseException | None = None
-        self.busy_ms = 0.0
-        self.frames = 0
-        self._thread = threading.Thread(target=self._run, name="handtrack-overlay", daemon=True)
-        self._thread.start()
-
-    def _run(self) -> None:
-        while (item := self._queue.get()) is not None:
-            if self._error is not None:
-                continue  # drain: the tracking thread must never block on a dead worker
-            t0 = time.thread_time()
-            image, q, shape, index = item
-            try:
-                out = draw_wireframe(image, self.model, q, self.camera, shape,
-                                     text=f"frame {index}")
-                self._writer.write(out, index)
-            except BaseException as err:  # noqa: BLE001 - handed to the tracking thread
-                self._error = err
-            self.busy_ms += 1e3 * (time.thread_time() - t0)
-
-    def _raise(self) -> None:
-        if self._error is not None:
-            raise self._error
-
-    def write(self, image: np.ndarray, result) -> None:
-        """Hand one frame and its pose to the drawing thread (waits if 8 are queued)."""
-        self._raise()
-        self._queue.put((image, np.array(result.q), np.array(result.shape), int(result.index)))
-        self.frames += 1
-
-    def close(self, ok: bool) -> None:
-        """Draw what is queued, then finish the video (``ok``) or drop it."""
-        if self._thread.is_alive():
-            self._queue.put(None)
-            self._thread.join()
-        if self._error is not None:
-            self._writer.close(ok=False)
-            if ok:
-                self._raise()
-            return
-        self._writer.close(ok=ok)
+        super().__init__(_Overlay(path, model, camera, fps=fps, png_dir=png_dir),
+                         name="handtrack-overlay")
 
 
 def frame_record(result, names: tuple[str, ...] = DOF_NAMES[N_GLOBAL:], *,
