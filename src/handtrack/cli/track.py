@@ -31,7 +31,7 @@ from ..kinematics import hand_length
 from ..model import HandModel
 from ..pipeline import DEFAULT_SMOOTH, MAX_SMOOTH, overlay_sinks, stderr_progress
 from ..report import frame_runs, runs_text
-from ..sinks import JsonLinesSink, OverlaySink
+from ..sinks import JsonLinesSink, OverlaySink, ThreadedSink, threaded
 from ..tracking import CUE_TYPES, PAPER_CUES, TrackerConfig, cues_named
 from ..viz.rerun import RerunRecorder, require_rerun
 
@@ -336,7 +336,7 @@ def run(args: argparse.Namespace) -> int:
     if jsonl:
         sinks.append(JsonLinesSink)
     if args.rerun is not None:
-        sinks.append(partial(RerunRecorder, args.rerun))
+        sinks.append(threaded(partial(RerunRecorder, args.rerun), name="handtrack-rerun"))
     try:
         with _stop_on_signals() as stop:
             result = track_run(
@@ -390,6 +390,10 @@ def _summary(result, args, config, out: Path, info) -> None:
         if isinstance(sink, OverlaySink) and sink.frames:
             say(f"overlay: drawn and encoded in its own thread, {sink.busy_ms / sink.frames:.1f}"
                 " ms of CPU a frame (--no-overlay: none)")
+        elif isinstance(sink, ThreadedSink) and isinstance(sink.sink, RerunRecorder) \
+                and sink.frames:
+            say(f"rerun: recorded in its own thread, {sink.busy_ms / sink.frames:.1f} ms of CPU"
+                " a frame")
     refined = min(config.refine.frames, len(result.results) - 1)
     length = hand_length(HandModel.default(hand), shape)
     given = config.refine.hand_length_mm is not None

@@ -131,6 +131,11 @@ class RerunRecorder:
     ``handtrack`` property says ``complete: false``; a recorder closed before any frame
     leaves no file.
 
+    It logs to a :class:`rerun.RecordingStream` of its own, which is thread-safe and keeps
+    the time per thread, set before each frame's logs: ``write`` and ``close`` may run in
+    another thread than the one that made it, one call at a time
+    (:class:`handtrack.sinks.ThreadedSink`, what ``handtrack track --rerun`` does).
+
     Parameters
     ----------
     target : str or Path or None
@@ -158,6 +163,10 @@ class RerunRecorder:
     ValueError
         Nothing to record to (no ``target``, ``spawn`` or ``connect``), or a bad setting.
     """
+
+    #: The FrameResult fields :meth:`write` reads (what a ThreadedSink copies).
+    reads = ("index", "q", "shape", "joints3d", "joints2d", "lost", "confidence",
+             "residual_px")
 
     def __init__(self, target: str | Path | None, model: HandModel, camera: Camera, *,
                  fps: float, spawn: bool = False, connect: str | None = None,
