@@ -11,6 +11,9 @@ overlay: *inline* (what ``track_sequence`` did before the sinks: ``draw_wirefram
 hand-off to the drawing thread, ``close`` included in the total). Both as wall time and
 as the thread's own CPU time (``time.thread_time``, what a busy machine changes least),
 ms a frame; and the drawing thread's CPU time. The frames are decoded before timing.
+
+``--rerun``: the same for the rerun recording, ``RerunRecorder.write`` inline against
+handed to a ``ThreadedSink`` (what ``handtrack track --rerun`` does).
 """
 
 import os
@@ -28,7 +31,7 @@ import numpy as np  # noqa: E402
 from handtrack.io import open_frames, read_camera, read_poses  # noqa: E402
 from handtrack.model import HandModel  # noqa: E402
 from handtrack.overlay import OverlayWriter, draw_wireframe  # noqa: E402
-from handtrack.sinks import OverlaySink  # noqa: E402
+from handtrack.sinks import OverlaySink, ThreadedSink  # noqa: E402
 from handtrack.tracking import FrameResult  # noqa: E402
 
 
@@ -37,6 +40,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("seq", type=Path)
     parser.add_argument("poses", type=Path)
+    parser.add_argument("--rerun", action="store_true",
+                        help="time the rerun recorder (RerunRecorder) instead of the overlay")
     args = parser.parse_args()
     camera = read_camera(args.seq / "camera.json")
     poses = read_poses(args.poses)
@@ -46,15 +51,33 @@ def main() -> None:
                zip(poses.index, poses.q, poses.joints3d, poses.joints2d, strict=True)]
     n = len(results)
     rows = []
+    if args.rerun:
+        from handtrack.viz.rerun import RerunRecorder
     with tempfile.TemporaryDirectory() as tmp:
+        # warm up (imports, compiled kinematics) on the first frame, so neither row pays it
+        r = results[0]
+        if args.rerun:
+            with RerunRecorder(Path(tmp) / "warm.rrd", model, camera, fps=30.0) as out:
+                out.write(images[r.index], r)
+        else:
+            draw_wireframe(images[r.index], model, r.q, camera, r.shape)
         wall, cpu = time.perf_counter(), time.thread_time()
-        with OverlayWriter(Path(tmp) / "inline.mp4", 30.0) as out:
-            for r in results:
-                out.write(draw_wireframe(images[r.index], model, r.q, camera, r.shape,
-                                         text=f"frame {r.index}"), r.index)
+        if args.rerun:
+            with RerunRecorder(Path(tmp) / "inline.rrd", model, camera, fps=30.0) as out:
+                for r in results:
+                    out.write(images[r.index], r)
+        else:
+            with OverlayWriter(Path(tmp) / "inline.mp4", 30.0) as out:
+                for r in results:
+                    out.write(draw_wireframe(images[r.index], model, r.q, camera, r.shape,
+                                             text=f"frame {r.index}"), r.index)
         rows.append(("inline (before)", 1e3 * (time.perf_counter() - wall) / n,
                      1e3 * (time.thread_time() - cpu) / n, float("nan")))
-        sink = OverlaySink(Path(tmp) / "sink.mp4", model, camera, fps=30.0)
+        if args.rerun:
+            sink = ThreadedSink(RerunRecorder(Path(tmp) / "sink.rrd", model, camera, fps=30.0),
+                                name="handtrack-rerun")
+        else:
+            sink = OverlaySink(Path(tmp) / "sink.mp4", model, camera, fps=30.0)
         wall, cpu = time.perf_counter(), time.thread_time()
         for r in results:
             sink.write(images[r.index], r)
@@ -65,7 +88,7 @@ def main() -> None:
         rows.append(("sink: hand-off + close", 1e3 * (time.perf_counter() - wall) / n,
                      1e3 * (time.thread_time() - cpu) / n, sink.busy_ms / n))
     print(f"{n} frames of {args.seq}, {camera.width}x{camera.height}; ms a frame")
-    print(f"{'':26s} {'wall':>8s} {'thread CPU':>11s} {'drawing thread CPU':>19s}")
+    print(f"{'':26s} {'wall':>8s} {'thread CPU':>11s} {'sink thread CPU':>19s}")
     for name, w, c, b in rows:
         print(f"{name:26s} {w:8.2f} {c:11.2f} {b:19.2f}" if np.isfinite(b)
               else f"{name:26s} {w:8.2f} {c:11.2f} {'-':>19s}")
