@@ -10,6 +10,7 @@ from handtrack.camera import Camera
 from handtrack.errors import InputError
 from handtrack.io import read_camera, read_poses
 from handtrack.model import HandModel
+from handtrack.sinks import ThreadedSink
 from handtrack.tracking import Tracker
 from handtrack.viz.rerun import INSTALL_HINT, RerunRecorder, record_track
 
@@ -160,6 +161,31 @@ def test_two_recorders_keep_their_own_frames(scene, tmp_path):
     assert list(ta["frame"]) == [r.index for r in results[0::2]]
     assert list(tb["frame"]) == [r.index for r in results[1::2]]
     assert "/camera/image:Image:buffer" in ta.columns  # jpeg_quality=None: raw pixels
+
+
+def test_a_recorder_in_a_thread_records_what_it_does_inline(scene, recording, tmp_path):
+    """What ``handtrack track --rerun`` runs: the recorder behind a ThreadedSink."""
+    model, cam, results, images = scene
+    _, inline, inline_static, _ = recording
+    path = tmp_path / "threaded.rrd"
+    sink = ThreadedSink(RerunRecorder(path, model, cam, fps=FPS), name="test-rerun")
+    for image, r in zip(images, results, strict=True):
+        sink.write(image, r)
+    sink.close(ok=True)
+    table, static, store = read_back(path)
+    assert list(table["frame"]) == [r.index for r in results]
+    assert set(table.columns) == set(inline.columns)
+    assert set(static.columns) == set(inline_static.columns)
+    for r in results:
+        for column in ("/hand/joints:Points3D:positions",
+                       "/camera/image/keypoints:Points2D:positions",
+                       "/hand/parts/palm:Transform3D:translation",
+                       "/joint_angles_deg/thumb:Scalars:scalars"):
+            np.testing.assert_array_equal(cell(table, column, r.index),
+                                          cell(inline, column, r.index))
+    props = store.reader(index=None, contents="/__properties/**").to_pandas()
+    assert props["property:handtrack:complete"].iloc[0][0]
+    assert props["property:handtrack:frames"].iloc[0][0] == N
 
 
 def test_an_interrupted_run_keeps_its_frames_marked_incomplete(scene, tmp_path):
