@@ -406,9 +406,9 @@ def _summary(result, args, config, out: Path, info) -> None:
     length = hand_length(HandModel.default(hand), shape)
     given = config.refine.hand_length_mm is not None
     size = "given" if given else "from the average hand's size"
+    how = f"after {refined} frames of refinement" if refined else "not refined (--refine-frames 0)"
     say(f"shape: scale factors {shape.min():.3f} .. {shape.max():.3f} "
-        f"(mean {shape.mean():.3f}) after {refined} frames of refinement; "
-        f"hand length {length:.1f} mm ({size})")
+        f"(mean {shape.mean():.3f}) {how}; hand length {length:.1f} mm ({size})")
     smooth = args.smooth if args.smooth is not None else DEFAULT_SMOOTH * (args.input is not None)
     if smooth > 0:
         unit = "frame" if smooth == 1 else "frames"
