@@ -3,7 +3,7 @@
     OMP_NUM_THREADS=1 python benchmarks/bench_live.py ti1k [--root DIR]
     OMP_NUM_THREADS=1 python benchmarks/bench_live.py suite CACHE [--off]
 
-The settings are ``handtrack track``'s: :meth:`TrackerConfig.with_detector` with the
+The settings are ``handtrack track``'s: ``TrackerConfig()`` (the landmark strategy) with the
 detector, the tracker's defaults without.
 
 ``ti1k``: the 12 TI1K clips as a user runs them, no clicks and no camera file (the start
@@ -52,7 +52,7 @@ def suite(cache: Path, off: bool) -> None:
     for d in sorted(p for p in cache.iterdir() if (p / "groundtruth.json").exists()):
         cam, init, gt = read_camera(d / "camera.json"), read_init(d / "init.json"), read_poses(
             d / "groundtruth.json")
-        config = TrackerConfig() if off else TrackerConfig.with_detector()
+        config = TrackerConfig.for_strategy("image") if off else TrackerConfig()
         p = track_sequence(d / "frames", cam, init, config, detector=detector).poses
         ev = evaluate(p.joints3d, gt.joints3d[p.index], p.joints2d, gt.joints2d[p.index])
         totals.append((ev.mpjpe_mm, ev.mpjpe_rr_mm, ev.err2d_px, int(p.lost.sum())))

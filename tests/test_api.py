@@ -49,7 +49,8 @@ def test_track_is_the_pipeline_with_the_commands_defaults(seq):
     """``track`` with the clicks: the poses of ``track_sequence`` with the default config,
     from a folder, a video and a list of images alike."""
     camera, init = read_camera(seq / "camera.json"), read_init(seq / "init.json")
-    ref = track_sequence(seq / "frames", camera, init, TrackerConfig(), max_frames=4).poses
+    ref = track_sequence(seq / "frames", camera, init, TrackerConfig.for_strategy("image"),
+                         max_frames=4).poses
     got = handtrack.track(seq / "frames", seq / "camera.json", detector=None,
                           init=seq / "init.json", max_frames=4)
     np.testing.assert_array_equal(got.q, ref.q)

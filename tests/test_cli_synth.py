@@ -244,7 +244,7 @@ def test_track_options_start_from_the_tracker_defaults():
     from handtrack.cli.track import tracker_config
     from handtrack.tracking import TrackerConfig
 
-    assert tracker_config(_track_args()) == TrackerConfig()
+    assert tracker_config(_track_args()) == TrackerConfig.for_strategy("image")
     cfg = tracker_config(_track_args("--refine-frames", "0", "--no-rounded-tips",
                                      "--dynamics", "first", "--keypoint-weight", "3",
                                      "--hand-length", "190", "--cues", "edges, flow"))

@@ -37,7 +37,7 @@ _SECTIONS = {"refine_frames": ("refine", "frames"), "refine_palm_length": ("refi
 
 def config(**kw) -> TrackerConfig:
     """The default TrackerConfig with some settings changed, named flat for brevity."""
-    out = TrackerConfig()
+    out = TrackerConfig.for_strategy("image")
     for key, value in kw.items():
         if key == "cues":
             out = replace(out, cues=cues_named(value))
@@ -197,7 +197,7 @@ def test_config_rejects_bad_values():
         cues_named(("edges", "colour"))
     with pytest.raises(ValueError, match="cues"):
         TrackerConfig(cues=(EdgeCue(), EdgeCue()))
-    assert TrackerConfig(cues=()).cues == ()  # the landmarks alone (with_detector)
+    assert TrackerConfig(cues=()).cues == ()  # the landmarks alone (the landmark strategy)
     with pytest.raises(ValueError, match="mode"):
         config(dynamics="third")
     with pytest.raises(ValueError, match="snap_reach_px"):
@@ -280,7 +280,7 @@ def test_snapped_fingertips_give_better_proportions(wrong_shape):
         shape[snap] = tracker.shape.copy()
     assert err2[True] < 0.8 * err2[False]
     assert err3[True] < 0.9 * err3[False]
-    grey = Tracker(HandModel.default(init.handedness), cam, TrackerConfig())
+    grey = Tracker(HandModel.default(init.handedness), cam, TrackerConfig.for_strategy("image"))
     grey.initialise(cv2.cvtColor(image, cv2.COLOR_BGR2GRAY), init.keypoints2d)
     np.testing.assert_allclose(grey.shape, shape[False])
 
@@ -470,7 +470,7 @@ def test_a_fist_start_falls_back_to_the_average_hand(tmp_path, cli):
                  "--quiet"]) == 0
     cam, init = read_camera(seq / "camera.json"), read_init(seq / "init.json")
     image = _first_frames(seq, 1)[0]
-    tracker = Tracker(HandModel.default(init.handedness), cam)
+    tracker = Tracker(HandModel.default(init.handedness), cam, TrackerConfig.for_strategy("image"))
     tracker.initialise(image, init.keypoints2d)
     assert "average hand" in tracker.init_shape_source and "not an open hand" in \
         tracker.init_shape_source
@@ -527,7 +527,8 @@ def test_track_hand_length_sets_the_size(seq, tmp_path, cli, capsys):
 
 def test_track_no_refine_palm_length_keeps_the_measured_palm(seq, tmp_path, cli):
     init = read_init(seq / "init.json")
-    start = Tracker(HandModel.default(init.handedness), read_camera(seq / "camera.json"))
+    start = Tracker(HandModel.default(init.handedness), read_camera(seq / "camera.json"),
+                    TrackerConfig.for_strategy("image"))
     start.initialise(_first_frames(seq, 1)[0], init.keypoints2d)
     measured = start.shape[0, 1]  # the open-hand start's (its tips snapped to the mask)
     length = {}
@@ -812,7 +813,7 @@ def test_track_keypoints_flag_gives_the_apis_poses(seq, tmp_path, cli):
                 seq / "init.json", "--out", out, "--max-frames", "4", "--keypoints", kp_path,
                 "--keypoint-weight", "2", "--quiet"]) == 0
     # with detections the command starts from the detector's settings
-    cfg = TrackerConfig.with_detector()
+    cfg = TrackerConfig()
     cfg = replace(cfg, keypoints=replace(cfg.keypoints, weight=2.0))
     ref = track_sequence(seq / "frames", cam, init, cfg, max_frames=4, detections=det)
     np.testing.assert_allclose(read_poses(out / "poses.json").q, ref.poses.q, atol=1e-9)
@@ -833,12 +834,12 @@ def test_track_keypoints_flag_gives_the_apis_poses(seq, tmp_path, cli):
 
 
 def test_the_detector_settings_track_on_the_landmarks_alone(seq, tmp_path, cli):
-    """``with_detector()`` has no image cue: the tracker renders nothing after the start,
+    """The landmark strategy has no image cue: the tracker renders nothing after the start,
     a frame the detections miss is lost (nothing saw it), and without detections at all
     the settings are refused, in the library and on the command line."""
     cam, init = read_camera(seq / "camera.json"), read_init(seq / "init.json")
     gt = read_poses(seq / "groundtruth.json")
-    cfg = TrackerConfig.with_detector()
+    cfg = TrackerConfig()
     assert cfg.cues == () and not cfg.reads_render
     det = _detections(gt)
     gap = replace(det, index=det.index[det.index != 2], keypoints2d=det.keypoints2d[det.index != 2],
@@ -874,7 +875,7 @@ def test_track_starts_from_the_keypoints_without_an_init(seq, tmp_path, cli):
     summary = cli.capsys.readouterr().out
     assert "over the detected landmarks" in summary and "clicks" not in summary, summary
     init = InitKeypoints(det.keypoints2d[0], "right", 0)  # the first detected frame
-    ref = track_sequence(seq / "frames", cam, init, TrackerConfig.with_detector(), max_frames=3,
+    ref = track_sequence(seq / "frames", cam, init, TrackerConfig(), max_frames=3,
                          detections=det)
     np.testing.assert_allclose(read_poses(out / "poses.json").q, ref.poses.q, atol=1e-9)
     base = ["track", seq / "frames", "--detector", "off",

@@ -24,7 +24,8 @@ The parts
 ---------
 Tracker, TrackerConfig
     The tracker, frame by frame (``initialise`` on clicks, then ``step(image)``), and its
-    settings (``TrackerConfig.with_detector()``: with a detector's landmarks).
+    settings (``TrackerConfig()``: landmark fusion; ``TrackerConfig.for_strategy("image")``:
+    the paper's image cues).
 Detector
     The built-in hand detector (MediaPipe Hands' palm and landmark networks on LiteRT).
 Camera

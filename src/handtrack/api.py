@@ -51,7 +51,7 @@ DETECTORS = ("full", "lite")
 
 def base_config(detecting: bool) -> TrackerConfig:
     """The tracker's defaults: with a detector's landmarks in every frame, or the image cues'."""
-    return TrackerConfig.with_detector() if detecting else TrackerConfig()
+    return TrackerConfig() if detecting else TrackerConfig.for_strategy("image")
 
 
 def default_smooth(source: FrameSource) -> float:

@@ -170,7 +170,7 @@ def run_clip(
     t0 = time.perf_counter()
     frames = TimedFrames(open_frames(clip.video))
     # the dynamics' time step is the video's, as `handtrack track` takes it
-    config = config or TrackerConfig()
+    config = config or TrackerConfig.for_strategy("combined" if keypoints else "image")
     try:
         run = track_sequence(frames, clip.camera, init, config, max_frames=last - start,
                              detections=clip.detections() if keypoints else None,

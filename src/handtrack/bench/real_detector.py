@@ -2,7 +2,7 @@
 
 :func:`run_detector_clip` tracks a clip as ``handtrack track VIDEO`` does, with nothing
 but the video: the built-in detector finds the hand, starts the track and gives its
-landmarks to every frame (:meth:`TrackerConfig.with_detector`). Its tips are measured over
+landmarks to every frame (``TrackerConfig()``). Its tips are measured over
 every frame after the first, beside MediaPipe 0.10.21's own (``*.mediapipe3d.json``), and
 the fused hand's 3D joints against MediaPipe's world landmarks.
 
@@ -193,7 +193,7 @@ def run_detector_clip(
     detector : Detector
         The built-in detector (:meth:`Detector.load`), reused across clips.
     config : TrackerConfig, optional
-        Default :meth:`TrackerConfig.with_detector`, ``handtrack track``'s with a detector.
+        Default ``TrackerConfig()``, ``handtrack track``'s with a detector.
     max_frames : int, optional
         Track at most this many frames from the start (the start included); the detector
         looks for the first hand in as many.
@@ -207,7 +207,7 @@ def run_detector_clip(
     mp_uv[ref.index[have]] = ref.keypoints2d[have]
     if ref.world3d is not None:
         mp_world[ref.index[have]] = ref.world3d[have]
-    config = config or TrackerConfig.with_detector()
+    config = config or TrackerConfig()
     posed, flagged = np.zeros(n, bool), np.zeros(n, bool)
     uv, xc = np.full((n, 21, 2), np.nan), np.full((n, 21, 3), np.nan)
     t0 = time.perf_counter()

@@ -239,14 +239,14 @@ def real_detector_table(summaries: list[dict], overall: list[dict]) -> str:
 #: How to read :func:`real_detector_table`.
 REAL_DETECTOR_NOTE = (
     "`handtrack track VIDEO` with nothing else: the built-in detector finds the hand (start: "
-    "its first frame), its landmarks enter every frame (`TrackerConfig.with_detector()`), the "
-    "camera is the data set's 60 degree pinhole. Every frame after the first is evaluated; "
-    "a frame with no pose is lost, not an error. MediaPipe is 0.10.21's own landmarks "
-    "(`*.mediapipe3d.json`) on the same frames, lost the same way. 3D: the fused hand's joints "
-    "against MediaPipe's world landmarks (a reference, not ground truth), both relative to "
-    "the wrist, and after a similarity alignment (PA). flagged: frames the tracker itself "
-    "marked lost. fps: frames tracked per second after the start, decoding and the detector "
-    "included, no overlay."
+    "its first frame), its landmarks enter every frame (`TrackerConfig()`, the landmark "
+    "strategy), the camera is the data set's 60 degree pinhole. Every frame after the first "
+    "is evaluated; a frame with no pose is lost, not an error. MediaPipe is 0.10.21's own "
+    "landmarks (`*.mediapipe3d.json`) on the same frames, lost the same way. 3D: the fused "
+    "hand's joints against MediaPipe's world landmarks (a reference, not ground truth), both "
+    "relative to the wrist, and after a similarity alignment (PA). flagged: frames the "
+    "tracker itself marked lost. fps: frames tracked per second after the start, decoding and"
+    " the detector included, no overlay."
 )
 
 

@@ -89,7 +89,7 @@ class RunSpec:
 
     def tracker_config(self, base: TrackerConfig | None = None) -> TrackerConfig:
         """The tracker defaults (or ``base``) with this run's cues, refinement, dynamics."""
-        base = base or TrackerConfig()
+        base = base or TrackerConfig.for_strategy("image")
         return replace(base, cues=cues_named(self.cues),
                        dynamics=replace(base.dynamics, mode=self.dynamics),
                        refine=base.refine if self.refine else replace(base.refine, frames=0))

@@ -53,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
     update, close = stderr_progress(len(seq))
     try:
         result = track_sequence(
-            seq_dir / "frames", seq.camera, seq.init, TrackerConfig(),
+            seq_dir / "frames", seq.camera, seq.init, TrackerConfig.for_strategy("image"),
             poses=out / "poses.json", overlay=out / "overlay.mp4",
             overlay_png=out / "overlay" if args.png else None,
             progress=update,

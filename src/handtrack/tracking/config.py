@@ -1,4 +1,11 @@
-"""The tracker's settings: small sections, each default stated once.
+"""The tracker's settings: a strategy and small sections, each default stated once.
+
+The strategy (:data:`STRATEGIES`) says what drives the model: ``"landmarks"``, a
+detector's 2D and 3D landmarks in every frame (landmark fusion, ``handtrack track
+VIDEO``'s and ``TrackerConfig()``'s); ``"image"``, the paper's image cues from the
+user's clicks; ``"combined"``, the image cues with the landmarks beside them. The
+landmark strategy's values are the sections' defaults below;
+:meth:`TrackerConfig.for_strategy` states the image cues' once.
 
 A :class:`TrackerConfig` is composed of the cues (objects of :mod:`handtrack.cues`, each
 with its own settings), the per-frame solve (:class:`SolveSettings`), the start
@@ -11,7 +18,7 @@ recovery from a lost hand (:class:`RecoverySettings`) and the dynamics
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 from ..cues import EdgeCue, FlowCue, KeypointCue, ShadingCue, SilhouetteCue, WorldLandmarkCue
 from ..dynamics import DynamicsConfig
@@ -19,6 +26,7 @@ from ..dynamics import DynamicsConfig
 __all__ = [
     "CUE_TYPES",
     "PAPER_CUES",
+    "STRATEGIES",
     "RecoverySettings",
     "RefineSettings",
     "SolveSettings",
@@ -31,12 +39,14 @@ __all__ = [
 CUE_TYPES = {cls.name: cls for cls in (EdgeCue, FlowCue, ShadingCue, SilhouetteCue)}
 #: The cues of the paper (Sec. 3.2-4): ``--cues edges,flow,shading`` runs its system.
 PAPER_CUES = ("edges", "flow", "shading")
+#: What drives the model: the detector's landmarks, the image cues, or both.
+STRATEGIES = ("landmarks", "image", "combined")
 
 
 def cues_named(names) -> tuple:
     """The cues of ``names`` (any of :data:`CUE_TYPES`), each at its default settings.
 
-    No names: no image cue, the detector's landmarks alone (:meth:`TrackerConfig.with_detector`).
+    No names: no image cue, the detector's landmarks alone (the ``"landmarks"`` strategy).
     """
     names = tuple(names)
     unknown = [n for n in names if n not in CUE_TYPES]
@@ -215,8 +225,15 @@ class RecoverySettings:
 class TrackerConfig:
     """Settings of :class:`handtrack.Tracker`.
 
+    ``TrackerConfig()`` is the landmark fusion of ``handtrack track VIDEO``;
+    :meth:`for_strategy` gives the image cues' settings.
+
     Attributes
     ----------
+    strategy : {"landmarks", "image", "combined"}
+        What drives the model (:data:`STRATEGIES`): a detector's landmarks of every frame,
+        the image cues from the user's clicks, or both. A run reads the landmarks (the
+        built-in detector's, or a ``keypoints.json``) unless it is ``"image"``.
     cues : tuple of cue objects
         The image cues (:data:`CUE_TYPES`): the paper's edges, flow and shading
         (:data:`PAPER_CUES`) and, beyond the paper, the hand's colour silhouette, which
@@ -242,40 +259,57 @@ class TrackerConfig:
         the paper's flat-ended cylinders, whose ends lie short of a real tip.
     """
 
-    cues: tuple = field(default_factory=lambda: cues_named(CUE_TYPES))
-    keypoints: KeypointCue = KeypointCue()
+    # The landmark strategy. No image cue: on real video the edges, flow and silhouette
+    # pull the model off the landmarks onto the clutter, and shading did not help beside
+    # them (docs/benchmarks.md), so nothing is rendered. The landmarks weigh more, the
+    # first-order law (no inertia) follows them without overshoot, one Huber reweighting
+    # does as well as two, the landmarks find a jump without the template search, and no
+    # cue informs the shape (no Sec. 6 refinement).
+    strategy: str = "landmarks"
+    cues: tuple = ()
+    keypoints: KeypointCue = KeypointCue(weight=8.0)
     landmarks3d: WorldLandmarkCue | None = WorldLandmarkCue()
-    solve: SolveSettings = SolveSettings()
+    solve: SolveSettings = SolveSettings(irls_iters=1)
     start: StartSettings = StartSettings()
-    refine: RefineSettings = RefineSettings()
-    recovery: RecoverySettings = RecoverySettings()
-    dynamics: DynamicsConfig = DynamicsConfig(force_gain=100.0, damping_time=1.0)
+    refine: RefineSettings = RefineSettings(frames=0)
+    recovery: RecoverySettings = RecoverySettings(coarse_search=False)
+    dynamics: DynamicsConfig = DynamicsConfig(mode="first", force_gain=100.0, damping_time=1.0)
     rounded_tips: bool = True
 
     def __post_init__(self):
+        if self.strategy not in STRATEGIES:
+            raise ValueError(f"strategy must be one of {', '.join(STRATEGIES)}, "
+                             f"got {self.strategy!r}")
         kinds = [type(c) for c in self.cues]
         if any(k not in CUE_TYPES.values() for k in kinds) or len(set(kinds)) != len(kinds):
             raise ValueError(f"cues must be distinct objects of {', '.join(CUE_TYPES)}")
+        if self.strategy != "landmarks" and not self.cues:
+            raise ValueError(f"the {self.strategy!r} strategy needs at least one image cue")
 
     @classmethod
-    def with_detector(cls) -> TrackerConfig:
-        """The settings for a detector's landmarks in every frame (``handtrack track VIDEO``).
+    def for_strategy(cls, strategy: str = "landmarks") -> TrackerConfig:
+        """The settings of a strategy (:data:`STRATEGIES`).
 
-        Measured on the real TI1K clips (docs/benchmarks.md, the detector and the fusion):
-        there the edges, flow and silhouette pull the model off the landmarks onto the
-        clutter, and the shading rows, the last image cue kept, did not measurably help
-        beside them, so no image cue is on and the tracker renders nothing; one Huber
-        reweighting a solve does as well as two. The landmarks weigh more, and the
-        first-order law (no inertia) follows them without overshoot. The template search for
-        fast jumps is off: the landmarks find the hand wherever it went. No Sec. 6
-        refinement: no cue of these settings informs the shape (``informs_shape``).
+        ``"landmarks"`` is ``TrackerConfig()``. ``"image"`` and ``"combined"`` run every
+        image cue, the sections' own defaults (two Huber reweightings, the template
+        search, 15 frames of Sec. 6 refinement, the landmarks at the keypoint cue's own
+        weight where a run has them) and second-order dynamics, which predicts the next
+        frame from the velocity.
         """
-        base = cls()
-        return replace(base, cues=(), keypoints=replace(base.keypoints, weight=8.0),
-                       solve=replace(base.solve, irls_iters=1),
-                       dynamics=replace(base.dynamics, mode="first"),
-                       recovery=replace(base.recovery, coarse_search=False),
-                       refine=replace(base.refine, frames=0))
+        if strategy not in STRATEGIES:
+            raise ValueError(f"strategy must be one of {', '.join(STRATEGIES)}, "
+                             f"got {strategy!r}")
+        if strategy == "landmarks":
+            return cls()
+        return cls(strategy=strategy, cues=cues_named(CUE_TYPES), keypoints=KeypointCue(),
+                   solve=SolveSettings(), refine=RefineSettings(),
+                   recovery=RecoverySettings(),
+                   dynamics=replace(cls().dynamics, mode="second"))
+
+    @property
+    def reads_landmarks(self) -> bool:
+        """Whether a run of these settings reads a detector's landmarks in every frame."""
+        return self.strategy != "image"
 
     def cue(self, kind):
         """The configured cue of class ``kind``, or None when it is off."""
