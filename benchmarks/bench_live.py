@@ -36,7 +36,8 @@ from handtrack.datasets import find_ti1k, ti1k_clips  # noqa: E402
 from handtrack.detect import Detector  # noqa: E402
 from handtrack.io import read_camera, read_init, read_poses  # noqa: E402
 from handtrack.metrics import evaluate  # noqa: E402
-from handtrack.pipeline import track_sequence  # noqa: E402
+from handtrack.pipeline import execute  # noqa: E402
+from handtrack.run import plan  # noqa: E402
 from handtrack.tracking import TrackerConfig  # noqa: E402
 
 
@@ -53,7 +54,8 @@ def suite(cache: Path, off: bool) -> None:
         cam, init, gt = read_camera(d / "camera.json"), read_init(d / "init.json"), read_poses(
             d / "groundtruth.json")
         config = TrackerConfig.for_strategy("image") if off else TrackerConfig()
-        p = track_sequence(d / "frames", cam, init, config, detector=detector).poses
+        p = execute(plan(d / "frames", cam, init=init, config=config,
+                         detector=detector or "full")).poses
         ev = evaluate(p.joints3d, gt.joints3d[p.index], p.joints2d, gt.joints2d[p.index])
         totals.append((ev.mpjpe_mm, ev.mpjpe_rr_mm, ev.err2d_px, int(p.lost.sum())))
         rows.append([d.name, f"{ev.mpjpe_mm:.1f}", f"{ev.mpjpe_rr_mm:.1f}", f"{ev.err2d_px:.1f}",

@@ -53,6 +53,6 @@ def tracked_run(tmp_path_factory):
     assert run_cli(["synth", "rotate-flex", seq, "--frames", "8", "--size", "160x120",
                     "--seed", "3", "--quiet"]) == 0
     assert run_cli(["track", seq / "frames", "--camera", seq / "camera.json", "--init",
-                    seq / "init.json", "--detector", "off", "--refine-frames", "4",
+                    seq / "init.json", "--strategy", "image", "--refine-frames", "4",
                     "--out", out, "--export", "bvh,csv,json", "--quiet"]) == 0
     return out

@@ -13,10 +13,10 @@ import numpy as np
 import pytest
 
 import handtrack
+from _runs import track_frames
 from handtrack.cli import main
 from handtrack.io import open_device, read_camera, read_init, read_poses
 from handtrack.model import DOF_NAMES
-from handtrack.pipeline import track_sequence
 from handtrack.tracking import TrackerConfig
 
 README = Path(__file__).resolve().parents[1] / "README.md"
@@ -46,26 +46,26 @@ def test_the_top_level_lists_what_a_user_needs():
 
 
 def test_track_is_the_pipeline_with_the_commands_defaults(seq):
-    """``track`` with the clicks: the poses of ``track_sequence`` with the default config,
+    """``track`` with the clicks: the poses of the run path with the strategy's config,
     from a folder, a video and a list of images alike."""
     camera, init = read_camera(seq / "camera.json"), read_init(seq / "init.json")
-    ref = track_sequence(seq / "frames", camera, init, TrackerConfig.for_strategy("image"),
-                         max_frames=4).poses
-    got = handtrack.track(seq / "frames", seq / "camera.json", detector=None,
+    ref = track_frames(seq / "frames", camera, init, TrackerConfig.for_strategy("image"),
+                       max_frames=4).poses
+    got = handtrack.track(seq / "frames", seq / "camera.json", strategy="image",
                           init=seq / "init.json", max_frames=4)
     np.testing.assert_array_equal(got.q, ref.q)
     images = [cv2.imread(str(f)) for f in sorted((seq / "frames").glob("*.png"))]
-    from_list = handtrack.track(images, camera, detector=None, init=init, max_frames=4)
+    from_list = handtrack.track(images, camera, strategy="image", init=init, max_frames=4)
     np.testing.assert_array_equal(from_list.q, ref.q)
-    with pytest.raises(handtrack.errors.InputError, match="--init"):
-        handtrack.track(seq / "frames", camera, detector=None)
+    with pytest.raises(handtrack.errors.InputError, match="init"):
+        handtrack.track(seq / "frames", camera, strategy="image")
 
 
 def test_follow_yields_the_frames_as_tracked(seq):
     camera, init = read_camera(seq / "camera.json"), read_init(seq / "init.json")
-    results = list(handtrack.follow(seq / "frames", camera, detector=None, init=init,
+    results = list(handtrack.follow(seq / "frames", camera, strategy="image", init=init,
                                     max_frames=4, smooth=0))
-    ref = handtrack.track(seq / "frames", camera, detector=None, init=init, max_frames=4,
+    ref = handtrack.track(seq / "frames", camera, strategy="image", init=init, max_frames=4,
                           smooth=0)
     assert [r.index for r in results] == [0, 1, 2, 3]
     np.testing.assert_array_equal(np.stack([r.q for r in results]), ref.q)
@@ -83,7 +83,7 @@ def test_the_readme_examples_run(seq, tmp_path, monkeypatch, capsys):
     (tmp_path / "video.mp4").symlink_to(seq / "video.mp4")
     (tmp_path / "seq").symlink_to(seq)
     monkeypatch.chdir(tmp_path)
-    monkeypatch.setattr(handtrack.api, "open_device",
+    monkeypatch.setattr("handtrack.run.open_device",
                         lambda n: open_device(str(tmp_path / "video.mp4")))
     namespace: dict = {}
     for block in blocks:

@@ -24,7 +24,7 @@ from handtrack.io import read_poses
 
 TI1K = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "ti1k"
 SEQS = {"a": ("rotate-flex", 0), "b": ("grasp", 1), "c": ("count", 2), "d": ("flex-occlude", 3)}
-TRACK = ["--detector", "off"]
+TRACK = ["--strategy", "image"]
 #: Generous: the cluster's start and the workers' imports on a loaded 2-core machine.
 DEADLINE_S = 240.0
 
@@ -141,7 +141,7 @@ def test_index_lists_every_input_with_its_outcome(seqs, clean):
         assert r["status"] == "done" and r["reason"] == ""
         assert r["frames"] == len(poses) == 6
         assert r["lost"] == int(poses.lost.sum())
-        assert r["outputs"] == [f"{n}/overlay.mp4", f"{n}/poses.json"]
+        assert r["outputs"] == [f"{n}/overlay.mp4", f"{n}/poses.json", f"{n}/run.json"]
         assert all((clean / o).is_file() for o in r["outputs"])
         assert r["wall_s"] > 0 and r["fps"] > 0 and r["attempt"] == 1
         assert 50 < r["rss_peak_mb"] < 4000  # a process's memory, MB: bounded, not zero
@@ -155,7 +155,7 @@ def test_index_lists_every_input_with_its_outcome(seqs, clean):
         table = list(csv.DictReader(f))
     assert [t["name"] for t in table] == list(rows)
     assert [t["status"] for t in table] == [r["status"] for r in rows.values()]
-    assert table[0]["outputs"] == "a/overlay.mp4;a/poses.json"
+    assert table[0]["outputs"] == "a/overlay.mp4;a/poses.json;a/run.json"
 
 
 # --- resuming ----------------------------------------------------------------------------

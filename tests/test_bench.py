@@ -11,7 +11,7 @@ import pytest
 
 from handtrack.bench import (
     CUE_SETS,
-    RunSpec,
+    BenchRun,
     SequenceCache,
     full_matrix,
     pingpong_index,
@@ -57,15 +57,15 @@ def test_a_hand_length_run_gives_the_tracker_the_true_length(tmp_path, monkeypat
     import handtrack.bench.suite as suite
 
     seen = []
-    track = suite.track_sequence
+    execute = suite.execute
 
-    def spy(frames, camera, init, config, **kwargs):
-        seen.append(config.refine.hand_length_mm)
-        return track(frames, camera, init, config, **kwargs)
+    def spy(spec, **kwargs):
+        seen.append(spec.config.refine.hand_length_mm)
+        return execute(spec, **kwargs)
 
-    monkeypatch.setattr(suite, "track_sequence", spy)
+    monkeypatch.setattr(suite, "execute", spy)
     cache = SequenceCache(tmp_path / "seq")
-    spec = RunSpec("rotate-flex", "side", frames=3, size=(160, 120))
+    spec = BenchRun("rotate-flex", "side", frames=3, size=(160, 120))
     given, free = run_suite([replace(spec, hand_length=True), spec], cache, warmup=False)
     seq, _ = cache.get(spec.synth_config())
     assert seen == [pytest.approx(hand_length(seq.model, seq.true_shape)), None]
@@ -81,12 +81,12 @@ def test_short_matrix_is_seven_settings_of_every_sequence():
 
 
 def test_spec_builds_the_tracker_setting_from_the_defaults():
-    off = RunSpec("grasp", "top", cues=("edges",), refine=False, dynamics="first")
+    off = BenchRun("grasp", "top", cues=("edges",), refine=False, dynamics="first")
     cfg = off.tracker_config()
     assert cfg.cue_names == ("edges",) and cfg.refine.frames == 0
     assert cfg.dynamics.mode == "first"
-    assert RunSpec("grasp", "top").tracker_config().refine.frames > 0
-    sc = RunSpec("count", "side", seed=3, frames=9, size=(160, 120)).synth_config()
+    assert BenchRun("grasp", "top").tracker_config().refine.frames > 0
+    sc = BenchRun("count", "side", seed=3, frames=9, size=(160, 120)).synth_config()
     assert (sc.scenario, sc.light, sc.seed, sc.frames, sc.width, sc.height) == (
         "count", "side", 3, 9, 160, 120,
     )
@@ -114,7 +114,7 @@ def test_pingpong_plays_forwards_then_backwards():
 
 
 def test_tiny_suite_is_exactly_reproducible_and_cached(tmp_path):
-    spec = RunSpec("rotate-flex", "side", frames=6, size=(160, 120))
+    spec = BenchRun("rotate-flex", "side", frames=6, size=(160, 120))
     lines = []
     cache = SequenceCache(tmp_path / "seq", lines.append)
     (a,) = run_suite([spec], cache, warmup=False)
@@ -133,13 +133,13 @@ def test_tiny_suite_is_exactly_reproducible_and_cached(tmp_path):
 def test_a_failed_run_is_reported_and_counted_as_lost(tmp_path, monkeypatch):
     import handtrack.bench.suite as suite
 
-    def diverge(frames, *args, **kwargs):
-        for i, _ in frames:
+    def diverge(spec, **kwargs):
+        for i, _ in spec.source:
             if i == 2:
                 raise ValueError("cannot convert float NaN to integer")
 
-    monkeypatch.setattr(suite, "track_sequence", diverge)
-    spec = RunSpec("rotate-flex", "side", frames=5, size=(160, 120))
+    monkeypatch.setattr(suite, "execute", diverge)
+    spec = BenchRun("rotate-flex", "side", frames=5, size=(160, 120))
     (r,) = run_suite([spec], SequenceCache(tmp_path / "seq"), warmup=False)
     assert r.evaluation is None and r.failed_at == 2
     assert r.error.startswith("ValueError: cannot convert") and "test_bench.py" in r.error
@@ -211,11 +211,11 @@ def test_bad_options_are_one_line_errors(tmp_path, capsys):
 
 
 def test_the_suite_smooths_as_track_does(tmp_path):
-    """``smooth`` reaches track_sequence: 0 gives the tracker's own poses, and the default
+    """``smooth`` reaches the run: 0 gives the tracker's own poses, and the default
     the same poses smoothed (handtrack.smoothing), with less jitter."""
     from handtrack.smoothing import smooth_poses
 
-    spec = RunSpec("rotate-flex", "side", frames=8, size=(160, 120))
+    spec = BenchRun("rotate-flex", "side", frames=8, size=(160, 120))
     cache = SequenceCache(tmp_path / "seq")
     (raw,) = run_suite([spec], cache, warmup=False, smooth=0.0)
     (smoothed,) = run_suite([spec], cache, warmup=False)
@@ -227,7 +227,7 @@ def test_plots_are_written(tmp_path):
     pytest.importorskip("matplotlib")
     from handtrack.bench import plots
 
-    spec = RunSpec("rotate-flex", "side", frames=6, size=(160, 120))
+    spec = BenchRun("rotate-flex", "side", frames=6, size=(160, 120))
     (r,) = run_suite([spec], SequenceCache(tmp_path / "seq"), warmup=False)
     paths = [
         plots.plot_error_per_frame([r], tmp_path / "e.png"),

@@ -239,12 +239,22 @@ def _track_args(*extra):
     return build_parser().parse_args(["track", "in", "--camera", "c.json", "--out", "o", *extra])
 
 
+def tracker_config(args):
+    """The tracker settings ``handtrack track`` runs with for these parsed options."""
+    from handtrack.cli.track import plan_options
+    from handtrack.run import TUNING, resolve_config
+
+    options = plan_options(args)
+    return resolve_config(options["strategy"], **{k: options[k] for k in TUNING})
+
+
 def test_track_options_start_from_the_tracker_defaults():
-    """No option given: the tracker's own configuration."""
-    from handtrack.cli.track import tracker_config
+    """No option given: the strategy's own configuration."""
     from handtrack.tracking import TrackerConfig
 
-    assert tracker_config(_track_args()) == TrackerConfig.for_strategy("image")
+    assert tracker_config(_track_args()) == TrackerConfig()
+    assert tracker_config(_track_args("--strategy", "image")) == \
+        TrackerConfig.for_strategy("image")
     cfg = tracker_config(_track_args("--refine-frames", "0", "--no-rounded-tips",
                                      "--dynamics", "first", "--keypoint-weight", "3",
                                      "--hand-length", "190", "--cues", "edges, flow"))
@@ -259,12 +269,13 @@ def test_track_options_start_from_the_tracker_defaults():
     (["--cues", "edges,colour"], "--cues"),
 ])
 def test_track_values_the_config_refuses_name_the_option(extra, option):
-    from handtrack.cli.track import tracker_config
-    from handtrack.errors import InputError
+    from handtrack.cli import worded
+    from handtrack.errors import OptionError
 
-    with pytest.raises(InputError, match=option) as err:
+    with pytest.raises(OptionError) as err:
         tracker_config(_track_args(*extra))
-    assert "\n" not in str(err.value)
+    assert err.value.option == option[2:].replace("-", "_")
+    assert worded(err.value).startswith(f"{option}: ") and "\n" not in str(err.value)
 
 
 # ---------------------------------------------------------------------- demo

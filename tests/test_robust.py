@@ -30,7 +30,7 @@ def seq(tmp_path_factory):
 
 
 def _track_argv(seq, source, out, *extra):
-    return ["track", source, "--detector", "off", "--camera", seq / "camera.json",
+    return ["track", source, "--strategy", "image", "--camera", seq / "camera.json",
             "--init", seq / "init.json", "--out", out, "--refine-frames", "2", *extra]
 
 
@@ -200,11 +200,11 @@ def test_a_failed_run_leaves_the_earlier_outputs_as_they_were(seq, tmp_path, cli
     init = json.loads((seq / "init.json").read_text())
     init["keypoints2d"] = np.random.default_rng(0).uniform(10, 60, (21, 2)).tolist()
     (tmp_path / "bad_init.json").write_text(json.dumps(init))
-    argv = ["track", seq / "frames", "--detector", "off", "--camera", seq / "camera.json",
+    argv = ["track", seq / "frames", "--strategy", "image", "--camera", seq / "camera.json",
             "--init", tmp_path / "bad_init.json", "--out", out, "--force"]
     cli.one_line_error(argv, "bad_init.json")
     assert {n: (out / n).read_bytes() for n in before} == before
-    assert sorted(p.name for p in out.iterdir()) == ["overlay.mp4", "poses.json"]
+    assert sorted(p.name for p in out.iterdir()) == ["overlay.mp4", "poses.json", "run.json"]
 
 
 def test_no_overlay_writes_poses_alone(seq, tmp_path, cli, capsys):
@@ -213,7 +213,7 @@ def test_no_overlay_writes_poses_alone(seq, tmp_path, cli, capsys):
     assert cli(_track_argv(seq, seq / "frames", out, "--max-frames", "3", "--no-overlay")) == 0
     printed = capsys.readouterr().out
     assert "overlay:" not in printed and "output 0.0" in printed
-    assert sorted(p.name for p in out.iterdir()) == ["poses.json"]
+    assert sorted(p.name for p in out.iterdir()) == ["poses.json", "run.json"]
 
 
 def test_incomplete_and_skipped_round_trip_and_are_checked(tmp_path):
@@ -242,15 +242,16 @@ def test_the_jsonl_sink_and_a_live_stream_read_once(seq, tmp_path):
     assert src.kind == "device" and [i for i, _ in src] == [0, 1, 2, 3, 4]
     with pytest.raises(ValueError, match="read once"):
         list(src)
-    with pytest.raises(InputError, match="--device 97"):
+    with pytest.raises(InputError, match="device 97"):
         open_device(97)
 
 
 def test_interrupting_from_python_writes_and_raises(seq, tmp_path):
     """A KeyboardInterrupt inside a run (a library user's Ctrl-C): the frames done are
     written, marked incomplete, the overlay closed, and the interrupt raised."""
+    from _runs import track_frames
     from handtrack.io import read_camera, read_init
-    from handtrack.pipeline import track_sequence
+    from handtrack.tracking import TrackerConfig
 
     class Interrupt:
         def __init__(self, model, camera, *, fps):
@@ -265,10 +266,10 @@ def test_interrupting_from_python_writes_and_raises(seq, tmp_path):
             assert ok
 
     with pytest.raises(KeyboardInterrupt):
-        track_sequence(seq / "frames", read_camera(seq / "camera.json"),
-                       read_init(seq / "init.json"), poses=tmp_path / "poses.json",
-                       overlay=tmp_path / "overlay.mp4", sinks=[Interrupt], max_frames=12)
+        track_frames(seq / "frames", read_camera(seq / "camera.json"),
+                     read_init(seq / "init.json"), TrackerConfig.for_strategy("image"),
+                       out=tmp_path, sinks=[Interrupt], max_frames=12)
     poses = read_poses(tmp_path / "poses.json")
     assert poses.incomplete and 4 <= len(poses) < 12
     assert _count_frames(tmp_path / "overlay.mp4") == len(poses)
-    assert sorted(os.listdir(tmp_path)) == ["overlay.mp4", "poses.json"]  # no temp left
+    assert sorted(os.listdir(tmp_path)) == ["overlay.mp4", "poses.json", "run.json"]  # no temp

@@ -72,7 +72,7 @@ def test_an_error_in_the_thread_is_raised_at_a_later_write():
     with pytest.raises(ValueError, match="cannot write frame 2"):
         for image, r in frames(6):  # frames 3.. are drained unwritten: no write blocks
             sink.write(image, r)
-    sink.close(ok=False)  # what track_sequence does on an error: no second raise
+    sink.close(ok=False)  # what a run does on an error: no second raise
     assert [r.index for _, r in inner.written] == [0, 1]
     assert inner.closed is False
 

@@ -10,6 +10,7 @@ import cv2
 import numpy as np
 import pytest
 
+from _runs import track_frames
 from handtrack.cli import main
 from handtrack.io import (
     InitKeypoints,
@@ -22,7 +23,6 @@ from handtrack.io import (
 from handtrack.kinematics import hand_length
 from handtrack.metrics import evaluate
 from handtrack.model import HandModel
-from handtrack.pipeline import track_sequence
 from handtrack.tracking import Tracker, TrackerConfig, cues_named
 
 #: Where each flat setting of these tests lives in TrackerConfig's sections.
@@ -66,7 +66,7 @@ def seq(tmp_path_factory):
 @pytest.fixture(scope="module")
 def run(seq):
     cam = read_camera(seq / "camera.json")
-    return track_sequence(seq / "frames", cam, read_init(seq / "init.json"),
+    return track_frames(seq / "frames", cam, read_init(seq / "init.json"),
                           config(refine_frames=0), max_frames=FRAMES)
 
 
@@ -97,7 +97,7 @@ def test_results_carry_timings_rows_and_the_shape(run):
 
 def test_shape_refinement_changes_the_shape_then_freezes_it(seq):
     cam = read_camera(seq / "camera.json")
-    out = track_sequence(seq / "frames", cam, read_init(seq / "init.json"),
+    out = track_frames(seq / "frames", cam, read_init(seq / "init.json"),
                          config(refine_frames=3, cues=("edges", "flow")), max_frames=6)
     shapes = np.stack([r.shape for r in out.results])
     assert not np.allclose(shapes[3], 1.0)  # refined during frames 1..3
@@ -296,7 +296,7 @@ def test_the_palm_length_refinement_finds_the_depth(wrong_shape):
     true_length = np.asarray(gt.shape)[0, 1]
     err, length = {}, {}
     for on in (False, True):
-        out = track_sequence(seq / "frames", cam, init, config(refine_palm_length=on),
+        out = track_frames(seq / "frames", cam, init, config(refine_palm_length=on),
                              max_frames=8)
         lengths = [r.shape[0, 1] for r in out.results]
         length[on] = (lengths[0], lengths[-1])
@@ -330,7 +330,7 @@ def test_a_given_hand_length_sets_the_size_not_the_image(wrong_shape):
     np.testing.assert_allclose(scaled.joints3d, free.joints3d * length / free_length, rtol=1e-9)
     err = {}
     for given in (None, length):
-        out = track_sequence(seq / "frames", cam, init, config(hand_length_mm=given),
+        out = track_frames(seq / "frames", cam, init, config(hand_length_mm=given),
                              max_frames=8)
         if given is not None:
             for r in out.results:
@@ -373,9 +373,9 @@ def test_a_hand_far_from_the_average_keeps_its_proportions(wrong_shape, length):
     seq = wrong_shape
     cam, init = read_camera(seq / "camera.json"), read_init(seq / "init.json")
     model = HandModel.default(init.handedness)
-    out = track_sequence(seq / "frames", cam, init, config(hand_length_mm=length),
+    out = track_frames(seq / "frames", cam, init, config(hand_length_mm=length),
                          max_frames=4)
-    free = track_sequence(seq / "frames", cam, init, max_frames=4)
+    free = track_frames(seq / "frames", cam, init, config(), max_frames=4)
     k = length / hand_length(model)
     for r, f in zip(out.results, free.results, strict=True):
         assert hand_length(model, r.shape) == pytest.approx(length, rel=1e-6)
@@ -388,7 +388,7 @@ def test_the_palm_length_is_held_once_a_finger_bends(wrong_shape):
     """palm_flex_rad=0: any bend after frame 1 holds the palm's length; the widths go on."""
     seq = wrong_shape
     cam, init = read_camera(seq / "camera.json"), read_init(seq / "init.json")
-    out = track_sequence(seq / "frames", cam, init, config(palm_flex_rad=0.0),
+    out = track_frames(seq / "frames", cam, init, config(palm_flex_rad=0.0),
                          max_frames=5)
     shapes = np.stack([r.shape for r in out.results])
     assert abs(shapes[1, 0, 1] - shapes[0, 0, 1]) > 1e-4  # refined at frame 1
@@ -475,8 +475,8 @@ def test_a_fist_start_falls_back_to_the_average_hand(tmp_path, cli):
     assert "average hand" in tracker.init_shape_source and "not an open hand" in \
         tracker.init_shape_source
     np.testing.assert_array_equal(tracker.shape, 1.0)
-    argv = ["track", seq / "frames", "--detector", "off", "--camera", seq / "camera.json", "--init",
-            seq / "init.json", "--out", tmp_path / "run", "--init-shape", "open"]
+    argv = ["track", seq / "frames", "--strategy", "image", "--camera", seq / "camera.json",
+            "--init", seq / "init.json", "--out", tmp_path / "run", "--init-shape", "open"]
     cli.one_line_error(argv, "init.json", "not an open hand")
     assert not (tmp_path / "run" / "poses.json").exists()
 
@@ -484,8 +484,8 @@ def test_a_fist_start_falls_back_to_the_average_hand(tmp_path, cli):
 # ---------------------------------------------------------------------- the command
 def test_track_command_writes_poses_and_overlay(seq, tmp_path, cli, capsys):
     out = tmp_path / "run"
-    argv = ["track", seq / "frames", "--detector", "off", "--camera", seq / "camera.json", "--init",
-            seq / "init.json", "--out", out, "--max-frames", "4", "--refine-frames", "2"]
+    argv = ["track", seq / "frames", "--strategy", "image", "--camera", seq / "camera.json",
+            "--init", seq / "init.json", "--out", out, "--max-frames", "4", "--refine-frames", "2"]
     capsys.readouterr()
     assert cli(argv) == 0
     printed = capsys.readouterr().out
@@ -515,8 +515,8 @@ def test_track_command_writes_poses_and_overlay(seq, tmp_path, cli, capsys):
 
 def test_track_hand_length_sets_the_size(seq, tmp_path, cli, capsys):
     out = tmp_path / "run"
-    argv = ["track", seq / "frames", "--detector", "off", "--camera", seq / "camera.json", "--init",
-            seq / "init.json", "--out", out, "--max-frames", "3", "--hand-length", "180"]
+    argv = ["track", seq / "frames", "--strategy", "image", "--camera", seq / "camera.json",
+            "--init", seq / "init.json", "--out", out, "--max-frames", "3", "--hand-length", "180"]
     capsys.readouterr()
     assert cli(argv) == 0
     assert "hand length 180.0 mm (given)" in capsys.readouterr().out
@@ -534,7 +534,7 @@ def test_track_no_refine_palm_length_keeps_the_measured_palm(seq, tmp_path, cli)
     length = {}
     for flag in ("--refine-palm-length", "--no-refine-palm-length"):
         out = tmp_path / flag
-        assert cli(["track", seq / "frames", "--detector", "off",
+        assert cli(["track", seq / "frames", "--strategy", "image",
                     "--camera", seq / "camera.json", "--init",
                     seq / "init.json", "--out", out, "--max-frames", "3", flag, "--quiet"]) == 0
         length[flag] = read_poses(out / "poses.json").shape[0, 1]
@@ -547,11 +547,11 @@ def test_track_no_rounded_tips_tracks_with_the_papers_cylinders(seq, tmp_path, c
     q = {}
     for flag in ("--rounded-tips", "--no-rounded-tips"):
         out = tmp_path / flag
-        assert cli(["track", seq / "frames", "--detector", "off",
+        assert cli(["track", seq / "frames", "--strategy", "image",
                     "--camera", seq / "camera.json", "--init",
                     seq / "init.json", "--out", out, "--max-frames", "3", flag, "--quiet"]) == 0
         q[flag] = read_poses(out / "poses.json").q
-    flat = track_sequence(seq / "frames", cam, init, config(rounded_tips=False),
+    flat = track_frames(seq / "frames", cam, init, config(rounded_tips=False),
                           max_frames=3).poses.q
     np.testing.assert_allclose(q["--no-rounded-tips"], flat, atol=1e-9)
     assert np.abs(q["--rounded-tips"] - q["--no-rounded-tips"])[1:, 6:].max() > 1e-3
@@ -561,8 +561,8 @@ def test_track_refuses_to_overwrite(seq, tmp_path, cli):
     out = tmp_path / "run"
     out.mkdir()
     (out / "poses.json").write_text("keep me")
-    argv = ["track", seq / "frames", "--detector", "off", "--camera", seq / "camera.json", "--init",
-            seq / "init.json", "--out", out]
+    argv = ["track", seq / "frames", "--strategy", "image", "--camera", seq / "camera.json",
+            "--init", seq / "init.json", "--out", out]
     cli.one_line_error(argv, "poses.json", "--force")
     assert (out / "poses.json").read_text() == "keep me"  # nothing lost
 
@@ -584,7 +584,7 @@ def test_track_bad_input_is_one_line(seq, tmp_path, cli, change, fragments):
     args = {"input": seq / "frames", "camera": seq / "camera.json", "init": seq / "init.json"}
     args.update({k: tmp_path / v if k in ("camera", "input") else v
                  for k, v in change.items() if k != "extra"})
-    argv = ["track", args["input"], "--detector", "off",
+    argv = ["track", args["input"], "--strategy", "image",
             "--camera", args["camera"], "--init", args["init"],
             "--out", tmp_path / "run", *change.get("extra", [])]
     cli.one_line_error(argv, *fragments)
@@ -595,7 +595,7 @@ def test_track_camera_for_another_image_size(seq, tmp_path, cli):
     cam = json.loads((seq / "camera.json").read_text())
     cam["width"], cam["height"] = 640, 480
     (tmp_path / "cam.json").write_text(json.dumps(cam))
-    argv = ["track", seq / "frames", "--detector", "off",
+    argv = ["track", seq / "frames", "--strategy", "image",
             "--camera", tmp_path / "cam.json", "--init",
             seq / "init.json", "--out", tmp_path / "run"]
     cli.one_line_error(argv, "cam.json", "640x480", "320x240")
@@ -604,8 +604,8 @@ def test_track_camera_for_another_image_size(seq, tmp_path, cli):
 def test_track_clicks_no_hand_fits(seq, tmp_path, cli):
     rng = np.random.default_rng(0)
     write_init(tmp_path / "init.json", InitKeypoints(rng.uniform(40, 200, (21, 2)), "right", 0))
-    argv = ["track", seq / "frames", "--detector", "off", "--camera", seq / "camera.json", "--init",
-            tmp_path / "init.json", "--out", tmp_path / "run"]
+    argv = ["track", seq / "frames", "--strategy", "image", "--camera", seq / "camera.json",
+            "--init", tmp_path / "init.json", "--out", tmp_path / "run"]
     cli.one_line_error(argv, "init.json", "no hand")
     assert not (tmp_path / "run" / "overlay.mp4").exists()
 
@@ -613,7 +613,7 @@ def test_track_clicks_no_hand_fits(seq, tmp_path, cli):
 def test_track_unreadable_video(seq, tmp_path, cli):
     bad = tmp_path / "clip.mp4"
     bad.write_bytes(b"not a video at all")
-    argv = ["track", bad, "--detector", "off",
+    argv = ["track", bad, "--strategy", "image",
             "--camera", seq / "camera.json", "--init", seq / "init.json",
             "--out", tmp_path / "run"]
     cli.one_line_error(argv, "clip.mp4")
@@ -621,7 +621,7 @@ def test_track_unreadable_video(seq, tmp_path, cli):
 
 def test_track_fps_must_be_a_frame_rate(seq, tmp_path, cli):
     for bad in ("inf", "1e-300", "nan", "-1"):
-        argv = ["track", seq / "frames", "--detector", "off",
+        argv = ["track", seq / "frames", "--strategy", "image",
                 "--camera", seq / "camera.json", "--init",
                 seq / "init.json", "--out", tmp_path / "run", "--fps", bad]
         cli.one_line_error(argv, "--fps")
@@ -630,8 +630,8 @@ def test_track_fps_must_be_a_frame_rate(seq, tmp_path, cli):
 
 def test_track_force_refuses_a_folder_in_the_way(seq, tmp_path, cli):
     (tmp_path / "run" / "poses.json").mkdir(parents=True)
-    argv = ["track", seq / "frames", "--detector", "off", "--camera", seq / "camera.json", "--init",
-            seq / "init.json", "--out", tmp_path / "run", "--force", "--max-frames", "2"]
+    argv = ["track", seq / "frames", "--strategy", "image", "--camera", seq / "camera.json",
+            "--init", seq / "init.json", "--out", tmp_path / "run", "--force", "--max-frames", "2"]
     cli.one_line_error(argv, "poses.json", "folder")
     assert not (tmp_path / "run" / "overlay.mp4").exists()
 
@@ -654,7 +654,7 @@ def test_a_tracker_runs_two_sequences_from_scratch(seq):
 
 def test_refinement_runs_for_exactly_the_frames_asked(seq):
     cam = read_camera(seq / "camera.json")
-    out = track_sequence(seq / "frames", cam, read_init(seq / "init.json"),
+    out = track_frames(seq / "frames", cam, read_init(seq / "init.json"),
                          config(refine_frames=3, cues=("edges",)), max_frames=6)
     refined = [not np.array_equal(a.shape, b.shape)
                for a, b in zip(out.results, out.results[1:], strict=False)]
@@ -808,20 +808,19 @@ def test_track_keypoints_flag_gives_the_apis_poses(seq, tmp_path, cli):
     det = _detections(read_poses(seq / "groundtruth.json"))
     kp_path = write_keypoints(tmp_path / "keypoints.json", det)
     out = tmp_path / "kp"
-    assert cli(["track", seq / "frames", "--detector", "off",
-                "--camera", seq / "camera.json", "--init",
+    assert cli(["track", seq / "frames", "--camera", seq / "camera.json", "--init",
                 seq / "init.json", "--out", out, "--max-frames", "4", "--keypoints", kp_path,
                 "--keypoint-weight", "2", "--quiet"]) == 0
     # with detections the command starts from the detector's settings
     cfg = TrackerConfig()
     cfg = replace(cfg, keypoints=replace(cfg.keypoints, weight=2.0))
-    ref = track_sequence(seq / "frames", cam, init, cfg, max_frames=4, detections=det)
+    ref = track_frames(seq / "frames", cam, init, cfg, max_frames=4, keypoints=det)
     np.testing.assert_allclose(read_poses(out / "poses.json").q, ref.poses.q, atol=1e-9)
     moved = replace(det, keypoints2d=det.keypoints2d + [4.0, 0.0])
-    other = track_sequence(seq / "frames", cam, init, cfg, max_frames=4, detections=moved)
+    other = track_frames(seq / "frames", cam, init, cfg, max_frames=4, keypoints=moved)
     assert np.abs(other.poses.q - ref.poses.q).max() > 1e-6  # the detections were used
-    base = ["track", seq / "frames", "--detector", "off", "--camera", seq / "camera.json", "--init",
-            seq / "init.json", "--out", tmp_path / "x"]
+    base = ["track", seq / "frames", "--camera", seq / "camera.json",
+            "--init", seq / "init.json", "--out", tmp_path / "x"]
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({"frames": [{"keypoints2d": [[1, 2]] * 20}]}))
     cli.one_line_error(base + ["--keypoints", bad], "bad.json: frames[0].keypoints2d must be 21")
@@ -854,10 +853,10 @@ def test_the_detector_settings_track_on_the_landmarks_alone(seq, tmp_path, cli):
                   np.array([r.joints2d for r in results]), gt.joints2d[:4])
     assert ev.err2d_px < 6.0, ev  # the 2 px detections hold the model on the hand
     with pytest.raises(ValueError, match="no image cue"):
-        track_sequence(seq / "frames", cam, init, cfg, max_frames=2)
-    cli.one_line_error(["track", seq / "frames", "--detector", "off", "--cues", "none",
+        track_frames(seq / "frames", cam, init, strategy="image", cues=(), max_frames=2)
+    cli.one_line_error(["track", seq / "frames", "--strategy", "image", "--cues", "none",
                         "--init", seq / "init.json", "--camera", seq / "camera.json",
-                        "--out", tmp_path / "x"], "--cues", "needs the detector or --keypoints")
+                        "--out", tmp_path / "x"], "--cues", "no image cue")
     assert not (tmp_path / "x").exists()
 
 
@@ -869,18 +868,18 @@ def test_track_starts_from_the_keypoints_without_an_init(seq, tmp_path, cli):
     kp_path = write_keypoints(tmp_path / "keypoints.json", det)
     out = tmp_path / "run"
     cli.capsys.readouterr()
-    assert cli(["track", seq / "frames", "--detector", "off",
-                "--camera", seq / "camera.json", "--out", out,
+    assert cli(["track", seq / "frames", "--camera", seq / "camera.json", "--out", out,
                 "--max-frames", "3", "--keypoints", kp_path]) == 0
     summary = cli.capsys.readouterr().out
     assert "over the detected landmarks" in summary and "clicks" not in summary, summary
     init = InitKeypoints(det.keypoints2d[0], "right", 0)  # the first detected frame
-    ref = track_sequence(seq / "frames", cam, init, TrackerConfig(), max_frames=3,
-                         detections=det)
+    ref = track_frames(seq / "frames", cam, init, TrackerConfig(), max_frames=3,
+                       keypoints=det)
     np.testing.assert_allclose(read_poses(out / "poses.json").q, ref.poses.q, atol=1e-9)
-    base = ["track", seq / "frames", "--detector", "off",
-            "--camera", seq / "camera.json", "--out", tmp_path / "x"]
-    cli.one_line_error(base, "--init", "is required")
+    base = ["track", seq / "frames", "--camera", seq / "camera.json", "--out", tmp_path / "x"]
+    cli.one_line_error(base + ["--strategy", "image"], "--init", "is required")
+    cli.one_line_error(base + ["--strategy", "image", "--keypoints", kp_path], "--keypoints",
+                       "'image' strategy")
     unlabelled = write_keypoints(tmp_path / "unlabelled.json", replace(det, handedness=None))
     cli.one_line_error(base + ["--keypoints", unlabelled], "unlabelled.json", "--handedness")
     cli.one_line_error(base + ["--keypoints", kp_path, "--init", seq / "init.json",
@@ -913,10 +912,9 @@ def test_detections_are_undistorted_like_the_image(seq):
 def test_detections_of_the_other_hand_are_warned_of(seq, caplog):
     cam, init = read_camera(seq / "camera.json"), read_init(seq / "init.json")
     det = replace(_detections(read_poses(seq / "groundtruth.json")), handedness="left")
-    with caplog.at_level("WARNING", logger="handtrack.pipeline"):
-        run = track_sequence(seq / "frames", cam, init, max_frames=2, detections=det,
-                             sources={"keypoints": "kp.json", "init": "init.json"})
-    assert "kp.json: the detections are labelled a left hand, init.json says right" in caplog.text
+    with caplog.at_level("WARNING", logger="handtrack.run"):
+        run = track_frames(seq / "frames", cam, init, max_frames=2, keypoints=det)
+    assert "keypoints: the detections are labelled a left hand, init says right" in caplog.text
     assert run.poses.handedness == "right"  # the clicks' hand is tracked
 
 
@@ -926,7 +924,7 @@ def test_track_quiet_hides_the_warnings(seq, tmp_path, cli, caplog):
 
     det = replace(_detections(read_poses(seq / "groundtruth.json")), handedness="left")
     kp_path = write_keypoints(tmp_path / "kp.json", det)
-    base = ["track", seq / "frames", "--detector", "off", "--camera", seq / "camera.json", "--init",
+    base = ["track", seq / "frames", "--camera", seq / "camera.json", "--init",
             seq / "init.json", "--max-frames", "2", "--keypoints", kp_path]
     assert cli(base + ["--out", tmp_path / "a", "--quiet"]) == 0
     assert "labelled a left hand" not in caplog.text
@@ -941,8 +939,8 @@ def test_track_smooths_the_poses_over_time(seq, tmp_path, cli):
     from handtrack.kinematics import keypoints3d
     from handtrack.smoothing import smooth_poses
 
-    base = ["track", seq / "frames", "--detector", "off", "--camera", seq / "camera.json", "--init",
-            seq / "init.json", "--max-frames", "10", "--refine-frames", "0", "--quiet"]
+    base = ["track", seq / "frames", "--strategy", "image", "--camera", seq / "camera.json",
+            "--init", seq / "init.json", "--max-frames", "10", "--refine-frames", "0", "--quiet"]
     assert cli(base + ["--out", tmp_path / "raw", "--smooth", "0"]) == 0
     assert cli(base + ["--out", tmp_path / "smooth"]) == 0
     raw, smooth = read_poses(tmp_path / "raw" / "poses.json"), read_poses(

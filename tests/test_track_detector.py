@@ -84,5 +84,5 @@ def test_a_video_without_a_hand_is_a_clear_error(tmp_path, cli):
 def test_track_refuses_a_bad_field_of_view(tmp_path, cli):
     folder = _write_folder(tmp_path / "frames", [np.full((120, 160, 3), 90, np.uint8)])
     cli.one_line_error(["track", folder, "--out", tmp_path / "out", "--fov", "5"], "--fov")
-    cli.one_line_error(["track", folder, "--out", tmp_path / "out", "--detector", "off"],
+    cli.one_line_error(["track", folder, "--out", tmp_path / "out", "--strategy", "image"],
                        "--init")

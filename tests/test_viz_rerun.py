@@ -268,7 +268,7 @@ def tracked(tmp_path_factory):
 
     def argv(out, rerun):
         return ["track", seq / "frames", "--init", seq / "init.json", "--camera",
-                seq / "camera.json", "--detector", "off", "--refine-frames", "0",
+                seq / "camera.json", "--strategy", "image", "--refine-frames", "0",
                 "--out", out, "--rerun", rerun, "--quiet"]
 
     assert main([str(a) for a in argv(root / "out", rrd)]) == 0
@@ -276,7 +276,7 @@ def tracked(tmp_path_factory):
 
 
 def test_track_records_what_it_wrote_to_poses_json(tracked):
-    """The recorder over track_sequence's results and the frames, as the command runs it."""
+    """The recorder over a run's results and the frames, as the command runs it."""
     seq, root, rrd, _ = tracked
     poses = read_poses(root / "out" / "poses.json")
     table, static, _ = read_back(rrd)

@@ -32,7 +32,7 @@ class LiveDetections:
     detector : Detector
     """
 
-    #: What :func:`handtrack.pipeline.check_inputs` asks of a detections file: the live
+    #: What :func:`handtrack.run.plan` asks of a detections file: the live
     #: detector sees the frames themselves and takes the start's handedness.
     image_size = None
     handedness = None

@@ -1,12 +1,13 @@
-"""Track a whole sequence from files: what ``handtrack track``, the demo and the benchmark run.
+"""Run a :class:`~handtrack.run.RunSpec`: frames in, poses and the outputs out.
 
-Reads the frames (a video, a folder of images, a live stream), the camera and the user's
-clicks, runs :class:`handtrack.Tracker` over them, smooths the poses over time
-(:mod:`handtrack.smoothing`, a few frames behind the tracker), hands every smoothed frame
-to the run's sinks as it goes (:mod:`handtrack.sinks`: the projected wireframe over the
-frame, Fig. 3-4, drawn in its own thread; JSON lines) and returns the poses in the
-``poses.json`` format. A run stopped by ``stop()`` or Ctrl-C writes the frames done,
-marked incomplete.
+:func:`execute` reads the frames (a video, a folder of images, a live stream), finds the
+start (the user's clicks or the detector's first hand), runs :class:`handtrack.Tracker`
+over them, smooths the poses over time (:mod:`handtrack.smoothing`, a few frames behind
+the tracker), hands every smoothed frame to the run's sinks as it goes
+(:mod:`handtrack.sinks`: the projected wireframe over the frame, Fig. 3-4, drawn in its
+own thread; JSON lines; a rerun recording) and writes ``poses.json``, the exports and
+``run.json``. :func:`stream` gives the frames to the caller's loop instead. A run stopped
+by ``stop()`` or Ctrl-C writes the frames done, marked incomplete.
 """
 
 from __future__ import annotations
@@ -25,41 +26,22 @@ import numpy as np
 from .camera import Camera
 from .errors import InputError
 from .fit import FitError
-from .io import (
-    FrameSource,
-    InitKeypoints,
-    KeypointDetections,
-    PoseSequence,
-    open_frames,
-    prefetched,
-    write_poses,
-)
+from .io import FrameSource, InitKeypoints, PoseSequence, prefetched, write_json, write_poses
 from .live import LiveDetections, first_hand
 from .model import HandModel
-from .sinks import OverlaySink, SinkFactory
+from .run import EXPORTS, RunSpec
+from .sinks import JsonLinesSink, OverlaySink, SinkFactory
 from .smoothing import LagSmoother
-from .tracking import FrameResult, Tracker, TrackerConfig
+from .tracking import FrameResult, Tracker
 
 log = logging.getLogger("handtrack.pipeline")
 
-#: Standard deviation of the temporal smoothing window, frames (``--smooth``). On the
-#: synthetic suite (20 sequences, the true motion's jitter 0.25 mm/frame^2) 0 / 0.7 / 1 /
-#: 1.5 / 2 frames give a jitter of 1.09 / 0.65 / 0.52 / 0.42 / 0.36 mm/frame^2, MPJPE
-#: 11.22 / 11.22 / 11.22 / 11.23 / 11.24 mm and 2D error 2.62 / 2.62 / 2.62 / 2.66 / 2.71
-#: px: past one frame the window starts to round off the motion itself. On the 12 TI1K
-#: clips (10 fps) one frame moved the fingertip medians 57.8 / 74.3 -> 56.9 / 73.6 px, and
-#: with ``--keypoints`` 12.2 / 8.5 px both ways.
-DEFAULT_SMOOTH = 1.0
-#: The largest ``--smooth`` taken, frames.
-MAX_SMOOTH = 10.0
-
-__all__ = ["Setup", "StreamEnd", "TrackRun", "check_inputs", "given_out", "overlay_sinks",
-           "prepare", "stderr_progress", "track_sequence"]
+__all__ = ["StreamEnd", "TrackRun", "execute", "stderr_progress", "stream"]
 
 
 @dataclass
 class TrackRun:
-    """The outcome of :func:`track_sequence`.
+    """The outcome of :func:`execute`.
 
     Attributes
     ----------
@@ -87,7 +69,12 @@ class TrackRun:
     ended_early : str or None
         Why a video stopped before its header's frame count (``FrameSource.ended_early``).
     camera : Camera or None
-        The camera the run tracked with (``camera.json``'s or the ``--fov`` pinhole).
+        The camera the run tracked with (``camera.json``'s or the ``fov`` pinhole).
+    strategy : str
+        What drove the model (:data:`handtrack.tracking.STRATEGIES`).
+    started_from : {"clicks", "keypoints", "detector"}
+        The start: the user's clicks, a keypoints file's first frame, or the built-in
+        detector's first hand.
     """
 
     results: list
@@ -99,6 +86,8 @@ class TrackRun:
     sinks: list = field(default_factory=list)
     ended_early: str | None = None
     camera: Camera | None = None
+    strategy: str = ""
+    started_from: str = ""
 
     @property
     def incomplete(self) -> bool:
@@ -111,29 +100,31 @@ class TrackRun:
         n = len(self.results) - 1
         return n / self.seconds if self.seconds > 0 and n > 0 else float("nan")
 
+    def record(self) -> dict:
+        """The run's record, ``run.json`` (docs/formats.md): what a program reads of it."""
+        busy = {}
+        for sink in self.sinks:
+            inner = type(getattr(sink, "sink", sink)).__name__
+            name = "overlay" if isinstance(sink, OverlaySink) else \
+                "rerun" if inner == "RerunRecorder" else inner
+            if getattr(sink, "frames", 0):
+                busy[name] = sink.busy_ms / sink.frames
+        lost = self.poses.lost
+        return {
+            "format": "handtrack/run/1", "strategy": self.strategy,
+            "started_from": self.started_from, "handedness": self.poses.handedness,
+            "first_frame": int(self.poses.index[0]), "frames": len(self.results),
+            "lost": int(lost.sum()) if lost is not None else 0,
+            "skipped": [int(i) for i in self.poses.skipped],
+            "incomplete": bool(self.incomplete), "ended_early": self.ended_early,
+            "init_rms_px": _finite(self.init_rms_px), "init_shape": self.init_shape,
+            "seconds": self.seconds, "fps": _finite(self.fps),
+            "stage_ms": dict(self.stage_ms), "sink_ms": busy,
+        }
 
-def check_inputs(frames: FrameSource, camera: Camera, init: InitKeypoints, sources: dict,
-                 detections: KeypointDetections | None = None) -> None:
-    """Refuse inputs that disagree with each other, naming the file at fault."""
-    if detections is not None and detections.image_size not in (None, (camera.width,
-                                                                       camera.height)):
-        w, h = detections.image_size
-        raise InputError(sources.get("keypoints", "keypoints.json"),
-                         f"image_size is {w}x{h}, the camera's {camera.width}x{camera.height}")
-    if (frames.width, frames.height) != (camera.width, camera.height):
-        raise InputError(
-            sources.get("camera"),
-            f"is for {camera.width}x{camera.height} images, the frames are "
-            f"{frames.width}x{frames.height}",
-        )
-    if frames.kind == "folder" and init.frame >= len(frames):
-        problem = f"frame {init.frame} is past the last of {len(frames)} frames"
-        raise InputError(sources.get("init"), problem)
-    if detections is not None and detections.handedness not in (None, init.handedness):
-        # not refused: the detector's label may be the wrong one (a mirrored-selfie label)
-        log.warning("%s: the detections are labelled a %s hand, %s says %s; tracking a %s "
-                    "hand", sources.get("keypoints", "keypoints.json"), detections.handedness,
-                    sources.get("init", "init.json"), init.handedness, init.handedness)
+
+def _finite(x: float) -> float | None:
+    return float(x) if np.isfinite(x) else None
 
 
 def _with_pose(tracker: Tracker, r: FrameResult, q: np.ndarray) -> FrameResult:
@@ -156,79 +147,24 @@ def _poses(model: HandModel, results: list[FrameResult], shape: np.ndarray) -> P
     )
 
 
-def overlay_sinks(overlay: str | Path | None, png: str | Path | None = None) -> list:
-    """The sink factories of an overlay video (and PNG folder): none without ``overlay``."""
-    return [] if overlay is None else [partial(OverlaySink, overlay, png_dir=png)]
-
-
-def track_sequence(
-    frames: str | Path | FrameSource,
-    camera: Camera,
-    init: InitKeypoints | None,
-    config: TrackerConfig | None = None,
-    *,
-    poses: str | Path | None = None,
-    overlay: str | Path | None = None,
-    overlay_png: str | Path | None = None,
-    sinks: Sequence[SinkFactory] = (),
-    max_frames: int | None = None,
-    progress: Callable[[int, float], None] | None = None,
-    sources: dict | None = None,
-    detections: KeypointDetections | None = None,
-    smooth: float = DEFAULT_SMOOTH,
-    fps: float | None = None,
-    detector=None,
-    stop: Callable[[], bool] | None = None,
-) -> TrackRun:
-    """Track the hand through a sequence.
+def execute(spec: RunSpec, *, sinks: Sequence[SinkFactory] = (),
+            progress: Callable[[int, float], None] | None = None,
+            stop: Callable[[], bool] | None = None) -> TrackRun:
+    """Track the run of ``spec`` and write its outputs.
 
     Parameters
     ----------
-    frames : path or FrameSource
-        A video file or a folder of images (or any :class:`~handtrack.io.FrameSource`:
-        a live stream, images). Frames it cannot decode are skipped and listed.
-    camera : Camera
-    init : InitKeypoints or None
-        The user's 21 joint locations, handedness and the frame they were given on; None
-        with a ``detector``: the start is the first frame it finds a hand in.
-    config : TrackerConfig, optional
-    poses : path, optional
-        Write the ``poses.json`` here, atomically, before the sinks are closed (so that a
-        run leaves either every output or none).
-    overlay : path, optional
-        Write the wireframe over each frame to this mp4: shorthand for the sink
-        ``partial(OverlaySink, overlay, png_dir=overlay_png)`` (:mod:`handtrack.sinks`).
-    overlay_png : path, optional
-        Also write the overlay frames as PNGs into this folder.
+    spec : RunSpec
+        From :func:`handtrack.run.plan`; its ``outputs`` say what is written: the overlay,
+        the JSON lines and the rerun recording as sinks, ``poses.json`` before the sinks
+        are closed (a run leaves every output or none), then the exports and ``run.json``.
     sinks : sequence of callables
         More per-frame outputs: factories ``factory(model, camera, *, fps) -> sink``
         called once the hand is known; each sink gets ``write(image, result)`` for every
         written frame (the smoothed :class:`FrameResult`, in order) and ``close(ok)`` at
         the end (:mod:`handtrack.sinks`).
-    max_frames : int, optional
-        Track at most this many frames (the initial one included).
     progress : callable, optional
         ``progress(frames_done, fps)`` after each frame.
-    sources : dict, optional
-        File names for error messages: ``{"camera": ..., "init": ..., "frames": ...,
-        "keypoints": ...}``.
-    detections : KeypointDetections, optional
-        Per-frame keypoints of a detector (``keypoints.json``), an extra cue in the frames
-        they cover.
-    smooth : float
-        Smooth the poses over time with a Gaussian window of this standard deviation,
-        frames (:mod:`handtrack.smoothing`); 0 keeps the tracker's causal poses. The
-        poses written, returned and given to the sinks are the smoothed ones, each frame
-        given out ``window_radius(smooth)`` frames after it was tracked.
-    fps : float, optional
-        The frame rate, for the dynamics' time step and the overlay video; default the
-        video's, else 30.
-    detector : handtrack.detect.Detector, optional
-        Run this detector on every frame as the frames are read, its landmarks the
-        detections (:class:`handtrack.live.LiveDetections`; ignored with ``detections``).
-        After the start the landmark network reads each frame where the tracked model
-        was in the last (the palm detector runs to start and after a loss). The frames
-        are read once, so a live stream works.
     stop : callable, optional
         ``stop()`` is asked before each frame; True ends the run there, as at the end of
         the input, with the result marked ``incomplete`` (what ``handtrack track`` does
@@ -242,69 +178,121 @@ def track_sequence(
     Raises
     ------
     InputError
-        Unreadable frames, inputs that disagree, or clicks no hand fits.
-    ValueError
-        ``smooth`` outside 0 to :data:`MAX_SMOOTH`.
+        Unreadable frames, no hand found by the detector, or clicks no hand fits.
     KeyboardInterrupt
         After the outputs of the frames done were written (none before the first).
     """
-    sources = sources or {}
-    if not 0 <= smooth <= MAX_SMOOTH:
-        raise ValueError(f"smooth must be 0 to {MAX_SMOOTH:g} frames, got {smooth}")
-    setup = prepare(frames, camera, init, config, sources=sources, detections=detections,
-                    detector=detector, max_frames=max_frames, fps=fps, stop=stop)
-    tracker = setup.tracker
-    outs = []
+    setup = _prepare(spec, stop or (lambda: False))
+    outs = _open_sinks([*_output_sinks(spec), *sinks], setup.tracker, spec.camera)
     try:
-        for make in [*overlay_sinks(overlay, overlay_png), *sinks]:
-            outs.append(make(tracker.model, camera, fps=tracker.fps))
-    except BaseException:
-        for sink in outs:  # the ones made already: their threads and temporary files
-            sink.close(ok=False)
-        raise
-    results: list[FrameResult] = []
-    out_ms = 0.0
-    halt = {"now": False}  # a KeyboardInterrupt in a sink: the stream ends at its next frame
-    interrupted: BaseException | None = None
-    try:
-        stream = given_out(setup, smooth=smooth, progress=progress, keep_images=bool(outs),
-                           stop=lambda: halt["now"] or setup.stop())
-        while True:
-            try:
-                image, r = next(stream)
-            except StopIteration as done:
-                end = done.value
-                break
-            except KeyboardInterrupt as err:  # in a sink: the stream still holds frames
-                interrupted, halt["now"] = err, True
-                continue
-            results.append(r)
-            t0 = time.perf_counter()
-            try:
-                for sink in outs:
-                    sink.write(image, r)
-            except KeyboardInterrupt as err:
-                interrupted, halt["now"] = err, True
-            out_ms += 1e3 * (time.perf_counter() - t0)
-        interrupted = interrupted or end.interrupted
-        incomplete = interrupted is not None or end.stopped
-        if not results:
-            if incomplete:
-                raise KeyboardInterrupt
-            raise InputError(sources.get("frames", setup.source.path),
-                             f"no frame at or after {setup.init.frame}")
-        first, last = results[0].index, results[-1].index
-        skipped = np.array([i for i in setup.source.skipped if first < i < last], int)
-        sequence = replace(_poses(tracker.model, results, tracker.shape),
-                           incomplete=incomplete, skipped=skipped, fps=tracker.fps)
-        if poses is not None:
-            write_poses(poses, sequence)
+        run, interrupted = _drive(setup, outs, progress)
+        if spec.outputs.folder is not None:
+            write_poses(Path(spec.outputs.folder) / "poses.json", run.poses)
     except BaseException:
         for sink in outs:
             sink.close(ok=False)
         raise
     for sink in outs:
         sink.close(ok=True)
+    _write_after(spec, run)
+    if interrupted is not None:
+        raise interrupted
+    return run
+
+
+def stream(spec: RunSpec, *, stop: Callable[[], bool] | None = None) -> Iterator[FrameResult]:
+    """Track the run of ``spec`` and yield each frame's result as it is ready.
+
+    A generator: the loop is the caller's, and breaking out of it ends the stream; a
+    Ctrl-C while tracking gives out the frames the smoother holds, then is raised. Nothing
+    is written (``spec.outputs`` is not read).
+    """
+    setup = _prepare(spec, stop or (lambda: False))
+    frames = given_out(setup, smooth=spec.smooth, keep_images=False)
+    try:
+        while True:
+            try:
+                _, result = next(frames)
+            except StopIteration as done:
+                if done.value.interrupted is not None:  # the frames held are given out
+                    raise done.value.interrupted from None
+                return
+            yield result
+    finally:
+        frames.close()
+
+
+def _output_sinks(spec: RunSpec) -> list:
+    """The sink factories of ``spec.outputs``: the overlay, the JSON lines, rerun."""
+    out, sinks = spec.outputs, []
+    if out.folder is not None and out.overlay:
+        folder = Path(out.folder)
+        sinks.append(partial(OverlaySink, folder / "overlay.mp4",
+                             png_dir=folder / "overlay" if out.png else None))
+    if out.jsonl:
+        sinks.append(JsonLinesSink)
+    if out.rerun is not None:
+        from .sinks import threaded
+        from .viz.rerun import RerunRecorder
+
+        sinks.append(threaded(partial(RerunRecorder, out.rerun), name="handtrack-rerun"))
+    return sinks
+
+
+def _open_sinks(factories: list, tracker: Tracker, camera: Camera) -> list:
+    outs = []
+    try:
+        for make in factories:
+            outs.append(make(tracker.model, camera, fps=tracker.fps))
+    except BaseException:
+        for sink in outs:  # the ones made already: their threads and temporary files
+            sink.close(ok=False)
+        raise
+    return outs
+
+
+def _drive(setup: _Setup, outs: list, progress) -> tuple[TrackRun, BaseException | None]:
+    """Track every frame of ``setup`` into the sinks ``outs``; the run and any Ctrl-C."""
+    results: list[FrameResult] = []
+    out_ms = 0.0
+    halt = {"now": False}  # a KeyboardInterrupt in a sink: the stream ends at its next frame
+    interrupted: BaseException | None = None
+    frames = given_out(setup, smooth=setup.spec.smooth, progress=progress,
+                       keep_images=bool(outs), stop=lambda: halt["now"] or setup.stop())
+    while True:
+        try:
+            image, r = next(frames)
+        except StopIteration as done:
+            end = done.value
+            break
+        except KeyboardInterrupt as err:  # in a sink: the stream still holds frames
+            interrupted, halt["now"] = err, True
+            continue
+        results.append(r)
+        t0 = time.perf_counter()
+        try:
+            for sink in outs:
+                sink.write(image, r)
+        except KeyboardInterrupt as err:
+            interrupted, halt["now"] = err, True
+        out_ms += 1e3 * (time.perf_counter() - t0)
+    interrupted = interrupted or end.interrupted
+    incomplete = interrupted is not None or end.stopped
+    if not results:
+        if incomplete:
+            raise KeyboardInterrupt
+        raise InputError(setup.spec.names.get("frames", setup.source.path),
+                         f"no frame at or after {setup.init.frame}")
+    return _run_of(setup, results, end, out_ms, incomplete, outs), interrupted
+
+
+def _run_of(setup: _Setup, results: list, end: StreamEnd, out_ms: float, incomplete: bool,
+            outs: list) -> TrackRun:
+    tracker = setup.tracker
+    first, last = results[0].index, results[-1].index
+    skipped = np.array([i for i in setup.source.skipped if first < i < last], int)
+    sequence = replace(_poses(tracker.model, results, tracker.shape),
+                       incomplete=incomplete, skipped=skipped, fps=tracker.fps)
     n = max(end.tracked - 1, 1)
     stage_ms = {k: v / n for k, v in end.totals.items()}
     if results[1:]:  # this thread's wall time beside the tracker's stages
@@ -313,19 +301,33 @@ def track_sequence(
     else:
         stage_ms.pop("rest", None)
     init_rms = results[0].residual_px.get("init", float("nan"))
-    run = TrackRun(results, sequence, init_rms, end.seconds, stage_ms, tracker.init_shape_source,
-                   sinks=outs, ended_early=setup.source.ended_early, camera=camera)
-    if interrupted is not None:
-        raise interrupted
-    return run
+    return TrackRun(results, sequence, init_rms, end.seconds, stage_ms,
+                    tracker.init_shape_source, sinks=outs,
+                    ended_early=setup.source.ended_early, camera=setup.spec.camera,
+                    strategy=setup.spec.strategy, started_from=setup.spec.start)
+
+
+def _write_after(spec: RunSpec, run: TrackRun) -> None:
+    """The exports beside the written ``poses.json``, then ``run.json``."""
+    if spec.outputs.folder is None:
+        return
+    folder = Path(spec.outputs.folder)
+    if spec.outputs.export:
+        from .export import write_export
+
+        for fmt in spec.outputs.export:
+            write_export(fmt, folder / f"poses{EXPORTS[fmt]}", run.poses,
+                         camera_rotation=run.camera.R)
+    write_json(folder / "run.json", run.record())
 
 
 @dataclass(frozen=True)
-class Setup:
-    """A run ready to track (:func:`prepare`): its frames, start, tracker and detections.
+class _Setup:
+    """A run ready to track (:func:`_prepare`): its frames, start and tracker.
 
     Attributes
     ----------
+    spec : RunSpec
     source : FrameSource
     reader : iterator of (index, image)
         The frames from the start on (the detector's start frame read once).
@@ -335,62 +337,44 @@ class Setup:
     detections : KeypointDetections or LiveDetections or None
     live : LiveDetections or None
         The detector run on each frame as it is read.
-    max_frames : int or None
-    sources : dict
     stop : callable
     """
 
+    spec: RunSpec
     source: FrameSource
     reader: Iterator
     init: InitKeypoints
     tracker: Tracker
     detections: object
     live: LiveDetections | None
-    max_frames: int | None
-    sources: dict
     stop: Callable[[], bool]
 
 
-def prepare(frames: str | Path | FrameSource, camera: Camera, init: InitKeypoints | None,
-            config: TrackerConfig | None = None, *, sources: dict | None = None,
-            detections: KeypointDetections | None = None, detector=None,
-            max_frames: int | None = None, fps: float | None = None,
-            stop: Callable[[], bool] | None = None) -> Setup:
+def _prepare(spec: RunSpec, stop: Callable[[], bool]) -> _Setup:
     """Open the frames, find the start and make the tracker.
-
-    The start is the clicks, or the detector's first hand; the arguments are
-    :func:`track_sequence`'s.
 
     Raises
     ------
     InputError
-        Unreadable frames, inputs that disagree, or no hand found by the detector.
+        Unreadable frames or no hand found by the detector.
     KeyboardInterrupt
         ``stop()`` turned true before the start was found.
     """
-    sources = sources or {}
-    stop = stop or (lambda: False)
-    src = frames if isinstance(frames, FrameSource) else open_frames(frames)
+    src = spec.source
     reader = prefetched(iter(src))
-    live = None
-    if detector is not None and detections is None:
-        live = detections = LiveDetections(detector)
+    init, live, detections = spec.init, None, spec.detections
+    if spec.detector is not None:
+        live = detections = LiveDetections(spec.detector)
         if init is None:  # the start frame is read once, so that a live stream works
-            init, reader = _detector_start(detector, reader, max_frames, stop)
+            init, reader = _detector_start(spec.detector, reader, spec.max_frames, stop)
             if init is None:
                 if stop():
                     raise KeyboardInterrupt
-                raise InputError(sources.get("frames", src.path),
+                raise InputError(spec.names.get("frames", src.path),
                                  "the detector found no hand in any frame")
-    if init is None:
-        raise ValueError("init is required without a detector")
-    if config is not None and not config.cues and detections is None:
-        raise ValueError("with no image cue the tracker needs a detector's landmarks "
-                         "(a detector or per-frame keypoints)")
-    check_inputs(src, camera, init, sources, detections)
-    tracker = Tracker(HandModel.default(init.handedness), camera, config,
-                      fps=fps or src.fps or 30.0)
-    return Setup(src, reader, init, tracker, detections, live, max_frames, sources, stop)
+    tracker = Tracker(HandModel.default(init.handedness), spec.camera, spec.config,
+                      fps=spec.fps or src.fps or 30.0)
+    return _Setup(spec, src, reader, init, tracker, detections, live, stop)
 
 
 @dataclass(frozen=True)
@@ -419,7 +403,7 @@ class StreamEnd:
     interrupted: BaseException | None
 
 
-def given_out(setup: Setup, *, smooth: float = DEFAULT_SMOOTH,
+def given_out(setup: _Setup, *, smooth: float,
               progress: Callable[[int, float], None] | None = None, keep_images: bool = True,
               stop: Callable[[], bool] | None = None,
               ) -> Generator[tuple[np.ndarray | None, FrameResult], None, StreamEnd]:
@@ -431,8 +415,6 @@ def given_out(setup: Setup, *, smooth: float = DEFAULT_SMOOTH,
     frame; a ``KeyboardInterrupt`` while tracking ends the stream too; either way the
     frames the smoother holds are given out before it returns its :class:`StreamEnd`.
     """
-    if not 0 <= smooth <= MAX_SMOOTH:
-        raise ValueError(f"smooth must be 0 to {MAX_SMOOTH:g} frames, got {smooth}")
     stop = stop or setup.stop
     tracker, live, last = setup.tracker, setup.live, {}
 
@@ -442,7 +424,7 @@ def given_out(setup: Setup, *, smooth: float = DEFAULT_SMOOTH,
             yield index, image
 
     stream = tracker.track(keep_last(), setup.init.keypoints2d, start=setup.init.frame,
-                           max_frames=setup.max_frames, detections=setup.detections)
+                           max_frames=setup.spec.max_frames, detections=setup.detections)
     smoother = LagSmoother(smooth, tracker.model.dof_limits)
 
     def ready(pairs):
@@ -459,7 +441,7 @@ def given_out(setup: Setup, *, smooth: float = DEFAULT_SMOOTH,
             except StopIteration:
                 break
             except FitError as err:
-                raise InputError(setup.sources.get("init", "init.json"), str(err)) from None
+                raise InputError(setup.spec.names.get("init", "init"), str(err)) from None
             n_tracked += 1
             if live is not None:  # the next crop where the model is, unless it is lost
                 live.guide(None if r.lost else r.joints2d)

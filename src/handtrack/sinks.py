@@ -1,4 +1,4 @@
-"""Where a tracked frame goes: the per-frame outputs of :func:`handtrack.pipeline.track_sequence`.
+"""Where a tracked frame goes: the per-frame outputs of a run (:func:`handtrack.pipeline.execute`).
 
 A sink takes each written frame as it is given out (smoothed, in order) and is closed
 once at the end::
@@ -6,7 +6,7 @@ once at the end::
     sink.write(image, result)   # image (H, W, 3) uint8 BGR, result the written FrameResult
     sink.close(ok)              # ok False: the run failed, drop what was written
 
-``track_sequence`` makes its sinks once the hand's model is known (after the start,
+A run makes its sinks once the hand's model is known (after the start,
 which may be the detector's), from *factories* ``factory(model, camera, *, fps) ->
 sink``: a sink class whose first arguments are bound with :func:`functools.partial`,
 for example ``partial(OverlaySink, "out/overlay.mp4")``. A run that is interrupted

@@ -5,7 +5,7 @@ cannot settle within a frame (a pixel of edge noise, a flow vector) shows as jit
 frame-to-frame acceleration of the joints (:func:`handtrack.metrics.jitter`). A tracker
 that writes a file can look ahead: a Gaussian window over the frames before and after
 each one removes much of the jitter without losing accuracy
-(:data:`handtrack.pipeline.DEFAULT_SMOOTH`; figures in docs/benchmarks.md).
+(:data:`handtrack.run.DEFAULT_SMOOTH`; figures in docs/benchmarks.md).
 
 What is smoothed is the pose ``q``, not the joints, so every smoothed frame is still a
 pose of the model: with its bone lengths, and within its joint limits (a weighted mean of

@@ -16,7 +16,7 @@ import os
 import uuid
 from collections.abc import Callable, Sequence
 
-from ..errors import InputError
+from ..errors import OptionError
 from .task import VideoResult, VideoTask, _now, run_video
 
 __all__ = ["THREAD_ENV", "default_workers", "have_dask", "run_tasks"]
@@ -83,8 +83,8 @@ def _dask(tasks: Sequence[VideoTask], on_result: Callable[[VideoResult], None], 
             except (OSError, ValueError, TypeError) as err:
                 text = str(err).strip().splitlines()
                 problem = text[0] if text else type(err).__name__
-                raise InputError("--cluster", f"no Dask scheduler reached at {address}: "
-                                 f"{problem}") from None
+                raise OptionError("cluster", f"no Dask scheduler reached at {address}: "
+                                  f"{problem}") from None
     try:
         run = uuid.uuid4().hex[:8]
         futures = {client.submit(run_video, t, key=f"handtrack-{t.name}-{run}", pure=False,

@@ -1,17 +1,17 @@
-"""One video of a batch: ``handtrack track``'s own ``run(args)``, into a folder renamed in whole.
+"""One video of a batch: the library's run of ``handtrack track``, into a folder renamed in whole.
 
 :func:`run_video` is what a worker runs. It tracks into ``DIR/.partial/<name>.<id>/``,
 writes the completion marker ``.done.json`` last, and then swaps that folder in as
 ``DIR/<name>/``: a run killed at any moment leaves no ``DIR/<name>/`` without its marker,
-only a partial folder that the next run removes. The tracking itself is
-:func:`handtrack.cli.track.run` on the options of ``handtrack track`` (the batch depends on
-nothing else of it), on one thread (:func:`handtrack.bench.machine.single_thread`), so
-that a video's ``poses.json`` is the one ``handtrack track`` writes on one thread.
+only a partial folder that the next run removes. The tracking itself is the one run path,
+:func:`handtrack.run.plan` and :func:`handtrack.pipeline.execute`, on the options of
+``handtrack track`` by their keywords, on one thread
+(:func:`handtrack.bench.machine.single_thread`), so that a video's ``poses.json`` is the one
+``handtrack track`` writes on one thread.
 """
 
 from __future__ import annotations
 
-import argparse
 import os
 import re
 import resource
@@ -49,8 +49,8 @@ class VideoTask:
     out : str
         The batch's ``DIR`` (a path every worker can reach).
     options : dict
-        ``handtrack track``'s parsed options, but for the per-input ones (``input``,
-        ``out``, ``init``, ``keypoints``, ``camera``) and ``force``, ``quiet``.
+        The keywords of :func:`handtrack.run.plan` (``handtrack track``'s options), but for
+        the per-input ones (``camera``, ``init``, ``keypoints``, ``out``) and ``force``.
     files : dict
         The per-input options: ``{"init": path, "keypoints": path, "camera": path}``.
     options_hash : str
@@ -129,13 +129,6 @@ def _now() -> str:
     return datetime.now(UTC).isoformat(timespec="seconds")
 
 
-def _track_args(task: VideoTask, out: Path) -> argparse.Namespace:
-    files = {k: (str(v) if v is not None else None) for k, v in task.files.items()}
-    return argparse.Namespace(**task.options, input=task.input, out=str(out),
-                              init=files.get("init"), keypoints=files.get("keypoints"),
-                              camera=files.get("camera"), force=False, quiet=True)
-
-
 def _earlier_attempts(partial: Path, name: str) -> int:
     """Remove the partial folders of this input's dead attempts; how many there were."""
     mine = re.compile(re.escape(name) + r"\.[0-9a-f]{12}(\.old)?")
@@ -179,8 +172,9 @@ def run_video(task: VideoTask) -> VideoResult:
     """
     from .. import __version__
     from ..bench.machine import rss_mb, single_thread
-    from ..cli import track
     from ..io import open_frames, read_poses, write_json
+    from ..pipeline import execute
+    from ..run import plan
 
     t0, cpu0 = time.perf_counter(), _cpu_s()
     out = Path(task.out)
@@ -193,12 +187,14 @@ def run_video(task: VideoTask) -> VideoResult:
                                "attempt": attempt, "started": _now()})
     base = VideoResult(task.name, task.input, "failed", attempt=attempt, worker=worker)
     try:
-        args = _track_args(task, tmp)
         frames = open_frames(task.input)  # a missing or corrupt input named first
+        files = {k: (str(v) if v is not None else None) for k, v in task.files.items()}
         with single_thread():
-            track.run(args)
+            spec = plan(frames, files.get("camera"), init=files.get("init"),
+                        keypoints=files.get("keypoints"), out=tmp, **task.options)
+            execute(spec)
         poses = read_poses(tmp / "poses.json")
-        fps_in = args.fps if args.fps is not None else frames.fps
+        fps_in = spec.fps if spec.fps is not None else frames.fps
     except InputError as err:
         shutil.rmtree(tmp, ignore_errors=True)
         base.reason = str(err).splitlines()[0] if str(err) else "bad input"

@@ -23,7 +23,7 @@ from .real_detector import (
     run_real_detector,
 )
 from .scaling import LoopedFrames, length_scaling, pingpong_index, resolution_scaling
-from .specs import CUE_SETS, RunSpec, full_matrix, quick_matrix, short_matrix
+from .specs import CUE_SETS, BenchRun, full_matrix, quick_matrix, short_matrix
 from .suite import STAGES, RunResult, SequenceCache, run_one, run_suite, summarise
 
 __all__ = [
@@ -34,7 +34,7 @@ __all__ = [
     "LoopedFrames",
     "RealClipResult",
     "RunResult",
-    "RunSpec",
+    "BenchRun",
     "SequenceCache",
     "detector_overall",
     "full_matrix",

@@ -24,7 +24,8 @@ import numpy as np
 
 from ..datasets import Ti1kClip
 from ..io import InitKeypoints, open_frames
-from ..pipeline import DEFAULT_SMOOTH, track_sequence
+from ..pipeline import execute
+from ..run import DEFAULT_SMOOTH, plan
 from ..tracking import TrackerConfig
 from .suite import TimedFrames, describe_error
 
@@ -172,9 +173,9 @@ def run_clip(
     # the dynamics' time step is the video's, as `handtrack track` takes it
     config = config or TrackerConfig.for_strategy("combined" if keypoints else "image")
     try:
-        run = track_sequence(frames, clip.camera, init, config, max_frames=last - start,
-                             detections=clip.detections() if keypoints else None,
-                             smooth=smooth)
+        run = execute(plan(frames, clip.camera, init=init, config=config,
+                           max_frames=last - start,
+                           keypoints=clip.detections() if keypoints else None, smooth=smooth))
     except Exception as err:  # noqa: BLE001 - a benchmark reports a failed clip and goes on
         empty = np.zeros((0, 2))
         at = frames.read_ms[-1][0] if frames.read_ms else None

@@ -20,7 +20,8 @@ from ..cues import similarity
 from ..datasets import Ti1kClip
 from ..detect import Detector
 from ..io import open_frames
-from ..pipeline import DEFAULT_SMOOTH, track_sequence
+from ..pipeline import execute
+from ..run import DEFAULT_SMOOTH, plan
 from ..tracking import TrackerConfig
 from .real import LOST_PX, _listify, _tip_stats, _tips
 from .suite import TimedFrames, describe_error
@@ -213,8 +214,8 @@ def run_detector_clip(
     t0 = time.perf_counter()
     frames = TimedFrames(open_frames(clip.video))
     try:
-        run = track_sequence(frames, clip.camera, None, config, max_frames=max_frames,
-                             smooth=smooth, detector=detector)
+        run = execute(plan(frames, clip.camera, config=config, max_frames=max_frames,
+                           smooth=smooth, detector=detector))
     except Exception as err:  # noqa: BLE001 - a benchmark reports a failed clip and goes on
         at = frames.read_ms[-1][0] if frames.read_ms else None
         error, handedness, start, init_rms, fps = (

@@ -17,7 +17,7 @@ from ..io import write_json
 from ..metrics import LOST_MM
 from .real import LOST_PX, real_overall_rows
 from .real_detector import detector_overall
-from .specs import CUE_SETS, RunSpec
+from .specs import CUE_SETS, BenchRun
 from .suite import STAGES, RunResult, summarise
 
 __all__ = [
@@ -107,9 +107,9 @@ def speed_table(rows: list[tuple[str, dict]], key_name: str = "tracker setting")
 def pivot_table(
     results: list[RunResult],
     metric: str,
-    cols: Callable[[RunSpec], str],
-    rows: Callable[[RunSpec], str] = lambda s: s.sequence,
-    keep: Callable[[RunSpec], bool] = lambda s: True,
+    cols: Callable[[BenchRun], str],
+    rows: Callable[[BenchRun], str] = lambda s: s.sequence,
+    keep: Callable[[BenchRun], bool] = lambda s: True,
     digits: int = 1,
     corner: str = "sequence",
 ) -> str:
@@ -291,7 +291,7 @@ ERROR_PARTS_NOTE = (
 )
 
 
-def _headline(spec: RunSpec) -> bool:
+def _headline(spec: BenchRun) -> bool:
     return spec.refine and spec.dynamics == "second" and not spec.hand_length
 
 

@@ -20,10 +20,11 @@ from collections.abc import Callable, Iterator
 import numpy as np
 
 from ..io import FrameSource, open_frames
-from ..pipeline import track_sequence
+from ..pipeline import execute
+from ..run import plan
 from ..tracking import TrackerConfig
 from .machine import rss_mb
-from .specs import RunSpec
+from .specs import BenchRun
 from .suite import SequenceCache, run_one
 
 __all__ = ["LoopedFrames", "length_scaling", "pingpong_index", "resolution_scaling"]
@@ -51,7 +52,7 @@ def resolution_scaling(
     log = log or (lambda msg: None)
     rows = []
     for w, h in sizes:
-        spec = RunSpec(scenario, light, frames=frames, size=(int(w), int(h)))
+        spec = BenchRun(scenario, light, frames=frames, size=(int(w), int(h)))
         r = run_one(spec, cache, base)
         row = {"width": int(w), "height": int(h), "frames": frames, "fps": r.fps,
                "stage_ms": r.stage_ms, "error": r.error,
@@ -101,7 +102,7 @@ class LoopedFrames(FrameSource):
 
 
 def _kept_bytes(result) -> int:
-    """Approximate bytes :func:`track_sequence` keeps per frame (one FrameResult)."""
+    """Approximate bytes a run keeps per frame (one FrameResult)."""
     arrays = (result.q, result.joints3d, result.joints2d, result.shape, result.locked)
     dicts = (result.residual_px, result.n_rows, result.timings)
     return int(sum(a.nbytes + 112 for a in arrays)
@@ -139,7 +140,7 @@ def length_scaling(
     lengths = tuple(sorted(int(n) for n in lengths))
     if any(n % block for n in lengths):
         raise ValueError(f"every length must be a multiple of the block ({block})")
-    spec = RunSpec(scenario, light, frames=base_frames, size=tuple(size))
+    spec = BenchRun(scenario, light, frames=base_frames, size=tuple(size))
     seq, folder = cache.get(spec.synth_config())
     total = lengths[-1]
     frames = LoopedFrames(open_frames(folder / "frames"), total + 1)
@@ -155,8 +156,8 @@ def length_scaling(
             log(f"  {n} / {total} frames, {fps:.1f} fps, RSS {marks[-1][2]:.0f} MB")
 
     t0 = time.perf_counter()
-    run = track_sequence(frames, seq.camera, seq.init, spec.tracker_config(base),
-                         max_frames=total + 1, progress=progress)
+    run = execute(plan(frames, seq.camera, init=seq.init, config=spec.tracker_config(base),
+                       max_frames=total + 1), progress=progress)
     seconds = time.perf_counter() - t0
     n_src = len(seq)
     gt_idx = np.array([pingpong_index(int(k), n_src) for k in run.poses.index])

@@ -1,6 +1,6 @@
 """The runs of the synthetic suite: what is tracked, with which tracker setting.
 
-A :class:`RunSpec` names one synthetic sequence (scenario, light, seed, frame count,
+A :class:`BenchRun` names one synthetic sequence (scenario, light, seed, frame count,
 image size, shape error) and one tracker setting (cue set, shape refinement on or off,
 first- or second-order dynamics, the true hand's length given or not). The tracker
 setting is built from the tracker's own defaults, so the suite measures whatever the
@@ -21,7 +21,7 @@ __all__ = [
     "CUE_SETS",
     "LIGHTS",
     "SHORT_SETTINGS",
-    "RunSpec",
+    "BenchRun",
     "full_matrix",
     "quick_matrix",
     "short_matrix",
@@ -36,7 +36,7 @@ CUE_SETS = (
     ("edges", "flow", "shading", "silhouette"),
 )
 LIGHTS = ("top", "side")
-#: The settings of :func:`short_matrix`, as changes to the default :class:`RunSpec`: each
+#: The settings of :func:`short_matrix`, as changes to the default :class:`BenchRun`: each
 #: cue set, then the default cues without refinement, with first-order dynamics, and
 #: given the true hand's length.
 SHORT_SETTINGS = tuple({"cues": c} for c in CUE_SETS) + (
@@ -45,7 +45,7 @@ SHORT_SETTINGS = tuple({"cues": c} for c in CUE_SETS) + (
 
 
 @dataclass(frozen=True)
-class RunSpec:
+class BenchRun:
     """One run of the suite: a synthetic sequence and a tracker setting.
 
     Attributes
@@ -114,18 +114,18 @@ class RunSpec:
         return d
 
 
-def _sequences(scenarios, lights, seeds, frames, size) -> list[RunSpec]:
+def _sequences(scenarios, lights, seeds, frames, size) -> list[BenchRun]:
     """The default setting on every scenario x light x seed, in matrix order."""
-    return [RunSpec(sc, li, seed=seed, frames=frames, size=tuple(size))
+    return [BenchRun(sc, li, seed=seed, frames=frames, size=tuple(size))
             for sc in scenarios for li in lights for seed in seeds]
 
 
 def full_matrix(scenarios: Iterable[str] = SCENARIOS, lights: Iterable[str] = LIGHTS,
                 seeds: Iterable[int] = (0,), frames: int | None = None,
-                size: tuple = (640, 480)) -> list[RunSpec]:
+                size: tuple = (640, 480)) -> list[BenchRun]:
     """Every scenario x light x seed x cue set x refinement x dynamics order (16 settings).
 
-    And a seventeenth: the default given the true hand's length (:attr:`RunSpec.hand_length`),
+    And a seventeenth: the default given the true hand's length (:attr:`BenchRun.hand_length`),
     listed after the 16 settings of every sequence.
 
     Parameters
@@ -149,7 +149,7 @@ def full_matrix(scenarios: Iterable[str] = SCENARIOS, lights: Iterable[str] = LI
 
 def short_matrix(scenarios: Iterable[str] = SCENARIOS, lights: Iterable[str] = LIGHTS,
                  seeds: Iterable[int] = (0,), frames: int | None = None,
-                 size: tuple = (640, 480)) -> list[RunSpec]:
+                 size: tuple = (640, 480)) -> list[BenchRun]:
     """Every sequence of the full matrix with the 7 :data:`SHORT_SETTINGS` (``--matrix short``).
 
     What the cues, the refinement, the dynamics order and the size prior each change;
@@ -159,7 +159,7 @@ def short_matrix(scenarios: Iterable[str] = SCENARIOS, lights: Iterable[str] = L
     return [replace(base, **change) for base in bases for change in SHORT_SETTINGS]
 
 
-def quick_matrix(frames: int = 24, size: tuple = (320, 240)) -> list[RunSpec]:
+def quick_matrix(frames: int = 24, size: tuple = (320, 240)) -> list[BenchRun]:
     """The ``--quick`` subset: :func:`short_matrix` of rotate-flex and flex-occlude, side light.
 
     Parameters

@@ -356,7 +356,7 @@ def run_speed(plan: SpeedPlan, out: Path, cache: SequenceCache, *, clips: list |
         return cache.get(cfg)
 
     def clicks_args(folder: Path, overlay: bool) -> list:
-        return ["--detector", "off", "--init", folder / "init.json", "--camera",
+        return ["--strategy", "image", "--init", folder / "init.json", "--camera",
                 folder / "camera.json", *([] if overlay else ["--no-overlay"])]
 
     def say(row: dict) -> None:

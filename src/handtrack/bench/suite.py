@@ -1,6 +1,6 @@
 """The synthetic scenario suite: tracking runs against ground truth, timed by stage.
 
-Each run (:class:`~handtrack.bench.specs.RunSpec`, the matrices of
+Each run (:class:`~handtrack.bench.specs.BenchRun`, the matrices of
 :mod:`handtrack.bench.specs`) is one synthetic sequence tracked with one tracker setting.
 Sequences are synthesised once into a cache folder (:class:`SequenceCache`) and read back
 from PNG like any user's frames; the tracker is deterministic, so the accuracy figures of
@@ -45,10 +45,11 @@ from scipy.spatial.transform import Rotation
 from ..io import FrameSource, open_frames
 from ..kinematics import hand_length
 from ..metrics import Evaluation, evaluate
-from ..pipeline import DEFAULT_SMOOTH, TrackRun, track_sequence
+from ..pipeline import TrackRun, execute
+from ..run import DEFAULT_SMOOTH, plan
 from ..synth import SynthConfig, SyntheticSequence, synthesize, write_sequence
 from ..tracking import TrackerConfig
-from .specs import RunSpec
+from .specs import BenchRun
 
 __all__ = [
     "STAGES",
@@ -207,7 +208,7 @@ class RunResult:
 
     Attributes
     ----------
-    spec : RunSpec
+    spec : BenchRun
     evaluation : Evaluation or None
         None when the run failed.
     stage_ms : dict
@@ -230,7 +231,7 @@ class RunResult:
         The frame being tracked when the run failed.
     """
 
-    spec: RunSpec
+    spec: BenchRun
     evaluation: Evaluation | None
     stage_ms: dict = field(default_factory=dict)
     fps: float = float("nan")
@@ -259,11 +260,11 @@ class RunResult:
         }
 
 
-def run_one(spec: RunSpec, cache: SequenceCache, base: TrackerConfig | None = None,
+def run_one(spec: BenchRun, cache: SequenceCache, base: TrackerConfig | None = None,
             smooth: float = DEFAULT_SMOOTH) -> RunResult:
     """Synthesise (or reuse) the sequence of ``spec``, track it and evaluate.
 
-    ``smooth`` is :func:`~handtrack.pipeline.track_sequence`'s. A run that raises is
+    ``smooth`` is :func:`~handtrack.run.plan`'s. A run that raises is
     returned with ``error`` set rather than stopping the suite.
     """
     seq, folder = cache.get(spec.synth_config())
@@ -273,7 +274,7 @@ def run_one(spec: RunSpec, cache: SequenceCache, base: TrackerConfig | None = No
         if spec.hand_length:
             length = hand_length(seq.model, seq.true_shape)
             config = replace(config, refine=replace(config.refine, hand_length_mm=length))
-        run = track_sequence(frames, seq.camera, seq.init, config, smooth=smooth)
+        run = execute(plan(frames, seq.camera, init=seq.init, config=config, smooth=smooth))
     except Exception as err:  # noqa: BLE001 - a benchmark reports a failed run and goes on
         at = frames.read_ms[-1][0] if frames.read_ms else None
         return RunResult(spec, None, error=describe_error(err), frames=len(seq), failed_at=at)
@@ -326,7 +327,7 @@ def describe_error(err: BaseException) -> str:
 
 
 def run_suite(
-    specs: list[RunSpec],
+    specs: list[BenchRun],
     cache: SequenceCache,
     base: TrackerConfig | None = None,
     log: Callable[[str], None] | None = None,
@@ -337,7 +338,7 @@ def run_suite(
 
     Parameters
     ----------
-    specs : list of RunSpec
+    specs : list of BenchRun
     cache : SequenceCache
     base : TrackerConfig, optional
         Tracker settings other than cues/refinement/dynamics (default: the defaults).
@@ -348,13 +349,13 @@ def run_suite(
         kernels and the OpenCV/FFmpeg code paths, which would otherwise count against
         the first run's speed).
     smooth : float
-        Temporal smoothing of the poses, frames (:func:`~handtrack.pipeline.track_sequence`).
+        Temporal smoothing of the poses, frames (:func:`~handtrack.run.plan`).
     """
     log = log or (lambda msg: None)
     if warmup and specs:
         seq, folder = cache.get(specs[0].synth_config())
-        track_sequence(folder / "frames", seq.camera, seq.init,
-                       specs[0].tracker_config(base), max_frames=3)
+        execute(plan(folder / "frames", seq.camera, init=seq.init,
+                     config=specs[0].tracker_config(base), max_frames=3))
     results = []
     for i, spec in enumerate(specs, 1):
         r = run_one(spec, cache, base, smooth)
@@ -378,7 +379,7 @@ _METRICS = ("mpjpe_mm", "mpjpe_rr_mm", "mpjpe_size_mm", "size_ratio", "err2d_px"
 _MEDIANS = ("mpjpe_mm", "mpjpe_rr_mm", "mpjpe_size_mm", "err2d_px")
 
 
-def summarise(results: list[RunResult], by: Callable[[RunSpec], object]) -> list[dict]:
+def summarise(results: list[RunResult], by: Callable[[BenchRun], object]) -> list[dict]:
     """Group runs and average them.
 
     Parameters

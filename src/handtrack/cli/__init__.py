@@ -13,7 +13,7 @@ import os
 import sys
 
 from .. import __version__
-from ..errors import InputError
+from ..errors import InputError, OptionError, OutputExists
 from . import batch, bench, demo, detect, evaluate, export, overlay, report, synth, track
 
 __all__ = ["COMMANDS", "build_parser", "main"]
@@ -57,6 +57,15 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def worded(err: InputError) -> str:
+    """An error as the command line says it: a library option named by its flag."""
+    if isinstance(err, OptionError):
+        return f"--{err.option.replace('_', '-')}: {err.problem}"
+    if isinstance(err, OutputExists):
+        return f"{err.source}: exists; use --force to overwrite"
+    return str(err)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script."""
     parser = build_parser()
@@ -67,7 +76,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(args._run(args) or 0)
     except InputError as err:
-        sys.stderr.write(f"handtrack {args.command}: error: {err}\n")
+        sys.stderr.write(f"handtrack {args.command}: error: {worded(err)}\n")
         return 2
     except KeyboardInterrupt:
         sys.stderr.write("handtrack: interrupted\n")

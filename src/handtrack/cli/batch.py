@@ -1,9 +1,10 @@
 """``handtrack batch``: track many videos, resumably, on this machine's cores or a cluster.
 
 The tracking options are ``handtrack track``'s own (:func:`handtrack.cli.track.configure`),
-and each input runs through :func:`handtrack.cli.track.run`; only what differs for many
-inputs is changed here: ``INPUTS...`` for ``input``, ``--out`` required, ``--init`` and
-``--keypoints`` taken per input from beside it, ``--force`` redoing the done inputs.
+and each input runs through the library's run (:func:`handtrack.run.plan`); only what
+differs for many inputs is changed here: ``INPUTS...`` for ``input``, ``--out`` required,
+``--init`` and ``--keypoints`` taken per input from beside it, ``--force`` redoing the
+done inputs.
 """
 
 from __future__ import annotations
@@ -87,7 +88,7 @@ def run(args: argparse.Namespace) -> int:
                          "running the inputs one after another in this process\n")
         workers = 0
     inputs = expand_inputs(args.input)
-    options = {k: v for k, v in vars(args).items() if k not in _NOT_TASK}
+    options = {k: v for k, v in track.plan_options(args).items() if k not in _NOT_TASK}
     summary = run_batch(inputs, args.out, options=options, camera=args.camera,
                         force=args.force, workers=workers, address=args.cluster,
                         retries=args.retries, quiet=args.quiet)

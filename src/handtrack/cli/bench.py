@@ -42,7 +42,7 @@ from ..bench.suite import SequenceCache, describe_error, run_suite, summarise
 from ..datasets import find_ti1k, ti1k_clips
 from ..errors import InputError
 from ..io import write_json
-from ..pipeline import DEFAULT_SMOOTH, MAX_SMOOTH
+from ..run import DEFAULT_SMOOTH, MAX_SMOOTH
 from ..synth import SCENARIOS
 
 __all__ = ["FULL", "QUICK", "configure", "run"]

@@ -15,11 +15,6 @@ import time
 from pathlib import Path
 
 from ..errors import InputError
-from ..io import read_poses
-from ..metrics import evaluate
-from ..pipeline import stderr_progress, track_sequence
-from ..synth import DEFAULT_FRAMES, SynthConfig, synthesize, write_sequence
-from ..tracking import TrackerConfig
 
 __all__ = ["configure", "run"]
 
@@ -30,13 +25,19 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "--out", default="out/demo", metavar="DIR", help="output folder (default out/demo)"
     )
     parser.add_argument("--frames", type=int, default=None,
-                        help=f"frames (default {DEFAULT_FRAMES['rotate-flex']})")
+                        help="frames (default: the scenario's, 60)")
     parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     parser.add_argument("--png", action="store_true", help="also write DIR/overlay/*.png")
 
 
 def run(args: argparse.Namespace) -> int:
     """Synthesise, track, evaluate."""
+    from ..io import read_poses
+    from ..metrics import evaluate
+    from ..pipeline import execute, stderr_progress
+    from ..run import plan
+    from ..synth import SynthConfig, synthesize, write_sequence
+
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise InputError(out, "exists and is not a folder")
@@ -52,12 +53,8 @@ def run(args: argparse.Namespace) -> int:
           f"error; {1000 * t_synth / len(seq):.0f} ms/frame to synthesise)")
     update, close = stderr_progress(len(seq))
     try:
-        result = track_sequence(
-            seq_dir / "frames", seq.camera, seq.init, TrackerConfig.for_strategy("image"),
-            poses=out / "poses.json", overlay=out / "overlay.mp4",
-            overlay_png=out / "overlay" if args.png else None,
-            progress=update,
-        )
+        result = execute(plan(seq_dir / "frames", seq.camera, init=seq.init, strategy="image",
+                              out=out, png=args.png, force=True), progress=update)
     finally:
         close()
     gt = read_poses(seq_dir / "groundtruth.json")

@@ -237,7 +237,7 @@ def open_device(device: int | str) -> FrameSource:
         fps = cap.get(cv2.CAP_PROP_FPS)
     if not ok or first is None:
         cap.release()
-        raise InputError(f"--device {device}", "cannot open it, or it gives no frame")
+        raise InputError(f"device {device}", "cannot open it, or it gives no frame")
     fps = float(fps) if fps and math.isfinite(fps) and 0 < fps <= 1000 else None
     return FrameSource(source, "device", [], first, fps, stream=cap)
 

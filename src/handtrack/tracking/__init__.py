@@ -14,6 +14,7 @@ See ``docs/architecture.md`` for the data flow of one frame.
 from .config import (
     CUE_TYPES,
     PAPER_CUES,
+    STRATEGIES,
     RecoverySettings,
     RefineSettings,
     SolveSettings,
@@ -29,6 +30,7 @@ from .tracker import FrameResult, Tracker
 __all__ = [
     "CUE_TYPES",
     "PAPER_CUES",
+    "STRATEGIES",
     "Appearance",
     "Block",
     "FrameContext",

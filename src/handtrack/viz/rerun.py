@@ -67,13 +67,13 @@ _FINGER_DOFS = {f: DOF_NAMES[N_GLOBAL + 4 * i:N_GLOBAL + 4 * i + 4]
                 for i, f in enumerate(FINGER_NAMES)}
 
 
-def require_rerun(option: str | None = "--rerun"):
+def require_rerun(option: str | None = None):
     """The ``rerun`` module, or the one-line error that names the extra to install.
 
     Parameters
     ----------
     option : str or None
-        The command-line option that asked for rerun, to start the message.
+        What asked for rerun, to start the message.
 
     Raises
     ------
