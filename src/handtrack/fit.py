@@ -97,25 +97,10 @@ def _palm_pose_candidates(model: HandModel, camera: Camera, uv: np.ndarray, shap
 
 
 def _image_keypoints(camera: Camera, keypoints2d: np.ndarray) -> tuple[np.ndarray, float]:
-    """The clicks as ideal pinhole pixels, and the hand's image size.
+    """The clicks, shape (21, 2), px, as ideal pinhole pixels, and the hand's image size.
 
-    Parameters
-    ----------
-    camera : Camera
-    keypoints2d : ndarray, shape (21, 2), px
-        In the (possibly distorted) image.
-
-    Returns
-    -------
-    uv : ndarray, shape (21, 2), px
-        Undistorted (:meth:`Camera.undistort_points`).
-    palm_px : float
-        Wrist to middle MCP in the image, px.
-
-    Raises
-    ------
-    FitError
-        When a keypoint is not finite or the hand is too small to fit.
+    ``uv`` is undistorted (:meth:`Camera.undistort_points`), ``palm_px`` wrist to middle
+    MCP; :class:`FitError` when a keypoint is not finite or the hand is too small to fit.
     """
     uv = camera.undistort_points(np.asarray(keypoints2d, float).reshape(21, 2))
     if not np.all(np.isfinite(uv)):
@@ -136,6 +121,14 @@ def _into_bounds(x0: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     return np.clip(x0, np.maximum(lo, -1e9), np.minimum(hi, 1e9))
 
 
+def _joint_bounds(model: HandModel, n: int = N_DOF) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds of an ``n``-vector that starts with a pose: the joint limits, else unbounded."""
+    lo = np.full(n, -np.inf)
+    hi = np.full(n, np.inf)
+    lo[N_GLOBAL:N_DOF], hi[N_GLOBAL:N_DOF] = model.dof_limits.T
+    return lo, hi
+
+
 def _descend(residuals, jacobian, x0: np.ndarray, lo: np.ndarray, hi: np.ndarray,
              click_sigma_px: float):
     """Bounded robust least squares from ``x0``: trust-region reflective, soft-L1 loss.
@@ -147,17 +140,67 @@ def _descend(residuals, jacobian, x0: np.ndarray, lo: np.ndarray, hi: np.ndarray
                          f_scale=click_sigma_px, method="trf", x_scale="jac", max_nfev=200)
 
 
+def _palm_start(t: np.ndarray, r: np.ndarray, n: int, rest_from: int, rest: float) -> np.ndarray:
+    """``n`` unknowns: the palm's pose ``(t, rotvec)``, zeros, and ``rest`` from ``rest_from``."""
+    x0 = np.zeros(n)
+    x0[:3], x0[3:6] = t, r
+    x0[rest_from:] = rest
+    return x0
+
+
+def _best_descent(residuals, jacobian, starts: list, lo, hi, click_sigma_px: float):
+    """The lowest-cost :func:`_descend` of all ``starts`` (the first of equals; None: no start)."""
+    best = None
+    for x0 in starts:
+        sol = _descend(residuals, jacobian, x0, lo, hi, click_sigma_px)
+        if best is None or sol.cost < best.cost:
+            best = sol
+    return best
+
+
+def _keypoint_error(model: HandModel, camera: Camera, q: np.ndarray, shape, uv: np.ndarray):
+    """Distance of each of the 21 projected keypoints from its click, shape (21,), px."""
+    return np.linalg.norm(camera.project(keypoints3d(model, q, shape)) - uv, axis=1)
+
+
+def _keypoint_problem(model: HandModel, camera: Camera, uv: np.ndarray, shape, prior_weight):
+    """Residuals and Jacobian of :func:`fit_keypoints`: reprojection (px), then the prior."""
+    relaxed = np.clip(np.full(model.dof_limits.shape[0], 0.15), *model.dof_limits.T)
+    links, local = model.keypoint_link, model.keypoint_local
+
+    def residuals(q):
+        x = keypoints3d(model, q, shape)
+        r = (camera.project(x) - uv).ravel()
+        return np.concatenate([r, prior_weight * (q[N_GLOBAL:] - relaxed)])
+
+    def jacobian(q):
+        frames = forward_kinematics(model, q, shape)
+        x = points_world(frames, links, local)
+        J = np.einsum("nij,njk->nik", camera.J_p(x), point_jacobian(model, frames, links, local))
+        prior = np.zeros((N_DOF - N_GLOBAL, N_DOF))
+        prior[:, N_GLOBAL:] = prior_weight * np.eye(N_DOF - N_GLOBAL)
+        return np.vstack([J.reshape(-1, N_DOF), prior])
+
+    return residuals, jacobian
+
+
+def _keypoint_starts(model: HandModel, camera: Camera, uv: np.ndarray, shape, lo: np.ndarray,
+                     hi: np.ndarray, starts, also) -> list[np.ndarray]:
+    """The starts of :func:`fit_keypoints` (as its ``starts`` and ``also`` say), in the bounds."""
+    out = [_into_bounds(np.asarray(q0, float), lo, hi) for q0 in starts or ()]
+    for t, r in () if starts is not None else _palm_pose_candidates(model, camera, uv, shape):
+        for flex in (0.15, 0.8):  # relaxed, and curled fingers
+            out.append(_into_bounds(_palm_start(t, r, N_DOF, N_GLOBAL, flex), lo, hi))
+    out += [_into_bounds(np.asarray(q0, float), lo, hi) for q0 in also]
+    if not out:
+        out.append(model.rest_pose())
+    return out
+
+
 def fit_keypoints(
-    model: HandModel,
-    camera: Camera,
-    keypoints2d: np.ndarray,
-    shape: np.ndarray | None = None,
-    *,
-    click_sigma_px: float = 3.0,
-    prior_weight: float = 6.0,
-    max_error: float = 0.12,
-    starts: list[np.ndarray] | None = None,
-    also: list[np.ndarray] = (),
+    model: HandModel, camera: Camera, keypoints2d: np.ndarray, shape: np.ndarray | None = None,
+    *, click_sigma_px: float = 3.0, prior_weight: float = 6.0, max_error: float = 0.12,
+    starts: list[np.ndarray] | None = None, also: list[np.ndarray] = (),
 ) -> FitResult:
     """Fit all 26 DOF of the model to 21 image keypoints.
 
@@ -199,45 +242,13 @@ def fit_keypoints(
         When the keypoints are degenerate or no pose within the joint limits explains them.
     """
     uv, palm_px = _image_keypoints(camera, keypoints2d)
-    lo = np.full(N_DOF, -np.inf)
-    hi = np.full(N_DOF, np.inf)
-    lo[N_GLOBAL:], hi[N_GLOBAL:] = model.dof_limits.T
+    lo, hi = _joint_bounds(model)
     lo[2] = _min_depth(camera)
-    relaxed = np.clip(np.full(model.dof_limits.shape[0], 0.15), *model.dof_limits.T)
-    links, local = model.keypoint_link, model.keypoint_local
-
-    def residuals(q):
-        x = keypoints3d(model, q, shape)
-        r = (camera.project(x) - uv).ravel()
-        return np.concatenate([r, prior_weight * (q[N_GLOBAL:] - relaxed)])
-
-    def jacobian(q):
-        frames = forward_kinematics(model, q, shape)
-        x = points_world(frames, links, local)
-        J = np.einsum("nij,njk->nik", camera.J_p(x), point_jacobian(model, frames, links, local))
-        prior = np.zeros((N_DOF - N_GLOBAL, N_DOF))
-        prior[:, N_GLOBAL:] = prior_weight * np.eye(N_DOF - N_GLOBAL)
-        return np.vstack([J.reshape(-1, N_DOF), prior])
-
-    given = starts is not None
-    starts = [_into_bounds(np.asarray(q0, float), lo, hi) for q0 in starts or ()]
-    for t, r in () if given else _palm_pose_candidates(model, camera, uv, shape):
-        for flex in (0.15, 0.8):  # relaxed, and curled fingers
-            q0 = np.zeros(N_DOF)
-            q0[:3], q0[3:6] = t, r
-            q0[N_GLOBAL:] = flex
-            starts.append(_into_bounds(q0, lo, hi))
-    starts += [_into_bounds(np.asarray(q0, float), lo, hi) for q0 in also]
-    if not starts:
-        starts.append(model.rest_pose())
-
-    best = None
-    for q0 in starts:
-        sol = _descend(residuals, jacobian, q0, lo, hi, click_sigma_px)
-        if best is None or sol.cost < best.cost:
-            best = sol
+    residuals, jacobian = _keypoint_problem(model, camera, uv, shape, prior_weight)
+    starts = _keypoint_starts(model, camera, uv, shape, lo, hi, starts, also)
+    best = _best_descent(residuals, jacobian, starts, lo, hi, click_sigma_px)
     q = model.clip(best.x)
-    err = np.linalg.norm(camera.project(keypoints3d(model, q, shape)) - uv, axis=1)
+    err = _keypoint_error(model, camera, q, shape, uv)
     if np.median(err) > max_error * palm_px:
         raise FitError(
             f"no hand within the joint limits fits these keypoints (median error "
@@ -291,9 +302,7 @@ def pose_from_world_landmarks(model: HandModel, camera: Camera, keypoints2d: np.
     turn = Rotation.from_matrix(U @ D @ Vt)
     q0[3:6] = (turn * Rotation.from_rotvec(q0[3:6])).as_rotvec()
     q0[:3] = target.mean(axis=0) - turn.apply(x0.mean(axis=0) - q0[:3])
-    lo = np.full(N_DOF, -np.inf)
-    hi = np.full(N_DOF, np.inf)
-    lo[N_GLOBAL:], hi[N_GLOBAL:] = model.dof_limits.T
+    lo, hi = _joint_bounds(model)
     links, local = model.keypoint_link, model.keypoint_local
 
     def residuals(q):
@@ -321,38 +330,118 @@ def _palm_facing(model: HandModel, camera: Camera, q: np.ndarray, shape: np.ndar
     return (camera.R @ frames.R[0][:, 2])[:2]
 
 
+#: Columns of the :data:`OPEN_HAND_FACTORS` in ``shape.ravel()`` order.
+_FACTOR_COLS = np.array([part * 3 + axis for part, axis in OPEN_HAND_FACTORS])
+#: The first DOF of every finger (its spread), and the other fifteen (the flexions).
+_SPREAD_DOF = N_GLOBAL + 4 * np.arange(5)
+_FLEX_DOF = np.setdiff1d(np.arange(N_GLOBAL, N_DOF), _SPREAD_DOF)
+
+
+def _open_hand_shape(x: np.ndarray) -> np.ndarray:
+    """The shape, shape (16, 3), of the open-hand unknowns ``x`` (the pose, then the factors)."""
+    s = np.ones(N_PARTS * 3)
+    s[_FACTOR_COLS] = x[N_DOF:]
+    return s.reshape(N_PARTS, 3)
+
+
+def _open_hand_problem(model: HandModel, camera: Camera, uv: np.ndarray, *, w_shape: float,
+                       straight_weight: float, facing_weight: float):
+    """Residuals and Jacobian of :func:`fit_open_hand` over the pose and the factors.
+
+    Reprojection (px), then the priors (pixel-equivalents): the flexions, the spreads, the
+    palm's facing and the factors' departure from the average hand.
+    """
+    n_f = len(_FACTOR_COLS)
+    n_x = N_DOF + n_f
+    links, local = model.keypoint_link, model.keypoint_local
+    # The priors' rows are linear in the unknowns (the facing term's aside).
+    J_flex = np.zeros((len(_FLEX_DOF), n_x))
+    J_flex[np.arange(len(_FLEX_DOF)), _FLEX_DOF] = straight_weight
+    J_abd = np.zeros((len(_SPREAD_DOF), n_x))
+    J_abd[np.arange(len(_SPREAD_DOF)), _SPREAD_DOF] = _SPREAD_WEIGHT
+    J_shape = np.zeros((n_f, n_x))
+    J_shape[:, N_DOF:] = w_shape * np.eye(n_f)
+
+    def residuals(x):
+        q, s = x[:N_DOF], _open_hand_shape(x)
+        r = (camera.project(keypoints3d(model, q, s)) - uv).ravel()
+        return np.concatenate([r, straight_weight * q[_FLEX_DOF], _SPREAD_WEIGHT * q[_SPREAD_DOF],
+                               facing_weight * _palm_facing(model, camera, q, s),
+                               w_shape * (x[N_DOF:] - 1.0)])
+
+    def jacobian(x):
+        q, s = x[:N_DOF], _open_hand_shape(x)
+        frames = forward_kinematics(model, q, s)
+        Jp = camera.J_p(points_world(frames, links, local))
+        Jq = np.einsum("nij,njk->nik", Jp, point_jacobian(model, frames, links, local))
+        Js = np.einsum("nij,njk->nik", Jp,
+                       shape_jacobian(model, frames, links, local))[:, :, _FACTOR_COLS]
+        J_img = np.concatenate([Jq, Js], axis=2).reshape(-1, n_x)
+        # The facing term depends on the global rotation only: central differences.
+        J_face = np.zeros((2, n_x))
+        for k in range(3, N_GLOBAL):
+            h = 1e-5
+            dq = np.zeros(N_DOF)
+            dq[k] = h
+            J_face[:, k] = facing_weight * (
+                _palm_facing(model, camera, q + dq, s) - _palm_facing(model, camera, q - dq, s)
+            ) / (2 * h)
+        return np.vstack([J_img, J_flex, J_abd, J_face, J_shape])
+
+    return residuals, jacobian
+
+
+def _open_hand_doubts(model: HandModel, camera: Camera, q: np.ndarray, s: np.ndarray,
+                      rms: float, *, bounds: tuple, click_sigma_px: float, max_flexion: float,
+                      max_tilt_deg: float) -> list[str]:
+    """Why the fitted pose and shape are not an open hand facing the camera (empty: they are)."""
+    factors = s.ravel()[_FACTOR_COLS]
+    tilt = np.rad2deg(np.arcsin(min(1.0, np.linalg.norm(_palm_facing(model, camera, q, s)))))
+    margin = 0.02 * (bounds[1] - bounds[0])
+    why = []
+    if rms > 2.0 * click_sigma_px:
+        why.append(f"the keypoints fit to {rms:.1f} px rms")
+    if np.any(factors < bounds[0] + margin) or np.any(factors > bounds[1] - margin):
+        why.append("a part would be outside the range of hands")
+    if np.abs(q[_FLEX_DOF]).max() > max_flexion:
+        why.append(f"a joint is flexed by {np.rad2deg(np.abs(q[_FLEX_DOF]).max()):.0f} deg")
+    if tilt > max_tilt_deg:
+        why.append(f"the palm is turned {tilt:.0f} deg from the camera")
+    return why
+
+
+def _factor_sigma(jac: np.ndarray, click_sigma_px: float) -> np.ndarray:
+    """Posterior spread of the factors, shape (16, 3); ``inf`` for those not estimated.
+
+    The soft-L1 fit's Gauss-Newton information in units of the click error (the residuals
+    are pixels, the priors pixel-equivalents).
+    """
+    cov = np.linalg.pinv(jac.T @ jac) * click_sigma_px**2
+    sigma = np.full(N_PARTS * 3, np.inf)
+    sigma[_FACTOR_COLS] = np.sqrt(np.clip(np.diag(cov)[N_DOF:], 0.0, None))
+    return sigma.reshape(N_PARTS, 3)
+
+
 def fit_open_hand(
-    model: HandModel,
-    camera: Camera,
-    keypoints2d: np.ndarray,
-    *,
-    click_sigma_px: float = 3.0,
-    shape_sigma: float = 0.1,
-    bounds: tuple = (0.7, 1.4),
-    straight_weight: float = 20.0,
-    facing_weight: float = 50.0,
-    max_flexion: float = 0.35,
-    max_tilt_deg: float = 20.0,
+    model: HandModel, camera: Camera, keypoints2d: np.ndarray, *, click_sigma_px: float = 3.0,
+    shape_sigma: float = 0.1, bounds: tuple = (0.7, 1.4), straight_weight: float = 20.0,
+    facing_weight: float = 50.0, max_flexion: float = 0.35, max_tilt_deg: float = 20.0,
 ) -> FitResult:
     """Fit pose *and* the hand's proportions to the keypoints of an open hand (beyond Sec. 2).
 
     The paper starts from the average hand and leaves its shape to the refinement of Sec. 6.
-    But one view cannot tell a part's size from its pose: a palm narrower than the model
-    looks like the model's palm turned away, a finger shorter than the model like the
-    model's finger bent toward the camera, and the refinement, which sees the same image
-    through the same ambiguity, does not undo it. When the first frame shows the hand open
-    and flat, palm (or back) toward the camera, which is how a user is asked to start, the
-    ambiguity goes the other way: the keypoints then measure the palm's width and length and
-    every phalanx's length directly (:data:`OPEN_HAND_FACTORS`, 17 factors), up to the one
-    scale that a single camera cannot see and the average hand fixes (Sec. 2).
+    But one view cannot tell a part's size from its pose (a narrower palm looks like the
+    model's turned away, a shorter finger like the model's bent toward the camera), and the
+    refinement, seeing the same ambiguity, does not undo it. An open, flat hand, palm (or
+    back) toward the camera, as a user is asked to start, turns it around: its keypoints
+    measure the palm's width and length and every phalanx's length (:data:`OPEN_HAND_FACTORS`,
+    17 factors), up to the one scale a single camera cannot see, fixed by the average hand.
 
-    The fit is :func:`fit_keypoints` with these factors added as unknowns, a prior pulling
-    them toward the average hand (``shape_sigma``), and the open-hand hypothesis as strong
-    priors: the fingers straight (``straight_weight`` pixels per radian of flexion) and the
-    palm parallel to the image (``facing_weight`` pixels per unit of the normal's
-    component in the image plane). The hypothesis is then checked; a first frame that does
-    not show an open hand raises :class:`FitError`, and the caller falls back to
-    :func:`fit_keypoints` with the average hand.
+    The fit is :func:`fit_keypoints` with these factors as unknowns, pulled toward the
+    average hand (``shape_sigma``), and the open-hand hypothesis as strong priors: the
+    fingers straight and the palm parallel to the image. The hypothesis is then checked:
+    a frame that does not show an open hand raises :class:`FitError` (the caller falls back
+    to :func:`fit_keypoints` with the average hand).
 
     Parameters
     ----------
@@ -367,7 +456,8 @@ def fit_open_hand(
         Range of the factors; a factor that reaches it is taken as a bent or hidden finger,
         not a short one, and rejects the hypothesis.
     straight_weight, facing_weight : float
-        Strength of the open-hand priors (see above).
+        Strength of the open-hand priors: pixels per radian of flexion, and per unit of the
+        palm normal's component in the image plane.
     max_flexion : float
         Largest fitted flexion of any joint, radians, for the hypothesis to hold.
     max_tilt_deg : float
@@ -384,94 +474,26 @@ def fit_open_hand(
     FitError
         When the keypoints are not those of an open hand facing the camera.
     """
-    uv, palm_px = _image_keypoints(camera, keypoints2d)
-    parts, axes = np.array(OPEN_HAND_FACTORS).T
-    cols = parts * 3 + axes  # columns of the factors in shape.ravel() order
-    n_f = len(cols)
-    abd = N_GLOBAL + 4 * np.arange(5)  # the first DOF of every finger: its spread
-    flex = np.setdiff1d(np.arange(N_GLOBAL, N_DOF), abd)
-    w_shape = click_sigma_px / shape_sigma
-    lo = np.full(N_DOF + n_f, -np.inf)
-    hi = np.full(N_DOF + n_f, np.inf)
-    lo[N_GLOBAL:N_DOF], hi[N_GLOBAL:N_DOF] = model.dof_limits.T
+    uv, _ = _image_keypoints(camera, keypoints2d)
+    n_x = N_DOF + len(_FACTOR_COLS)
+    lo, hi = _joint_bounds(model, n_x)
     lo[2] = _min_depth(camera)
     lo[N_DOF:], hi[N_DOF:] = bounds
-    links, local = model.keypoint_link, model.keypoint_local
-
-    def shape_of(x):
-        s = np.ones(N_PARTS * 3)
-        s[cols] = x[N_DOF:]
-        return s.reshape(N_PARTS, 3)
-
-    def residuals(x):
-        q, s = x[:N_DOF], shape_of(x)
-        r = (camera.project(keypoints3d(model, q, s)) - uv).ravel()
-        return np.concatenate([
-            r,
-            straight_weight * q[flex],
-            _SPREAD_WEIGHT * q[abd],
-            facing_weight * _palm_facing(model, camera, q, s),
-            w_shape * (x[N_DOF:] - 1.0),
-        ])
-
-    def jacobian(x):
-        q, s = x[:N_DOF], shape_of(x)
-        frames = forward_kinematics(model, q, s)
-        pts = points_world(frames, links, local)
-        Jp = camera.J_p(pts)
-        Jq = np.einsum("nij,njk->nik", Jp, point_jacobian(model, frames, links, local))
-        Js = np.einsum("nij,njk->nik", Jp, shape_jacobian(model, frames, links, local))[:, :, cols]
-        J_img = np.concatenate([Jq, Js], axis=2).reshape(-1, N_DOF + n_f)
-        J_flex = np.zeros((len(flex), N_DOF + n_f))
-        J_flex[np.arange(len(flex)), flex] = straight_weight
-        J_abd = np.zeros((len(abd), N_DOF + n_f))
-        J_abd[np.arange(len(abd)), abd] = _SPREAD_WEIGHT
-        # The facing term depends on the global rotation only: central differences.
-        J_face = np.zeros((2, N_DOF + n_f))
-        for k in range(3, N_GLOBAL):
-            h = 1e-5
-            dq = np.zeros(N_DOF)
-            dq[k] = h
-            J_face[:, k] = facing_weight * (
-                _palm_facing(model, camera, q + dq, s) - _palm_facing(model, camera, q - dq, s)
-            ) / (2 * h)
-        J_shape = np.zeros((n_f, N_DOF + n_f))
-        J_shape[:, N_DOF:] = w_shape * np.eye(n_f)
-        return np.vstack([J_img, J_flex, J_abd, J_face, J_shape])
-
-    best = None
+    residuals, jacobian = _open_hand_problem(
+        model, camera, uv, w_shape=click_sigma_px / shape_sigma,
+        straight_weight=straight_weight, facing_weight=facing_weight)
     candidates = _palm_pose_candidates(model, camera, uv, None)
-    for t, r in candidates:
-        x0 = np.zeros(N_DOF + n_f)
-        x0[:3], x0[3:6] = t, r
-        x0[N_DOF:] = 1.0
-        sol = _descend(residuals, jacobian, _into_bounds(x0, lo, hi), lo, hi, click_sigma_px)
-        if best is None or sol.cost < best.cost:
-            best = sol
+    starts = [_into_bounds(_palm_start(t, r, n_x, N_DOF, 1.0), lo, hi) for t, r in candidates]
+    best = _best_descent(residuals, jacobian, starts, lo, hi, click_sigma_px)
     if best is None:
         raise FitError("no palm pose in front of the camera fits the wrist and MCPs")
-    x = best.x
-    q, s = model.clip(x[:N_DOF]), shape_of(x)
-    err = np.linalg.norm(camera.project(keypoints3d(model, q, s)) - uv, axis=1)
+    q, s = model.clip(best.x[:N_DOF]), _open_hand_shape(best.x)
+    err = _keypoint_error(model, camera, q, s, uv)
     rms = float(np.sqrt(np.mean(err**2)))
-    tilt = np.rad2deg(np.arcsin(min(1.0, np.linalg.norm(_palm_facing(model, camera, q, s)))))
-    margin = 0.02 * (bounds[1] - bounds[0])
-    why = []
-    if rms > 2.0 * click_sigma_px:
-        why.append(f"the keypoints fit to {rms:.1f} px rms")
-    if np.any(x[N_DOF:] < bounds[0] + margin) or np.any(x[N_DOF:] > bounds[1] - margin):
-        why.append("a part would be outside the range of hands")
-    if np.abs(q[flex]).max() > max_flexion:
-        why.append(f"a joint is flexed by {np.rad2deg(np.abs(q[flex]).max()):.0f} deg")
-    if tilt > max_tilt_deg:
-        why.append(f"the palm is turned {tilt:.0f} deg from the camera")
+    why = _open_hand_doubts(model, camera, q, s, rms, bounds=bounds,
+                            click_sigma_px=click_sigma_px, max_flexion=max_flexion,
+                            max_tilt_deg=max_tilt_deg)
     if why:
         raise FitError("not an open hand facing the camera: " + "; ".join(why))
-    # The posterior spread of the factors: the soft-L1 fit's Gauss-Newton information in
-    # units of the click error (the residuals are pixels, the priors pixel-equivalents).
-    J = best.jac
-    cov = np.linalg.pinv(J.T @ J) * click_sigma_px**2
-    sigma = np.full(N_PARTS * 3, np.inf)
-    sigma[cols] = np.sqrt(np.clip(np.diag(cov)[N_DOF:], 0.0, None))
     return FitResult(q=q, residual_px=err, rms_px=rms, candidates=len(candidates), shape=s,
-                     shape_sigma=sigma.reshape(N_PARTS, 3))
+                     shape_sigma=_factor_sigma(best.jac, click_sigma_px))
