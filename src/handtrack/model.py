@@ -60,7 +60,6 @@ _JOINT_DOF = {
 }
 #: The 26 pose DOF in order (docs/conventions.md).
 DOF_NAMES = GLOBAL_DOF_NAMES + tuple(f"{f}_{j}" for f in FINGER_NAMES for j in _JOINT_DOF[f])
-SHAPE_AXES = ("width", "length", "thickness")  # local x, y, z of a part
 
 
 def default_shape() -> np.ndarray:
@@ -74,8 +73,88 @@ def default_shape() -> np.ndarray:
     return np.ones((N_PARTS, 3))
 
 
-def _mirror_x() -> np.ndarray:
-    return np.diag([-1.0, 1.0, 1.0])
+def _tree() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The kinematic tree: ``joint_parent_link``, ``link_parent``, ``link_part``, ``part_link``.
+
+    Finger ``f`` has joints ``4 f .. 4 f + 3`` and child links ``4 f + 1 .. 4 f + 4``:
+    the dummy link after the base joint, then its three phalanges (parts ``1 + 3 f ..``).
+    """
+    joint_parent = np.zeros(N_JOINTS, int)
+    link_parent = np.full(N_LINKS, -1, int)
+    link_part = np.full(N_LINKS, -1, int)
+    part_link = np.zeros(N_PARTS, int)
+    link_part[0] = 0
+    for f in range(len(FINGER_NAMES)):
+        j0 = 4 * f
+        for k in range(4):
+            j = j0 + k
+            joint_parent[j] = 0 if k == 0 else j  # link j is the child of joint j-1
+            link_parent[j + 1] = joint_parent[j]
+        for k in range(3):  # phalanges on links j0+2 .. j0+4
+            link_part[j0 + 2 + k] = 1 + 3 * f + k
+            part_link[1 + 3 * f + k] = j0 + 2 + k
+    return joint_parent, link_parent, link_part, part_link
+
+
+def _chain_geometry(palm: dict, fingers: list, joint_parent: np.ndarray, link_part: np.ndarray):
+    """Part dimensions, joint offsets, fixed rotations, axes and limits from the data.
+
+    Returns ``part_dims`` (16, 3) mm, ``joint_offset`` (20, 3) in units of the parent
+    part's dimensions, ``joint_rotation`` (20, 3, 3), ``joint_axis`` (20, 3) and
+    ``dof_limits`` (20, 2) radians, as the :class:`HandModel` attributes of those names.
+    """
+    part_dims = np.zeros((N_PARTS, 3))
+    offset = np.zeros((N_JOINTS, 3))
+    rot = np.tile(np.eye(3), (N_JOINTS, 1, 1))
+    axis = np.zeros((N_JOINTS, 3))
+    limits = np.zeros((N_JOINTS, 2))
+    part_dims[0] = [palm["width"], palm["length"], palm["thickness"]]
+    flex_axis = np.array([1.0, 0.0, 0.0])  # flexion moves local +y toward +z (palmar)
+    for f, fd in enumerate(fingers):
+        j0 = 4 * f  # joints j0..j0+3, child links j0+1..j0+4
+        for k in range(4):
+            limits[j0 + k] = np.deg2rad(fd["limits_deg"][k])
+        offset[j0] = fd["base"]
+        zxy = fd["base_rotation_zxy_deg"]
+        rot[j0] = Rotation.from_euler("ZXY", zxy, degrees=True).as_matrix()
+        axis[j0] = fd["abduction_axis"]
+        axis[j0 + 1 : j0 + 4] = flex_axis
+        for k in range(3):  # phalanges on links j0+2 .. j0+4
+            part_dims[1 + 3 * f + k] = [fd["widths"][k], fd["lengths"][k], fd["thicknesses"][k]]
+            if k < 2:  # the next joint sits at the end of this phalanx
+                offset[j0 + 2 + k] = [0.0, fd["lengths"][k], 0.0]
+    # The offsets stored are in units of the parent part's dimensions so that
+    # a shape change rescales them (the tips of phalanges stay at their ends).
+    for j in range(N_JOINTS):
+        parent_part = link_part[joint_parent[j]]
+        if parent_part >= 0:
+            offset[j] = offset[j] / part_dims[parent_part]
+    return part_dims, offset, rot, axis, limits
+
+
+def _keypoints(palm: dict, part_dims: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Link and unit-local position of each keypoint: the wrist; each finger's joints, tip."""
+    kp_link = np.zeros(21, int)
+    kp_local = np.zeros((21, 3))
+    kp_local[0] = np.asarray(palm["wrist"], float) / part_dims[0]
+    for f in range(len(FINGER_NAMES)):
+        j0 = 4 * f
+        for k in range(3):  # base joint, then the two inner joints: link origins
+            kp_link[1 + 4 * f + k] = j0 + 2 + k
+        kp_link[4 + 4 * f] = j0 + 4  # the tip: the far end of the distal phalanx
+        kp_local[4 + 4 * f] = [0.0, 1.0, 0.0]
+    return kp_link, kp_local
+
+
+def _mirrored(offset: np.ndarray, rot: np.ndarray, axis: np.ndarray, kp_local: np.ndarray):
+    """The right hand's chain data as the left hand's (docs/conventions.md).
+
+    Conjugates the chain by the reflection S = diag(-1, 1, 1): offsets S p, fixed
+    rotations S R S, axes -S a (an axial vector). Parts are symmetric in x, so their
+    local geometry is unchanged.
+    """
+    s = np.diag([-1.0, 1.0, 1.0])
+    return offset @ s.T, s @ rot @ s, -(axis @ s.T), kp_local @ s.T
 
 
 @dataclass(frozen=True)
@@ -161,73 +240,12 @@ class HandModel:
         fingers = data["fingers"]
         if [f["name"] for f in fingers] != list(FINGER_NAMES):
             raise ValueError(f"fingers must be {FINGER_NAMES} in this order")
-
-        joint_parent = np.zeros(N_JOINTS, int)
-        link_parent = np.full(N_LINKS, -1, int)
-        link_part = np.full(N_LINKS, -1, int)
-        part_link = np.zeros(N_PARTS, int)
-        part_dims = np.zeros((N_PARTS, 3))
-        offset = np.zeros((N_JOINTS, 3))
-        rot = np.tile(np.eye(3), (N_JOINTS, 1, 1))
-        axis = np.zeros((N_JOINTS, 3))
-        limits = np.zeros((N_JOINTS, 2))
-        dof_names = list(GLOBAL_DOF_NAMES)
-        part_names = ["palm"]
-
-        link_part[0] = 0
-        part_dims[0] = [palm["width"], palm["length"], palm["thickness"]]
-        flex_axis = np.array([1.0, 0.0, 0.0])  # flexion moves local +y toward +z (palmar)
-        for f, fd in enumerate(fingers):
-            j0 = 4 * f  # joints j0..j0+3, child links j0+1..j0+4
-            dof_names += [f"{fd['name']}_{n}" for n in fd["joints"]]
-            part_names += [f"{fd['name']}_{n}" for n in fd["segments"]]
-            for k in range(4):
-                j = j0 + k
-                joint_parent[j] = 0 if k == 0 else j  # link j is the child of joint j-1
-                link_parent[j + 1] = joint_parent[j]
-                limits[j] = np.deg2rad(fd["limits_deg"][k])
-            offset[j0] = fd["base"]
-            zxy = fd["base_rotation_zxy_deg"]
-            rot[j0] = Rotation.from_euler("ZXY", zxy, degrees=True).as_matrix()
-            axis[j0] = fd["abduction_axis"]
-            axis[j0 + 1 : j0 + 4] = flex_axis
-            for k in range(3):  # phalanges on links j0+2 .. j0+4
-                link = j0 + 2 + k
-                part = 1 + 3 * f + k
-                link_part[link] = part
-                part_link[part] = link
-                part_dims[part] = [fd["widths"][k], fd["lengths"][k], fd["thicknesses"][k]]
-                if k < 2:  # the next joint sits at the end of this phalanx
-                    offset[j0 + 2 + k] = [0.0, fd["lengths"][k], 0.0]
-        # The offsets stored are in units of the parent part's dimensions so that
-        # a shape change rescales them (the tips of phalanges stay at their ends).
-        for j in range(N_JOINTS):
-            parent_part = link_part[joint_parent[j]]
-            if parent_part >= 0:
-                offset[j] = offset[j] / part_dims[parent_part]
-
-        # Keypoints: wrist on the palm; each finger's four joint centres and tip.
-        kp_link = np.zeros(21, int)
-        kp_local = np.zeros((21, 3))
-        wrist = np.asarray(palm["wrist"], float) / part_dims[0]
-        kp_local[0] = wrist
-        for f in range(5):
-            j0 = 4 * f
-            for k in range(3):  # base joint, then the two inner joints: link origins
-                kp_link[1 + 4 * f + k] = j0 + 2 + k
-            kp_link[4 + 4 * f] = j0 + 4  # the tip: the far end of the distal phalanx
-            kp_local[4 + 4 * f] = [0.0, 1.0, 0.0]
-
+        joint_parent, link_parent, link_part, part_link = _tree()
+        part_dims, offset, rot, axis, limits = _chain_geometry(palm, fingers, joint_parent,
+                                                               link_part)
+        kp_link, kp_local = _keypoints(palm, part_dims)
         if handedness == "left":
-            # Conjugate the chain by the reflection S = diag(-1, 1, 1): offsets S p,
-            # fixed rotations S R S, axes -S a (an axial vector). Parts are symmetric in
-            # x, so their local geometry is unchanged (docs/conventions.md).
-            s = _mirror_x()
-            offset = offset @ s.T
-            rot = s @ rot @ s
-            axis = -(axis @ s.T)
-            kp_local = kp_local @ s.T
-
+            offset, rot, axis, kp_local = _mirrored(offset, rot, axis, kp_local)
         return cls(
             handedness=handedness,
             joint_parent_link=joint_parent,
@@ -242,17 +260,14 @@ class HandModel:
             keypoint_link=kp_link,
             keypoint_local=kp_local,
             density=float(data.get("density_g_per_cm3", 1.1)),
-            dof_names=tuple(dof_names),
-            part_names=tuple(part_names),
+            dof_names=GLOBAL_DOF_NAMES + tuple(
+                f"{fd['name']}_{n}" for fd in fingers for n in fd["joints"]),
+            part_names=("palm",) + tuple(
+                f"{fd['name']}_{n}" for fd in fingers for n in fd["segments"]),
             sources=dict(data.get("sources", {})),
         )
 
     # ------------------------------------------------------------------ derived data
-    @property
-    def shape_names(self) -> tuple[str, ...]:
-        """Names of the 48 shape parameters, in ``shape.ravel()`` order."""
-        return tuple(f"{p}_{a}" for p in self.part_names for a in SHAPE_AXES)
-
     @property
     def limits_full(self) -> np.ndarray:
         """Limits of all 26 DOF, shape (26, 2); the global DOF are (-inf, inf)."""
@@ -270,10 +285,6 @@ class HandModel:
                 anc[link, cur - 1] = True
                 cur = self.link_parent[cur]
         return anc
-
-    def finger_of_joint(self, j: int) -> int:
-        """Finger index (0 thumb .. 4 little) of revolute joint ``j``."""
-        return j // 4
 
     def clip(self, q: np.ndarray) -> np.ndarray:
         """Clip the 20 joint angles of ``q`` (shape (..., 26)) to their limits."""
