@@ -39,6 +39,10 @@ PROBE_PX = 2.0
 POLARITY_MIN = 0.03
 #: Margin of the region in which Canny runs beyond the search window, px.
 ROI_PAD = 4
+#: Low hysteresis threshold of ``cv2.Canny`` (3x3 Sobel of the uint8 frame, L2), grey levels/px.
+CANNY_LOW = 5.0
+#: High hysteresis threshold of ``cv2.Canny``, grey levels per pixel.
+CANNY_HIGH = 20.0
 
 
 @dataclass(frozen=True)
@@ -54,26 +58,20 @@ class EdgeCue:
     min_cos : float
         An image edge is a candidate only if ``|cos|`` of the angle between its gradient
         and the contour normal is at least this (orientation agreement).
-    canny_low, canny_high : float
-        Hysteresis thresholds of ``cv2.Canny`` on the 3x3 Sobel gradient of the uint8
-        frame (L2 norm), grey levels per pixel.
     """
 
     weight: float = 2.0
     window: int = 12
     min_cos: float = 0.8
-    canny_low: float = 5.0
-    canny_high: float = 20.0
     name: ClassVar[str] = "edges"
 
     #: Whether the cue's residuals also inform the shape refinement (Sec. 6).
     informs_shape: ClassVar[bool] = True
 
     def __post_init__(self):
-        if not (self.weight > 0 and self.window >= 1 and 0 <= self.min_cos <= 1
-                and 0 <= self.canny_low <= self.canny_high):
-            raise ValueError(f"EdgeCue: weight > 0, window >= 1, 0 <= min_cos <= 1 and "
-                             f"0 <= canny_low <= canny_high are required, got {self}")
+        if not (self.weight > 0 and self.window >= 1 and 0 <= self.min_cos <= 1):
+            raise ValueError("EdgeCue: weight > 0, window >= 1 and 0 <= min_cos <= 1 are "
+                             f"required, got {self}")
 
     @property
     def reach_px(self) -> int:
@@ -154,11 +152,13 @@ def edge_map(
 ) -> EdgeMap:
     """Canny edges of a frame (Sec. 3.2), optionally only near some pixels.
 
+    The hysteresis thresholds are ``CANNY_LOW`` and ``CANNY_HIGH``.
+
     Parameters
     ----------
     gray : ndarray, shape (H, W), uint8 or float in [0, 1]
     cue : EdgeCue
-        ``canny_low``, ``canny_high`` and ``window``.
+        ``window``.
     around : ndarray, shape (N, 2), px, optional
         Contour points: Canny runs only in their bounding box grown by the search
         window and the pad (the edges elsewhere are never searched).
@@ -180,7 +180,7 @@ def edge_map(
         return EdgeMap(np.zeros((0, 0), np.uint8), z, z, x0, y0, (h, w))
     dx = cv2.Sobel(roi, cv2.CV_16S, 1, 0, ksize=3)
     dy = cv2.Sobel(roi, cv2.CV_16S, 0, 1, ksize=3)
-    edges = cv2.Canny(dx, dy, cue.canny_low * 8.0, cue.canny_high * 8.0, L2gradient=True)
+    edges = cv2.Canny(dx, dy, CANNY_LOW * 8.0, CANNY_HIGH * 8.0, L2gradient=True)
     return EdgeMap(edges, dx, dy, x0, y0, (h, w))
 
 
@@ -290,43 +290,8 @@ def edge_forces(
     nrm = np.asarray(contours.normal2d, float).reshape(-1, 2)
     link = np.asarray(contours.link, int)
     local = np.asarray(contours.local, float).reshape(-1, 3)
-    W = int(cue.window)
-    # Offsets in order of distance: 0, +1, -1, +2, -2, ... so the first hit is the nearest.
-    s = np.zeros(2 * W + 1)
-    s[1::2] = np.arange(1, W + 1)
-    s[2::2] = -np.arange(1, W + 1)
-    pts = uv[:, None, :] + s[None, :, None] * nrm[:, None, :]  # (N, S, 2)
-    px = np.floor(pts + 0.5).astype(np.intp)  # round half up: never skip a pixel
-    h, w = emap.edges.shape
-    hit = np.zeros(px.shape[:2], bool)
-    cos = np.zeros(px.shape[:2])
-    if h and w and len(uv):
-        xi = px[..., 0] - emap.x0
-        yi = px[..., 1] - emap.y0
-        inside = (xi >= 0) & (xi < w) & (yi >= 0) & (yi < h)
-        lin = np.where(inside, yi * w + xi, 0).ravel()
-        cand = np.flatnonzero(inside.ravel() & (emap.edges.ravel()[lin] > 0))
-        # Orientation (and polarity) only at the edge pixels met.
-        li = lin[cand]
-        gx = emap.dx.ravel()[li].astype(float)
-        gy = emap.dy.ravel()[li].astype(float)
-        ni = nrm[cand // px.shape[1]]
-        signed = (gx * ni[:, 0] + gy * ni[:, 1]) / np.maximum(np.hypot(gx, gy), 1e-9)
-        ok = np.abs(signed) >= cue.min_cos
-        if parts is not None:
-            pmap, own = parts
-            ph, pw = pmap.shape
-            pp = px.reshape(-1, 2)[cand]
-            there = pmap[np.clip(pp[:, 1], 0, ph - 1), np.clip(pp[:, 0], 0, pw - 1)]
-            mine = np.asarray(own, int)[cand // px.shape[1]]
-            # fingers are parts 1-15, three a finger; the palm (0) and background (-1)
-            other = (there > 0) & (mine > 0) & ((there - 1) // 3 != (mine - 1) // 3)
-            ok &= ~other
-        if polarity is not None:
-            pol = np.asarray(polarity, float).reshape(-1)[cand // px.shape[1]]
-            ok &= (pol == 0) | (np.sign(signed) == pol)
-        hit.ravel()[cand[ok]] = True
-        cos.ravel()[cand] = np.abs(signed)
+    px = _search_pixels(uv, nrm, int(cue.window))
+    hit, cos = _edge_hits(emap, px, nrm, cue.min_cos, polarity, parts)
     found = hit.any(axis=1)
     first = np.argmax(hit, axis=1)
     sel = np.flatnonzero(found)
@@ -336,15 +301,71 @@ def edge_forces(
     dist = np.einsum("ni,ni->n", edge_px - uv[sel], nrm[sel])
     f2d = dist[:, None] * nrm[sel]  # Eq. (1): f_edge = p_{k+1} - p_k
     c = cos[sel, k]
-    return EdgeForces(
-        link=link[sel],
-        local=local[sel],
-        uv=uv[sel],
-        f2d=f2d,
-        weight=c,
-        normal=nrm[sel],
-        cos=c,
-    )
+    return EdgeForces(link=link[sel], local=local[sel], uv=uv[sel], f2d=f2d, weight=c,
+                      normal=nrm[sel], cos=c)
+
+
+def _search_pixels(uv: np.ndarray, nrm: np.ndarray, W: int) -> np.ndarray:
+    """The pixels along each contour normal within ``W``, nearest first, shape (N, 2 W + 1, 2).
+
+    Offsets 0, +1, -1, +2, -2, ... so that the first hit is the nearest; each point
+    rounded half up (never skipping a pixel).
+    """
+    s = np.zeros(2 * W + 1)
+    s[1::2] = np.arange(1, W + 1)
+    s[2::2] = -np.arange(1, W + 1)
+    pts = uv[:, None, :] + s[None, :, None] * nrm[:, None, :]  # (N, S, 2)
+    return np.floor(pts + 0.5).astype(np.intp)
+
+
+def _edge_hits(emap: EdgeMap, px: np.ndarray, nrm: np.ndarray, min_cos: float,
+               polarity: np.ndarray | None,
+               parts: tuple[np.ndarray, np.ndarray] | None) -> tuple[np.ndarray, np.ndarray]:
+    """Which search pixels ``px`` (N, S, 2) are matching edges, and their ``|cos|``, (N, S).
+
+    An edge pixel of ``emap`` matches when its gradient agrees with the contour normal
+    (``|cos| >= min_cos``) and, as :func:`edge_forces` says, in polarity and finger.
+    """
+    h, w = emap.edges.shape
+    hit = np.zeros(px.shape[:2], bool)
+    cos = np.zeros(px.shape[:2])
+    if not (h and w and len(px)):
+        return hit, cos
+    xi = px[..., 0] - emap.x0
+    yi = px[..., 1] - emap.y0
+    inside = (xi >= 0) & (xi < w) & (yi >= 0) & (yi < h)
+    lin = np.where(inside, yi * w + xi, 0).ravel()
+    cand = np.flatnonzero(inside.ravel() & (emap.edges.ravel()[lin] > 0))
+    # Orientation (and polarity) only at the edge pixels met.
+    li = lin[cand]
+    gx = emap.dx.ravel()[li].astype(float)
+    gy = emap.dy.ravel()[li].astype(float)
+    point = cand // px.shape[1]
+    ni = nrm[point]
+    signed = (gx * ni[:, 0] + gy * ni[:, 1]) / np.maximum(np.hypot(gx, gy), 1e-9)
+    ok = np.abs(signed) >= min_cos
+    if parts is not None:
+        ok &= ~_in_other_finger(parts, px.reshape(-1, 2)[cand], point)
+    if polarity is not None:
+        pol = np.asarray(polarity, float).reshape(-1)[point]
+        ok &= (pol == 0) | (np.sign(signed) == pol)
+    hit.ravel()[cand[ok]] = True
+    cos.ravel()[cand] = np.abs(signed)
+    return hit, cos
+
+
+def _in_other_finger(parts: tuple[np.ndarray, np.ndarray], pp: np.ndarray,
+                     point: np.ndarray) -> np.ndarray:
+    """Whether each pixel ``pp`` (n, 2) lies in the projection of another finger than its point's.
+
+    ``parts`` is ``(part_map, part)``, as in :func:`edge_forces`; ``point`` indexes ``part``.
+    """
+    pmap, own = parts
+    ph, pw = pmap.shape
+    there = pmap[np.clip(pp[:, 1], 0, ph - 1), np.clip(pp[:, 0], 0, pw - 1)]
+    mine = np.asarray(own, int)[point]
+    # fingers are parts 1-15, three a finger; the palm (0) and background (-1)
+    return (there > 0) & (mine > 0) & ((there - 1) // 3 != (mine - 1) // 3)
 
 
 @dataclass(frozen=True)
