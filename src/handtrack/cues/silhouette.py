@@ -259,46 +259,18 @@ def silhouette_forces(
     uv = np.asarray(contours.uv, float).reshape(-1, 2)
     nrm = np.asarray(contours.normal2d, float).reshape(-1, 2)
     part_map = np.asarray(render.part)
-    h, w = part_map.shape
     probe = int(round(PROBE_PX))
-
-    def pixels(points):
-        x = np.clip(np.floor(points[..., 0] + 0.5).astype(np.intp), 0, w - 1)
-        y = np.clip(np.floor(points[..., 1] + 0.5).astype(np.intp), 0, h - 1)
-        return y, x
-
     # Outline points only: just outside, the model shows background.
-    idx = np.flatnonzero(part_map[pixels(uv + probe * nrm)] < 0)
+    idx = np.flatnonzero(part_map[_pixels(uv + probe * nrm, part_map.shape)] < 0)
     mask = np.asarray(mask, bool)
-
-    def search(sel: np.ndarray, W: int) -> tuple[np.ndarray, np.ndarray]:
-        """Offset of the nearest hand-to-background boundary within +-W (NaN: none)."""
-        s = np.arange(-W, W + 1)
-        pts = uv[sel][:, None, :] + s[None, :, None] * nrm[sel][:, None, :]
-        y, x = pixels(pts)
-        in_img = ((pts[..., 0] >= 0) & (pts[..., 0] <= w - 1)
-                  & (pts[..., 1] >= 0) & (pts[..., 1] <= h - 1))
-        m = mask[y, x] & in_img
-        # Outward, the search ends where the model has another part in front.
-        blocked = (part_map[y, x] >= 0) & (s[None, :] > probe)
-        reach = np.where(blocked.any(1), np.argmax(blocked, 1), 2 * W + 1)
-        # A boundary between offsets i and i + 1: hand inside, background outside.
-        trans = m[:, :-1] & ~m[:, 1:]
-        trans &= np.arange(2 * W)[None, :] + 1 < reach[:, None]
-        pos = s[:-1] + 0.5
-        dist = np.where(trans, np.abs(pos)[None, :], np.inf)
-        best = np.argmin(dist, 1)
-        found = np.isfinite(dist[np.arange(len(sel)), best])
-        return np.where(found, pos[best], np.nan), found
-
     # Most points lie near their boundary: a short search first, the long one for the rest.
     W = int(cue.window)
     off = np.full(len(idx), np.nan)
     short = min(W, 10)
-    off[:], found = search(idx, short)
+    off[:], found = _boundary_search(mask, part_map, uv[idx], nrm[idx], short, probe)
     if W > short and not found.all():
         rest = ~found
-        off[rest], _ = search(idx[rest], W)
+        off[rest], _ = _boundary_search(mask, part_map, uv[idx[rest]], nrm[idx[rest]], W, probe)
     ok = np.isfinite(off)
     sel, off = idx[ok], off[ok]
     return EdgeForces(
@@ -310,6 +282,40 @@ def silhouette_forces(
         normal=nrm[sel],
         cos=np.ones(len(sel)),
     )
+
+
+def _pixels(points: np.ndarray, shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """Row and column of the pixel nearest each point (..., 2), clipped into ``shape``."""
+    h, w = shape
+    x = np.clip(np.floor(points[..., 0] + 0.5).astype(np.intp), 0, w - 1)
+    y = np.clip(np.floor(points[..., 1] + 0.5).astype(np.intp), 0, h - 1)
+    return y, x
+
+
+def _boundary_search(mask: np.ndarray, part_map: np.ndarray, uv: np.ndarray, nrm: np.ndarray,
+                     W: int, probe: int) -> tuple[np.ndarray, np.ndarray]:
+    """Offset along each normal of the nearest hand-to-background boundary within +-W.
+
+    Returns the offsets, px (NaN: none), and whether one was found. Outward, beyond
+    ``probe`` px, the search ends where the model has another part in front.
+    """
+    h, w = part_map.shape
+    s = np.arange(-W, W + 1)
+    pts = uv[:, None, :] + s[None, :, None] * nrm[:, None, :]
+    y, x = _pixels(pts, part_map.shape)
+    in_img = ((pts[..., 0] >= 0) & (pts[..., 0] <= w - 1)
+              & (pts[..., 1] >= 0) & (pts[..., 1] <= h - 1))
+    m = mask[y, x] & in_img
+    blocked = (part_map[y, x] >= 0) & (s[None, :] > probe)
+    reach = np.where(blocked.any(1), np.argmax(blocked, 1), 2 * W + 1)
+    # A boundary between offsets i and i + 1: hand inside, background outside.
+    trans = m[:, :-1] & ~m[:, 1:]
+    trans &= np.arange(2 * W)[None, :] + 1 < reach[:, None]
+    pos = s[:-1] + 0.5
+    dist = np.where(trans, np.abs(pos)[None, :], np.inf)
+    best = np.argmin(dist, 1)
+    found = np.isfinite(dist[np.arange(len(uv)), best])
+    return np.where(found, pos[best], np.nan), found
 
 
 def snap_fingertips(
