@@ -223,6 +223,35 @@ def contour_points(
     if len(primitives) != len(result.primitives):
         raise ValueError("primitives must be those the result was rendered from")
     Rc, pc = camera_poses(primitives, camera)
+    pcs = _pieces(primitives, result, Rc, pc)
+    samples = [(np.zeros(0, np.intp), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3)))]
+    if pcs.seg:
+        samples.append(_segment_samples(pcs.seg, Rc, pc, camera, spacing_px, near_mm))
+    if pcs.ring:
+        samples.append(_ring_samples(pcs.ring, Rc, pc, camera, spacing_px, near_mm))
+    pid, Xp, Tp, mp = (np.concatenate(a) for a in zip(*samples, strict=True))
+
+    Xc = _to_cam(Rc, pc, pid, Xp)
+    front = Xc[:, 2] > near_mm
+    pid, Xp, Xc, Tp, mp = pid[front], Xp[front], Xc[front], Tp[front], mp[front]
+    uv = camera.project_camera(Xc)
+    n2, ok = _image_normals(camera, Rc, pid, Xc, Tp, mp)
+    # Visible: the pixel inward_px inside the silhouette shows the same primitive ...
+    r, c, inside = nearest_pixels(uv - inward_px * n2, result.shape)
+    vis = ok & inside & (result.prim[r, c] == pid)
+    # ... and the point's own pixel does not show another solid in front of it
+    r, c, inside = nearest_pixels(uv, result.shape)
+    vis &= ~(inside & (result.prim[r, c] != pid) & (result.depth[r, c] < Xc[:, 2] - occlusion_mm))
+
+    pid, Xp, Xc, uv, n2 = pid[vis], Xp[vis], Xc[vis], uv[vis], n2[vis]
+    links = np.array([pr.link for pr in primitives], np.intp)[pid]
+    parts = np.array([pr.part for pr in primitives], np.intp)[pid]
+    return ContourPoints(link=links, part=parts, prim=pid, local=_unit_local(primitives, pid, Xp),
+                         points=Xc, uv=uv, normal2d=n2)
+
+
+def _pieces(primitives: tuple, result: RenderResult, Rc: np.ndarray, pc: np.ndarray) -> _Pieces:
+    """The contour pieces of every primitive that shows in ``result``."""
     pcs = _Pieces()
     for i, prim in enumerate(primitives):
         v0, v1, u0, u1 = result.bboxes[i]
@@ -231,53 +260,63 @@ def contour_points(
         if not np.any(result.prim[v0:v1, u0:u1] == i):
             continue  # hidden or off-screen
         _BUILD[prim.kind](prim, -Rc[i].T @ pc[i], i, pcs)
+    return pcs
 
-    pid, Xp, Tp, mp = [np.zeros(0, np.intp)], [np.zeros((0, 3))], [np.zeros((0, 3))], \
-        [np.zeros((0, 3))]
-    if pcs.seg:
-        sp = np.array([s[0] for s in pcs.seg])
-        X0, X1, m = (np.array([s[j] for s in pcs.seg]) for j in (1, 2, 3))
-        Z0, Z1 = _to_cam(Rc, pc, sp, X0), _to_cam(Rc, pc, sp, X1)
-        ok = (Z0[:, 2] > near_mm) & (Z1[:, 2] > near_mm)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            lpx = np.linalg.norm(camera.project_camera(Z1) - camera.project_camera(Z0), axis=1)
-        n = np.where(ok, _counts(lpx, spacing_px, 1) + 1, 0)
-        j, piece = _ramp(n)
-        tau = (j / (n[piece] - 1))[:, None]
-        pid.append(sp[piece])
-        Xp.append(X0[piece] + tau * (X1 - X0)[piece])
-        Tp.append((X1 - X0)[piece])
-        mp.append(m[piece])
-    if pcs.ring:
-        rp = np.array([r[0] for r in pcs.ring])
-        C, E1, E2, P0, Dg, cap, k = (np.array([r[j] for r in pcs.ring]) for j in range(1, 8))
-        flip = np.array([r[8] for r in pcs.ring], bool)
-        b8 = np.linspace(0, 2 * np.pi, 8, endpoint=False)
-        Xr = C[:, None] + E1[:, None] * np.cos(b8)[:, None] + E2[:, None] * np.sin(b8)[:, None]
-        Zr = np.einsum("rij,rkj->rki", Rc[rp], Xr) + pc[rp][:, None]
-        ok = np.all(Zr[..., 2] > near_mm, 1)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            uv8 = camera.project_camera(Zr.reshape(-1, 3)).reshape(-1, 8, 2)
-        perim = np.linalg.norm(uv8 - np.roll(uv8, 1, axis=1), axis=2).sum(1)
-        n = np.where(ok, _counts(perim, spacing_px, 8), 0)
-        j, piece = _ramp(n)
-        beta = 2 * np.pi * j / n[piece]
-        cb, sb = np.cos(beta)[:, None], np.sin(beta)[:, None]
-        X = C[piece] + E1[piece] * cb + E2[piece] * sb
-        ns = Dg[piece] * (X - P0[piece])
-        ns /= np.linalg.norm(ns, axis=1, keepdims=True)
-        kk = k[piece]
-        keep = (kk[:, 0] + kk[:, 1] * cb[:, 0] + kk[:, 2] * sb[:, 0] < 0) != flip[piece]
-        pid.append(rp[piece][keep])
-        Xp.append(X[keep])
-        Tp.append((E2[piece] * cb - E1[piece] * sb)[keep])
-        mp.append((ns + cap[piece])[keep])
-    pid, Xp, Tp, mp = (np.concatenate(a) for a in (pid, Xp, Tp, mp))
 
-    Xc = _to_cam(Rc, pc, pid, Xp)
-    front = Xc[:, 2] > near_mm
-    pid, Xp, Xc, Tp, mp = pid[front], Xp[front], Xc[front], Tp[front], mp[front]
-    uv = camera.project_camera(Xc)
+def _segment_samples(seg: list, Rc, pc, camera: Camera, spacing_px: float, near_mm: float):
+    """Samples of the straight pieces: primitive, point, tangent, outward hint (primitive frame).
+
+    Each segment in front of the camera gets samples about ``spacing_px`` apart in the
+    image, both ends included.
+    """
+    sp = np.array([s[0] for s in seg])
+    X0, X1, m = (np.array([s[j] for s in seg]) for j in (1, 2, 3))
+    Z0, Z1 = _to_cam(Rc, pc, sp, X0), _to_cam(Rc, pc, sp, X1)
+    ok = (Z0[:, 2] > near_mm) & (Z1[:, 2] > near_mm)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lpx = np.linalg.norm(camera.project_camera(Z1) - camera.project_camera(Z0), axis=1)
+    n = np.where(ok, _counts(lpx, spacing_px, 1) + 1, 0)
+    j, piece = _ramp(n)
+    tau = (j / (n[piece] - 1))[:, None]
+    return sp[piece], X0[piece] + tau * (X1 - X0)[piece], (X1 - X0)[piece], m[piece]
+
+
+def _ring_samples(ring: list, Rc, pc, camera: Camera, spacing_px: float, near_mm: float):
+    """Samples of the elliptic pieces, as :func:`_segment_samples`, on their contour arcs.
+
+    Each ellipse in front of the camera gets samples about ``spacing_px`` apart along its
+    image perimeter (at least 8); those off the arc (``(k0 + k1 cos b + k2 sin b < 0) !=
+    flip``) are dropped.
+    """
+    rp = np.array([r[0] for r in ring])
+    C, E1, E2, P0, Dg, cap, k = (np.array([r[j] for r in ring]) for j in range(1, 8))
+    flip = np.array([r[8] for r in ring], bool)
+    b8 = np.linspace(0, 2 * np.pi, 8, endpoint=False)
+    Xr = C[:, None] + E1[:, None] * np.cos(b8)[:, None] + E2[:, None] * np.sin(b8)[:, None]
+    Zr = np.einsum("rij,rkj->rki", Rc[rp], Xr) + pc[rp][:, None]
+    ok = np.all(Zr[..., 2] > near_mm, 1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        uv8 = camera.project_camera(Zr.reshape(-1, 3)).reshape(-1, 8, 2)
+    perim = np.linalg.norm(uv8 - np.roll(uv8, 1, axis=1), axis=2).sum(1)
+    n = np.where(ok, _counts(perim, spacing_px, 8), 0)
+    j, piece = _ramp(n)
+    beta = 2 * np.pi * j / n[piece]
+    cb, sb = np.cos(beta)[:, None], np.sin(beta)[:, None]
+    X = C[piece] + E1[piece] * cb + E2[piece] * sb
+    ns = Dg[piece] * (X - P0[piece])
+    ns /= np.linalg.norm(ns, axis=1, keepdims=True)
+    kk = k[piece]
+    keep = (kk[:, 0] + kk[:, 1] * cb[:, 0] + kk[:, 2] * sb[:, 0] < 0) != flip[piece]
+    return (rp[piece][keep], X[keep], (E2[piece] * cb - E1[piece] * sb)[keep],
+            (ns + cap[piece])[keep])
+
+
+def _image_normals(camera: Camera, Rc, pid, Xc, Tp, mp) -> tuple[np.ndarray, np.ndarray]:
+    """Unit outward image normals of the samples, shape (N, 2), and where they are defined.
+
+    The image of the tangent ``Tp`` turned a quarter, on the side of the image of the
+    outward hint ``mp`` (both primitive frame); ``Xc`` the samples, camera frame.
+    """
     Hm = camera.H(Xc)
     t2 = np.einsum("nij,nj->ni", Hm, np.einsum("nij,nj->ni", Rc[pid], Tp))
     m2 = np.einsum("nij,nj->ni", Hm, np.einsum("nij,nj->ni", Rc[pid], mp))
@@ -285,22 +324,15 @@ def contour_points(
     n2 *= np.where(np.sum(n2 * m2, 1) < 0, -1.0, 1.0)[:, None]
     nrm = np.linalg.norm(n2, axis=1)
     ok = nrm > 1e-12
-    n2 = n2 / np.where(ok, nrm, 1.0)[:, None]
-    r, c, inside = nearest_pixels(uv - inward_px * n2, result.shape)
-    vis = ok & inside & (result.prim[r, c] == pid)
-    # ... and the point's own pixel does not show another solid in front of it
-    r, c, inside = nearest_pixels(uv, result.shape)
-    vis &= ~(inside & (result.prim[r, c] != pid) & (result.depth[r, c] < Xc[:, 2] - occlusion_mm))
+    return n2 / np.where(ok, nrm, 1.0)[:, None], ok
 
-    pid, Xp, Xc, uv, n2 = pid[vis], Xp[vis], Xc[vis], uv[vis], n2[vis]
+
+def _unit_local(primitives: tuple, pid: np.ndarray, Xp: np.ndarray) -> np.ndarray:
+    """Points ``Xp`` (N, 3) of primitives ``pid`` (primitive frame) in unit-local coordinates."""
     Rl = np.array([pr.R_local for pr in primitives]).reshape(-1, 3, 3)
     pl = np.array([pr.p_local for pr in primitives]).reshape(-1, 3)
     unit = np.array([pr.unit for pr in primitives]).reshape(-1, 3)
-    local = (np.einsum("nij,nj->ni", Rl[pid], Xp) + pl[pid]) / unit[pid]
-    links = np.array([pr.link for pr in primitives], np.intp)[pid]
-    parts = np.array([pr.part for pr in primitives], np.intp)[pid]
-    return ContourPoints(link=links, part=parts, prim=pid, local=local, points=Xc, uv=uv,
-                         normal2d=n2)
+    return (np.einsum("nij,nj->ni", Rl[pid], Xp) + pl[pid]) / unit[pid]
 
 
 def occluding_contours(
