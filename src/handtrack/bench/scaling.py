@@ -144,38 +144,12 @@ def length_scaling(
     total = lengths[-1]
     frames = LoopedFrames(open_frames(folder / "frames"), total + 1)
     marks: list[tuple[int, float, float, float]] = []  # (tracked frames, time, rss, peak)
-    t_report = [time.perf_counter()]
-
-    def progress(done: int, fps: float) -> None:
-        n = done - 1  # frames tracked after the initial fit
-        if n == 0 or n % block == 0:
-            marks.append((n, time.perf_counter(), *rss_mb()))
-        if n and n % 1000 == 0 and time.perf_counter() - t_report[0] > 30:
-            t_report[0] = time.perf_counter()
-            log(f"  {n} / {total} frames, {fps:.1f} fps, RSS {marks[-1][2]:.0f} MB")
-
     t0 = time.perf_counter()
     run = track_sequence(frames, seq.camera, seq.init, spec.tracker_config(base),
-                         max_frames=total + 1, progress=progress)
+                         max_frames=total + 1, progress=_checkpoints(marks, block, total, log))
     seconds = time.perf_counter() - t0
-    n_src = len(seq)
-    gt_idx = np.array([pingpong_index(int(k), n_src) for k in run.poses.index])
-    gt = seq.groundtruth
-    err3d = np.linalg.norm(run.poses.joints3d - gt.joints3d[gt_idx], axis=-1).mean(axis=1)
-    err2d = np.linalg.norm(run.poses.joints2d - gt.joints2d[gt_idx], axis=-1).mean(axis=1)
-    blocks = []
-    for (n0, t_a, _, _), (n1, t_b, rss, peak) in zip(marks[:-1], marks[1:], strict=True):
-        sl = slice(n0 + 1, n1 + 1)  # results[0] is the initial fit
-        blocks.append({"frames": n1, "block_ms": 1e3 * (t_b - t_a) / (n1 - n0),
-                       "rss_mb": rss, "peak_rss_mb": peak,
-                       "block_mpjpe_mm": float(err3d[sl].mean()),
-                       "block_err2d_px": float(err2d[sl].mean())})
-    t_first = marks[0][1]
-    points = []
-    for b in blocks:
-        if b["frames"] in lengths:
-            t_at = next(t for n, t, _, _ in marks if n == b["frames"])
-            points.append(b | {"mean_ms": 1e3 * (t_at - t_first) / b["frames"]})
+    blocks = _blocks(marks, *_frame_errors(run.poses, seq))
+    points = _points(blocks, marks, lengths)
     for p in points:
         log(f"  {p['frames']:6d} frames: {p['block_ms']:6.1f} ms/frame (last {block}), "
             f"{p['mean_ms']:6.1f} mean, RSS {p['rss_mb']:.0f} MB, "
@@ -192,3 +166,55 @@ def length_scaling(
         "rss_at_start_mb": marks[0][2],
         "kept_bytes_per_frame": _kept_bytes(run.results[-1]),
     }
+
+
+def _checkpoints(marks: list, block: int, total: int,
+                 log: Callable[[str], None]) -> Callable[[int, float], None]:
+    """A ``track_sequence`` progress callback that appends to ``marks`` every ``block`` frames.
+
+    Each mark is (frames tracked after the initial fit, time, RSS, peak RSS); a line goes to
+    ``log`` every 1,000 frames, at most every 30 s.
+    """
+    t_report = [time.perf_counter()]
+
+    def progress(done: int, fps: float) -> None:
+        n = done - 1  # frames tracked after the initial fit
+        if n == 0 or n % block == 0:
+            marks.append((n, time.perf_counter(), *rss_mb()))
+        if n and n % 1000 == 0 and time.perf_counter() - t_report[0] > 30:
+            t_report[0] = time.perf_counter()
+            log(f"  {n} / {total} frames, {fps:.1f} fps, RSS {marks[-1][2]:.0f} MB")
+
+    return progress
+
+
+def _frame_errors(poses, seq) -> tuple[np.ndarray, np.ndarray]:
+    """Mean 3D (mm) and 2D (px) joint error of every tracked frame of the looped sequence."""
+    gt_idx = np.array([pingpong_index(int(k), len(seq)) for k in poses.index])
+    gt = seq.groundtruth
+    err3d = np.linalg.norm(poses.joints3d - gt.joints3d[gt_idx], axis=-1).mean(axis=1)
+    err2d = np.linalg.norm(poses.joints2d - gt.joints2d[gt_idx], axis=-1).mean(axis=1)
+    return err3d, err2d
+
+
+def _blocks(marks: list, err3d: np.ndarray, err2d: np.ndarray) -> list[dict]:
+    """Per block between consecutive marks: time per frame, memory and error over the block."""
+    blocks = []
+    for (n0, t_a, _, _), (n1, t_b, rss, peak) in zip(marks[:-1], marks[1:], strict=True):
+        sl = slice(n0 + 1, n1 + 1)  # results[0] is the initial fit
+        blocks.append({"frames": n1, "block_ms": 1e3 * (t_b - t_a) / (n1 - n0),
+                       "rss_mb": rss, "peak_rss_mb": peak,
+                       "block_mpjpe_mm": float(err3d[sl].mean()),
+                       "block_err2d_px": float(err2d[sl].mean())})
+    return blocks
+
+
+def _points(blocks: list[dict], marks: list, lengths: tuple) -> list[dict]:
+    """The blocks that end at a checkpoint of ``lengths``, with ``mean_ms`` over all so far."""
+    t_first = marks[0][1]
+    points = []
+    for b in blocks:
+        if b["frames"] in lengths:
+            t_at = next(t for n, t, _, _ in marks if n == b["frames"])
+            points.append(b | {"mean_ms": 1e3 * (t_at - t_first) / b["frames"]})
+    return points
