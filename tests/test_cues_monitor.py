@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from handtrack.camera import Camera
-from handtrack.cues import IntensityMonitor, ShadingCue, choose_patches, patch_means
-from handtrack.cues.monitor import PATCHES
+from handtrack.cues import IntensityMonitor, choose_patches, patch_means
+from handtrack.cues.monitor import MONITOR_THRESHOLD, PATCHES
 from handtrack.kinematics import forward_kinematics
 from handtrack.model import HandModel
 
@@ -75,15 +75,15 @@ def test_monitor_sees_the_side_light_shading_change_of_fig_2d(light, motion, on)
     # Fig. 2(d): under a side light a turning hand's smooth areas change dramatically;
     # from the top, or for translations, they do not. Measured median changes per frame
     # (3 seeds x 5 frames): side turn 0.0195, top turn 0.0024, side shift 0.0018, top
-    # flexion 0.0019 (noise floor ~0.002 for noise 0.01); threshold 0.006.
+    # flexion 0.0019 (noise floor ~0.002 for noise 0.01); MONITOR_THRESHOLD 0.006.
     from handtrack.cues._scene import LIGHTS, SCENE_CAMERA, base_pose, textured_frame
     from handtrack.kinematics import left_jacobian_so3
 
-    model, camera, cue = HandModel.default(), SCENE_CAMERA(), ShadingCue()
+    model, camera = HandModel.default(), SCENE_CAMERA()
     rng = np.random.default_rng(0)
     q = base_pose(model)
     img, rr = textured_frame(model, q, camera, LIGHTS[light], texture=0.1, noise=0.01, rng=rng)
-    mon = IntensityMonitor(*choose_patches(rr, model, img), cue.monitor_threshold)
+    mon = IntensityMonitor(*choose_patches(rr, model, img), MONITOR_THRESHOLD)
     mon.update(img, forward_kinematics(model, q), camera)
     use = []
     for _ in range(4):

@@ -5,7 +5,7 @@ intensity changes in several hand areas during tracking and use it only if these
 changes are significant." A few small smooth areas of the hand are chosen once
 (model points, so they move with the hand); each frame their mean intensities are
 read at the projected positions, and the shading term of Eq. (9) is switched on
-while the median absolute per-frame change exceeds ``ShadingCue.monitor_threshold``.
+while the median absolute per-frame change exceeds ``MONITOR_THRESHOLD``.
 Every switch is logged on the ``handtrack.cues`` logger (INFO).
 """
 
@@ -29,6 +29,8 @@ log = logging.getLogger("handtrack.cues")
 
 #: Number of small smooth hand areas watched, and the half side of each, px.
 PATCHES, RADIUS_PX = 6, 2
+#: Median change of the patch means, intensity per frame, above which Eq. (9)'s shading is used.
+MONITOR_THRESHOLD = 0.006
 
 
 def patch_means(gray: np.ndarray, uv: np.ndarray, radius: int) -> np.ndarray:
@@ -132,11 +134,11 @@ class IntensityMonitor:
     link, local : ndarray
         The patch centres as model points (:func:`choose_patches`).
     threshold : float, intensity per frame
-        The median change above which the shading term is used
-        (:attr:`handtrack.cues.ShadingCue.monitor_threshold`).
+        The median change above which the shading term is used; below it the rows are
+        those of Eq. (7).
     """
 
-    def __init__(self, link: np.ndarray, local: np.ndarray, threshold: float):
+    def __init__(self, link: np.ndarray, local: np.ndarray, threshold: float = MONITOR_THRESHOLD):
         self.link = np.asarray(link, int)
         self.local = np.asarray(local, float).reshape(-1, 3)
         self.threshold = float(threshold)

@@ -224,15 +224,13 @@ class ShadingCue:
     alpha : float, 1/frame
         Baumgarte gain, alpha in Eq. (5) and (9): the fraction of the intensity residual
         ``L - I`` corrected per frame. Small, because ``L`` models one albedo per part.
-    monitor_threshold : float, intensity per frame
-        The shading term is used when the median absolute per-frame change of the
-        monitored patch means exceeds this (the intensity monitor of Sec. 1); below it
-        the rows are those of Eq. (7).
+
+    Whether a frame's rows are those of Eq. (9) or of Eq. (7) is the intensity monitor's
+    choice (Sec. 1, :class:`~handtrack.cues.IntensityMonitor`).
     """
 
     weight: float = 300.0
     alpha: float = 0.2
-    monitor_threshold: float = 0.006
     name: ClassVar[str] = "shading"
 
     informs_shape: ClassVar[bool] = False
@@ -260,9 +258,8 @@ class ShadingCue:
         return measured.A, measured.b - measured.A @ (view.q - frame.q_k), measured.weight
 
     def __post_init__(self):
-        if not (self.weight > 0 and self.alpha >= 0 and self.monitor_threshold >= 0):
-            raise ValueError("ShadingCue: weight > 0, alpha >= 0 and monitor_threshold >= 0 "
-                             f"are required, got {self}")
+        if not (self.weight > 0 and self.alpha >= 0):
+            raise ValueError(f"ShadingCue: weight > 0 and alpha >= 0 are required, got {self}")
 
 
 def _albedo_at(albedo, part: np.ndarray) -> np.ndarray:

@@ -128,7 +128,7 @@ def learn_appearance(model: HandModel, camera: Camera, gray, color, q, shape, co
     if shading is None:
         return Appearance(skin=skin), rr
     est = estimate_light(gray, rr, model, 1.0)
-    monitor = IntensityMonitor(*choose_patches(rr, model, gray), shading.monitor_threshold)
+    monitor = IntensityMonitor(*choose_patches(rr, model, gray))
     monitor.update(gray, forward_kinematics(model, q, shape), camera)
     return Appearance(light=est.light, albedo=est.albedo, skin=skin, monitor=monitor), rr
 
