@@ -13,7 +13,6 @@ by ``stop()`` or Ctrl-C writes the frames done, marked incomplete.
 from __future__ import annotations
 
 import logging
-import sys
 import time
 from collections.abc import Callable, Generator, Iterator, Sequence
 from dataclasses import dataclass, field, replace
@@ -29,14 +28,15 @@ from .fit import FitError
 from .io import FrameSource, InitKeypoints, PoseSequence, prefetched, write_json, write_poses
 from .live import LiveDetections, first_hand
 from .model import HandModel
-from .run import EXPORTS, RunSpec
+from .outputs import EXPORTS
+from .run import RunSpec
 from .sinks import JsonLinesSink, OverlaySink, SinkFactory
 from .smoothing import LagSmoother
 from .tracking import FrameResult, Tracker
 
 log = logging.getLogger("handtrack.pipeline")
 
-__all__ = ["StreamEnd", "TrackRun", "execute", "stderr_progress", "stream"]
+__all__ = ["StreamEnd", "TrackRun", "execute", "stream"]
 
 
 @dataclass
@@ -484,19 +484,3 @@ def _detector_start(detector, reader: Iterator, max_frames: int | None,
 
     init = first_hand(detector, remember(), max_frames)
     return init, (chain([seen["item"]], reader) if init is not None else reader)
-
-
-def stderr_progress(total: int | None):
-    """A tqdm progress bar with the running fps on stderr (only on an interactive terminal)."""
-    if not sys.stderr.isatty():
-        return None, lambda: None
-    from tqdm import tqdm
-
-    bar = tqdm(total=total, unit="frame", file=sys.stderr, dynamic_ncols=True, leave=False)
-
-    def update(done: int, fps: float) -> None:
-        bar.n = done
-        bar.set_postfix_str(f"{fps:5.1f} fps", refresh=False)
-        bar.refresh()
-
-    return update, bar.close

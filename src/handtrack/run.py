@@ -38,7 +38,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .camera import Camera
-from .errors import InputError, OptionError, OutputExists
+from .errors import InputError, OptionError
 from .io import (
     FrameSource,
     InitKeypoints,
@@ -49,14 +49,15 @@ from .io import (
     read_init,
     read_keypoints,
 )
+from .outputs import Outputs
 
 if TYPE_CHECKING:  # the tracker is imported where a run is planned, not with the constants
     from .tracking import TrackerConfig
 
 log = logging.getLogger("handtrack.run")
 
-__all__ = ["DEFAULT_FOV", "DEFAULT_SMOOTH", "DETECTORS", "MAX_SMOOTH", "EXPORTS", "TUNING",
-           "Outputs", "RunSpec", "Tuning", "open_source", "plan", "resolve_config"]
+__all__ = ["DEFAULT_FOV", "DEFAULT_SMOOTH", "DETECTORS", "MAX_SMOOTH", "TUNING", "RunSpec",
+           "Tuning", "open_source", "plan", "resolve_config"]
 
 #: The horizontal field of view taken without a camera, degrees (a phone's or a webcam's).
 DEFAULT_FOV = 60.0
@@ -67,8 +68,6 @@ DEFAULT_SMOOTH = 1.0
 MAX_SMOOTH = 10.0
 #: The built-in detector's networks: MediaPipe Hands' ``model_complexity`` 1 and 0.
 DETECTORS = ("full", "lite")
-#: The export formats and the file each writes beside ``poses.json``.
-EXPORTS = {"bvh": ".bvh", "csv": ".csv", "json": ".table.json"}
 
 
 @dataclass(frozen=True)
@@ -136,96 +135,6 @@ class Tuning:
             except ValueError as err:
                 raise OptionError(name, str(err)) from None
         return config
-
-
-@dataclass(frozen=True)
-class Outputs:
-    """What a run writes, and where.
-
-    Attributes
-    ----------
-    folder : Path or None
-        ``poses.json`` and the rest go here; None: nothing is written (the poses are
-        returned).
-    overlay : bool
-        ``overlay.mp4``, the wireframe over the video, drawn in its own thread.
-    png : bool
-        Also the overlay's frames as PNGs in ``overlay/``.
-    export : tuple of str
-        Formats of :data:`EXPORTS` written beside ``poses.json``.
-    rerun : Path or None
-        A rerun recording (the ``rerun`` extra).
-    jsonl : bool
-        One JSON line a frame on stdout.
-    force : bool
-        Overwrite the outputs of an earlier run.
-    """
-
-    folder: Path | None = None
-    overlay: bool = True
-    png: bool = False
-    export: tuple = ()
-    rerun: Path | None = None
-    jsonl: bool = False
-    force: bool = False
-
-    @property
-    def files(self) -> tuple[str, ...]:
-        """The names written into ``folder``, ``poses.json`` first."""
-        if self.folder is None:
-            return ()
-        exports = tuple(f"poses{EXPORTS[f]}" for f in self.export)
-        return ("poses.json", "run.json") + exports + \
-            (("overlay.mp4",) if self.overlay else ()) + \
-            (("overlay",) if self.png and self.overlay else ())
-
-    def check(self, inputs: Path | None = None) -> None:
-        """Refuse what cannot be written, before any frame is read.
-
-        Parameters
-        ----------
-        inputs : Path, optional
-            The folder of input images, which must not hold the outputs.
-
-        Raises
-        ------
-        OptionError, InputError, OutputExists
-        """
-        bad = [f for f in self.export if f not in EXPORTS]
-        if bad:
-            raise OptionError("export", f"{','.join(bad)}: give formats of {','.join(EXPORTS)}")
-        if self.png and not self.overlay:
-            raise OptionError("png", "writes the overlay's frames; it needs the overlay")
-        if self.export:
-            from .export import check_installed
-
-            check_installed(self.export)  # before the tracking, not after it
-        if self.rerun is not None:
-            from .viz.rerun import require_rerun
-
-            try:
-                require_rerun(None)
-            except InputError as err:
-                raise OptionError("rerun", err.problem) from None
-            if Path(self.rerun).exists() and not self.force:
-                raise OutputExists(self.rerun)
-        if self.folder is not None:
-            self._check_folder(Path(self.folder), inputs)
-
-    def _check_folder(self, out: Path, inputs: Path | None) -> None:
-        if out.exists() and not out.is_dir():
-            raise InputError(out, "exists and is not a folder")
-        if inputs is not None and inputs.is_dir():
-            inside = inputs.resolve()
-            if out.resolve() == inside or inside in out.resolve().parents:
-                raise OptionError("out", f"{out} is inside the input folder {inputs}; "
-                                  "give a folder outside it")
-        for name in self.files:
-            target = out / name
-            if target.exists() and not self.force:
-                raise OutputExists(target)
-            if name != "overlay" and target.is_dir():
-                raise InputError(target, "is a folder, not a file to overwrite")
 
 
 @dataclass(frozen=True)
@@ -299,8 +208,7 @@ def plan(source, camera: Camera | str | Path | None = None, *,
     source : str, Path, int, FrameSource or iterable of ndarray
         As :func:`open_source`.
     camera : Camera or path, optional
-        A ``camera.json`` or a Camera; default a pinhole of ``fov`` degrees, principal
-        point at the image centre.
+        A ``camera.json`` or a Camera; default a pinhole of ``fov`` degrees.
     init : InitKeypoints or path, optional
         The user's 21 clicks (``init.json``); default the first frame of ``keypoints``,
         else the detector's first hand.
@@ -310,8 +218,7 @@ def plan(source, camera: Camera | str | Path | None = None, *,
     config : TrackerConfig, optional
         The tracker's settings; default :meth:`TrackerConfig.for_strategy`.
     detector : {"full", "lite"} or Detector
-        The built-in detector's networks, for a strategy that reads landmarks without a
-        ``keypoints`` file.
+        The built-in detector, where the strategy reads landmarks and ``keypoints`` is None.
     mirrored : bool
         The video is mirrored (a selfie camera): the detector's handedness is swapped.
     keypoints : KeypointDetections or path, optional
@@ -344,15 +251,8 @@ def plan(source, camera: Camera | str | Path | None = None, *,
         A value out of range, or options that cannot go together.
     InputError
         A file that is missing, malformed, or disagrees with another input.
-    TypeError
-        An unknown keyword.
     """
-    unknown = set(more) - TUNING - _OUTPUTS
-    if unknown:
-        raise TypeError(f"plan() got unexpected options: {', '.join(sorted(unknown))}")
-    config = resolve_config(strategy, config, **{k: v for k, v in more.items() if k in TUNING})
-    outputs = Outputs(folder=None if out is None else Path(out),
-                      **{k: v for k, v in more.items() if k in _OUTPUTS})
+    config, outputs = _settings(strategy, config, out, more)
     _check_ranges(fps=fps, max_frames=max_frames, smooth=smooth)
     outputs.check(_folder_of(source))  # before reading anything
     src = open_source(source)
@@ -370,6 +270,17 @@ def plan(source, camera: Camera | str | Path | None = None, *,
     smooth = (0.0 if src.kind == "device" else DEFAULT_SMOOTH) if smooth is None else smooth
     return RunSpec(src, cam, init, config, model, detections, float(smooth),
                    None if fps is None else float(fps), max_frames, outputs, names, start)
+
+
+def _settings(strategy, config, out, more: dict) -> tuple[TrackerConfig, Outputs]:
+    """The tracker's settings and the outputs of :func:`plan`'s keywords; TypeError if unknown."""
+    unknown = set(more) - TUNING - _OUTPUTS
+    if unknown:
+        raise TypeError(f"plan() got unexpected options: {', '.join(sorted(unknown))}")
+    config = resolve_config(strategy, config, **{k: v for k, v in more.items() if k in TUNING})
+    outputs = Outputs(folder=None if out is None else Path(out),
+                      **{k: v for k, v in more.items() if k in _OUTPUTS})
+    return config, outputs
 
 
 def _folder_of(source) -> Path | None:

@@ -8,9 +8,10 @@ import numpy as np
 
 from ..kinematics import hand_length
 from ..model import HandModel
+from ..outputs import EXPORTS
 from ..pipeline import TrackRun
 from ..report import frame_runs, runs_text
-from ..run import EXPORTS, RunSpec
+from ..run import RunSpec
 
 __all__ = ["summary_lines"]
 

@@ -34,9 +34,10 @@ def run(args: argparse.Namespace) -> int:
     """Synthesise, track, evaluate."""
     from ..io import read_poses
     from ..metrics import evaluate
-    from ..pipeline import execute, stderr_progress
+    from ..pipeline import execute
     from ..run import plan
     from ..synth import SynthConfig, synthesize, write_sequence
+    from ._progress import stderr_progress
 
     out = Path(args.out)
     if out.exists() and not out.is_dir():

@@ -17,7 +17,7 @@ import numpy as np
 from .. import __version__
 from ..errors import InputError
 from ..io import KeypointDetections, open_frames, write_json
-from ..pipeline import stderr_progress
+from ._progress import stderr_progress
 
 __all__ = ["configure", "run"]
 

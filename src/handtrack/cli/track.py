@@ -17,7 +17,8 @@ import threading
 from pathlib import Path
 
 from ..errors import InputError
-from ..run import DEFAULT_FOV, DEFAULT_SMOOTH, DETECTORS, EXPORTS
+from ..outputs import EXPORTS
+from ..run import DEFAULT_FOV, DEFAULT_SMOOTH, DETECTORS
 
 __all__ = ["configure", "plan_options", "run", "whole_number"]
 
@@ -224,8 +225,9 @@ def run(args: argparse.Namespace) -> int:
     summary to stderr. SIGINT or SIGTERM stops the run after its frame: the outputs of
     the frames done are written, ``poses.json`` marked incomplete, exit status 130.
     """
-    from ..pipeline import execute, stderr_progress
+    from ..pipeline import execute
     from ..run import plan
+    from ._progress import stderr_progress
 
     if (args.input is None) == (args.device is None):
         raise InputError("--device", "give either INPUT (a video or a folder) or --device N")
