@@ -38,20 +38,35 @@ outputs), :mod:`handtrack.sinks` (per-frame outputs), :mod:`handtrack.overlay`,
 :mod:`handtrack.synth` (synthetic sequences with ground truth), :mod:`handtrack.metrics`.
 """
 
+import importlib
+import importlib.util
 from importlib.metadata import PackageNotFoundError, version
-
-from .api import follow, track
-from .camera import Camera
-from .detect import Detector
-from .io import PoseSequence
-from .kinematics import forward_kinematics, keypoints3d, point_jacobian, shape_jacobian
-from .model import DOF_NAMES, JOINT_NAMES, HandModel, default_shape
-from .tracking import FrameResult, Tracker, TrackerConfig
 
 try:
     __version__ = version("handtrack")
 except PackageNotFoundError:  # running from a source tree that is not installed
     __version__ = "0.0.0"
+
+#: Each public name -> the module that defines it, imported on first use (PEP 562): ``import
+#: handtrack`` (and the ``handtrack`` command's ``--help``) loads no numba, pinocchio or OpenCV.
+_WHERE = {
+    "DOF_NAMES": ".model",
+    "JOINT_NAMES": ".model",
+    "Camera": ".camera",
+    "Detector": ".detect",
+    "FrameResult": ".tracking",
+    "HandModel": ".model",
+    "PoseSequence": ".io",
+    "Tracker": ".tracking",
+    "TrackerConfig": ".tracking",
+    "default_shape": ".model",
+    "follow": ".api",
+    "forward_kinematics": ".kinematics",
+    "keypoints3d": ".kinematics",
+    "point_jacobian": ".kinematics",
+    "shape_jacobian": ".kinematics",
+    "track": ".api",
+}
 
 __all__ = [
     "DOF_NAMES",
@@ -72,3 +87,19 @@ __all__ = [
     "shape_jacobian",
     "track",
 ]
+
+
+def __getattr__(name: str):
+    """A public name, or a submodule (``handtrack.io``), imported when first asked for."""
+    if name in _WHERE:
+        value = getattr(importlib.import_module(_WHERE[name], __name__), name)
+    elif not name.startswith("_") and importlib.util.find_spec(f"{__name__}.{name}"):
+        value = importlib.import_module(f"{__name__}.{name}")
+    else:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    globals()[name] = value  # the next look-up is a plain attribute
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))
