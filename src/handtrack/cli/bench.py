@@ -30,20 +30,7 @@ from dataclasses import asdict, replace
 from datetime import UTC, datetime
 from pathlib import Path
 
-from ..bench.machine import code_version, machine_info, single_thread
-from ..bench.plots import write_figures
-from ..bench.real import LOST_PX, real_overall_rows, run_real
-from ..bench.real_detector import detector_overall, run_real_detector
-from ..bench.report import accuracy_table, bench_sections, json_ready, write_report
-from ..bench.scaling import length_scaling, resolution_scaling
-from ..bench.specs import LIGHTS, full_matrix, quick_matrix, short_matrix
-from ..bench.speed import PARTS, SpeedPlan, plot_speed, run_speed, speed_markdown
-from ..bench.suite import SequenceCache, describe_error, run_suite, summarise
-from ..datasets import find_ti1k, ti1k_clips
 from ..errors import InputError
-from ..io import write_json
-from ..pipeline import DEFAULT_SMOOTH, MAX_SMOOTH
-from ..synth import SCENARIOS
 
 __all__ = ["FULL", "QUICK", "configure", "run"]
 
@@ -85,6 +72,11 @@ def _sizes(text: str) -> tuple[tuple[int, int], ...]:
 
 def configure(parser: argparse.ArgumentParser) -> None:
     """Add the options of ``handtrack bench``."""
+    from ..bench.specs import LIGHTS
+    from ..bench.speed import SpeedPlan
+    from ..pipeline import DEFAULT_SMOOTH
+    from ..synth import SCENARIOS
+
     parser.add_argument(
         "--quick",
         action="store_true",
@@ -184,6 +176,9 @@ def _command(args: argparse.Namespace) -> str:
 
 
 def _specs(args: argparse.Namespace, plan: dict) -> list:
+    from ..bench.specs import LIGHTS, full_matrix, quick_matrix, short_matrix
+    from ..synth import SCENARIOS
+
     s = plan["suite"]
     frames = args.frames if args.frames is not None else s["frames"]
     size = args.size or s["size"]
@@ -209,6 +204,8 @@ def _specs(args: argparse.Namespace, plan: dict) -> list:
 
 def run(args: argparse.Namespace) -> int:
     """Run the benchmark on one thread and write its report."""
+    from ..bench.machine import single_thread
+
     if getattr(args, "speed", False):
         return _run_speed(args)
     with single_thread() as threads:
@@ -216,6 +213,16 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace, threads: dict) -> int:
+    from ..bench.machine import code_version, machine_info
+    from ..bench.plots import write_figures
+    from ..bench.real import LOST_PX, real_overall_rows, run_real
+    from ..bench.real_detector import detector_overall, run_real_detector
+    from ..bench.report import accuracy_table, bench_sections, write_report
+    from ..bench.scaling import length_scaling, resolution_scaling
+    from ..bench.suite import SequenceCache, describe_error, run_suite, summarise
+    from ..datasets import find_ti1k, ti1k_clips
+    from ..pipeline import MAX_SMOOTH
+
     t_start = time.perf_counter()
     plan = QUICK if args.quick else FULL
     specs = _specs(args, plan)
@@ -340,6 +347,14 @@ def _run(args: argparse.Namespace, threads: dict) -> int:
 
 def _run_speed(args: argparse.Namespace) -> int:
     """``handtrack bench --speed``: time the commands as processes, write the report."""
+    from ..bench.machine import code_version, machine_info
+    from ..bench.report import json_ready
+    from ..bench.speed import PARTS, SpeedPlan, plot_speed, run_speed, speed_markdown
+    from ..bench.suite import SequenceCache
+    from ..datasets import find_ti1k, ti1k_clips
+    from ..io import write_json
+    from ..synth import SCENARIOS
+
     t_start = time.perf_counter()
     default = SpeedPlan()
     names = tuple(args.scenarios.split(",")) if args.scenarios else default.scenarios
@@ -410,6 +425,8 @@ def _run_speed(args: argparse.Namespace) -> int:
 
 
 def _speed_options(args: argparse.Namespace) -> str:
+    from ..bench.speed import SpeedPlan
+
     default = SpeedPlan()
     parts = ""
     if args.speed_sizes != default.sizes:

@@ -11,13 +11,13 @@ from __future__ import annotations
 import argparse
 import time
 from pathlib import Path
-
-import numpy as np
+from typing import TYPE_CHECKING
 
 from .. import __version__
 from ..errors import InputError
-from ..io import KeypointDetections, open_frames, write_json
-from ..pipeline import stderr_progress
+
+if TYPE_CHECKING:
+    from ..io import KeypointDetections
 
 __all__ = ["configure", "run"]
 
@@ -71,9 +71,12 @@ def run(args: argparse.Namespace) -> int:
     ):
         if not 0.0 <= value <= 1.0:
             raise InputError(option, f"must be between 0 and 1, got {value}")
+    from ..io import open_frames, write_json
+
     source = open_frames(args.input)
 
     from ..detect import Detector, TrackState, step
+    from ..pipeline import stderr_progress
 
     detector = Detector.load(
         model=args.model,
@@ -123,6 +126,10 @@ def _detections(hands: list, size: tuple[int, int]) -> KeypointDetections:
     ``score`` is the landmark network's hand-presence score (0 where there is no hand);
     the file's handedness is the most frequent of the frames' labels.
     """
+    import numpy as np
+
+    from ..io import KeypointDetections
+
     n = len(hands)
     kp, world, depth = np.full((n, 21, 2), np.nan), np.full((n, 21, 3), np.nan), np.full(
         (n, 21), np.nan

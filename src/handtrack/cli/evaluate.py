@@ -7,8 +7,6 @@ import json
 import sys
 
 from ..errors import InputError
-from ..evaluate import compare_poses
-from ..io import read_poses
 
 __all__ = ["configure", "run"]
 
@@ -22,6 +20,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Compare the frames the two files share and print the metrics."""
+    from ..evaluate import compare_poses
+    from ..io import read_poses
+
     pred = read_poses(args.poses)
     gt = read_poses(args.groundtruth)
     try:

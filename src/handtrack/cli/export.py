@@ -10,14 +10,14 @@ import math
 from pathlib import Path
 
 from ..errors import InputError
-from ..export import FORMATS
-from ..io import read_camera, read_poses
 
 __all__ = ["check_fps", "configure", "run"]
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
     """Add the arguments of ``handtrack export``."""
+    from ..export import FORMATS
+
     parser.add_argument("poses", metavar="POSES", help="poses.json (or groundtruth.json)")
     parser.add_argument("--format", required=True, choices=tuple(FORMATS),
                         help="bvh: the skeleton and its motion (Blender, Unity, ...); csv: a "
@@ -45,6 +45,7 @@ def check_fps(fps: float | None) -> None:
 def run(args: argparse.Namespace) -> int:
     """Check the inputs, then write one export of the poses file."""
     from ..export import check_installed, export_path, write_export
+    from ..io import read_camera, read_poses
 
     source = Path(args.poses)
     out = Path(args.out) if args.out is not None else export_path(source, args.format)

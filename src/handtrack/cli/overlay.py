@@ -5,12 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-import numpy as np
-
 from ..errors import InputError
-from ..io import open_frames, read_camera, read_init, read_poses
-from ..model import HandModel
-from ..overlay import draw_clicks, write_overlay_video
 
 __all__ = ["DEFAULT_FPS", "configure", "run"]
 
@@ -36,6 +31,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Check every input, then write the overlay video."""
+    import numpy as np
+
+    from ..io import open_frames, read_camera, read_init, read_poses
+    from ..model import HandModel
+    from ..overlay import draw_clicks, write_overlay_video
+
     frames_path = Path(args.frames)
     camera_path = Path(args.camera) if args.camera else frames_path.parent / "camera.json"
     out = Path(args.out)

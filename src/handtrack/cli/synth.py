@@ -7,11 +7,6 @@ import re
 import sys
 import time
 
-from ..kinematics import hand_length
-from ..synth.images import BACKGROUNDS, LIGHTS
-from ..synth.scenarios import DEFAULT_FRAMES, SCENARIOS
-from ..synth.sequence import SynthConfig, synthesize, write_sequence
-
 __all__ = ["configure", "parse_size", "run"]
 
 
@@ -25,6 +20,9 @@ def parse_size(text: str) -> tuple[int, int]:
 
 def configure(parser: argparse.ArgumentParser) -> None:
     """Add the options of ``handtrack synth``."""
+    from ..synth.images import BACKGROUNDS, LIGHTS
+    from ..synth.scenarios import DEFAULT_FRAMES, SCENARIOS
+
     frames = ", ".join(f"{k} {v}" for k, v in DEFAULT_FRAMES.items())
     parser.add_argument(
         "scenario", choices=SCENARIOS, metavar="SCENARIO", help=f"one of: {', '.join(SCENARIOS)}"
@@ -97,6 +95,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Synthesise and write the sequence; errors are :class:`~handtrack.errors.InputError`."""
+    from ..kinematics import hand_length
+    from ..synth.sequence import SynthConfig, synthesize, write_sequence
+
     width, height = args.size
     config = SynthConfig(
         scenario=args.scenario,
