@@ -26,7 +26,6 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ..io import PoseSequence
-from ..kinematics import forward_kinematics, keypoints3d
 from ..model import JOINT_NAMES, N_DOF, HandModel
 from ._files import DEFAULT_FPS, require, write_atomically
 
@@ -118,6 +117,8 @@ def bvh_motion(poses: PoseSequence, *, fps: float | None = None,
     BvhMotion
         Its forward kinematics gives back ``CAMERA_TO_BVH @ poses.joints3d`` (to rounding).
     """
+    from ..kinematics import forward_kinematics, keypoints3d  # loads numba: not at import
+
     fps = float(fps or poses.fps or DEFAULT_FPS)
     model = HandModel.default(poses.handedness)
     index = np.asarray(poses.index, int)

@@ -13,7 +13,6 @@ import numpy as np
 
 from ..camera import Camera
 from ..errors import InputError
-from ..kinematics import keypoints3d
 from ..model import DOF_NAMES, JOINT_NAMES, N_DOF, N_GLOBAL, N_PARTS, HandModel
 from ._checks import array, frame_list, handedness, increasing, integer, require
 from ._json import format_tag, load, write_json
@@ -108,6 +107,8 @@ class PoseSequence:
         -------
         poses : PoseSequence
         """
+        from ..kinematics import keypoints3d  # loads numba: not at `import handtrack.io`
+
         q = np.atleast_2d(np.asarray(q, float))
         shape = np.ones((N_PARTS, 3)) if shape is None else np.asarray(shape, float)
         index = np.arange(len(q)) if index is None else np.asarray(index, int)
