@@ -16,8 +16,6 @@ from __future__ import annotations
 
 import functools
 import math
-import os
-import shutil
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,6 +26,7 @@ import numpy as np
 from .camera import Camera
 from .errors import InputError
 from .io import PoseSequence
+from .io._atomic import atomic_path
 from .kinematics import LinkFrames, forward_kinematics, points_world
 from .model import FINGER_NAMES, HandModel
 
@@ -336,13 +335,10 @@ class OverlayWriter:
             raise InputError(self.path, "is a folder, expected a video file name")
         self.fps = float(fps)
         self.png_dir = None if png_dir is None else Path(png_dir)
-        # PNGs go to a temporary folder too, which replaces png_dir only on success
-        self._png_tmp = None if png_dir is None else self.png_dir.with_name(
-            f".{self.png_dir.name}.tmp{os.getpid()}"
-        )
-        self._tmp = self.path.with_name(
-            f".{self.path.stem}.tmp{os.getpid()}{self.path.suffix or '.mp4'}"
-        )
+        # OpenCV picks the container by the extension; PNGs go to a temporary folder too,
+        # which replaces png_dir only on success
+        self._video = atomic_path(self.path, suffix=self.path.suffix or ".mp4")
+        self._png = None if png_dir is None else atomic_path(self.png_dir)
         self._writer = None
         self.frames = 0
 
@@ -356,15 +352,15 @@ class OverlayWriter:
         if self._writer is None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             size = (image.shape[1], image.shape[0])
-            self._writer = cv2.VideoWriter(str(self._tmp), cv2.VideoWriter_fourcc(*"mp4v"),
+            self._writer = cv2.VideoWriter(str(self._video.tmp), cv2.VideoWriter_fourcc(*"mp4v"),
                                            self.fps, size)
             if not self._writer.isOpened():
                 raise InputError(self.path, "cannot open an mp4 video writer (OpenCV, mp4v)")
         self._writer.write(image)
-        if self._png_tmp is not None:
-            self._png_tmp.mkdir(parents=True, exist_ok=True)
+        if self._png is not None:
+            self._png.tmp.mkdir(parents=True, exist_ok=True)
             name = self.frames if index is None else index
-            cv2.imwrite(str(self._png_tmp / f"{name:06d}.png"), image)
+            cv2.imwrite(str(self._png.tmp / f"{name:06d}.png"), image)
         self.frames += 1
 
     def close(self, ok: bool = True) -> None:
@@ -374,19 +370,15 @@ class OverlayWriter:
                 self._writer.release()
                 self._writer = None
                 if ok:
-                    with open(self._tmp, "rb") as f:
-                        os.fsync(f.fileno())  # on disk before the rename
-                    self._tmp.replace(self.path)
-                    if self._png_tmp is not None and self._png_tmp.is_dir():
-                        if self.png_dir.is_dir():
-                            shutil.rmtree(self.png_dir)  # the earlier run's, as --force asked
-                        self._png_tmp.replace(self.png_dir)
+                    self._video.commit()
+                    if self._png is not None and self._png.tmp.is_dir():
+                        self._png.commit()  # replaces the earlier run's, as --force asked
             elif ok:
                 raise InputError(self.path, "no frames to write")
         finally:
-            self._tmp.unlink(missing_ok=True)
-            if self._png_tmp is not None and self._png_tmp.is_dir():
-                shutil.rmtree(self._png_tmp)
+            self._video.discard()
+            if self._png is not None:
+                self._png.discard()
 
     def __exit__(self, exc_type, exc, tb) -> None:
         self.close(ok=exc_type is None)

@@ -20,8 +20,9 @@ import cv2
 import numpy as np
 
 from .errors import InputError
-from .export._files import DEFAULT_FPS, write_atomically
+from .export._files import DEFAULT_FPS
 from .io import PoseSequence, open_frames, read_poses
+from .io._atomic import write_atomically
 from .kinematics import hand_length
 from .model import FINGER_NAMES, N_GLOBAL, HandModel, default_shape
 

@@ -8,11 +8,10 @@ from __future__ import annotations
 
 import csv
 import io
-import os
 from pathlib import Path
 
-from ..errors import InputError
 from ..io import write_json
+from ..io._atomic import write_atomically
 from .task import VideoResult
 
 __all__ = ["COLUMNS", "write_index"]
@@ -30,16 +29,6 @@ def _cell(value) -> str:
     if isinstance(value, list):
         return ";".join(map(str, value))
     return str(value)
-
-
-def _write_text(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    try:
-        tmp.write_text(text, encoding="utf-8")
-        tmp.replace(path)
-    except OSError as err:
-        tmp.unlink(missing_ok=True)
-        raise InputError(path, f"cannot write: {err.strerror or err}") from None
 
 
 def write_index(out: Path, rows: list[VideoResult], *, engine: str) -> None:
@@ -67,4 +56,5 @@ def write_index(out: Path, rows: list[VideoResult], *, engine: str) -> None:
     for r in rows:
         row = r.row()
         writer.writerow([_cell(row[c]) for c in COLUMNS])
-    _write_text(out / "index.csv", buf.getvalue())
+    text = buf.getvalue()
+    write_atomically(out / "index.csv", lambda tmp: tmp.write_text(text, encoding="utf-8"))

@@ -1,11 +1,8 @@
-"""What every exporter shares: the optional libraries and the atomic write."""
+"""What every exporter shares: the optional libraries and the default frame rate."""
 
 from __future__ import annotations
 
 import importlib
-import os
-from collections.abc import Callable
-from pathlib import Path
 
 from ..errors import InputError
 
@@ -27,22 +24,3 @@ def require(module: str):
         return importlib.import_module(module)
     except ImportError:
         raise InputError(module, f"is not installed: {EXTRA}") from None
-
-
-def write_atomically(path: str | Path, write: Callable[[Path], None]) -> Path:
-    """Call ``write(tmp)`` on a temporary file beside ``path``, then rename it to ``path``.
-
-    A failure leaves ``path`` as it was (an earlier file is replaced only by a complete
-    new one) and no temporary file behind.
-    """
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        write(tmp)
-        os.replace(tmp, path)
-    except OSError as err:
-        raise InputError(path, f"cannot write: {err.strerror or err}") from None
-    finally:
-        tmp.unlink(missing_ok=True)
-    return path

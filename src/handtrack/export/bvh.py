@@ -26,8 +26,9 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ..io import PoseSequence
+from ..io._atomic import write_atomically
 from ..model import JOINT_NAMES, N_DOF, HandModel
-from ._files import DEFAULT_FPS, require, write_atomically
+from ._files import DEFAULT_FPS, require
 
 __all__ = ["CAMERA_TO_BVH", "DEFAULT_FPS", "KEYPOINT_PARENTS", "BvhMotion", "bvh_motion",
            "write_bvh"]

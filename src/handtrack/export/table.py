@@ -14,8 +14,9 @@ from pathlib import Path
 import numpy as np
 
 from ..io import PoseSequence
+from ..io._atomic import write_atomically
 from ..model import N_GLOBAL
-from ._files import DEFAULT_FPS, require, write_atomically
+from ._files import DEFAULT_FPS, require
 
 __all__ = ["pose_table", "table_columns", "write_csv", "write_table_json"]
 

@@ -6,12 +6,12 @@ Errors are :class:`~handtrack.errors.InputError` naming the file and the problem
 from __future__ import annotations
 
 import json
-import os
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import TypeVar
 
 from ..errors import InputError
+from ._atomic import write_atomically
 
 __all__ = ["format_tag", "load", "read_json", "write_json"]
 
@@ -71,25 +71,15 @@ def write_json(path: str | Path, data: dict) -> Path:
     A value JSON cannot hold (nan) leaves an existing file as it was. A list may be given
     as an iterator (say, of a long run's frames), written an item at a time.
     """
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
+
+    def write(tmp: Path) -> None:
         with open(tmp, "w", encoding="utf-8") as f:
             # written a piece at a time: a long run's poses.json never stands whole in
             # memory (10,000 frames built as one string held about 200 MB at once)
             f.writelines(_pieces(data))
             f.write("\n")
-            f.flush()
-            os.fsync(f.fileno())  # on disk before the rename: a crash leaves old or new
-        tmp.replace(path)
-    except OSError as err:
-        tmp.unlink(missing_ok=True)
-        raise InputError(path, f"cannot write: {err.strerror or err}") from None
-    except BaseException:  # a value JSON cannot hold (nan): the old file stays as it was
-        tmp.unlink(missing_ok=True)
-        raise
-    return path
+
+    return write_atomically(path, write)
 
 
 def load(path: str | Path, kinds: str | tuple[str, ...], from_dict: Callable[..., _T]) -> _T:

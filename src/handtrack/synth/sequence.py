@@ -17,8 +17,6 @@ background, the clicks, the ``random`` scenario and (per frame) the sensor noise
 
 from __future__ import annotations
 
-import os
-import shutil
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,6 +27,7 @@ import numpy as np
 from ..camera import Camera
 from ..errors import InputError
 from ..io import InitKeypoints, PoseSequence, write_camera, write_init, write_poses
+from ..io._atomic import atomic_path
 from ..kinematics import forward_kinematics
 from ..model import HandModel
 from ..render import Light, render
@@ -250,9 +249,7 @@ def write_sequence(
     out = Path(out)
     _check_out(out, force)
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.parent / f".{out.name}.tmp-{os.getpid()}"
-    shutil.rmtree(tmp, ignore_errors=True)
-    try:
+    with atomic_path(out, merge=True) as tmp:  # an existing out keeps its other files
         (tmp / "frames").mkdir(parents=True)
         for i, image in enumerate(seq.frames()):
             path = tmp / "frames" / f"{i:06d}.png"
@@ -263,12 +260,4 @@ def write_sequence(
         write_camera(tmp / "camera.json", seq.camera)
         write_init(tmp / "init.json", seq.init)
         write_poses(tmp / "groundtruth.json", seq.groundtruth)
-        out.mkdir(exist_ok=True)
-        if (out / "frames").exists():
-            shutil.rmtree(out / "frames")
-        (tmp / "frames").replace(out / "frames")
-        for name in ("camera.json", "init.json", "groundtruth.json"):
-            (tmp / name).replace(out / name)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
     return out

@@ -18,7 +18,6 @@ are logged in degrees. The entity paths are in docs/formats.md.
 from __future__ import annotations
 
 import logging
-import os
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -28,6 +27,7 @@ from scipy.spatial.transform import Rotation
 
 from ..camera import Camera
 from ..errors import InputError
+from ..io._atomic import atomic_path
 from ..kinematics import forward_kinematics
 from ..model import DOF_NAMES, FINGER_NAMES, JOINT_NAMES, N_GLOBAL, HandModel
 from ..overlay import BONES, COLORS, wireframe
@@ -188,11 +188,11 @@ class RerunRecorder:
         # a stream of its own: two recorders (or a user's global rerun stream) never mix
         self._rec = rr.RecordingStream(APPLICATION_ID)
         sinks = []
-        self._tmp = None
+        self._out = None
         if self.target is not None:
             self.target.parent.mkdir(parents=True, exist_ok=True)
-            self._tmp = self.target.with_name(f".{self.target.stem}.tmp{os.getpid()}.rrd")
-            sinks.append(rr.FileSink(self._tmp))
+            self._out = atomic_path(self.target, suffix=".rrd")
+            sinks.append(rr.FileSink(self._out.tmp))
         if spawn:
             rr.spawn(connect=False)
             sinks.append(rr.GrpcSink())
@@ -354,13 +354,13 @@ class RerunRecorder:
             except RuntimeError as err:  # a viewer unreachable: the file is written all the same
                 log.warning("rerun: %s", err)
             rec.disconnect()  # closes the file with its footer
-            if self._tmp is not None and self.frames:
-                self._tmp.replace(self.target)
-            elif self._tmp is not None and ok:
+            if self._out is not None and self.frames:
+                self._out.commit()
+            elif self._out is not None and ok:
                 raise InputError(self.target, "no frames to record")
         finally:
-            if self._tmp is not None:
-                self._tmp.unlink(missing_ok=True)
+            if self._out is not None:
+                self._out.discard()
 
     def __enter__(self) -> RerunRecorder:
         return self
