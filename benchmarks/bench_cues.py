@@ -14,17 +14,21 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse  # noqa: E402
+import sys  # noqa: E402
 import time  # noqa: E402
+from pathlib import Path  # noqa: E402
 
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
 from handtrack.cues import EdgeCue, FlowCue, ShadingCue, force_rows  # noqa: E402
-from handtrack.cues._scene import LIGHTS, SCENE_CAMERA, base_pose, textured_frame  # noqa: E402
 from handtrack.kinematics import forward_kinematics  # noqa: E402
 from handtrack.model import HandModel  # noqa: E402
 from handtrack.render import occluding_contours  # noqa: E402
 from handtrack.tracking.frame import Appearance, FrameContext  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the cue tests' scenes
+from scenes import LIGHTS, SCENE_CAMERA, base_pose, textured_frame  # noqa: E402
 
 
 def main():

@@ -25,12 +25,12 @@ from handtrack.cues import (
     smoothed,
 )
 from handtrack.cues._image import DEPTH_JUMP_MM, SMOOTH_SIGMA
-from handtrack.cues._scene import LIGHTS, SCENE_CAMERA, base_pose, textured_frame
 from handtrack.cues.flow import GRAD_MIN, MARGIN_PX, MAX_POINTS, STEP_PX
 from handtrack.kinematics import forward_kinematics
 from handtrack.model import N_DOF, HandModel
 from handtrack.render import occluding_contours
 from handtrack.tracking.frame import Appearance, FrameContext
+from scenes import LIGHTS, SCENE_CAMERA, base_pose, textured_frame
 
 SEEDS = range(4)
 KINDS = ("translation", "rotation", "flexion")

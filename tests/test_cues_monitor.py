@@ -76,8 +76,8 @@ def test_monitor_sees_the_side_light_shading_change_of_fig_2d(light, motion, on)
     # from the top, or for translations, they do not. Measured median changes per frame
     # (3 seeds x 5 frames): side turn 0.0195, top turn 0.0024, side shift 0.0018, top
     # flexion 0.0019 (noise floor ~0.002 for noise 0.01); threshold 0.006.
-    from handtrack.cues._scene import LIGHTS, SCENE_CAMERA, base_pose, textured_frame
     from handtrack.kinematics import left_jacobian_so3
+    from scenes import LIGHTS, SCENE_CAMERA, base_pose, textured_frame
 
     model, camera, cue = HandModel.default(), SCENE_CAMERA(), ShadingCue()
     rng = np.random.default_rng(0)

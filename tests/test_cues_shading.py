@@ -13,7 +13,6 @@ from handtrack.cues import (
     smoothed,
 )
 from handtrack.cues._image import DEPTH_JUMP_MM, SMOOTH_SIGMA
-from handtrack.cues._scene import LIGHTS, SCENE_CAMERA, base_pose, textured_frame
 from handtrack.cues.flow import GRAD_MIN, MARGIN_PX, MAX_POINTS, STEP_PX
 from handtrack.cues.shading import (
     estimate_light,
@@ -27,6 +26,7 @@ from handtrack.kinematics import forward_kinematics, left_jacobian_so3, rotvec_t
 from handtrack.model import N_DOF, HandModel
 from handtrack.render import Light, lambertian_intensity, lambertian_jacobian
 from handtrack.tracking.solve import Block, robust_solve
+from scenes import LIGHTS, SCENE_CAMERA, base_pose, textured_frame
 
 #: The weights and the velocity solve these tests' figures were measured with: flow 11 px^-2
 #: and Eq. (9) 3200 intensity^-2, one damped (1e-3 of the diagonal) least-squares problem

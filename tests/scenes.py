@@ -1,4 +1,4 @@
-"""Rendered test scenes for the cue tests and the cue benchmark (private).
+"""Rendered test scenes for the cue tests and the cue benchmark (``benchmarks/bench_cues.py``).
 
 The tracking model itself, rendered with a Lambertian light and a procedural albedo
 texture attached to the surface (so that it moves with the model), plus optional
@@ -11,10 +11,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..camera import Camera
-from ..kinematics import forward_kinematics
-from ..model import HandModel
-from ..render import Light, lambertian, render_model
+from handtrack.camera import Camera
+from handtrack.kinematics import forward_kinematics
+from handtrack.model import HandModel
+from handtrack.render import Light, lambertian, render_model
 
 __all__ = ["LIGHTS", "SCENE_CAMERA", "base_pose", "surface_texture", "textured_frame"]
 
