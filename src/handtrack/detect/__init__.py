@@ -15,17 +15,25 @@ configurations, so that the same frames give the same landmarks.
 
 Example
 -------
->>> from handtrack.detect import Detector, detect_frames
->>> from handtrack.io import open_frames
->>> detector = Detector.load()  # doctest: +SKIP
->>> frames = (image for _, image in open_frames("video.mp4"))  # doctest: +SKIP
->>> hands = list(detect_frames(detector, frames))  # doctest: +SKIP
+The hand in each frame of a short synthetic sequence (:mod:`handtrack.synth`), the loop
+the caller's:
+
+>>> from handtrack.detect import Detector, TrackState, step
+>>> from handtrack.synth import SynthConfig, synthesize
+>>> detector = Detector.load()
+>>> state = TrackState()  # no hand yet: the first frame runs the palm detector
+>>> for image in synthesize(SynthConfig("rotate-flex", frames=3)).frames():
+...     hand, state = step(detector, state, image)
+>>> hand.keypoints2d.shape, hand.world3d.shape  # px in the image; mm, about the hand
+((21, 2), (21, 3))
+>>> hand.palm is None  # tracked from the last frame's landmarks, no palm detection
+True
 """
 
 from .landmarks import LandmarkOutput, landmarks_rect, run_landmarks
 from .palm import PalmDetection, detect_palms, palm_rect, ssd_anchors, weighted_nms
 from .rect import Rect
-from .stream import Detector, HandFrame, TrackState, detect_frames, step
+from .stream import Detector, HandFrame, TrackState, step
 
 __all__ = [
     "Detector",
@@ -34,7 +42,6 @@ __all__ = [
     "PalmDetection",
     "Rect",
     "TrackState",
-    "detect_frames",
     "detect_palms",
     "landmarks_rect",
     "palm_rect",

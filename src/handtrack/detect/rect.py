@@ -65,10 +65,6 @@ class Rect:
         local = np.array([[-w, -h], [w, -h], [w, h], [-w, h]]) / 2.0
         return np.asarray(self.center) + local @ self.rotation_matrix().T
 
-    def to_list(self) -> list[float]:
-        """``[u, v, width, height, rotation]``: pixels and radians, for JSON."""
-        return [*map(float, self.center), *map(float, self.size), float(self.rotation)]
-
 
 def transform_rect(
     rect: Rect, *, scale: float, shift_y: float, square_long: bool = True

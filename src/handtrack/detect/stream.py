@@ -11,7 +11,6 @@ The loop is the caller's: :func:`step` takes the model (:class:`Detector`), a sm
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 
 import cv2
@@ -22,7 +21,7 @@ from .landmarks import landmarks_rect, run_landmarks
 from .palm import PalmDetection, detect_palms, palm_rect
 from .rect import Rect
 
-__all__ = ["Detector", "HandFrame", "TrackState", "detect_frames", "step"]
+__all__ = ["Detector", "HandFrame", "TrackState", "step"]
 
 
 @dataclass(frozen=True)
@@ -183,18 +182,3 @@ def step(
     )
     return hand, TrackState(landmarks_rect(out.keypoints2d))
 
-
-def detect_frames(
-    detector: Detector, frames: Iterable[np.ndarray]
-) -> Iterator[HandFrame | None]:
-    """The hand (or None) of each frame of a video, tracked from frame to frame.
-
-    Parameters
-    ----------
-    detector : Detector
-    frames : iterable of ndarray, shape (H, W, 3), uint8, BGR
-    """
-    state = TrackState()
-    for image in frames:
-        hand, state = step(detector, state, image)
-        yield hand
