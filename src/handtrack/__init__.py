@@ -36,6 +36,29 @@ HandModel
 Modules: :mod:`handtrack.io` (files), :mod:`handtrack.pipeline` (a sequence with its
 outputs), :mod:`handtrack.sinks` (per-frame outputs), :mod:`handtrack.overlay`,
 :mod:`handtrack.synth` (synthetic sequences with ground truth), :mod:`handtrack.metrics`.
+
+Example
+-------
+Track a short synthetic sequence (:mod:`handtrack.synth`) from its first frame's clicks:
+
+>>> import tempfile
+>>> import handtrack
+>>> from handtrack.synth import SynthConfig, synthesize, write_sequence
+>>> config = SynthConfig("rotate-flex", frames=3, width=320, height=240)
+>>> with tempfile.TemporaryDirectory() as tmp:
+...     seq = write_sequence(synthesize(config), tmp)
+...     poses = handtrack.track(seq / "frames", seq / "camera.json", detector=None,
+...                             init=seq / "init.json")
+>>> poses.q.shape, poses.joints3d.shape  # 26 DOF; 21 keypoints, mm, camera frame
+((3, 26), (3, 21, 3))
+
+The model and the camera alone:
+
+>>> model = handtrack.HandModel.default("right")
+>>> joints = handtrack.keypoints3d(model, model.rest_pose())  # 400 mm ahead, world frame
+>>> camera = handtrack.Camera.from_fov(640, 480, 60.0)
+>>> camera.project(joints).shape  # px
+(21, 2)
 """
 
 import importlib
