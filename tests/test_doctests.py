@@ -9,9 +9,10 @@ import pytest
 import handtrack
 
 #: The modules whose docstrings hold examples.
-MODULES = ("handtrack", "handtrack.detect", "handtrack.io._atomic")
+MODULES = ("handtrack", "handtrack.api", "handtrack.detect", "handtrack.io._atomic",
+           "handtrack.run")
 #: Modules whose examples are all skipped (``# doctest: +SKIP``): to be made to run.
-SKIPPED = ("handtrack.api", "handtrack.tracking.tracker")
+SKIPPED = ("handtrack.tracking.tracker",)
 
 
 @pytest.mark.parametrize("name", MODULES)

@@ -30,12 +30,6 @@ assert "usage: handtrack" in out.getvalue()
 print(json.dumps(sorted({m.split(".")[0] for m in sys.modules} & set(HEAVY))))
 """
 
-#: Not light until ``cli/track.py``, ``cli/demo.py`` and ``cli/batch.py`` (which reuses
-#: track's options) import the tracker inside ``run``: then drop the mark.
-PENDING = pytest.mark.xfail(reason="the module imports the tracker at its top",
-                            raises=AssertionError, strict=False)
-
-
 def _heavy_after(argv: list[str]) -> list[str]:
     src = str(Path(handtrack.__file__).parents[1])
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([src, os.environ.get("PYTHONPATH", "")])}
@@ -49,10 +43,8 @@ def _heavy_after(argv: list[str]) -> list[str]:
 # synth and bench are left out: their options' choices and defaults are the synthetic
 # lights and scenarios and the pipeline's, whose modules load the renderer (numba).
 @pytest.mark.parametrize("argv", [
-    [], ["detect"], ["eval"], ["overlay"], ["export"], ["report"],
-    pytest.param(["track"], marks=PENDING),
-    pytest.param(["demo"], marks=PENDING),
-    pytest.param(["batch"], marks=PENDING),
+    [], ["detect"], ["eval"], ["overlay"], ["export"], ["report"], ["track"], ["demo"],
+    ["batch"],
 ], ids=lambda argv: " ".join(["handtrack", *argv, "--help"]))
 def test_the_parsers_load_no_heavy_library(argv):
     assert _heavy_after(argv) == []

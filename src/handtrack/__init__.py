@@ -48,7 +48,7 @@ Track a short synthetic sequence (:mod:`handtrack.synth`) from its first frame's
 >>> config = SynthConfig("rotate-flex", frames=3, width=320, height=240)
 >>> with tempfile.TemporaryDirectory() as tmp:
 ...     seq = write_sequence(synthesize(config), tmp)
-...     poses = handtrack.track(seq / "frames", seq / "camera.json", detector=None,
+...     poses = handtrack.track(seq / "frames", seq / "camera.json", strategy="image",
 ...                             init=seq / "init.json")
 >>> poses.q.shape, poses.joints3d.shape  # 26 DOF; 21 keypoints, mm, camera frame
 ((3, 26), (3, 21, 3))

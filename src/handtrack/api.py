@@ -8,8 +8,8 @@ Examples
 >>> import tempfile
 >>> import handtrack
 >>> from handtrack.synth import SynthConfig, synthesize, write_sequence
->>> seq = write_sequence(synthesize(SynthConfig(frames=3, size=(320, 240))),
-...                      tempfile.mkdtemp() + "/seq")
+>>> config = SynthConfig("rotate-flex", frames=3, width=320, height=240)
+>>> seq = write_sequence(synthesize(config), tempfile.mkdtemp() + "/seq")
 >>> poses = handtrack.track(seq / "frames", seq / "camera.json", init=seq / "init.json",
 ...                         strategy="image")
 >>> poses.joints3d.shape                       # frames, keypoints, mm in the camera frame

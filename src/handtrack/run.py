@@ -14,8 +14,8 @@ Examples
 --------
 >>> import tempfile
 >>> from handtrack.synth import SynthConfig, synthesize, write_sequence
->>> folder = write_sequence(synthesize(SynthConfig(frames=3, size=(320, 240))),
-...                         tempfile.mkdtemp() + "/seq")
+>>> config = SynthConfig("rotate-flex", frames=3, width=320, height=240)
+>>> folder = write_sequence(synthesize(config), tempfile.mkdtemp() + "/seq")
 >>> spec = plan(folder / "frames", folder / "camera.json", init=folder / "init.json",
 ...             strategy="image")
 >>> spec.config.strategy, spec.detector is None, spec.smooth
@@ -38,6 +38,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .camera import Camera
+from .defaults import DEFAULT_FOV, DEFAULT_SMOOTH, DETECTORS, MAX_SMOOTH
 from .errors import InputError, OptionError
 from .io import (
     FrameSource,
@@ -59,15 +60,6 @@ log = logging.getLogger("handtrack.run")
 __all__ = ["DEFAULT_FOV", "DEFAULT_SMOOTH", "DETECTORS", "MAX_SMOOTH", "TUNING", "RunSpec",
            "Tuning", "open_source", "plan", "resolve_config"]
 
-#: The horizontal field of view taken without a camera, degrees (a phone's or a webcam's).
-DEFAULT_FOV = 60.0
-#: Standard deviation of the temporal smoothing window, frames (:mod:`handtrack.smoothing`);
-#: a live stream is not smoothed (no lag).
-DEFAULT_SMOOTH = 1.0
-#: The largest smoothing taken, frames.
-MAX_SMOOTH = 10.0
-#: The built-in detector's networks: MediaPipe Hands' ``model_complexity`` 1 and 0.
-DETECTORS = ("full", "lite")
 
 
 @dataclass(frozen=True)

@@ -12,7 +12,6 @@ from __future__ import annotations
 import argparse
 import sys
 
-from ..batch import default_workers, expand_inputs, have_dask, run_batch
 from ..errors import InputError
 from . import track
 
@@ -75,6 +74,8 @@ def _summary(summary, out) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Track every input; exit status 1 when any input failed (the index says why)."""
+    from ..batch import default_workers, expand_inputs, have_dask, run_batch
+
     for option in ("init", "keypoints"):
         if getattr(args, option) is not None:
             raise InputError(f"--{option}", f"is per input in a batch: put VIDEO.{option}.json "

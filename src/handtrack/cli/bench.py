@@ -74,7 +74,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     """Add the options of ``handtrack bench``."""
     from ..bench.specs import LIGHTS
     from ..bench.speed import SpeedPlan
-    from ..run import DEFAULT_SMOOTH
+    from ..defaults import DEFAULT_SMOOTH
     from ..synth import SCENARIOS
 
     parser.add_argument(
@@ -221,7 +221,7 @@ def _run(args: argparse.Namespace, threads: dict) -> int:
     from ..bench.scaling import length_scaling, resolution_scaling
     from ..bench.suite import SequenceCache, describe_error, run_suite, summarise
     from ..datasets import find_ti1k, ti1k_clips
-    from ..run import MAX_SMOOTH
+    from ..defaults import MAX_SMOOTH
 
     t_start = time.perf_counter()
     plan = QUICK if args.quick else FULL

@@ -16,9 +16,9 @@ import sys
 import threading
 from pathlib import Path
 
+from ..defaults import DEFAULT_FOV, DEFAULT_SMOOTH, DETECTORS
 from ..errors import InputError
 from ..outputs import EXPORTS
-from ..run import DEFAULT_FOV, DEFAULT_SMOOTH, DETECTORS
 
 __all__ = ["configure", "plan_options", "run", "whole_number"]
 
