@@ -224,7 +224,6 @@ def test_the_suite_smooths_as_track_does(tmp_path):
 
 
 def test_plots_are_written(tmp_path):
-    pytest.importorskip("matplotlib")
     from handtrack.bench import plots
 
     spec = BenchRun("rotate-flex", "side", frames=6, size=(160, 120))

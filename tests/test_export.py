@@ -5,9 +5,10 @@ import dataclasses
 import json
 import shutil
 import subprocess
-import sys
 
+import bvhio
 import numpy as np
+import pandas as pd
 import pytest
 from scipy.spatial.transform import Rotation
 
@@ -15,9 +16,6 @@ from handtrack.camera import Camera
 from handtrack.export import CAMERA_TO_BVH, bvh_motion, table_columns, write_bvh
 from handtrack.io import PoseSequence, read_poses
 from handtrack.model import DOF_NAMES, JOINT_NAMES, N_GLOBAL, HandModel
-
-bvhio = pytest.importorskip("bvhio", reason="the 'export' extra (bvhio) is not installed")
-pd = pytest.importorskip("pandas", reason="the 'export' extra (pandas) is not installed")
 
 TOL_MM = 0.1  # the bar: the BVH's forward kinematics within 0.1 mm of joints3d
 
@@ -222,16 +220,6 @@ def test_export_bad_input_is_one_line_and_overwrites_nothing(tracked_run, tmp_pa
                        "poses file itself")
     assert not (tmp_path / "b.csv").exists() and not (tmp_path / "poses.csv").exists()
     assert read_poses(poses_path).kind == "poses"
-
-
-def test_export_without_the_extra_names_it(tracked_run, tmp_path, cli, monkeypatch):
-    monkeypatch.setitem(sys.modules, "bvhio", None)  # import bvhio now raises ImportError
-    cli.one_line_error(["export", tracked_run / "poses.json", "--format", "bvh", "--out",
-                        tmp_path / "x.bvh"], "bvhio", "pip install 'handtrack[export]'")
-    monkeypatch.setitem(sys.modules, "pandas", None)
-    cli.one_line_error(["track", tracked_run / "none", "--export", "csv", "--out",
-                        tmp_path / "run"], "pandas", "handtrack[export]")
-    assert not (tmp_path / "x.bvh").exists() and not (tmp_path / "run").exists()
 
 
 def test_track_export_refuses_to_overwrite_an_export_before_tracking(tracked_run, tmp_path,

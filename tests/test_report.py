@@ -4,7 +4,6 @@ import base64
 import dataclasses
 import re
 import shutil
-import sys
 
 import cv2
 import numpy as np
@@ -12,8 +11,6 @@ import pytest
 
 from handtrack.io import read_poses, write_poses
 from handtrack.report import PLOT_IDS, STILL_IDS, STILL_WIDTH, frame_runs
-
-pytest.importorskip("matplotlib", reason="the 'viz' extra (matplotlib) is not installed")
 
 
 def chromium_path():
@@ -68,14 +65,6 @@ def test_report_summarises_lost_frames_and_confidence(tracked_run, tmp_path):
     assert "min 0.10, median 0.50" in page
     assert "most confident: frame 0" in page and "least confident: frame 7" in page
     assert "overlay.mp4 not found" in page  # no video here: said, not failed
-
-
-def test_report_without_matplotlib_names_the_extra(tracked_run, tmp_path, cli, monkeypatch):
-    run = tmp_path / "run"
-    shutil.copytree(tracked_run, run)
-    monkeypatch.setitem(sys.modules, "matplotlib.figure", None)  # the import now fails
-    cli.one_line_error(["report", run], "matplotlib", "pip install 'handtrack[viz]'")
-    assert not (run / "report.html").exists()
 
 
 def test_report_bad_input(tracked_run, tmp_path, cli):

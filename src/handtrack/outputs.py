@@ -71,10 +71,6 @@ class Outputs:
             raise OptionError("export", f"{','.join(bad)}: give formats of {','.join(EXPORTS)}")
         if self.png and not self.overlay:
             raise OptionError("png", "writes the overlay's frames; it needs the overlay")
-        if self.export:
-            from .export import check_installed
-
-            check_installed(self.export)  # before the tracking, not after it
         if self.rerun is not None:
             from .viz.rerun import require_rerun
 

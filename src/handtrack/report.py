@@ -5,7 +5,7 @@ plots over time of the confidence, the keypoints' image motion and the 20 joint 
 overlay stills of the best and the worst frame, and the refined shape against the average
 hand. Every image is inlined (plots as SVG, stills as PNG, base64 ``data:`` URIs) and the
 page loads nothing else, so that it opens anywhere, offline, and can be mailed as one
-file. Plots use matplotlib (the ``viz`` extra), stills OpenCV.
+file. Plots use matplotlib, stills OpenCV.
 """
 
 from __future__ import annotations
@@ -64,14 +64,6 @@ def runs_text(runs: list[tuple[int, int]], most: int = 12) -> str:
     """``[(3, 5), (9, 9)]`` -> ``"3-5, 9"``, at most ``most`` runs and a count of the rest."""
     spans = ", ".join(f"{a}" if a == b else f"{a}-{b}" for a, b in runs[:most])
     return spans + (f" and {len(runs) - most} more runs" if len(runs) > most else "")
-
-
-def _matplotlib():
-    try:
-        from matplotlib.figure import Figure
-    except ImportError:
-        raise InputError("matplotlib", "is not installed: pip install 'handtrack[viz]'") from None
-    return Figure
 
 
 def _svg_uri(fig) -> str:
@@ -248,7 +240,7 @@ def report_html(poses: PoseSequence, overlay: str | Path | None = None, *,
     html : str
         A complete HTML document that loads nothing from elsewhere.
     """
-    Figure = _matplotlib()
+    from matplotlib.figure import Figure  # imported here: matplotlib costs start-up time
     fps_note = "" if fps or poses.fps else " (poses.json gives no frame rate: 30 assumed)"
     fps = float(fps or poses.fps or DEFAULT_FPS)
     model = HandModel.default(poses.handedness)

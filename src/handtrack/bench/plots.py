@@ -1,13 +1,11 @@
 """The benchmark's figures (PNG, matplotlib's Agg backend).
 
-matplotlib is an optional dependency (the ``[viz]`` and ``[dev]`` extras): it is imported
-only when a figure is drawn, and :func:`have_matplotlib` tells the caller whether to try.
-Every function writes one small PNG and returns its path.
+matplotlib is imported only when a figure is drawn. Every function writes one small PNG and
+returns its path.
 """
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import numpy as np
@@ -19,7 +17,6 @@ from .specs import CUE_SETS
 from .suite import STAGES, RunResult, summarise
 
 __all__ = [
-    "have_matplotlib",
     "plot_error_per_frame",
     "plot_joint_angles",
     "plot_length_scaling",
@@ -31,11 +28,6 @@ __all__ = [
 ]
 
 _DPI = 80
-
-
-def have_matplotlib() -> bool:
-    """Whether matplotlib can be imported."""
-    return importlib.util.find_spec("matplotlib") is not None
 
 
 def _plt():
@@ -283,13 +275,10 @@ def write_figures(folder: Path, results: list[RunResult], resolution: list | Non
         :func:`~handtrack.bench.scaling.length_scaling`'s result.
     real : list of RealClipResult or None
     log : callable
-        Receives one line (or the reason there are no figures: matplotlib missing).
+        Receives one line.
     real_det : list of DetectorClipResult or None
         The clips tracked with the built-in detector.
     """
-    if not have_matplotlib():
-        log("plots skipped: matplotlib is not installed (pip install 'handtrack[viz]')")
-        return []
     figs = []
     ok = [r for r in results if r.evaluation is not None]
     if ok:

@@ -44,7 +44,7 @@ def check_fps(fps: float | None) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Check the inputs, then write one export of the poses file."""
-    from ..export import check_installed, export_path, write_export
+    from ..export import export_path, write_export
     from ..io import read_camera, read_poses
 
     source = Path(args.poses)
@@ -56,7 +56,6 @@ def run(args: argparse.Namespace) -> int:
     if out.exists() and not args.force:
         raise InputError(out, "exists; use --force to overwrite")
     check_fps(args.fps)
-    check_installed([args.format])
     poses = read_poses(source)
     rotation = read_camera(args.camera).R if args.camera is not None else None
     write_export(args.format, out, poses, fps=args.fps, camera_rotation=rotation)

@@ -3,9 +3,8 @@
 Free functions over a :class:`~handtrack.io.PoseSequence` (what ``poses.json`` holds):
 :func:`write_bvh` (the skeleton and its motion, :mod:`handtrack.export.bvh`),
 :func:`write_csv` and :func:`write_table_json` (a row a frame,
-:mod:`handtrack.export.table`), and :func:`write_export`, which picks one by name. They need
-the ``export`` extra (``bvhio``, ``pandas``); without it they raise
-:class:`~handtrack.errors.InputError` naming the missing library and the extra.
+:mod:`handtrack.export.table`), and :func:`write_export`, which picks one by name (bvhio
+writes the BVH, pandas the tables; each is imported where it is used).
 """
 
 from __future__ import annotations
@@ -15,19 +14,18 @@ from pathlib import Path
 import numpy as np
 
 from ..io import PoseSequence
-from ._files import DEFAULT_FPS, EXTRA, require
+from ..outputs import EXPORTS as SUFFIXES
+from ._files import DEFAULT_FPS
 from .bvh import CAMERA_TO_BVH, BvhMotion, bvh_motion, write_bvh
 from .table import pose_table, table_columns, write_csv, write_table_json
 
 __all__ = [
     "CAMERA_TO_BVH",
     "DEFAULT_FPS",
-    "EXTRA",
     "FORMATS",
     "SUFFIXES",
     "BvhMotion",
     "bvh_motion",
-    "check_installed",
     "export_path",
     "pose_table",
     "table_columns",
@@ -37,11 +35,10 @@ __all__ = [
     "write_table_json",
 ]
 
-#: Export format -> the libraries it needs.
-FORMATS = {"bvh": ("bvhio",), "csv": ("pandas",), "json": ("pandas",)}
-#: Export format -> the suffix of its file beside the poses file (``poses.bvh``, ...): the
-#: flat JSON is ``poses.table.json``, so that it never takes ``poses.json``'s place.
-SUFFIXES = {"bvh": ".bvh", "csv": ".csv", "json": ".table.json"}
+#: The export formats (:data:`SUFFIXES`: the suffix of each one's file beside the poses
+#: file, ``poses.bvh``, ...; the flat JSON is ``poses.table.json``, so that it never takes
+#: ``poses.json``'s place).
+FORMATS = tuple(SUFFIXES)
 
 
 def export_path(poses_path: str | Path, fmt: str) -> Path:
@@ -51,16 +48,6 @@ def export_path(poses_path: str | Path, fmt: str) -> Path:
     """
     poses_path = Path(poses_path)
     return poses_path.with_name(poses_path.name.split(".")[0] + SUFFIXES[fmt])
-
-
-def check_installed(formats) -> None:
-    """Raise :class:`~handtrack.errors.InputError` unless every format's library is installed.
-
-    Called before a long job (``handtrack track --export``) so that it fails at once.
-    """
-    for fmt in formats:
-        for module in FORMATS[fmt]:
-            require(module)
 
 
 def write_export(fmt: str, path: str | Path, poses: PoseSequence, *, fps: float | None = None,

@@ -13,7 +13,7 @@ Axes: the BVH frame is the camera frame turned half a turn about its x axis, so 
 the camera (``docs/formats.md`` says how Blender and Unity read it).
 
 :func:`bvh_motion` computes the numbers (NumPy only); :func:`write_bvh` writes them with
-``bvhio`` (the ``export`` extra).
+``bvhio``.
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ from scipy.spatial.transform import Rotation
 from ..io import PoseSequence
 from ..io._atomic import write_atomically
 from ..model import JOINT_NAMES, N_DOF, HandModel
-from ._files import DEFAULT_FPS, require
+from ._files import DEFAULT_FPS
 
 __all__ = ["CAMERA_TO_BVH", "DEFAULT_FPS", "KEYPOINT_PARENTS", "BvhMotion", "bvh_motion",
            "write_bvh"]
@@ -175,8 +175,8 @@ def write_bvh(path: str | Path, poses: PoseSequence, *, fps: float | None = None
     InputError
         ``bvhio`` is not installed, or the file cannot be written.
     """
-    bvhio = require("bvhio")
-    glm = require("glm")  # PyGLM, bvhio's vector types
+    import bvhio  # imported here: bvhio and PyGLM cost start-up time
+    import glm  # PyGLM, bvhio's vector types
     motion = bvh_motion(poses, fps=fps, camera_rotation=camera_rotation)
     # bvhio wants scalar-first quaternions
     quats = Rotation.from_matrix(motion.rotations.reshape(-1, 3, 3)).as_quat(scalar_first=True)

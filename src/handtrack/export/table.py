@@ -16,7 +16,7 @@ import numpy as np
 from ..io import PoseSequence
 from ..io._atomic import write_atomically
 from ..model import N_GLOBAL
-from ._files import DEFAULT_FPS, require
+from ._files import DEFAULT_FPS
 
 __all__ = ["pose_table", "table_columns", "write_csv", "write_table_json"]
 
@@ -49,7 +49,7 @@ def pose_table(poses: PoseSequence, *, fps: float | None = None):
     InputError
         pandas is not installed.
     """
-    pd = require("pandas")
+    import pandas as pd  # imported here: pandas costs start-up time
     fps = float(fps or poses.fps or DEFAULT_FPS)
     n = len(poses)
     confidence = np.full(n, np.nan) if poses.confidence is None else poses.confidence
