@@ -43,5 +43,5 @@ class OptionError(InputError, ValueError):
 class OutputExists(InputError):
     """An output of an earlier run is in the way (``force`` overwrites it)."""
 
-    def __init__(self, path: str | Path):
-        super().__init__(path, "exists")
+    def __init__(self, path: str | Path, problem: str = "exists"):
+        super().__init__(path, problem)

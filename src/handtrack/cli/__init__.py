@@ -86,7 +86,7 @@ def worded(err: InputError) -> str:
     if isinstance(err, OptionError):
         return f"--{err.option.replace('_', '-')}: {err.problem}"
     if isinstance(err, OutputExists):
-        return f"{err.source}: exists; use --force to overwrite"
+        return f"{err.source}: {err.problem}; use --force to overwrite"
     return str(err)
 
 

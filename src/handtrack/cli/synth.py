@@ -7,6 +7,8 @@ import re
 import sys
 import time
 
+from ..errors import InputError, OptionError
+
 __all__ = ["configure", "parse_size", "run"]
 
 
@@ -113,7 +115,14 @@ def run(args: argparse.Namespace) -> int:
         background=args.background,
         handedness=args.hand,
         focal=args.focal,
-    ).validate()
+    )
+    try:
+        config.validate()
+    except OptionError as err:  # the fields the command's flags name otherwise
+        flag = {"scenario": "SCENARIO", "handedness": "--hand"}.get(err.option)
+        if flag is None:
+            raise
+        raise InputError(flag, err.problem) from None
     seq = synthesize(config)
     progress = None
     if not args.quiet and sys.stderr.isatty():

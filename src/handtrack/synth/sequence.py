@@ -25,7 +25,7 @@ import cv2
 import numpy as np
 
 from ..camera import Camera
-from ..errors import InputError
+from ..errors import InputError, OptionError, OutputExists
 from ..io import InitKeypoints, PoseSequence, write_camera, write_init, write_poses
 from ..io._atomic import atomic_path
 from ..kinematics import forward_kinematics
@@ -99,30 +99,30 @@ class SynthConfig:
     focal: float | None = None
 
     def validate(self) -> SynthConfig:
-        """Check every option; raise :class:`InputError` naming the bad one."""
+        """Check every field; raise :class:`~handtrack.errors.OptionError` naming the bad one."""
         checks = [
             ("scenario", self.scenario in SCENARIOS, f"must be one of {', '.join(SCENARIOS)}"),
-            ("--seed", self.seed >= 0, "must be >= 0"),
-            ("--frames", self.frames is None or 1 <= self.frames <= MAX_FRAMES,
+            ("seed", self.seed >= 0, "must be >= 0"),
+            ("frames", self.frames is None or 1 <= self.frames <= MAX_FRAMES,
              f"must be between 1 and {MAX_FRAMES}"),
-            ("--hold", 0 <= self.hold <= MAX_FRAMES, f"must be between 0 and {MAX_FRAMES}"),
-            ("--size", 16 <= self.width <= MAX_SIDE and 16 <= self.height <= MAX_SIDE,
+            ("hold", 0 <= self.hold <= MAX_FRAMES, f"must be between 0 and {MAX_FRAMES}"),
+            ("size", 16 <= self.width <= MAX_SIDE and 16 <= self.height <= MAX_SIDE,
              f"width and height must be between 16 and {MAX_SIDE} px"),
-            ("--light", self.light in LIGHTS, f"must be one of {', '.join(LIGHTS)}"),
-            ("--shape-error", 0.0 <= self.shape_error <= 0.5, "must be in [0, 0.5]"),
-            ("--init-noise", 0.0 <= self.init_noise <= 100.0, "must be in [0, 100] px"),
-            ("--noise", 0.0 <= self.noise <= 100.0, "must be in [0, 100] grey levels"),
-            ("--background", self.background in BACKGROUNDS,
+            ("light", self.light in LIGHTS, f"must be one of {', '.join(LIGHTS)}"),
+            ("shape_error", 0.0 <= self.shape_error <= 0.5, "must be in [0, 0.5]"),
+            ("init_noise", 0.0 <= self.init_noise <= 100.0, "must be in [0, 100] px"),
+            ("noise", 0.0 <= self.noise <= 100.0, "must be in [0, 100] grey levels"),
+            ("background", self.background in BACKGROUNDS,
              f"must be one of {', '.join(BACKGROUNDS)}"),
-            ("--hand", self.handedness in ("right", "left"), "must be right or left"),
-            ("--focal", self.focal is None or 1.0 <= self.focal <= 100.0 * MAX_SIDE,
+            ("handedness", self.handedness in ("right", "left"), "must be right or left"),
+            ("focal", self.focal is None or 1.0 <= self.focal <= 100.0 * MAX_SIDE,
              f"must be between 1 and {100 * MAX_SIDE} px"),
         ]
         for option, ok, problem in checks:
             if not ok:
-                value = getattr(self, option.lstrip("-").replace("-", "_"), None)
+                value = getattr(self, option, None)
                 shown = f" (got {value!r})" if value is not None else ""
-                raise InputError(option, problem + shown)
+                raise OptionError(option, problem + shown)
         return self
 
 
@@ -217,7 +217,7 @@ def _check_out(out: Path, force: bool) -> None:
     if out.exists() and not out.is_dir():
         raise InputError(out, "exists and is not a folder")
     if out.exists() and any(out.iterdir()) and not force:
-        raise InputError(out, "exists and is not empty (use --force to overwrite)")
+        raise OutputExists(out, "exists and is not empty")
 
 
 def write_sequence(
