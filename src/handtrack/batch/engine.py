@@ -17,19 +17,16 @@ import uuid
 from collections.abc import Callable, Sequence
 
 from ..errors import OptionError
+from ..threads import ONE_THREAD_ENV
 from .task import VideoResult, VideoTask, _now, run_video
 
 __all__ = ["THREAD_ENV", "default_workers", "have_dask", "run_tasks"]
 
 #: The environment of a local worker, set before it starts (Dask's
-#: ``distributed.nanny.pre-spawn-environ``): one thread for every pool the tracker can
-#: reach. Dask's own default there also sets ``MALLOC_TRIM_THRESHOLD_=65536``, which turns
-#: off glibc's adaptive mmap threshold: every image-sized array is then mapped and
-#: unmapped afresh, and a TI1K clip took 0.8-1.5 s more CPU (of about 4.5 s; the system time
-#: 0.45 -> 1.2 s), so it is left out.
-THREAD_ENV = {var: "1" for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS",
-                                   "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS",
-                                   "NUMBA_NUM_THREADS")}
+#: ``distributed.nanny.pre-spawn-environ``). Dask's own default there also sets
+#: ``MALLOC_TRIM_THRESHOLD_=65536``, which turns off glibc's adaptive mmap threshold and
+#: costs every video CPU time (docs/batch.md), so it is left out.
+THREAD_ENV = ONE_THREAD_ENV
 
 
 def have_dask() -> bool:

@@ -21,9 +21,13 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+from ..threads import ONE_THREAD_ENV
+
 __all__ = ["code_version", "machine_info", "rss_mb", "single_thread", "time_ms"]
 
-_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS")
+#: What a running process can still limit through the environment (numba's pool, which
+#: never starts, is left alone: see :func:`single_thread`).
+_THREAD_VARS = tuple(v for v in ONE_THREAD_ENV if v != "NUMBA_NUM_THREADS")
 
 
 def _loaded_libraries(word: str) -> list[str]:
