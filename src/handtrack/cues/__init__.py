@@ -1,7 +1,9 @@
 """Image cues and the rows they put on the pose (Lu et al. 2003, Sec. 3.2-4).
 
 Each cue is a small frozen object holding its own settings (one default each, in its
-class) and three methods the tracker calls (:mod:`handtrack.tracking`):
+class) and the methods the tracker calls (:mod:`handtrack.tracking`), the protocols of
+:mod:`.protocol` (:class:`Cue`, :class:`ForceCue`, :class:`RowCue`, :class:`ShapeCue`,
+:class:`RobustCue`):
 
 * ``measure(frame)``: what the cue reads once a frame, at the pose of frame ``k``
   (the flow from frame ``k`` to ``k + 1``, the rows of Eq. 9, the hand's mask);
@@ -60,6 +62,7 @@ from .forces import (
 from .keypoints import Detections, KeypointCue, detections_in, keypoint_forces
 from .landmarks3d import WorldLandmarkCue, similarity
 from .monitor import IntensityMonitor, MonitorReading, choose_patches, patch_means
+from .protocol import Cue, ForceCue, RobustCue, RowCue, ShapeCue
 from .shading import (
     LightEstimate,
     ShadingCue,
@@ -74,12 +77,14 @@ from .shading import (
 from .silhouette import SilhouetteCue, SkinModel, silhouette_forces, snap_fingertips
 
 __all__ = [
+    "Cue",
     "Detections",
     "EdgeCue",
     "EdgeForces",
     "EdgeMap",
     "FlowCue",
     "FlowForces",
+    "ForceCue",
     "IntensityMonitor",
     "InteriorPoints",
     "KeypointCue",
@@ -87,9 +92,12 @@ __all__ = [
     "LightEstimate",
     "MonitorReading",
     "PointForces",
+    "RobustCue",
+    "RowCue",
     "Rows",
     "ShadingCue",
     "ShadingRows",
+    "ShapeCue",
     "SilhouetteCue",
     "SkinModel",
     "WorldLandmarkCue",
