@@ -25,6 +25,7 @@ from handtrack.kinematics import forward_kinematics  # noqa: E402
 from handtrack.model import HandModel  # noqa: E402
 from handtrack.render import occluding_contours  # noqa: E402
 from handtrack.tracking.frame import Appearance, FrameContext  # noqa: E402
+from handtrack.tracking.hand import Hand  # noqa: E402
 
 
 def main():
@@ -47,7 +48,7 @@ def main():
     edge, flow, shading = EdgeCue(), FlowCue(), ShadingCue()
 
     def context():
-        return FrameContext(index=1, model=model, camera=camera, shape=None, gray=gray,
+        return FrameContext(index=1, hand=Hand(model, None), camera=camera, gray=gray,
                             color=None, prev_gray=prev, q_k=q, frames_k=frames,
                             render_k=render, contours_k=contours, detections=None,
                             flow_guess=None, use_shading=True,

@@ -31,6 +31,7 @@ from handtrack.kinematics import forward_kinematics
 from handtrack.model import N_DOF, HandModel
 from handtrack.render import occluding_contours
 from handtrack.tracking.frame import Appearance, FrameContext
+from handtrack.tracking.hand import Hand
 
 SEEDS = range(4)
 KINDS = ("translation", "rotation", "flexion")
@@ -141,7 +142,7 @@ def test_the_cues_measured_on_the_frame_together_pull_toward_the_truth(kind):
     for seed in SEEDS:
         model, camera, light, frames, rr, cont, fitted, truth, _, dq = scene(kind, seed)
         ctx = FrameContext(
-            index=1, model=model, camera=camera, shape=np.ones((16, 3)), gray=truth,
+            index=1, hand=Hand(model, np.ones((16, 3))), camera=camera, gray=truth,
             color=None, prev_gray=fitted, q_k=base_pose(model) - dq, frames_k=frames,
             render_k=rr, contours_k=cont, detections=None, flow_guess=None, use_shading=True,
             appearance=Appearance(light=light, albedo=0.75),

@@ -53,6 +53,20 @@ def config(**kw) -> TrackerConfig:
 FRAMES = 12  # tracked: the first 12 of a 60-frame rotate-flex (its normal speed)
 
 
+def _state_at(tracker, q, gray, qd=None):
+    """A hand state at pose ``q`` (velocity ``qd``) on frame 0 ``gray``, as if started there."""
+    from handtrack.dynamics import DynState
+    from handtrack.tracking import Appearance, Frame, Hand, HandState
+    from handtrack.tracking.shape import initial_shape
+
+    hand = Hand(tracker.model, tracker.shape)
+    dyn = DynState.at_rest(q) if qd is None else replace(DynState.at_rest(q), qd=qd)
+    return HandState(dyn=dyn, hand=hand, shape_estimate=initial_shape(hand.shape,
+                                                                      tracker.config.refine),
+                     appearance=Appearance(), frame=Frame(0, gray),
+                     render=hand.render(q, tracker.camera), start=0)
+
+
 @pytest.fixture(scope="module")
 def seq(tmp_path_factory):
     """rotate-flex, top light, no shape error, exact clicks, 320x240."""
@@ -108,7 +122,6 @@ def test_shape_refinement_changes_the_shape_then_freezes_it(seq):
 def test_an_unseen_finger_follows_the_palm():
     """A finger with no observation keeps its joint angles (Sec. 3.1)."""
     from handtrack.camera import Camera
-    from handtrack.dynamics import DynState
 
     model = HandModel.default()
     cam = Camera.from_fov(320, 240, 60)
@@ -116,12 +129,8 @@ def test_an_unseen_finger_follows_the_palm():
                                                 dynamics="first"))
     q = model.rest_pose(translation=(0, 30, 400), rotvec=(np.pi, 0, 0))
     q[6:] = np.clip(0.3, *model.dof_limits.T)
-    tracker.state = DynState.at_rest(q)
-    from handtrack.render import render_model
-
-    tracker._render = render_model(model, q, tracker.shape, cam)
     blank = np.zeros((240, 320), np.uint8)  # nothing in the image: no edge anywhere
-    tracker._gray = blank
+    tracker.state = _state_at(tracker, q, blank)
     r = tracker.step(blank)
     np.testing.assert_allclose(r.q[6:], q[6:], atol=1e-6)
 
@@ -130,8 +139,7 @@ def test_a_hidden_finger_loses_its_speed():
     """With inertia (2nd order) too, a finger hidden behind the palm keeps its angles
     (Sec. 3.1); a finger in view whose cues found nothing keeps its momentum."""
     from handtrack.camera import Camera
-    from handtrack.dynamics import DynState
-    from handtrack.render import render_model
+    from handtrack.tracking.steps import finger_pixels
 
     model = HandModel.default()
     cam = Camera.from_fov(320, 240, 60)
@@ -139,20 +147,16 @@ def test_a_hidden_finger_loses_its_speed():
     q = model.rest_pose(translation=(0, 30, 400), rotvec=(0, 0, np.pi))  # back to camera
     q[18:26] = np.deg2rad([0, 85, 90, 45] * 2)  # ring and little flexed behind the palm
     q = model.clip(q)
-    tracker._render = render_model(model, q, tracker.shape, cam)
-    from handtrack.tracking.steps import finger_pixels
-
-    assert list(finger_pixels(tracker._render) < 30) == [False] * 3 + [True] * 2
     qd = np.zeros(26)
     qd[6:] = 0.5  # every joint moving at 0.5 rad/s when the image goes blank
-    tracker.state = replace(DynState.at_rest(q), qd=qd)
     blank = np.zeros((240, 320), np.uint8)
-    tracker._gray = blank
+    tracker.state = _state_at(tracker, q, blank, qd)
+    assert list(finger_pixels(tracker.state.render) < 30) == [False] * 3 + [True] * 2
     for _ in range(3):
         r = tracker.step(blank)
     hidden = slice(18, 26)
     np.testing.assert_allclose(r.q[hidden], q[hidden], atol=1e-9)
-    np.testing.assert_array_equal(tracker.state.qd[hidden], 0.0)
+    np.testing.assert_array_equal(tracker.state.dyn.qd[hidden], 0.0)
     assert np.abs(r.q[6:18] - q[6:18]).max() > 0.02  # the fingers in view went on
 
 
@@ -173,8 +177,8 @@ def test_the_motion_prior_holds_a_joint_the_rows_barely_see(seq):
     for sigma in ((0.0, 0.0, 0.0), (0.0, 0.0, 0.05)):
         tracker = Tracker(HandModel.default(init.handedness), cam, config(motion_sigma=sigma))
         tracker.initialise(image, init.keypoints2d)
-        q0 = tracker.state.q.copy()
-        new, ok = dynamics_step(tracker.dyn, tracker.state, q0, tracker._predict(1), blocks,
+        q0, s0 = tracker.state.q.copy(), tracker.state.dyn
+        new, ok = dynamics_step(tracker.dynamics, s0, q0, tracker.dynamics.predict(s0), blocks,
                                 irls_iters=2, motion_sigma=sigma)
         assert ok
         steps[sigma] = new.q - q0
@@ -356,14 +360,14 @@ def test_the_hand_length_scales_about_a_posed_camera():
     cfg = config(hand_length_mm=170.0)
     tracker = Tracker(model, cam, cfg)
     q = model.rest_pose(translation=cam.T_c + cam.R.T @ [0.0, 0.0, 400.0], rotvec=(3.0, 0.2, 0.0))
-    before = tracker.result(0, q)
-    tracker.shape_state, q2 = scaled_to_length(initial_shape(tracker.shape, cfg.refine), q,
-                                               170.0, model, cam, cfg.refine)
-    after = tracker.result(0, q2)
-    assert hand_length(model, tracker.shape) == pytest.approx(170.0)
-    np.testing.assert_allclose(after.joints2d, before.joints2d, atol=1e-9)
+    before = tracker.keypoints(q)
+    scaled, q2 = scaled_to_length(initial_shape(tracker.shape, cfg.refine), q, 170.0, model,
+                                  cam, cfg.refine)
+    after = tracker.keypoints(q2, scaled.shape)
+    assert hand_length(model, scaled.shape) == pytest.approx(170.0)
+    np.testing.assert_allclose(after[1], before[1], atol=1e-9)
     c = 170.0 / hand_length(model)
-    np.testing.assert_allclose(after.joints3d, before.joints3d * c, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(after[0], before[0] * c, rtol=1e-9, atol=1e-9)
 
 
 @pytest.mark.parametrize("length", [120.0, 280.0])
@@ -672,12 +676,12 @@ def test_the_silhouette_cue_is_on_for_colour_frames_and_off_for_grey(seq):
     frames = _first_frames(seq, 4)
     colour = Tracker(HandModel.default(), cam, config(refine_frames=0))
     res = list(colour.track(enumerate(frames), init.keypoints2d))
-    assert colour.appearance.skin is not None
+    assert colour.state.appearance.skin is not None
     assert all(r.n_rows.get("silhouette", 0) > 50 for r in res[1:])
     grey = Tracker(HandModel.default(), cam, config(refine_frames=0))
     g = [cv2.cvtColor(img, cv2.COLOR_BGR2GRAY) for img in frames]
     res = list(grey.track(enumerate(g), init.keypoints2d))
-    assert grey.appearance.skin is None
+    assert grey.state.appearance.skin is None
     assert all("silhouette" not in r.n_rows and r.n_rows.get("edges", 0) > 20 for r in res[1:])
 
 
@@ -690,19 +694,18 @@ def test_an_implausible_jump_is_rejected_and_flagged(seq, monkeypatch):
     q0 = tracker.state.q.copy()
     far = q0.copy()
     far[2] += 2000.0  # 2 m deeper in one frame
-    from handtrack.tracking import recovery
-    from handtrack.tracking import tracker as tracker_module
+    from handtrack.tracking import Hand, recovery, stages
 
-    model, shape = tracker.model, tracker.shape
-    assert not recovery.plausible(far, q0, model, cam, shape)
-    assert recovery.plausible(q0 + 1e-3, q0, model, cam, shape)
-    solve = tracker_module.dynamics_step
+    hand = Hand(tracker.model, tracker.shape)
+    assert not recovery.plausible(far, q0, hand, cam)
+    assert recovery.plausible(q0 + 1e-3, q0, hand, cam)
+    solve = stages.dynamics_step
 
     def thrown(*args, **kw):
         new, ok = solve(*args, **kw)
         return replace(new, q=far.copy()), ok
 
-    monkeypatch.setattr(tracker_module, "dynamics_step", thrown)
+    monkeypatch.setattr(stages, "dynamics_step", thrown)
     r = tracker.step(second)
     assert r.diverged
     np.testing.assert_allclose(r.q, q0)
@@ -778,11 +781,11 @@ def test_a_lost_hand_is_fitted_to_the_detections_again(seq):
         tracker.initialise(first, init.keypoints2d)
         q = tracker.state.q.copy()
         q[3:6] = (Rotation.from_rotvec([0, 0, np.pi]) * Rotation.from_rotvec(q[3:6])).as_rotvec()
-        tracker.state = replace(tracker.state, q=q)
+        tracker.state = replace(tracker.state, dyn=replace(tracker.state.dyn, q=q))
         r = tracker.step(second, 1, det.keypoints2d[1])
         errs[miss] = np.linalg.norm(r.joints2d - gt.joints2d[1], axis=1).mean()
         if miss:
-            assert not np.any(tracker.state.qd)  # restarted at rest
+            assert not np.any(tracker.state.dyn.qd)  # restarted at rest
     assert errs[0.0] > 20.0
     assert errs[0.25] < 4.0  # measured 1.4 px (107 px without)
 
@@ -849,7 +852,7 @@ def test_the_detector_settings_track_on_the_landmarks_alone(seq, tmp_path, cli):
                                  detections=gap))
     assert [r.lost for r in results] == [False, False, True, False]
     assert results[2].confidence == 0.0
-    assert all("render" not in r.timings for r in results[1:]) and tracker._render is None
+    assert all("render" not in r.timings for r in results[1:]) and tracker.state.render is None
     ev = evaluate(np.array([r.joints3d for r in results]), gt.joints3d[:4],
                   np.array([r.joints2d for r in results]), gt.joints2d[:4])
     assert ev.err2d_px < 6.0, ev  # the 2 px detections hold the model on the hand

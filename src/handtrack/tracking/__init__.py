@@ -1,12 +1,18 @@
 """The tracker (Lu et al. 2003, Sec. 3.1, 5 and 6), as data and free functions.
 
 * :mod:`~handtrack.tracking.config`: the settings, in small sections;
-* :mod:`~handtrack.tracking.frame`: what one frame reads (:class:`FrameContext`);
+* :mod:`~handtrack.tracking.hand`: the model at a shape (:class:`Hand`);
+* :mod:`~handtrack.tracking.frame`: a prepared image (:class:`Frame`) and what one frame's
+  cues read (:class:`FrameContext`);
+* :mod:`~handtrack.tracking.state`: one hand between frames (:class:`HandState`) and a
+  frame's output (:class:`FrameResult`);
+* :mod:`~handtrack.tracking.stages`: one step as stages over that state (predict, measure,
+  iterate, guard, refine; :func:`~handtrack.tracking.stages.step` runs them);
 * :mod:`~handtrack.tracking.solve`: the one robust solve and the implicit dynamics step;
 * :mod:`~handtrack.tracking.shape`: the Sec. 6 shape estimate and the size gauge;
 * :mod:`~handtrack.tracking.recovery`: finding a lost hand again, the run-away guard;
 * :mod:`~handtrack.tracking.start`: the fit to the clicks on the first frame;
-* :mod:`~handtrack.tracking.tracker`: :class:`Tracker`, the per-frame loop.
+* :mod:`~handtrack.tracking.tracker`: :class:`Tracker`, a thin holder of one hand's state.
 
 See ``docs/architecture.md`` for the data flow of one frame.
 """
@@ -21,18 +27,23 @@ from .config import (
     TrackerConfig,
     cues_named,
 )
-from .frame import Appearance, FrameContext, ModelView
+from .frame import Appearance, Frame, FrameContext, ModelView
+from .hand import Hand
 from .shape import ShapeState
 from .solve import Block, robust_solve
-from .tracker import FrameResult, Tracker
+from .state import FrameResult, HandState
+from .tracker import Tracker
 
 __all__ = [
     "CUE_TYPES",
     "PAPER_CUES",
     "Appearance",
     "Block",
+    "Frame",
     "FrameContext",
     "FrameResult",
+    "Hand",
+    "HandState",
     "ModelView",
     "RecoverySettings",
     "RefineSettings",

@@ -1,4 +1,7 @@
-"""What one frame of tracking reads: the frame context and the model's view of it.
+"""What one frame of tracking reads: the frame, its context and the model's view of it.
+
+A :class:`Frame` is the work on a new image that every hand tracked in it shares: the
+image undistorted, grey and colour (:func:`to_gray`), made once.
 
 A :class:`FrameContext` carries everything the cues read while the tracker steps from
 frame ``k`` to frame ``k + 1``: both grey frames, the colour frame, the model at the
@@ -28,8 +31,9 @@ from ..cues.flow import MARGIN_PX
 from ..kinematics import LinkFrames
 from ..model import HandModel
 from ..render import Light
+from .hand import Hand
 
-__all__ = ["Appearance", "Crop", "FrameContext", "ModelView", "Stopwatch", "hand_roi",
+__all__ = ["Appearance", "Crop", "Frame", "FrameContext", "ModelView", "Stopwatch", "hand_roi",
            "to_gray"]
 
 
@@ -49,6 +53,31 @@ def to_gray(image: np.ndarray, camera: Camera) -> tuple[np.ndarray, np.ndarray |
     if image.ndim == 3:
         return cv2.cvtColor(image, cv2.COLOR_BGR2GRAY), image
     return image, None
+
+
+@dataclass(frozen=True, eq=False)
+class Frame:
+    """One image as the tracker reads it, shared by every hand tracked in it.
+
+    Attributes
+    ----------
+    index : int
+        Its index in the input.
+    gray : ndarray, shape (H, W), uint8
+        Undistorted (the ideal pinhole image the cues work in).
+    color : ndarray, shape (H, W, 3), uint8, BGR, or None
+        Undistorted; None for a grey input.
+    """
+
+    index: int
+    gray: np.ndarray
+    color: np.ndarray | None = None
+
+    @classmethod
+    def of(cls, image: np.ndarray, camera: Camera, index: int) -> Frame:
+        """Frame ``index`` of ``image`` (shape (H, W, 3) BGR or (H, W), uint8)."""
+        gray, color = to_gray(image, camera)
+        return cls(int(index), gray, color)
 
 
 @dataclass(frozen=True)
@@ -143,9 +172,9 @@ class FrameContext:
     ----------
     index : int
         The index of frame ``k + 1``.
-    model : HandModel
+    hand : Hand
+        The model at its shape (:attr:`model` and :attr:`shape` read it).
     camera : Camera
-    shape : ndarray, shape (16, 3)
     gray : ndarray, shape (H, W), uint8
         Frame ``k + 1``, undistorted.
     color : ndarray, shape (H, W, 3), uint8, or None
@@ -169,9 +198,8 @@ class FrameContext:
     """
 
     index: int
-    model: HandModel
+    hand: Hand
     camera: Camera
-    shape: np.ndarray
     gray: np.ndarray
     color: np.ndarray | None
     prev_gray: np.ndarray
@@ -184,6 +212,16 @@ class FrameContext:
     use_shading: bool
     appearance: Appearance
     roi_pad: int
+
+    @property
+    def model(self) -> HandModel:
+        """The hand's model."""
+        return self.hand.model
+
+    @property
+    def shape(self) -> np.ndarray:
+        """The hand's part scales, shape (16, 3)."""
+        return self.hand.shape
 
     @cached_property
     def crop(self) -> Crop:

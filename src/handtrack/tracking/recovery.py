@@ -21,9 +21,10 @@ from ..camera import Camera
 from ..cues import Detections, KeypointCue, force_rows, keypoint_forces
 from ..dynamics import DynState, HandDynamics
 from ..fit import FitError, fit_keypoints
-from ..kinematics import forward_kinematics, keypoints3d, points_world
-from ..model import N_GLOBAL, HandModel
-from .config import StartSettings
+from ..kinematics import points_world
+from ..model import N_GLOBAL
+from .config import SolveSettings, StartSettings
+from .hand import Hand
 from .solve import Block, dynamics_step
 
 __all__ = ["Jump", "hand_jump", "keypoint_jump", "moved_by", "plausible", "reacquire"]
@@ -60,14 +61,19 @@ class Jump:
     missed: np.ndarray
 
 
-def _keypoints_uv(model: HandModel, camera: Camera, q, shape, which=slice(None)) -> np.ndarray:
-    frames = forward_kinematics(model, q, shape)
+def _keypoints_uv(hand: Hand, camera: Camera, q, which=slice(None)) -> np.ndarray:
+    """Keypoints ``which`` at pose ``q`` in the ideal pinhole image, shape (N, 2), px."""
+    return _points_uv(hand, camera, hand.frames(q), which)
+
+
+def _points_uv(hand: Hand, camera: Camera, frames, which) -> np.ndarray:
+    model = hand.model
     return camera.project(points_world(frames, model.keypoint_link[which],
                                        model.keypoint_local[which]))
 
 
-def hand_jump(prev_gray, gray, render_k, model: HandModel, camera: Camera, shape,
-              q_pred, q_k, *, gate_px: float, index: int = -1) -> Jump | None:
+def hand_jump(prev_gray, gray, render_k, hand: Hand, camera: Camera, q_pred, q_k, *,
+              gate_px: float, index: int = -1) -> Jump | None:
     """A jump of the hand too large for the local cues, found by template matching.
 
     The model's silhouette in frame ``k`` is a masked template of the hand;
@@ -90,8 +96,8 @@ def hand_jump(prev_gray, gray, render_k, model: HandModel, camera: Camera, shape
     if size < 10:
         return None
     sil = (part[y0:y1, x0:x1] >= 0).astype(np.uint8)  # the template's mask
-    predicted = (_keypoints_uv(model, camera, q_pred, shape)
-                 - _keypoints_uv(model, camera, q_k, shape)).mean(axis=0)
+    predicted = (_keypoints_uv(hand, camera, q_pred)
+                 - _keypoints_uv(hand, camera, q_k)).mean(axis=0)
     # coarse: the template about 24 px across, the search two hand sizes around it
     k = int(np.clip(size // 24, 2, 16))
     rx0, ry0 = max(x0 - 2 * size, 0), max(y0 - 2 * size, 0)
@@ -128,9 +134,9 @@ def hand_jump(prev_gray, gray, render_k, model: HandModel, camera: Camera, shape
     return Jump(shift, missed)
 
 
-def moved_by(q: np.ndarray, duv: np.ndarray, model: HandModel, camera: Camera, shape):
-    """Pose ``q`` translated parallel to the image so the hand moves ``duv`` px."""
-    xc = camera.world_to_camera(keypoints3d(model, q, shape)).mean(axis=0)
+def moved_by(q: np.ndarray, duv: np.ndarray, hand: Hand, camera: Camera) -> np.ndarray:
+    """Pose ``q`` (26,) translated parallel to the image so the hand moves ``duv`` (2,) px."""
+    xc = camera.world_to_camera(hand.keypoints3d(q)).mean(axis=0)
     d_cam = np.array([duv[0] * xc[2] / camera.fx, duv[1] * xc[2] / camera.fy, 0.0])
     q = q.copy()
     q[:3] += camera.R_c @ d_cam
@@ -138,54 +144,61 @@ def moved_by(q: np.ndarray, duv: np.ndarray, model: HandModel, camera: Camera, s
 
 
 def keypoint_jump(dyn: HandDynamics, state: DynState, pred: DynState, det: Detections,
-                  model: HandModel, camera: Camera, shape, cue: KeypointCue, *,
-                  gate_px: float, iterations: int, irls_iters: int, motion_sigma,
-                  index: int = -1):
+                  hand: Hand, camera: Camera, cue: KeypointCue, solve: SolveSettings, *,
+                  gate_px: float, index: int = -1):
     """Move the prediction onto detected keypoints that it misses.
 
     The keypoint analogue of :func:`hand_jump`: when the predicted keypoints miss the
     detections by more than ``gate_px`` (median), the edge and flow searches would start
     too far from the hand, so the prediction is first solved to the detections alone, a
-    robust alignment, up to ``iterations`` steps. A step of a linearisation far from the
-    solution can overshoot: the best pose so far is kept.
+    robust alignment, up to ``solve.iterations`` steps of the frame's dynamics step
+    (:func:`handtrack.tracking.solve.dynamics_step`). A step of a linearisation far from
+    the solution can overshoot: the best pose so far is kept.
+
+    Parameters
+    ----------
+    dyn : HandDynamics
+        At the hand's shape.
+    state, pred : DynState
+        Frame ``k``'s state and the prediction of this frame.
+    det : Detections
+        This frame's.
 
     Returns
     -------
     (DynState, Jump) or None
     """
+    model = hand.model
     which = det.which
-    frames = forward_kinematics(model, pred.q, shape)
-    uv_p = _keypoints_uv(model, camera, pred.q, shape, which)
+    frames = hand.frames(pred.q)
+    uv_p = _keypoints_uv(hand, camera, pred.q, which)
     miss = np.median(np.linalg.norm(det.uv - uv_p, axis=1))
     if miss <= gate_px:
         return None
     k = JUMP_HUBER_PX * np.sqrt(cue.weight * JUMP_STIFFNESS)
     new, best = pred, (pred, frames)
-    for _ in range(iterations):
+    for _ in range(solve.iterations):
         A, b, w = force_rows(model, frames, camera, keypoint_forces(model, frames, camera, det),
                              cue.weight)
         blocks = {cue.name: Block(A, b, JUMP_STIFFNESS * w, k)}
-        new, _ = dynamics_step(dyn, state, new.q, pred, blocks, irls_iters=irls_iters,
-                               motion_sigma=motion_sigma, index=index)
-        frames = forward_kinematics(model, new.q, shape)
-        m = np.median(np.linalg.norm(
-            det.uv - camera.project(points_world(frames, model.keypoint_link[which],
-                                                 model.keypoint_local[which])), axis=1))
+        new, _ = dynamics_step(dyn, state, new.q, pred, blocks, irls_iters=solve.irls_iters,
+                               motion_sigma=solve.motion_sigma, index=index)
+        frames = hand.frames(new.q)
+        m = np.median(np.linalg.norm(det.uv - _points_uv(hand, camera, frames, which), axis=1))
         if not np.isfinite(m) or m >= miss:
             break
         miss, best = m, (new, frames)
     new, frames = best
     if new is pred:
         return None
-    kl, kp = model.keypoint_link[which], model.keypoint_local[which]
-    uv_k = _keypoints_uv(model, camera, state.q, shape, which)
-    uv_j = camera.project(points_world(frames, kl, kp))
+    uv_k = _keypoints_uv(hand, camera, state.q, which)
+    uv_j = _points_uv(hand, camera, frames, which)
     log.info("frame %d: the keypoints moved the prediction %s px", index,
              np.round((uv_j - uv_p).mean(axis=0), 1))
     return new, Jump((uv_j - uv_k).mean(axis=0), (uv_j - uv_p).mean(axis=0))
 
 
-def reacquire(q: np.ndarray, det: Detections, model: HandModel, camera: Camera, shape,
+def reacquire(q: np.ndarray, det: Detections, hand: Hand, camera: Camera,
               start: StartSettings, *, miss_fraction: float, index: int = -1):
     """A pose fitted afresh to the detections when the tracked one has lost them.
 
@@ -198,7 +211,8 @@ def reacquire(q: np.ndarray, det: Detections, model: HandModel, camera: Camera, 
     """
     if len(det.which) < 21:
         return None
-    d = np.linalg.norm(camera.project(keypoints3d(model, q, shape)) - det.uv, axis=1)
+    model, shape = hand.model, hand.shape
+    d = np.linalg.norm(camera.project(hand.keypoints3d(q)) - det.uv, axis=1)
     worst = d[1:].reshape(5, 4).mean(axis=1).max()  # a finger lost on its own counts
     extent = np.ptp(det.uv, axis=0).max()
     if worst <= miss_fraction * extent:
@@ -222,7 +236,7 @@ def reacquire(q: np.ndarray, det: Detections, model: HandModel, camera: Camera, 
     return fit.q
 
 
-def plausible(q: np.ndarray, q_k: np.ndarray, model: HandModel, camera: Camera, shape) -> bool:
+def plausible(q: np.ndarray, q_k: np.ndarray, hand: Hand, camera: Camera) -> bool:
     """Whether one frame's motion is one a hand can make (the guard against a run-away).
 
     A cue that fails wholesale (the flow of a fast motion, every edge on clutter) can send
@@ -232,8 +246,8 @@ def plausible(q: np.ndarray, q_k: np.ndarray, model: HandModel, camera: Camera, 
     """
     if not np.isfinite(q).all():
         return False
-    x = camera.world_to_camera(keypoints3d(model, q, shape))
-    x_k = camera.world_to_camera(keypoints3d(model, q_k, shape))
+    x = camera.world_to_camera(hand.keypoints3d(q))
+    x_k = camera.world_to_camera(hand.keypoints3d(q_k))
     z, z_k = x[0, 2], x_k[0, 2]
     lo, hi = DEPTH_RANGE_MM
     if not lo <= z <= hi or abs(z - z_k) > MAX_DEPTH_STEP * z_k:

@@ -25,13 +25,14 @@ from ..cues import (
     estimate_light,
     snap_fingertips,
 )
+from ..dynamics import DynState
 from ..fit import FitError, FitResult, fit_keypoints, fit_open_hand, pose_from_world_landmarks
-from ..kinematics import forward_kinematics, hand_length
-from ..model import HandModel
-from ..render import render_model
+from ..kinematics import hand_length
 from .config import TrackerConfig
-from .frame import Appearance, to_gray
-from .shape import ShapeState, initial_shape, scaled_to_length
+from .frame import Appearance, Frame
+from .hand import Hand
+from .shape import initial_shape, scaled_to_length
+from .state import HandState
 
 __all__ = ["Start", "learn_appearance", "start"]
 
@@ -46,29 +47,21 @@ class Start:
     ----------
     fit : FitResult
         The fit to the clicks (its ``shape`` the proportions in use).
-    shape : ShapeState
-        The shape estimate the refinement starts from.
-    appearance : Appearance
-    gray : ndarray, shape (H, W), uint8
-        The first frame, undistorted.
-    render
-        The model's rendering at the fit.
+    state : HandState
+        The hand at the fit, at rest, on the first frame: the shape estimate the
+        refinement starts from, the appearance and the model's rendering at the fit.
     source : str
         Where the starting proportions came from, for the user.
     """
 
     fit: FitResult
-    shape: ShapeState
-    appearance: Appearance
-    gray: np.ndarray
-    render: object
+    state: HandState
     source: str
 
 
-def _skin_from(color, q, shape, model, camera, warn=False):
-    """A colour model learnt on ``color`` inside the model's silhouette at ``(q, shape)``."""
-    sil = np.asarray(render_model(model, q, shape, camera, need_normals=False,
-                                  need_local=False).part) >= 0
+def _skin_from(color, q, hand: Hand, camera, warn=False):
+    """A colour model learnt on ``color`` inside the hand's silhouette at pose ``q``."""
+    sil = np.asarray(hand.render(q, camera, need_normals=False, need_local=False).part) >= 0
     try:
         return SkinModel.learn(color, sil), sil
     except ValueError as err:  # the fitted hand covers too few pixels
@@ -88,7 +81,7 @@ def _snapped_fit(color, fit: FitResult, clicks, model, camera, config: TrackerCo
     cue = config.cue(SilhouetteCue)
     if color is None or cue is None or config.start.snap_reach_px <= 0:
         return fit
-    skin, sil = _skin_from(color, fit.q, fit.shape, model, camera)
+    skin, sil = _skin_from(color, fit.q, Hand(model, fit.shape), camera)
     if skin is None:
         return fit
     mask = skin.mask(color, sil, pad=cue.window + 20)
@@ -108,8 +101,9 @@ def _open_hand(model, camera, clicks, config: TrackerConfig) -> FitResult:
                          bounds=config.refine.shape_bounds)
 
 
-def learn_appearance(model: HandModel, camera: Camera, gray, color, q, shape, config) -> tuple:
-    """The appearance the cues keep, learnt on the first frame with the model at ``q``.
+def learn_appearance(hand: Hand, camera: Camera, frame: Frame, q: np.ndarray,
+                     config: TrackerConfig) -> tuple:
+    """The appearance the cues keep, learnt on the first frame with the hand at ``q``.
 
     Returns
     -------
@@ -117,35 +111,36 @@ def learn_appearance(model: HandModel, camera: Camera, gray, color, q, shape, co
     render
         The model's rendering at ``q``.
     """
-    skin = None
+    skin, model, gray, color = None, hand.model, frame.gray, frame.color
     if config.cue(SilhouetteCue) is not None:
         if color is None:
             log.info("grey frames: the silhouette cue (colour) is off")
         else:
-            skin, _ = _skin_from(color, q, shape, model, camera, warn=True)
-    rr = render_model(model, q, shape, camera)
+            skin, _ = _skin_from(color, q, hand, camera, warn=True)
+    rr = hand.render(q, camera)
     shading = config.cue(ShadingCue)
     if shading is None:
         return Appearance(skin=skin), rr
     est = estimate_light(gray, rr, model, 1.0)
     monitor = IntensityMonitor(*choose_patches(rr, model, gray), shading.monitor_threshold)
-    monitor.update(gray, forward_kinematics(model, q, shape), camera)
+    monitor.update(gray, hand.frames(q), camera)
     return Appearance(light=est.light, albedo=est.albedo, skin=skin, monitor=monitor), rr
 
 
-def start(model: HandModel, camera: Camera, image, clicks, config: TrackerConfig,
-          shape: np.ndarray, *, shape_given: bool, world3d: np.ndarray | None = None) -> Start:
+def start(hand: Hand, camera: Camera, frame: Frame, clicks, config: TrackerConfig, *,
+          shape_given: bool, world3d: np.ndarray | None = None) -> Start:
     """Fit the model to the user's 21 clicks on the first frame (Sec. 3.1).
 
     Parameters
     ----------
-    image : ndarray, shape (H, W, 3) BGR or (H, W), uint8
+    hand : Hand
+        The model at the starting proportions, used when they are not measured.
+    frame : Frame
+        The first frame.
     clicks : ndarray, shape (21, 2), px
         In the recorded image, MediaPipe order.
-    shape : ndarray, shape (16, 3)
-        The starting proportions when they are not measured.
     shape_given : bool
-        ``shape`` is known in advance: it is not measured from the clicks.
+        ``hand.shape`` is known in advance: it is not measured from the clicks.
     world3d : ndarray, shape (21, 3), mm, optional
         A detector's 3D landmarks of this frame: one more start for the fit
         (:func:`handtrack.fit.pose_from_world_landmarks`), which knows the fingers' bend
@@ -157,7 +152,7 @@ def start(model: HandModel, camera: Camera, image, clicks, config: TrackerConfig
         When no hand within the joint limits fits the clicks, or (start shape "open")
         when they are not those of an open hand.
     """
-    gray, color = to_gray(image, camera)
+    model, shape, color = hand.model, hand.shape, frame.color
     settings = config.refine
     fit = None
     source = "the average hand's proportions (--init-shape average)"
@@ -191,6 +186,8 @@ def start(model: HandModel, camera: Camera, image, clicks, config: TrackerConfig
         sigma = None if fit.shape_sigma is None else fit.shape_sigma * c
         fit = replace(fit, q=q, shape_sigma=sigma)
     fit = replace(fit, shape=state.shape.copy())
-    appearance, rr = learn_appearance(model, camera, gray, color, fit.q, state.shape, config)
-    return Start(fit=fit, shape=state, appearance=appearance, gray=gray, render=rr,
-                 source=source)
+    hand = hand.with_shape(state.shape)
+    appearance, rr = learn_appearance(hand, camera, frame, fit.q, config)
+    return Start(fit=fit, source=source, state=HandState(
+        dyn=DynState.at_rest(fit.q), hand=hand, shape_estimate=state, appearance=appearance,
+        frame=frame, render=rr, start=frame.index))

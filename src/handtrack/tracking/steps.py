@@ -7,16 +7,18 @@ cue sees where it was (Sec. 3.1), :func:`detections_at` reads a frame's detectio
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import replace
 
 import numpy as np
 
 from ..camera import Camera
-from ..cues import force_rows
+from ..cues import Cue, RobustCue, RowCue, force_rows
 from ..dynamics import DynState
-from ..model import N_GLOBAL, HandModel
-from ..render import foreground_box, render_model
+from ..model import N_GLOBAL
+from ..render import foreground_box
 from .frame import FrameContext, ModelView
+from .hand import Hand
 from .solve import Block, unobserved_fingers
 
 __all__ = ["HIDDEN_PX", "LOST_MISS", "cue_blocks", "detections_at", "finger_pixels", "huber_k_of",
@@ -39,22 +41,23 @@ def finger_pixels(render) -> np.ndarray:
     return counts.reshape(5, 3).sum(axis=1)
 
 
-def huber_k_of(cue, huber_k: float) -> float:
+def huber_k_of(cue: Cue, huber_k: float) -> float:
     """A cue's Huber threshold in its rows' sigmas: its own, else the image cues' one."""
-    return cue.huber_k(huber_k) if hasattr(cue, "huber_k") else huber_k
+    return cue.huber_k(huber_k) if isinstance(cue, RobustCue) else huber_k
 
 
-def cue_blocks(cues, ctx: FrameContext, view: ModelView, measured: dict, *,
+def cue_blocks(cues: Iterable[Cue], ctx: FrameContext, view: ModelView, measured: dict, *,
                huber_k: float) -> dict:
     """Each cue's rows at pose ``view``, by cue name, in the order of ``cues``.
 
-    A cue with ``rows`` gives rows linear in the pose; any other its forces, which
-    :func:`handtrack.cues.force_rows` turns into rows (Sec. 3.3).
+    A :class:`~handtrack.cues.RowCue` gives rows linear in the pose; a
+    :class:`~handtrack.cues.ForceCue` its forces, which :func:`handtrack.cues.force_rows`
+    turns into rows (Sec. 3.3).
     """
     blocks = {}
     for cue in cues:
         m = measured[cue.name]
-        if hasattr(cue, "rows"):
+        if isinstance(cue, RowCue):
             rows = cue.rows(ctx, view, m)
         else:
             fs = cue.forces(ctx, view, m)
@@ -65,32 +68,43 @@ def cue_blocks(cues, ctx: FrameContext, view: ModelView, measured: dict, *,
     return blocks
 
 
-def hold_hidden(q, q_k, state: DynState, blocks: dict, rr, model: HandModel, shape,
-                camera: Camera):
+def hold_hidden(state: DynState, q_k: np.ndarray, blocks: dict, rr, hand: Hand,
+                camera: Camera) -> DynState:
     """Sec. 3.1: a finger no cue sees follows the palm's rigid motion.
 
     Its joint angles keep frame k's values and lose their speed, but only when the model
     shows it hidden: a finger in view whose cues failed this frame (a fast motion, a
     missed edge) keeps its momentum.
 
+    Parameters
+    ----------
+    state : DynState
+        The frame's state after the iterations.
+    q_k : ndarray, shape (26,)
+        Frame ``k``'s pose.
+    blocks : dict of Block
+        The rows of the last iteration, by cue name.
+    rr : RenderResult or None
+        The model's rendering near ``state.q`` (rendered here when None).
+
     Returns
     -------
-    q : ndarray, shape (26,)
-    state : DynState
+    DynState
     """
+    q = state.q
     hidden = unobserved_fingers(blocks)
     if hidden.any():
-        seen = rr if rr is not None else render_model(model, q, shape, camera,
-                                                      need_normals=False, need_local=False)
+        seen = rr if rr is not None else hand.render(q, camera, need_normals=False,
+                                                     need_local=False)
         hidden &= finger_pixels(seen) < HIDDEN_PX
     if not hidden.any():
-        return q, state
+        return state
     cols = N_GLOBAL + np.flatnonzero(np.repeat(hidden, 4))
     q = q.copy()
     q[cols] = q_k[cols]
     qd = np.array(state.qd, float)
     qd[cols] = 0.0
-    return q, replace(state, q=q, qd=qd)
+    return replace(state, q=q, qd=qd)
 
 
 def detections_at(detections, index: int):

@@ -1,6 +1,9 @@
 """The tracker: the system of Lu et al. (2003) put together (Sec. 3.1, 5 and 6).
 
-Per frame ``k -> k + 1`` (:meth:`Tracker.step`):
+:class:`Tracker` holds what does not change over a sequence (the model, the camera, the
+settings, the dynamics at the frame rate's time step) and one hand's state between
+frames (:class:`~handtrack.tracking.state.HandState`). Its :meth:`~Tracker.step` is
+:func:`handtrack.tracking.stages.step`, the stages of one frame ``k -> k + 1``:
 
 1. *Prediction*: the second-order dynamics carries the velocity over (Sec. 1); a jump
    too large for the local cues moves it (:mod:`handtrack.tracking.recovery`).
@@ -11,12 +14,12 @@ Per frame ``k -> k + 1`` (:meth:`Tracker.step`):
    take one implicit step of the dynamics with them as springs, under the joint limits
    of Sec. 5 (:func:`handtrack.tracking.solve.dynamics_step`); stop when the keypoints
    move less than ``converge_px``.
-4. A finger no cue sees keeps its angles (Sec. 3.1); a motion no hand can make is
-   rejected; a hand the detections show elsewhere is fitted to them again.
+4. *Guards*: a finger no cue sees keeps its angles (Sec. 3.1); a motion no hand can
+   make is rejected; a hand the detections show elsewhere is fitted to them again.
 5. *Shape refinement* (Sec. 6) over the first frames (:mod:`handtrack.tracking.shape`).
 
-The tracker's own state between frames is the pose and velocity (``state``), the shape
-estimate (``shape_state``), the last frame and the model's rendering of it.
+A caller can run the stages itself, over its own states: a second hand in the same
+video is a second state stepped over the same prepared :class:`~handtrack.tracking.frame.Frame`.
 """
 
 from __future__ import annotations
@@ -24,99 +27,25 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Iterable, Iterator
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 
 import numpy as np
 
 from ..camera import Camera
-from ..cues import (
-    EdgeCue,
-    FlowCue,
-    KeypointCue,
-    ShadingCue,
-    SilhouetteCue,
-    WorldLandmarkCue,
-    detections_in,
-)
-from ..dynamics import DynState, HandDynamics
+from ..dynamics import HandDynamics
 from ..fit import FitResult
-from ..kinematics import forward_kinematics, keypoints3d, points_world
 from ..model import HandModel, default_shape
-from ..render import occluding_contours, render_model
-from . import recovery
 from .config import TrackerConfig
-from .frame import Appearance, FrameContext, ModelView, Stopwatch, to_gray
-from .shape import refine_step, shape_blocks
-from .solve import dynamics_step
+from .frame import Frame
+from .hand import Hand
+from .stages import step
 from .start import start
-from .steps import cue_blocks, detections_at, frame_confidence, hold_hidden, huber_k_of
+from .state import FrameResult, HandState
+from .steps import detections_at, frame_confidence
 
 __all__ = ["FrameResult", "Tracker"]
 
 log = logging.getLogger("handtrack.tracker")
-
-#: The order the cues' rows are stacked in.
-_ORDER = (EdgeCue, SilhouetteCue, FlowCue, KeypointCue, WorldLandmarkCue, ShadingCue)
-#: Sampling of the model's occluding contours, px.
-CONTOUR_SPACING_PX = 3.0
-@dataclass(frozen=True)
-class FrameResult:
-    """The tracker's output for one frame.
-
-    Attributes
-    ----------
-    index : int
-        Frame index in the input.
-    q : ndarray, shape (26,)
-        Pose (docs/conventions.md), world frame of the camera's extrinsics.
-    joints3d : ndarray, shape (21, 3), mm, camera frame
-    joints2d : ndarray, shape (21, 2), pixels (with the camera's distortion)
-    shape : ndarray, shape (16, 3)
-        Part scales in use for this frame.
-    shading : bool
-        Whether the shading term of Eq. (9) was used (intensity monitor, Sec. 1).
-    iterations : int
-    residual_px : dict
-        RMS of each cue's rows (by cue name: ``edges``, ``silhouette``, ``flow``,
-        ``keypoints``, ``shading``) at the pose of the last iteration, before its step:
-        pixels, intensity for shading; ``init`` on the first frame (the fit's error).
-    n_rows : dict
-        Rows of each cue in the last iteration.
-    locked : ndarray, shape (20,), bool
-        Joints held at a limit in the last step (Sec. 5).
-    timings : dict
-        Milliseconds per stage: ``render``, ``cues``, ``solve``, ``refine``.
-    diverged : bool
-        The dynamics step failed numerically (the pose is then the prediction), or the
-        frame's motion was implausible (the pose is then the last frame's, at rest).
-    restarted : bool
-        The pose did not follow from the last one by the frame's local cues: a search
-        or the detections moved the hand, it was fitted to them afresh, or the step was
-        rejected. Smoothing over time (:mod:`handtrack.smoothing`) does not cross it.
-    confidence : float
-        How far the pose can be trusted, in [0, 1]: with a detector, its score times the
-        fit to its landmarks (1 on them, 0 at ``LOST_MISS`` of the hand's size); NaN when
-        no detector ran.
-    lost : bool
-        The tracker cannot trust the pose: the step was rejected, the detector found no
-        hand, or the model misses its landmarks by more than ``LOST_MISS``.
-    """
-
-    index: int
-    q: np.ndarray
-    joints3d: np.ndarray
-    joints2d: np.ndarray
-    shape: np.ndarray
-    shading: bool = False
-    iterations: int = 0
-    residual_px: dict = field(default_factory=dict)
-    n_rows: dict = field(default_factory=dict)
-    locked: np.ndarray = field(default_factory=lambda: np.zeros(20, bool))
-    timings: dict = field(default_factory=dict)
-    diverged: bool = False
-    restarted: bool = False
-    confidence: float = float("nan")
-    lost: bool = False
 
 
 class Tracker:
@@ -132,6 +61,13 @@ class Tracker:
         else the average hand (Sec. 2; ``config.start.shape``).
     fps : float
         The frame rate: the dynamics' time step is ``1 / fps``.
+
+    Attributes
+    ----------
+    dynamics : HandDynamics
+        The model's dynamics at the time step ``1 / fps`` (Sec. 5).
+    state : HandState or None
+        The hand at the last frame tracked; None before :meth:`initialise`.
 
     Examples
     --------
@@ -150,33 +86,35 @@ class Tracker:
         self.model, self.camera, self.fps = model, camera, float(fps)
         self._initial_shape = default_shape() if shape is None else np.asarray(shape, float)
         self._shape_given = shape is not None
-        self.dyn = HandDynamics(model, self._initial_shape,
-                                replace(self.config.dynamics, dt=1.0 / self.fps))
-        self.state: DynState | None = None
-        self.shape_state = None
-        self.appearance = Appearance()
-        self.frame = -1
-        self._start = 0
-        self._gray = self._render = None
+        self.dynamics = HandDynamics(model, self._initial_shape,
+                                     replace(self.config.dynamics, dt=1.0 / self.fps))
+        self.state: HandState | None = None
         #: Where the starting proportions came from, after :meth:`initialise`.
         self.init_shape_source = ""
 
     @property
     def shape(self) -> np.ndarray:
         """The part scale factors in use, shape (16, 3)."""
-        return self._initial_shape if self.shape_state is None else self.shape_state.shape
+        return self._initial_shape if self.state is None else self.state.hand.shape
 
     def keypoints(self, q: np.ndarray, shape: np.ndarray | None = None):
         """The 21 keypoints of pose ``q``: camera frame (mm) and pixels (distorted)."""
-        xc = self.camera.world_to_camera(keypoints3d(self.model, q,
-                                                     self.shape if shape is None else shape))
-        return xc, self.camera.project_camera(xc, distort=True)
+        return Hand(self.model, self.shape if shape is None else shape).keypoints(q, self.camera)
 
     def result(self, index: int, q: np.ndarray, **kw) -> FrameResult:
         """A :class:`FrameResult` of pose ``q`` with the current shape."""
         xc, uv = self.keypoints(q)
         return FrameResult(index=index, q=q.copy(), joints3d=xc, joints2d=uv,
                            shape=self.shape.copy(), **kw)
+
+    def prepare(self, image: np.ndarray, index: int | None = None) -> Frame:
+        """Frame ``index`` (default: one after the last) undistorted, for :meth:`step_frame`.
+
+        What every hand tracked in the frame shares (:class:`~handtrack.tracking.frame.Frame`).
+        """
+        if index is None:
+            index = 0 if self.state is None else self.state.index + 1
+        return Frame.of(image, self.camera, index)
 
     def initialise(self, image: np.ndarray, keypoints2d: np.ndarray, index: int = 0, *,
                    world3d: np.ndarray | None = None) -> FitResult:
@@ -190,35 +128,13 @@ class Tracker:
             When no hand within the joint limits fits the keypoints, or (start shape
             "open") when they are not those of an open hand.
         """
-        s = start(self.model, self.camera, image, keypoints2d, self.config,
-                  self._initial_shape.copy(), shape_given=self._shape_given, world3d=world3d)
-        self.shape_state, self.appearance = s.shape, s.appearance
-        self.dyn.set_shape(s.shape.shape)
+        s = start(Hand(self.model, self._initial_shape.copy()), self.camera,
+                  Frame.of(image, self.camera, index), keypoints2d, self.config,
+                  shape_given=self._shape_given, world3d=world3d)
+        self.dynamics.set_shape(s.state.hand.shape)
         self.init_shape_source = s.source
-        self.state = DynState.at_rest(s.fit.q)
-        self._gray, self._render, self.frame, self._start = s.gray, s.render, index, int(index)
+        self.state = s.state
         return s.fit
-
-    def _predict(self, index: int) -> DynState:
-        """The dynamics' prediction of this frame (Sec. 1); at rest if it failed."""
-        if self.config.dynamics.mode != "second":
-            return self.state
-        try:
-            pred = self.dyn.predict(self.state)
-        except ValueError:  # a non-finite state inside pinocchio's conversions
-            pred = None
-        if pred is None or not (np.all(np.isfinite(pred.q)) and np.all(np.isfinite(pred.qd))):
-            log.warning("frame %d: the prediction failed; starting from rest", index)
-            return DynState.at_rest(self.state.q)
-        return pred
-
-    def _active(self, detections) -> list:
-        cues = list(self.config.cues)
-        if detections is not None:
-            cues.append(self.config.keypoints)
-            if detections.world is not None and self.config.landmarks3d is not None:
-                cues.append(self.config.landmarks3d)
-        return sorted(cues, key=lambda c: _ORDER.index(type(c)))
 
     def step(self, image: np.ndarray, index: int | None = None,
              keypoints2d: np.ndarray | None = None, *, world3d: np.ndarray | None = None,
@@ -242,146 +158,17 @@ class Tracker:
         """
         if self.state is None:
             raise RuntimeError("call initialise() first")
-        cam = self.camera
-        det = None if keypoints2d is None else detections_in(keypoints2d, cam, world3d, score)
-        cfg, clock = self.config, Stopwatch()
-        index = self.frame + 1 if index is None else int(index)
-        gray, color = to_gray(image, cam)
-        model, shape, state_k = self.model, self.shape, self.state
-        q_k = state_k.q
-        frames_k = forward_kinematics(model, q_k, shape)
-        pred = self._predict(index)
-        jump = None
-        if cfg.recovery.coarse_search:
-            with clock("cues"):
-                jump = recovery.hand_jump(self._gray, gray, self._render, model, cam, shape,
-                                          pred.q, q_k, gate_px=cfg.recovery.gate_px,
-                                          index=index)
-            if jump is not None:
-                pred = replace(pred, q=recovery.moved_by(pred.q, jump.missed, model, cam, shape))
-        if det is not None:
-            with clock("solve"):
-                moved = recovery.keypoint_jump(
-                    self.dyn, state_k, pred, det, model, cam, shape, cfg.keypoints,
-                    gate_px=cfg.recovery.gate_px, iterations=cfg.solve.iterations,
-                    irls_iters=cfg.solve.irls_iters, motion_sigma=cfg.solve.motion_sigma,
-                    index=index)
-            if moved is not None:
-                pred, jump = moved
-        use_shading = False
-        monitor = self.appearance.monitor
-        if monitor is not None:
-            use_shading = monitor.update(gray, forward_kinematics(model, pred.q, shape),
-                                         cam).use_shading
-        if jump is not None:
-            use_shading = False  # Eq. (9) linearises a small motion
-        # The last pose's contours serve only a first iteration that starts there (a hand
-        # at rest); a prediction that moves renders its own. Only the edge and silhouette
-        # cues read contours.
-        still = np.array_equal(pred.q, q_k)
-        cont_k = None
-        if still and (cfg.cue(EdgeCue) is not None or cfg.cue(SilhouetteCue) is not None):
-            with clock("render"):
-                cont_k = occluding_contours(model, frames_k, cam, self._render,
-                                            spacing_px=CONTOUR_SPACING_PX)
-        edge, flow = cfg.cue(EdgeCue) or EdgeCue(), cfg.cue(FlowCue) or FlowCue()
-        ctx = FrameContext(
-            index=index, model=model, camera=cam, shape=shape, gray=gray, color=color,
-            prev_gray=self._gray, q_k=q_k, frames_k=frames_k, render_k=self._render,
-            contours_k=cont_k, detections=det,
-            flow_guess=None if jump is None else jump.shift, use_shading=use_shading,
-            appearance=self.appearance, roi_pad=max(edge.reach_px, flow.reach_px) + 2)
-        cues = self._active(det)
-        with clock("cues"):
-            measured = {cue.name: cue.measure(ctx) for cue in cues}
-        contours_needed = cfg.cue(EdgeCue) is not None or measured.get("silhouette") is not None
+        return self.step_frame(self.prepare(image, index), keypoints2d, world3d=world3d,
+                               score=score)
 
-        q, new_state, ok, it, blocks = pred.q.copy(), pred, True, 0, {}
-        frames_i = forward_kinematics(model, q, shape)
-        rr, converged = None, False
-        kl, kp = model.keypoint_link, model.keypoint_local
-        for it in range(1, cfg.solve.iterations + 1):
-            view = ModelView(q, frames_i)
-            if contours_needed:
-                if it == 1 and still:
-                    rr = self._render
-                    view = ModelView(q, frames_i, rr, cont_k, at_k=True)
-                else:
-                    with clock("render"):
-                        rr = render_model(model, q, shape, cam)  # normals, local: lazy
-                        view = ModelView(q, frames_i, rr, occluding_contours(
-                            model, frames_i, cam, rr, spacing_px=CONTOUR_SPACING_PX))
-            with clock("cues"):
-                blocks = cue_blocks(cues, ctx, view, measured, huber_k=cfg.solve.huber_k)
-            with clock("solve"):
-                new_state, ok = dynamics_step(self.dyn, state_k, q, pred, blocks,
-                                              irls_iters=cfg.solve.irls_iters,
-                                              motion_sigma=cfg.solve.motion_sigma,
-                                              index=index)
-            frames_new = forward_kinematics(model, new_state.q, shape)
-            moved = np.abs(cam.project(points_world(frames_new, kl, kp))
-                           - cam.project(points_world(frames_i, kl, kp))).max()
-            q, frames_i = new_state.q, frames_new
-            if moved < cfg.solve.converge_px:
-                converged = True
-                break
-        diverged = not ok
-        q, new_state = hold_hidden(q, q_k, new_state, blocks, rr, model, shape, cam)
-        # a jump a search found is judged from where it put the hand
-        if not recovery.plausible(q, q_k if jump is None else pred.q, model, cam, shape):
-            log.warning("frame %d: an implausible jump; keeping the last pose", index)
-            diverged = True
-            q, new_state = q_k.copy(), DynState.at_rest(q_k)
-        refit = None
-        if det is not None and cfg.recovery.reacquire_miss > 0:
-            refit = recovery.reacquire(q, det, model, cam, shape, cfg.start,
-                                       miss_fraction=cfg.recovery.reacquire_miss, index=index)
-        if refit is not None:  # the detections' fresh fit: the dynamics restart there
-            q, new_state = refit, DynState.at_rest(refit)
-        refine = bool(cfg.refine.frames) and index - self._start <= cfg.refine.frames
-        if refine:
-            with clock("refine"):
-                q = self._refine(ctx, cues, measured, q)
-                new_state = replace(new_state, q=q)
-        self.state = new_state
-        if not cfg.reads_render:
-            self._render = None
-        else:
-            with clock("render"):
-                if converged and rr is not None and refit is None and not (refine or diverged):
-                    # the last step moved no keypoint by converge_px: the rendering it was
-                    # linearised at stands for the final pose in the next frame's cues
-                    self._render = rr
-                else:
-                    self._render = render_model(model, q, self.shape, cam)
-        self._gray, self.frame = gray, index
-        confidence, lost = frame_confidence(self.keypoints(q)[1], keypoints2d, score, diverged)
-        if not cues:  # no image cue and no detection: nothing saw this frame
-            confidence, lost = 0.0, True
-        return self.result(
-            index, q, shading=use_shading, iterations=it,
-            residual_px={k: bl.rms for k, bl in blocks.items()},
-            n_rows={k: len(bl) for k, bl in blocks.items()},
-            locked=np.asarray(new_state.locked, bool).copy(), timings=clock.ms,
-            diverged=diverged, restarted=bool(diverged or jump is not None or refit is not None),
-            confidence=confidence, lost=lost)
-
-    def _refine(self, ctx: FrameContext, cues, measured, q: np.ndarray) -> np.ndarray:
-        """One step of the Sec. 6 refinement at pose ``q``; updates the shape estimate."""
-        cfg, model, cam = self.config, self.model, self.camera
-        frames = forward_kinematics(model, q, self.shape)
-        rr = render_model(model, q, self.shape, cam, need_normals=False, need_local=False)
-        view = ModelView(q, frames, rr, occluding_contours(model, frames, cam, rr,
-                                                           spacing_px=CONTOUR_SPACING_PX))
-        palm = cfg.refine.palm_length
-        forces = [(cue, cue.shape_forces(ctx, view, measured[cue.name], palm_length=palm),
-                   huber_k_of(cue, cfg.solve.huber_k))
-                  for cue in cues if hasattr(cue, "shape_forces")]
-        blocks = shape_blocks(model, cam, frames, forces, cfg.refine)
-        self.shape_state, q = refine_step(self.shape_state, q, blocks, model, cam, cfg.refine,
-                                          irls_iters=cfg.solve.irls_iters)
-        self.dyn.set_shape(self.shape_state.shape)
-        return q
+    def step_frame(self, frame: Frame, keypoints2d: np.ndarray | None = None, *,
+                   world3d: np.ndarray | None = None, score: float = 1.0) -> FrameResult:
+        """Track a frame already prepared (:meth:`prepare`); as :meth:`step` otherwise."""
+        if self.state is None:
+            raise RuntimeError("call initialise() first")
+        out, self.state = step(self.dynamics, self.config, self.camera, self.state, frame,
+                               keypoints2d, world3d=world3d, score=score)
+        return out
 
     def track(self, frames: Iterable[tuple[int, np.ndarray]], keypoints2d: np.ndarray,
               start: int = 0, max_frames: int | None = None,

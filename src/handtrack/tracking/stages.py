@@ -1,0 +1,472 @@
+"""One tracker step as stages over explicit state (Lu et al. 2003, Sec. 1, 3, 5, 6).
+
+Each stage is a free function of what does not change (the camera, the dynamics, the
+settings), the hand's state at frame ``k`` (:class:`~handtrack.tracking.state.HandState`)
+and frame ``k + 1`` (:class:`~handtrack.tracking.frame.Frame`), and gives what the next
+stage reads:
+
+1. :func:`predict`: the dynamics carry the velocity over (Sec. 1); a jump too large for
+   the local cues moves the prediction (:mod:`handtrack.tracking.recovery`).
+2. :func:`measure`: each cue reads the new frame once at pose ``k`` (the flow of Eq. 2,
+   the rows of Eq. 9 switched by the intensity monitor of Sec. 1, the hand's mask).
+3. :func:`iterate`: render the model at the current pose (visibility, Sec. 3.1), take
+   each cue's rows there (the edges of Eq. 1 along the visible occluding contours,
+   Sec. 3.3) and one implicit step of the dynamics with them as springs, under the joint
+   limits of Sec. 5; until the keypoints stop moving.
+4. :func:`guard`: a finger no cue sees keeps its angles (Sec. 3.1); a motion no hand can
+   make is rejected; a hand the detections show elsewhere is fitted to them again.
+5. :func:`refine`: the shape refinement of Sec. 6 over the first frames.
+
+:func:`advance` then makes the state of frame ``k + 1`` and :func:`result` its
+:class:`~handtrack.tracking.state.FrameResult`; :func:`step` runs them all, the shape of
+:func:`handtrack.detect.stream.step`::
+
+    result, state = step(dynamics, config, camera, state, Frame.of(image, camera, index))
+
+The dynamics (:class:`handtrack.dynamics.HandDynamics`) hold the pinocchio models of the
+shapes they were built for: a stage that steps them sets them to the state's shape first.
+The stages time themselves into a :class:`~handtrack.tracking.frame.Stopwatch` passed in.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from ..camera import Camera
+from ..cues import (
+    Cue,
+    Detections,
+    EdgeCue,
+    FlowCue,
+    KeypointCue,
+    ShadingCue,
+    ShapeCue,
+    SilhouetteCue,
+    WorldLandmarkCue,
+    detections_in,
+)
+from ..dynamics import DynState, HandDynamics
+from ..kinematics import points_world
+from ..render import occluding_contours
+from . import recovery
+from .config import TrackerConfig
+from .frame import Frame, FrameContext, ModelView, Stopwatch
+from .hand import Hand
+from .recovery import Jump
+from .shape import ShapeState, refine_step, shape_blocks
+from .solve import dynamics_step
+from .state import FrameResult, HandState
+from .steps import cue_blocks, frame_confidence, hold_hidden, huber_k_of
+
+__all__ = ["CONTOUR_SPACING_PX", "Iterated", "Measurement", "Outcome", "Prediction",
+           "active_cues", "advance", "guard", "iterate", "measure", "predict", "refine",
+           "result", "step"]
+
+log = logging.getLogger("handtrack.tracker")
+
+#: The order the cues' rows are stacked in.
+_ORDER = (EdgeCue, SilhouetteCue, FlowCue, KeypointCue, WorldLandmarkCue, ShadingCue)
+#: Sampling of the model's occluding contours, px.
+CONTOUR_SPACING_PX = 3.0
+
+
+@dataclass(frozen=True, eq=False)
+class Prediction:
+    """Where the hand is expected in frame ``k + 1`` before its cues are read.
+
+    Attributes
+    ----------
+    dyn : DynState
+        The dynamics' prediction (Sec. 1), moved by a jump when one was found.
+    jump : Jump or None
+        A displacement of the hand the local cues could not follow.
+    """
+
+    dyn: DynState
+    jump: Jump | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class Measurement:
+    """What the cues read of frame ``k + 1`` once, at the pose of frame ``k``.
+
+    Attributes
+    ----------
+    ctx : FrameContext
+    cues : tuple of Cue
+        The cues active in this frame, in the order their rows are stacked.
+    measured : dict
+        Each cue's measurement, by cue name.
+    still : bool
+        The prediction is frame ``k``'s pose: the first iteration starts there.
+    """
+
+    ctx: FrameContext
+    cues: tuple[Cue, ...]
+    measured: dict
+    still: bool
+
+
+@dataclass(frozen=True, eq=False)
+class Iterated:
+    """The frame's iterations.
+
+    Attributes
+    ----------
+    dyn : DynState
+        The state after the last dynamics step.
+    ok : bool
+        The last step did not diverge numerically.
+    iterations : int
+    blocks : dict of Block
+        The rows of the last iteration, by cue name (at its pose, before its step).
+    render : RenderResult or None
+        The model's rendering the last iteration was linearised at.
+    converged : bool
+        The last step moved no keypoint by ``converge_px``.
+    """
+
+    dyn: DynState
+    ok: bool
+    iterations: int
+    blocks: dict
+    render: object
+    converged: bool
+
+
+@dataclass(frozen=True, eq=False)
+class Outcome:
+    """The frame's pose after the guards and the refinement.
+
+    Attributes
+    ----------
+    dyn : DynState
+        The frame's pose and velocity.
+    hand : Hand
+        The hand at the shape for this frame (refined or not).
+    shape_estimate : ShapeState
+    diverged : bool
+        The step failed numerically or its motion was implausible.
+    refit : bool
+        The pose is a fresh fit to the detections.
+    refined : bool
+        A Sec. 6 refinement step ran in this frame.
+    """
+
+    dyn: DynState
+    hand: Hand
+    shape_estimate: ShapeState
+    diverged: bool = False
+    refit: bool = False
+    refined: bool = False
+
+
+def active_cues(config: TrackerConfig, detections: Detections | None) -> tuple[Cue, ...]:
+    """The cues of a frame: the image cues, and the detector's where it gave detections."""
+    cues = list(config.cues)
+    if detections is not None:
+        cues.append(config.keypoints)
+        if detections.world is not None and config.landmarks3d is not None:
+            cues.append(config.landmarks3d)
+    return tuple(sorted(cues, key=lambda c: _ORDER.index(type(c))))
+
+
+def _predicted(dynamics: HandDynamics, config: TrackerConfig, state: DynState,
+               index: int) -> DynState:
+    """The dynamics' prediction of this frame (Sec. 1); at rest if it failed."""
+    if config.dynamics.mode != "second":
+        return state
+    try:
+        pred = dynamics.predict(state)
+    except ValueError:  # a non-finite state inside pinocchio's conversions
+        pred = None
+    if pred is None or not (np.all(np.isfinite(pred.q)) and np.all(np.isfinite(pred.qd))):
+        log.warning("frame %d: the prediction failed; starting from rest", index)
+        return DynState.at_rest(state.q)
+    return pred
+
+
+def predict(dynamics: HandDynamics, config: TrackerConfig, camera: Camera, state: HandState,
+            frame: Frame, detections: Detections | None = None, *,
+            clock: Stopwatch | None = None) -> Prediction:
+    """The hand's pose in frame ``k + 1`` before its cues are read (Sec. 1).
+
+    The second-order dynamics carry the velocity over (the first-order law of Eq. 10
+    stays). Then, beyond the paper, a jump too large for the local cues moves the
+    prediction: the hand found by template matching (``recovery.coarse_search``,
+    :func:`~handtrack.tracking.recovery.hand_jump`) and the detections it misses
+    (:func:`~handtrack.tracking.recovery.keypoint_jump`).
+
+    Parameters
+    ----------
+    dynamics : HandDynamics
+        Of ``state.hand.model``; set here to the state's shape.
+    detections : Detections, optional
+        A detector's keypoints in frame ``k + 1``.
+    """
+    clock = clock or Stopwatch()
+    hand, index = state.hand, frame.index
+    dynamics.set_shape(hand.shape)
+    pred = _predicted(dynamics, config, state.dyn, index)
+    jump = None
+    if config.recovery.coarse_search:
+        with clock("cues"):
+            jump = recovery.hand_jump(state.frame.gray, frame.gray, state.render, hand, camera,
+                                      pred.q, state.q, gate_px=config.recovery.gate_px,
+                                      index=index)
+        if jump is not None:
+            pred = replace(pred, q=recovery.moved_by(pred.q, jump.missed, hand, camera))
+    if detections is not None:
+        with clock("solve"):
+            moved = recovery.keypoint_jump(dynamics, state.dyn, pred, detections, hand, camera,
+                                           config.keypoints, config.solve,
+                                           gate_px=config.recovery.gate_px, index=index)
+        if moved is not None:
+            pred, jump = moved
+    return Prediction(pred, jump)
+
+
+def measure(config: TrackerConfig, camera: Camera, state: HandState, frame: Frame,
+            prediction: Prediction, detections: Detections | None = None, *,
+            clock: Stopwatch | None = None) -> Measurement:
+    """Each cue's reading of frame ``k + 1``, once, at the pose of frame ``k``.
+
+    The intensity monitor (Sec. 1) chooses Eq. (9) or Eq. (7) for the shading rows at the
+    prediction (it keeps the patch means it read: the one part of ``state`` this changes);
+    a jump turns shading off, Eq. (9) linearising a small motion.
+    """
+    clock = clock or Stopwatch()
+    hand, q_k, pred, jump = state.hand, state.q, prediction.dyn, prediction.jump
+    frames_k = hand.frames(q_k)
+    use_shading = False
+    monitor = state.appearance.monitor
+    if monitor is not None:
+        use_shading = monitor.update(frame.gray, hand.frames(pred.q), camera).use_shading
+    if jump is not None:
+        use_shading = False  # Eq. (9) linearises a small motion
+    # The last pose's contours serve only a first iteration that starts there (a hand
+    # at rest); a prediction that moves renders its own. Only the edge and silhouette
+    # cues read contours.
+    still = np.array_equal(pred.q, q_k)
+    cont_k = None
+    if still and (config.cue(EdgeCue) is not None or config.cue(SilhouetteCue) is not None):
+        with clock("render"):
+            cont_k = occluding_contours(hand.model, frames_k, camera, state.render,
+                                        spacing_px=CONTOUR_SPACING_PX)
+    edge, flow = config.cue(EdgeCue) or EdgeCue(), config.cue(FlowCue) or FlowCue()
+    ctx = FrameContext(
+        index=frame.index, hand=hand, camera=camera, gray=frame.gray, color=frame.color,
+        prev_gray=state.frame.gray, q_k=q_k, frames_k=frames_k, render_k=state.render,
+        contours_k=cont_k, detections=detections,
+        flow_guess=None if jump is None else jump.shift, use_shading=use_shading,
+        appearance=state.appearance, roi_pad=max(edge.reach_px, flow.reach_px) + 2)
+    cues = active_cues(config, detections)
+    with clock("cues"):
+        measured = {cue.name: cue.measure(ctx) for cue in cues}
+    return Measurement(ctx, cues, measured, still)
+
+
+def iterate(dynamics: HandDynamics, config: TrackerConfig, camera: Camera, state: HandState,
+            measurement: Measurement, prediction: Prediction, *,
+            clock: Stopwatch | None = None) -> Iterated:
+    """The frame's iterations from the prediction (Sec. 3.1, 3.3, 5).
+
+    Each renders the model at the current pose (visibility, Sec. 3.1; only when a cue
+    reads contours), takes every cue's rows there (:func:`~handtrack.tracking.steps.cue_blocks`,
+    ``f_q = (J_p J)^T f_2d``, Sec. 3.3) and one implicit step of the dynamics from frame
+    ``k``'s state with them as springs, under the joint limits of Sec. 5
+    (:func:`~handtrack.tracking.solve.dynamics_step`). At most ``solve.iterations``; done
+    when no keypoint moved by ``solve.converge_px``.
+    """
+    clock = clock or Stopwatch()
+    hand, ctx, pred = state.hand, measurement.ctx, prediction.dyn
+    model, cfg = hand.model, config.solve
+    dynamics.set_shape(hand.shape)
+    contours_needed = (config.cue(EdgeCue) is not None
+                       or measurement.measured.get("silhouette") is not None)
+    q, new_state, ok, it, blocks = pred.q.copy(), pred, True, 0, {}
+    frames_i = hand.frames(q)
+    rr, converged = None, False
+    kl, kp = model.keypoint_link, model.keypoint_local
+    for it in range(1, cfg.iterations + 1):
+        view = ModelView(q, frames_i)
+        if contours_needed:
+            if it == 1 and measurement.still:
+                rr = state.render
+                view = ModelView(q, frames_i, rr, ctx.contours_k, at_k=True)
+            else:
+                with clock("render"):
+                    rr = hand.render(q, camera)  # normals, local: lazy
+                    view = ModelView(q, frames_i, rr, occluding_contours(
+                        model, frames_i, camera, rr, spacing_px=CONTOUR_SPACING_PX))
+        with clock("cues"):
+            blocks = cue_blocks(measurement.cues, ctx, view, measurement.measured,
+                                huber_k=cfg.huber_k)
+        with clock("solve"):
+            new_state, ok = dynamics_step(dynamics, state.dyn, q, pred, blocks,
+                                          irls_iters=cfg.irls_iters,
+                                          motion_sigma=cfg.motion_sigma, index=ctx.index)
+        frames_new = hand.frames(new_state.q)
+        moved = np.abs(camera.project(points_world(frames_new, kl, kp))
+                       - camera.project(points_world(frames_i, kl, kp))).max()
+        q, frames_i = new_state.q, frames_new
+        if moved < cfg.converge_px:
+            converged = True
+            break
+    return Iterated(new_state, ok, it, blocks, rr, converged)
+
+
+def guard(config: TrackerConfig, camera: Camera, state: HandState, frame: Frame,
+          iterated: Iterated, prediction: Prediction,
+          detections: Detections | None = None) -> Outcome:
+    """The frame's pose checked: hidden fingers, run-aways, a lost hand.
+
+    A finger no cue sees and the model shows hidden keeps frame ``k``'s angles and loses
+    its speed (Sec. 3.1, :func:`~handtrack.tracking.steps.hold_hidden`). A motion no hand
+    can make is rejected: the hand stays at frame ``k``'s pose, at rest
+    (:func:`~handtrack.tracking.recovery.plausible`; a jump a search found is judged from
+    where it put the hand). A pose that has lost the detections is fitted to them afresh
+    and the dynamics restart there (:func:`~handtrack.tracking.recovery.reacquire`).
+    """
+    hand, q_k, index = state.hand, state.q, frame.index
+    diverged = not iterated.ok
+    new = hold_hidden(iterated.dyn, q_k, iterated.blocks, iterated.render, hand, camera)
+    seen_from = q_k if prediction.jump is None else prediction.dyn.q
+    if not recovery.plausible(new.q, seen_from, hand, camera):
+        log.warning("frame %d: an implausible jump; keeping the last pose", index)
+        diverged = True
+        new = DynState.at_rest(q_k)
+    refit = None
+    if detections is not None and config.recovery.reacquire_miss > 0:
+        refit = recovery.reacquire(new.q, detections, hand, camera, config.start,
+                                   miss_fraction=config.recovery.reacquire_miss, index=index)
+    if refit is not None:  # the detections' fresh fit: the dynamics restart there
+        new = DynState.at_rest(refit)
+    return Outcome(new, hand, state.shape_estimate, diverged=diverged, refit=refit is not None)
+
+
+def refine(config: TrackerConfig, camera: Camera, state: HandState, measurement: Measurement,
+           outcome: Outcome, *, clock: Stopwatch | None = None) -> Outcome:
+    """One step of the shape refinement of Sec. 6 in the first ``refine.frames`` frames.
+
+    The cues' residuals at the frame's pose (Sec. 6, steps 1-2: those of each cue's
+    ``shape_forces``) become rows on the shape and a small pose correction (step 3,
+    :func:`~handtrack.tracking.shape.shape_blocks`,
+    :func:`~handtrack.tracking.shape.refine_step`). Outside those frames: ``outcome``.
+    """
+    ctx, settings = measurement.ctx, config.refine
+    if not (settings.frames and ctx.index - state.start <= settings.frames):
+        return outcome
+    clock = clock or Stopwatch()
+    with clock("refine"):
+        hand, q = outcome.hand, outcome.dyn.q
+        frames = hand.frames(q)
+        rr = hand.render(q, camera, need_normals=False, need_local=False)
+        view = ModelView(q, frames, rr, occluding_contours(hand.model, frames, camera, rr,
+                                                           spacing_px=CONTOUR_SPACING_PX))
+        forces = [(cue, cue.shape_forces(ctx, view, measurement.measured[cue.name],
+                                         palm_length=settings.palm_length),
+                   huber_k_of(cue, config.solve.huber_k))
+                  for cue in measurement.cues if isinstance(cue, ShapeCue)]
+        blocks = shape_blocks(hand.model, camera, frames, forces, settings)
+        estimate, q = refine_step(outcome.shape_estimate, q, blocks, hand.model, camera,
+                                  settings, irls_iters=config.solve.irls_iters)
+        dyn = replace(outcome.dyn, q=q)
+    return replace(outcome, dyn=dyn, hand=hand.with_shape(estimate.shape),
+                   shape_estimate=estimate, refined=True)
+
+
+def advance(config: TrackerConfig, camera: Camera, state: HandState, frame: Frame,
+            iterated: Iterated, outcome: Outcome, *,
+            clock: Stopwatch | None = None) -> HandState:
+    """The hand's state at frame ``k + 1``: the outcome, the frame and its rendering.
+
+    The rendering the last step was linearised at stands for the final pose when that
+    step moved no keypoint by ``converge_px`` and nothing moved the pose after it;
+    otherwise the model is rendered there (and not at all when no cue reads it).
+    """
+    render = None
+    if config.reads_render:
+        clock = clock or Stopwatch()
+        with clock("render"):
+            if (iterated.converged and iterated.render is not None and not outcome.refit
+                    and not (outcome.refined or outcome.diverged)):
+                render = iterated.render
+            else:
+                render = outcome.hand.render(outcome.dyn.q, camera)
+    return replace(state, dyn=outcome.dyn, hand=outcome.hand,
+                   shape_estimate=outcome.shape_estimate, frame=frame, render=render)
+
+
+def result(camera: Camera, state: HandState, measurement: Measurement, iterated: Iterated,
+           outcome: Outcome, prediction: Prediction, keypoints2d=None, score: float = 1.0,
+           timings: dict | None = None) -> FrameResult:
+    """The :class:`FrameResult` of frame ``k + 1`` (``state``, from :func:`advance`).
+
+    Parameters
+    ----------
+    keypoints2d : ndarray, shape (21, 2), px, optional
+        The detector's landmarks of the frame as given (all NaN: it found no hand): the
+        frame's confidence (:func:`~handtrack.tracking.steps.frame_confidence`).
+    score : float
+        The detector's confidence.
+    """
+    q, blocks = state.q, iterated.blocks
+    xc, uv = state.hand.keypoints(q, camera)
+    confidence, lost = frame_confidence(uv, keypoints2d, score, outcome.diverged)
+    if not measurement.cues:  # no image cue and no detection: nothing saw this frame
+        confidence, lost = 0.0, True
+    return FrameResult(
+        index=state.index, q=q.copy(), joints3d=xc, joints2d=uv, shape=state.hand.shape.copy(),
+        shading=measurement.ctx.use_shading, iterations=iterated.iterations,
+        residual_px={k: bl.rms for k, bl in blocks.items()},
+        n_rows={k: len(bl) for k, bl in blocks.items()},
+        locked=np.asarray(state.dyn.locked, bool).copy(), timings=dict(timings or {}),
+        diverged=outcome.diverged,
+        restarted=bool(outcome.diverged or prediction.jump is not None or outcome.refit),
+        confidence=confidence, lost=lost)
+
+
+def step(dynamics: HandDynamics, config: TrackerConfig, camera: Camera, state: HandState,
+         frame: Frame, keypoints2d: np.ndarray | None = None, *,
+         world3d: np.ndarray | None = None,
+         score: float = 1.0) -> tuple[FrameResult, HandState]:
+    """Track one hand from frame ``k`` (``state``) into frame ``k + 1`` (``frame``).
+
+    Parameters
+    ----------
+    dynamics : HandDynamics
+        Of ``state.hand.model``, at the tracker's time step (one frame).
+    config : TrackerConfig
+    camera : Camera
+    state : HandState
+        The hand at frame ``k`` (:func:`handtrack.tracking.start.start` gives the first).
+    frame : Frame
+        Frame ``k + 1``, undistorted (shared by every hand tracked in it).
+    keypoints2d : ndarray, shape (21, 2), px, optional
+        A detector's keypoints in this frame, as recorded (MediaPipe order; NaN rows where
+        not found; all NaN: it found no hand).
+    world3d : ndarray, shape (21, 3), mm, optional
+        Its world landmarks of this frame.
+    score : float
+        Its confidence in [0, 1], scaling both cues.
+
+    Returns
+    -------
+    result : FrameResult
+    state : HandState
+        The hand at frame ``k + 1``.
+    """
+    det = None if keypoints2d is None else detections_in(keypoints2d, camera, world3d, score)
+    clock = Stopwatch()
+    prediction = predict(dynamics, config, camera, state, frame, det, clock=clock)
+    measurement = measure(config, camera, state, frame, prediction, det, clock=clock)
+    iterated = iterate(dynamics, config, camera, state, measurement, prediction, clock=clock)
+    outcome = guard(config, camera, state, frame, iterated, prediction, det)
+    outcome = refine(config, camera, state, measurement, outcome, clock=clock)
+    new = advance(config, camera, state, frame, iterated, outcome, clock=clock)
+    return result(camera, new, measurement, iterated, outcome, prediction, keypoints2d, score,
+                  clock.ms), new
