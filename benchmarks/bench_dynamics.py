@@ -22,6 +22,11 @@ from handtrack.dynamics import DynamicsConfig, DynState, HandDynamics  # noqa: E
 from handtrack.dynamics._kernels import limit_procedure  # noqa: E402
 from handtrack.model import HandModel  # noqa: E402
 
+#: s. One frame at 30 fps.
+DT = 1.0 / 30.0
+#: The physics the benchmark's forces are scaled for: a unit force gain and a 0.1 s
+#: damping time (the tracker's defaults are 100 and 1 s).
+PHYSICS = {"force_gain": 1.0, "damping_time": 0.1}
 #: Spring stiffness of the benchmark's cue rows (per unit of each DOF, our coordinates):
 #: soft enough that the force ``g`` moves the hand over the frame.
 STIFFNESS = 1e3
@@ -58,15 +63,15 @@ def scenarios(model: HandModel):
     f_touch = np.zeros(26)
     f_touch[[10, 14]] = [-1000.0, 1000.0]
 
-    cfg = DynamicsConfig()
+    cfg = DynamicsConfig(**PHYSICS)
     rest = DynState.at_rest(model.rest_pose())
     return [
-        ("free, no contact check", DynamicsConfig(contacts=False), mid, f_small),
+        ("free, no contact check", DynamicsConfig(contacts=False, **PHYSICS), mid, f_small),
         ("free, limits + contact check", cfg, mid, f_small),
         ("6 joints pushed onto limits", cfg, lim, f_lim),
         ("rest pose (4 PIPs at limit)", cfg, rest, f_small),
         ("fingers in contact", cfg, q_touch, f_touch),
-        ("first-order mode, 6 at limits", DynamicsConfig(mode="first"), lim, f_lim),
+        ("first-order mode, 6 at limits", DynamicsConfig(mode="first", **PHYSICS), lim, f_lim),
     ]
 
 
@@ -85,7 +90,7 @@ def main() -> None:
     print(f"{head} {'implicit':>9s} {'fresh':>7s} {'predict':>8s}")
     H = STIFFNESS * np.eye(26)
     for name, cfg, state, g in scenarios(model):
-        dyn = HandDynamics(model, config=cfg)
+        dyn = HandDynamics(model, config=cfg, dt=DT)
         if not isinstance(state, DynState):  # settle into contact first
             s = DynState(state, np.zeros(26))
             for _ in range(8):
@@ -104,7 +109,7 @@ def main() -> None:
         )
 
     # where the time of a step goes: the pinocchio calls alone
-    dyn = HandDynamics(model)
+    dyn = HandDynamics(model, config=DynamicsConfig(**PHYSICS), dt=DT)
     b = dyn._b
     qp = pin.neutral(b.hand.model)
     v = np.zeros(26)

@@ -376,6 +376,17 @@ def solve_constrained(
 
 
 _METRICS = ("damping", "mass", "identity")
+#: s. One frame at 30 fps: the time step of the tests' dynamics.
+DT = 1.0 / 30.0
+
+
+def reference_config(**changes) -> DynamicsConfig:
+    """The dynamics settings the tests measure at, with ``changes``.
+
+    A unit force gain (the forces the tests apply are the generalized forces themselves)
+    and a 0.1 s damping time; :class:`DynamicsConfig`'s defaults are the tracker's.
+    """
+    return DynamicsConfig(**{"force_gain": 1.0, "damping_time": 0.1, **changes})
 
 
 class ExplicitDynamics(HandDynamics):
@@ -383,8 +394,10 @@ class ExplicitDynamics(HandDynamics):
 
     Parameters
     ----------
-    model, shape, config
+    model, shape
         As :class:`HandDynamics`.
+    config : DynamicsConfig, optional
+        Default :func:`reference_config`.
     substeps : int
         Integration steps per frame (at least).
     max_step_angle : float, rad
@@ -395,6 +408,8 @@ class ExplicitDynamics(HandDynamics):
         tracker's). ``"mass"``: ``W = T^-1/2 M(q) T^-1/2`` with ``T = diag(damping_time)``.
         ``"identity"``: ``q_dot = f_q`` in our coordinates (times ``force_gain``).
     gravity : array_like, shape (3,), mm/s^2, world frame
+    dt : float, s
+        One frame.
     """
 
     def __init__(
@@ -407,15 +422,17 @@ class ExplicitDynamics(HandDynamics):
         max_step_angle: float = MAX_STEP_ANGLE,
         metric: str = "damping",
         gravity=(0.0, 0.0, 0.0),
+        dt: float = DT,
     ):
         if metric not in _METRICS:
             raise ValueError(f"metric must be one of {_METRICS}, not {metric!r}")
         self.substeps, self.max_step_angle = substeps, max_step_angle
         self.metric, self.gravity = metric, np.asarray(gravity, float)
-        super().__init__(model, shape, config)
+        super().__init__(model, shape, config or reference_config(), dt=dt)
 
     def _build(self, shape):
-        return _built(self.pairs, build_pin_hand(self.model, shape, self.gravity), self.config)
+        return _built(self.pairs, build_pin_hand(self.model, shape, self.gravity), self.config,
+                      self.dt)
 
     def step(self, state: DynState, f_q: np.ndarray | None = None, wrench=None) -> DynState:
         """Advance ``state`` by one frame ``dt``.

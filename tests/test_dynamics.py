@@ -31,7 +31,13 @@ from handtrack.dynamics.rigid import (
 )
 from handtrack.kinematics import forward_kinematics, left_jacobian_so3, point_jacobian
 from handtrack.model import N_DOF, HandModel, default_shape
-from reference_dynamics import ExplicitDynamics, LinkWrench, solve_constrained
+from reference_dynamics import (
+    DT,
+    ExplicitDynamics,
+    LinkWrench,
+    reference_config,
+    solve_constrained,
+)
 
 INF = float("inf")
 
@@ -185,7 +191,7 @@ def test_crba_mass_matrix_matches_an_independent_computation(model):
     """M from pinocchio's CRBA equals sum over point masses of J^T J (our kinematics)."""
     rng = np.random.default_rng(5)
     shape = random_shape(rng)
-    dyn = HandDynamics(model, shape)
+    dyn = HandDynamics(model, shape, config=reference_config(), dt=DT)
     for _ in range(3):
         q = random_pose(model, rng)
         M_ref = quadrature_mass_matrix(model, q, shape)
@@ -216,13 +222,13 @@ def test_aba_equals_crba_and_rnea():
 def test_free_step_solves_the_implicit_damped_equation(right):
     """(M + h D)(v+ - v) = h (tau - b(q, v) - D v) for a step with no constraint."""
     rng = np.random.default_rng(7)
-    cfg = DynamicsConfig(contacts=False, limits=False)
+    cfg = reference_config(contacts=False, limits=False)
     dyn = ExplicitDynamics(right, config=cfg, max_step_angle=INF)  # one step
     q = mid_pose(right)
     s = DynState(q, rng.normal(0, 0.5, N_DOF))
     f = rng.normal(0, 200, N_DOF)
     out = dyn.step(s, f_q=f)
-    hand, h = dyn.pin_hand, cfg.dt
+    hand, h = dyn.pin_hand, DT
     data = hand.model.createData()
     qp, v = pose_to_pin(q), velocity_to_pin(q, s.qd)
     v_new = velocity_to_pin(out.q, out.qd)
@@ -245,9 +251,10 @@ def test_energy_and_momentum():
     qd = np.zeros(N_DOF)
     qd[3:6] = rng.normal(0, 0.5, 3)
     qd[6:] = rng.normal(0, 0.5, 20)
-    free = dict(limits=False, contacts=False, dt=0.01)
+    free = dict(limits=False, contacts=False)
     # no damping at all: energy drifts only by the integrator's error
-    dyn = ExplicitDynamics(model, config=DynamicsConfig(damping_time=INF, **free), substeps=10)
+    dyn = ExplicitDynamics(model, config=reference_config(damping_time=INF, **free), substeps=10,
+                           dt=0.01)
     s = DynState(q, qd)
     e0 = dyn.kinetic_energy(s)
     for _ in range(10):
@@ -256,8 +263,8 @@ def test_energy_and_momentum():
     # joint damping only: energy decreases at every step, momentum is kept (internal)
     tau = np.full(N_DOF, 0.05)
     tau[:6] = INF
-    dyn = ExplicitDynamics(model, config=DynamicsConfig(damping_time=tuple(tau), **free),
-                           substeps=10)
+    dyn = ExplicitDynamics(model, config=reference_config(damping_time=tuple(tau), **free),
+                           substeps=10, dt=0.01)
     s = DynState(q, qd)
     hand = dyn.pin_hand
     data = hand.model.createData()
@@ -278,10 +285,10 @@ def test_energy_and_momentum():
 
 def test_gravity_makes_the_free_hand_fall_rigidly(right):
     g = np.array([0.0, 9810.0, 0.0])  # mm/s^2, down the image
-    cfg = DynamicsConfig(damping_time=INF, contacts=False)
+    cfg = reference_config(damping_time=INF, contacts=False)
     dyn = ExplicitDynamics(right, config=cfg, gravity=g)
     s = dyn.step(DynState.at_rest(mid_pose(right)))
-    np.testing.assert_allclose(s.qd[:3], g * cfg.dt, atol=1e-9)  # free fall
+    np.testing.assert_allclose(s.qd[:3], g * DT, atol=1e-9)  # free fall
     np.testing.assert_allclose(s.qd[3:], 0.0, atol=1e-9)  # no internal motion
 
 
@@ -336,7 +343,7 @@ def test_step_with_wrench_equals_step_with_its_generalized_force(right):
     rng = np.random.default_rng(11)
     # one integration step: over several, f_q is held in our coordinates, the wrench in
     # the world
-    dyn = ExplicitDynamics(right, config=DynamicsConfig(contacts=False), max_step_angle=INF)
+    dyn = ExplicitDynamics(right, config=reference_config(contacts=False), max_step_angle=INF)
     q = mid_pose(right)
     s = DynState(q, rng.normal(0, 0.2, N_DOF))
     wrench = LinkWrench(rng.normal(0, 5, (21, 3)), rng.normal(0, 50, (21, 3)), np.zeros((21, 3)))
@@ -350,16 +357,16 @@ def test_step_with_wrench_equals_step_with_its_generalized_force(right):
 def test_first_order_identity_metric_is_eq10(right):
     """metric='identity': q_dot = f_q (Eq. 10) on every DOF, exactly."""
     rng = np.random.default_rng(12)
-    cfg = DynamicsConfig(mode="first", contacts=False, force_gain=0.01)
+    cfg = reference_config(mode="first", contacts=False, force_gain=0.01)
     dyn = ExplicitDynamics(right, config=cfg, metric="identity")
     q = mid_pose(right)
     f = rng.normal(0, 1, N_DOF)
     out = dyn.step(DynState.at_rest(q), f_q=f)
     np.testing.assert_allclose(out.qd[6:], 0.01 * f[6:], atol=1e-12)
-    np.testing.assert_allclose(out.q[6:], q[6:] + cfg.dt * 0.01 * f[6:], atol=1e-12)
+    np.testing.assert_allclose(out.q[6:], q[6:] + DT * 0.01 * f[6:], atol=1e-12)
     # the palm moves along the exponential map (constant body velocity over the step):
     # to first order q + dt f, and its rate at t is f exactly
-    np.testing.assert_allclose(out.q[:6], q[:6] + cfg.dt * 0.01 * f[:6], atol=1e-5)
+    np.testing.assert_allclose(out.q[:6], q[:6] + DT * 0.01 * f[:6], atol=1e-5)
     np.testing.assert_allclose(out.qd[:6], 0.01 * f[:6], atol=1e-4)
     v = velocity_to_pin(q, 0.01 * f)
     np.testing.assert_allclose(velocity_to_pin(out.q, out.qd), v, atol=1e-12)
@@ -370,7 +377,7 @@ def test_first_order_has_no_inertia_second_order_has(right):
     f = np.zeros(N_DOF)
     f[12] = 50.0  # index PIP flexion
     for mode in ("first", "second"):
-        dyn = ExplicitDynamics(right, config=DynamicsConfig(mode=mode, contacts=False))
+        dyn = ExplicitDynamics(right, config=reference_config(mode=mode, contacts=False))
         s = dyn.step(DynState.at_rest(q), f_q=f)
         assert s.q[12] > q[12]
         coast = dyn.predict(s)  # no force
@@ -379,7 +386,7 @@ def test_first_order_has_no_inertia_second_order_has(right):
         else:
             assert coast.q[12] > s.q[12] + 0.1 * (s.q[12] - q[12])  # carries on
     for metric in ("damping", "mass"):
-        dyn = ExplicitDynamics(right, config=DynamicsConfig(mode="first"), metric=metric)
+        dyn = ExplicitDynamics(right, config=reference_config(mode="first"), metric=metric)
         s = dyn.step(DynState.at_rest(q), f_q=f)
         assert s.q[12] > q[12] and np.all(np.isfinite(s.q))
 
@@ -389,16 +396,16 @@ def test_predict_is_the_velocity_carried_one_frame(right):
     qd = np.zeros(N_DOF)
     qd[:3] = [30.0, -20.0, 10.0]  # mm/s
     qd[12] = 1.0
-    dyn = HandDynamics(right, config=DynamicsConfig(damping_time=INF, contacts=False))
+    dyn = HandDynamics(right, config=reference_config(damping_time=INF, contacts=False), dt=DT)
     pred = dyn.predict(DynState(q, qd))
-    np.testing.assert_allclose(pred.q, q + dyn.config.dt * qd, atol=2e-3)
+    np.testing.assert_allclose(pred.q, q + dyn.dt * qd, atol=2e-3)
 
 
 # ------------------------------------------------------------------ joint limits (Sec. 5)
 @pytest.mark.parametrize("mode", ["second", "first"])
 def test_finger_pushed_past_a_limit_stops_there_and_is_released(right, mode):
     lo = right.dof_limits[6, 0]  # index PIP, q[12], lower limit 0
-    dyn = ExplicitDynamics(right, config=DynamicsConfig(mode=mode))
+    dyn = ExplicitDynamics(right, config=reference_config(mode=mode))
     s = DynState.at_rest(mid_pose(right))
     f = np.zeros(N_DOF)
     f[12] = -200.0  # extends the PIP onto its lower limit
@@ -422,8 +429,9 @@ def test_no_limit_reached_equals_the_unconstrained_solve(right):
     q = mid_pose(right)
     s = DynState(q, rng.normal(0, 0.3, N_DOF))
     f = rng.normal(0, 20, N_DOF)
-    a = ExplicitDynamics(right, config=DynamicsConfig(contacts=False)).step(s, f_q=f)
-    b = ExplicitDynamics(right, config=DynamicsConfig(contacts=False, limits=False)).step(s, f_q=f)
+    a = ExplicitDynamics(right, config=reference_config(contacts=False)).step(s, f_q=f)
+    unlimited = reference_config(contacts=False, limits=False)
+    b = ExplicitDynamics(right, config=unlimited).step(s, f_q=f)
     assert a.n_solves == 1 and not a.locked.any()
     np.testing.assert_array_equal(a.q, b.q)
     np.testing.assert_array_equal(a.qd, b.qd)
@@ -441,7 +449,7 @@ def test_locked_joints_merge_links_exactly_as_a_reduced_model(right):
         f[6 + j] = -3000.0 if limit == lo[j] else 3000.0
     qd = rng.normal(0, 0.3, N_DOF)
     qd[[6 + j for j in pushed]] = 0.0
-    cfg = DynamicsConfig(contacts=False, damping_time=INF)
+    cfg = reference_config(contacts=False, damping_time=INF)
     dyn = ExplicitDynamics(right, config=cfg, max_step_angle=INF)  # one step
     out = dyn.step(DynState(q, qd), f_q=f)
     assert out.n_steps == 1 and sorted(np.flatnonzero(out.locked)) == sorted(pushed)
@@ -454,7 +462,7 @@ def test_locked_joints_merge_links_exactly_as_a_reduced_model(right):
     keep_q = np.r_[np.arange(7), 7 + np.array([k - 6 for k in keep[6:]])]
     qdd = pin.aba(red, red.createData(), qp[keep_q], v[keep], tau[keep])
     v_new = velocity_to_pin(out.q, out.qd)
-    np.testing.assert_allclose((v_new[keep] - v[keep]) / cfg.dt, qdd, rtol=1e-9, atol=1e-7)
+    np.testing.assert_allclose((v_new[keep] - v[keep]) / DT, qdd, rtol=1e-9, atol=1e-7)
     np.testing.assert_allclose(v_new[[6 + j for j in pushed]], 0.0, atol=1e-12)
 
 
@@ -466,7 +474,7 @@ def test_limit_passes_go_from_the_palm_outwards(right):
     for j in (5, 6, 7, 13, 14):  # index MCP, PIP, DIP and middle MCP, PIP at their limits
         q[6 + j] = lo[j]
         qd[6 + j] = -3.0  # moving on outwards
-    cfg = DynamicsConfig(contacts=False)
+    cfg = reference_config(contacts=False)
     one = dict(max_step_angle=INF)  # one step: one procedure
     free = ExplicitDynamics(right, config=dataclasses.replace(cfg, limits=False), **one)
     q_free = free.step(DynState(q, qd)).q
@@ -481,7 +489,7 @@ def test_joint_crossing_a_limit_lands_on_it(right):
     q[12] = 0.02  # index PIP near its lower limit 0, moving fast toward it
     qd = np.zeros(N_DOF)
     qd[12] = -5.0
-    dyn = HandDynamics(right, config=DynamicsConfig(contacts=False))
+    dyn = HandDynamics(right, config=reference_config(contacts=False), dt=DT)
     s = dyn.predict(DynState(q, qd))
     assert s.q[12] == 0.0 and s.locked[6]
     s = dyn.predict(s)  # next frame: the impact has stopped it
@@ -493,7 +501,7 @@ def test_limits_and_contacts_hold_under_random_forces(model, mode):
     """Violent random joint torques (tens of rad/s): limits exact, fingers never pass."""
     rng = np.random.default_rng(15)
     lo, hi = model.dof_limits.T
-    dyn = ExplicitDynamics(model, config=DynamicsConfig(mode=mode))
+    dyn = ExplicitDynamics(model, config=reference_config(mode=mode))
     s = DynState.at_rest(mid_pose(model))
     steps = []
     for i in range(60):
@@ -537,7 +545,7 @@ def finger_gap(model, q, fa, fb):
 
 def test_pair_geometry_matches_brute_force_and_finite_differences(right):
     rng = np.random.default_rng(16)
-    dyn = HandDynamics(right)
+    dyn = HandDynamics(right, config=reference_config(), dt=DT)
     b = dyn._b
     hand = b.hand
     data = hand.model.createData()
@@ -576,7 +584,7 @@ def test_fingers_pushed_together_touch_but_do_not_pass(right, mode):
     f[10], f[14] = -1000.0, 1000.0  # index and middle abduction toward each other
     gaps = {}
     for contacts in (True, False):
-        dyn = ExplicitDynamics(right, config=DynamicsConfig(mode=mode, contacts=contacts))
+        dyn = ExplicitDynamics(right, config=reference_config(mode=mode, contacts=contacts))
         s = DynState.at_rest(q)
         gaps[contacts] = []
         for _ in range(12):
@@ -592,14 +600,14 @@ def test_fingers_pushed_together_touch_but_do_not_pass(right, mode):
 
 
 def test_no_contact_when_fingers_are_apart(right):
-    dyn = HandDynamics(right)
+    dyn = HandDynamics(right, config=reference_config(), dt=DT)
     s = dyn.predict(DynState.at_rest(mid_pose(right)))
     assert s.contacts == () and s.n_solves == 1
 
 
 # ------------------------------------------------------------------ API details
 def test_set_shape_rebuilds_masses_and_placements(right):
-    dyn = HandDynamics(right)
+    dyn = HandDynamics(right, config=reference_config(), dt=DT)
     m0 = dyn.pin_hand.mass.copy()
     shape = default_shape()
     shape[4, 1] = 1.2  # index proximal 20 % longer
@@ -617,7 +625,7 @@ def test_set_shape_rebuilds_masses_and_placements(right):
 
 
 def test_state_cache_follows_edits(right):
-    dyn = HandDynamics(right, config=DynamicsConfig(contacts=False))
+    dyn = HandDynamics(right, config=reference_config(contacts=False), dt=DT)
     s = dyn.predict(DynState.at_rest(mid_pose(right)))
     edited = dataclasses.replace(s, q=s.q + 0.01)
     a = dyn.predict(edited)
@@ -646,7 +654,7 @@ def test_constraint_solution_is_complementary(right):
     rng = np.random.default_rng(18)
     lo, hi = right.dof_limits.T
     h = 1 / 30
-    dyn = HandDynamics(right)
+    dyn = HandDynamics(right, config=reference_config(), dt=DT)
     for _ in range(20):
         qj = rng.uniform(lo, hi)
         at = rng.random(20) < 0.3  # some joints start at a limit
@@ -689,7 +697,8 @@ def test_kernels_run_uncompiled_too(right):
     lo, hi = right.dof_limits.T
     qj = lo + 0.3 * (hi - lo)
     qj[[5, 6]] = lo[[5, 6]]
-    Ainv = np.linalg.inv(HandDynamics(right).mass_matrix(mid_pose(right)))
+    dyn = HandDynamics(right, config=reference_config(), dt=DT)
+    Ainv = np.linalg.inv(dyn.mass_matrix(mid_pose(right)))
     v_free = rng.normal(0, 3, N_DOF)
     v_free[[11, 12]] = -5.0
     rows = rng.normal(0, 1, (4, N_DOF))

@@ -6,9 +6,9 @@ Checked against the explicit force route of the paper (tests/reference_dynamics.
 import numpy as np
 import pytest
 
-from handtrack.dynamics import DynamicsConfig, DynState, HandDynamics
+from handtrack.dynamics import DynState, HandDynamics
 from handtrack.model import N_DOF, HandModel
-from reference_dynamics import ExplicitDynamics
+from reference_dynamics import DT, ExplicitDynamics, reference_config
 
 
 def spring(target, q_lin, k):
@@ -29,7 +29,7 @@ def start(model):
 
 @pytest.mark.parametrize("mode", ["second", "first"])
 def test_stiff_springs_reach_the_target(model, mode):
-    dyn = HandDynamics(model, config=DynamicsConfig(mode=mode, contacts=False))
+    dyn = HandDynamics(model, config=reference_config(mode=mode, contacts=False), dt=DT)
     s0 = start(model)
     target = s0.q.copy()
     target[:3] += [3.0, -2.0, 5.0]
@@ -45,7 +45,7 @@ def test_stiff_springs_reach_the_target(model, mode):
 
 
 def test_zero_springs_are_the_free_step(model):
-    dyn = HandDynamics(model, config=DynamicsConfig(mode="second", contacts=False))
+    dyn = HandDynamics(model, config=reference_config(mode="second", contacts=False), dt=DT)
     s0 = start(model)
     s0 = DynState(q=s0.q, qd=np.r_[30.0, -10.0, 5.0, 0.2, 0.0, -0.1, np.full(20, 0.5)])
     out = dyn.implicit_step(s0, s0.q, np.zeros((N_DOF, N_DOF)), np.zeros(N_DOF))
@@ -59,14 +59,15 @@ def test_a_force_without_stiffness_is_the_explicit_step(model, mode):
     """H = 0: the implicit step is the explicit one under the constant force f_q = g,
     the joint-limit procedure of Sec. 5 included."""
     rng = np.random.default_rng(0)
-    cfg = DynamicsConfig(mode=mode, force_gain=0.5)
+    cfg = reference_config(mode=mode, force_gain=0.5)
     q = start(model).q
     q[6 + 6] = model.dof_limits[6, 1] - 0.01  # index PIP flexion, just below its limit
     qd = rng.normal(0, 0.3, N_DOF) if mode == "second" else np.zeros(N_DOF)
     s0 = DynState(q=q, qd=qd)
     f = np.r_[rng.normal(0, 50, 6), rng.normal(0, 300, 20)]
     f[6 + 6] = 5000.0  # pushes it onto the limit within the frame
-    out = HandDynamics(model, config=cfg).implicit_step(s0, q, np.zeros((N_DOF, N_DOF)), f)
+    dyn = HandDynamics(model, config=cfg, dt=DT)
+    out = dyn.implicit_step(s0, q, np.zeros((N_DOF, N_DOF)), f)
     ref = ExplicitDynamics(model, config=cfg, max_step_angle=np.inf).step(s0, f_q=f)
     assert out.locked[6] and out.q[6 + 6] == model.dof_limits[6, 1]
     np.testing.assert_array_equal(out.locked, ref.locked)
@@ -75,7 +76,7 @@ def test_a_force_without_stiffness_is_the_explicit_step(model, mode):
 
 
 def test_a_target_past_a_limit_stops_at_the_limit(model):
-    dyn = HandDynamics(model, config=DynamicsConfig(mode="second", contacts=False))
+    dyn = HandDynamics(model, config=reference_config(mode="second", contacts=False), dt=DT)
     s0 = start(model)
     j = 6 + 6  # index PIP flexion
     target = s0.q.copy()
@@ -92,7 +93,7 @@ def test_a_target_past_a_limit_stops_at_the_limit(model):
 
 def test_iterating_from_the_same_state_converges_to_the_implicit_solution(model):
     """Re-linearising at the last result (the tracker's inner loop) is a fixed point."""
-    dyn = HandDynamics(model, config=DynamicsConfig(mode="second", contacts=False))
+    dyn = HandDynamics(model, config=reference_config(mode="second", contacts=False), dt=DT)
     s0 = start(model)
     target = s0.q + 0.01
     q = s0.q.copy()

@@ -45,7 +45,7 @@ plain Python, with the same results, much slower.
 
 API::
 
-    dyn = HandDynamics(model, shape=None, config=DynamicsConfig(mode="second"))
+    dyn = HandDynamics(model, shape=None, config=DynamicsConfig(mode="second"), dt=1 / 30)
     s = DynState.at_rest(q)                    # q (26,)
     s = dyn.predict(s)                         # next frame before any cue is read
     s = dyn.implicit_step(s, q_lin, H, g)      # the frame under the cue springs, Sec. 3.3

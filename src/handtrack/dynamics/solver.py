@@ -76,6 +76,9 @@ class HandDynamics:
     shape : ndarray, shape (16, 3), optional
         Part scales (Sec. 6); change later with :meth:`set_shape`.
     config : DynamicsConfig, optional
+    dt : float, s
+        One frame: the time step of :meth:`predict` and :meth:`implicit_step`, ``dt`` in
+        Sec. 5 (a tracker's is ``1 / fps``).
     """
 
     _CACHE = 8  # shapes kept built
@@ -85,9 +88,15 @@ class HandDynamics:
         model: HandModel,
         shape: np.ndarray | None = None,
         config: DynamicsConfig | None = None,
+        *,
+        dt: float,
     ):
+        if not dt > 0:
+            raise ValueError(f"dt must be > 0, got {dt}")
         self.model = model
         self.config = config or DynamicsConfig()
+        #: One frame, s.
+        self.dt = float(dt)
         self.pairs: ContactPairs = contact_pairs(model)
         self._lo = model.dof_limits[:, 0].copy()
         self._hi = model.dof_limits[:, 1].copy()
@@ -110,7 +119,7 @@ class HandDynamics:
         self._b = self._cache[key]
 
     def _build(self, shape: np.ndarray) -> _Built:
-        return _built(self.pairs, build_pin_hand(self.model, shape), self.config)
+        return _built(self.pairs, build_pin_hand(self.model, shape), self.config, self.dt)
 
     @property
     def shape(self) -> np.ndarray:
@@ -206,7 +215,7 @@ class HandDynamics:
         qp, v = self._pin_state(state)
         q0 = np.asarray(state.q, float)
         r = q0[3:6]
-        h = _set_step(b, cfg.dt)
+        h = _set_step(b, self.dt)
         Gi = np.linalg.inv(velocity_map(q0))  # q_dot = G^-1 v
         K = cfg.force_gain * (Gi.T @ H @ Gi)
         tau = cfg.force_gain * (Gi.T @ (g + H @ (np.asarray(q_lin, float) - q0)))
@@ -276,20 +285,19 @@ class HandDynamics:
             Split the frame further when its motion would turn a joint or the palm by
             more than this in one step (at most :data:`MAX_SUBSTEPS`); ``inf``: never.
         """
-        cfg = self.config
         b = self._b
         qp, v = self._pin_state(state)
         r = np.array(state.q, float)[3:6]  # the rotation vector of qp, kept continuous
         n_sub = substeps
-        free = self._free(b, qp, v, _set_step(b, cfg.dt / n_sub), r, force)
+        free = self._free(b, qp, v, _set_step(b, self.dt / n_sub), r, force)
         if np.isfinite(max_step_angle):
             # the fastest turn over the frame, from the velocity now and after one step
-            turn = cfg.dt * max(_max_turn(v), _max_turn(free[2]))
+            turn = self.dt * max(_max_turn(v), _max_turn(free[2]))
             need = min(MAX_SUBSTEPS, int(np.ceil(turn / max_step_angle)))
             if need > n_sub:
                 n_sub = need
-                free = self._free(b, qp, v, _set_step(b, cfg.dt / n_sub), r, force)
-        h = cfg.dt / n_sub
+                free = self._free(b, qp, v, _set_step(b, self.dt / n_sub), r, force)
+        h = self.dt / n_sub
         n_total = 0
         for i in range(n_sub):
             if i:
@@ -365,14 +373,14 @@ class HandDynamics:
         return v, (locked, contacts, marks, int(n_solves))
 
 
-def _built(pairs: ContactPairs, hand: PinHand, cfg: DynamicsConfig) -> _Built:
-    """The per-shape models and constants of a step for the pinocchio tree ``hand``."""
+def _built(pairs: ContactPairs, hand: PinHand, cfg: DynamicsConfig, dt: float) -> _Built:
+    """The per-shape models and constants of a frame ``dt`` (s) for the pinocchio tree ``hand``."""
     data = hand.model.createData()
     M0 = pin.crba(hand.model, data, pin.neutral(hand.model))
     tau = np.broadcast_to(np.asarray(cfg.damping_time, float), (N_DOF,))
     damping = np.diag(M0) / tau
     arm = pin.Model(hand.model)
-    h = cfg.dt / SUBSTEPS
+    h = dt / SUBSTEPS
     arm.armature = damping * h  # (M + h D) in one O(n) inverse; see _set_step
     phal = pairs.phalanx_links
     return _Built(

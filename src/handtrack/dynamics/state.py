@@ -20,7 +20,9 @@ _MODES = ("second", "first")
 
 @dataclass(frozen=True)
 class DynamicsConfig:
-    """Settings of :class:`HandDynamics`.
+    """Settings of :class:`HandDynamics` (the time step is not one: it is the frame's).
+
+    The defaults are the tracker's (:class:`handtrack.tracking.TrackerConfig`).
 
     Attributes
     ----------
@@ -29,16 +31,14 @@ class DynamicsConfig:
         velocity carries over to the next frame). ``"first"``: the deformable-model
         law of Eq. (10), ``W q_dot = f_q`` with ``W = D`` (no inertia: each DOF moves
         at its generalized force over its damping).
-    dt : float, s
-        One frame (one call of :meth:`HandDynamics.predict` or
-        :meth:`HandDynamics.implicit_step`).
     damping_time : float or array_like (26,), s
         Sets the diagonal damping ``D_k = M_kk(rest) / damping_time_k`` (in pinocchio's
         velocity coordinates, ``M`` at the rest pose of the current shape): with no
         force a DOF's speed decays on about this time scale. ``inf``: no damping
         (second-order mode only).
     force_gain : float
-        Multiplies every external force (image forces come in px-based units).
+        Multiplies every external force (image forces come in px-based units: the cue
+        rows' weighted pixel residuals).
     limits : bool
         Apply the joint-limit procedure (Sec. 5 steps 1-6).
     contacts : bool
@@ -46,17 +46,14 @@ class DynamicsConfig:
     """
 
     mode: str = "second"
-    dt: float = 1.0 / 30.0
-    damping_time: float | tuple = 0.1
-    force_gain: float = 1.0
+    damping_time: float | tuple = 1.0
+    force_gain: float = 100.0
     limits: bool = True
     contacts: bool = True
 
     def __post_init__(self):
         if self.mode not in _MODES:
             raise ValueError(f"mode must be one of {_MODES}, not {self.mode!r}")
-        if not self.dt > 0:
-            raise ValueError(f"dt must be > 0, got {self.dt}")
         tau = np.broadcast_to(np.asarray(self.damping_time, float), (N_DOF,))
         if np.any(tau <= 0):
             raise ValueError("damping_time must be > 0 (inf for no damping)")

@@ -18,7 +18,7 @@ recovery from a lost hand (:class:`RecoverySettings`) and the dynamics
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 from ..cues import EdgeCue, FlowCue, KeypointCue, ShadingCue, SilhouetteCue, WorldLandmarkCue
 from ..dynamics import DynamicsConfig
@@ -250,10 +250,10 @@ class TrackerConfig:
     recovery : RecoverySettings
     dynamics : DynamicsConfig
         ``mode`` "second" (mass and damping: predicts the next frame) or "first" (the
-        deformable-model law of Eq. 10); its time step is set from the frame rate the
-        tracker is given. ``force_gain`` converts the cue rows' weighted pixel residuals
-        into forces; ``damping_time`` is the time scale on which an unobserved DOF's
-        speed decays.
+        deformable-model law of Eq. 10). ``force_gain`` converts the cue rows' weighted
+        pixel residuals into forces; ``damping_time`` is the time scale on which an
+        unobserved DOF's speed decays. The time step is not a setting: the tracker's
+        frame rate gives it (``Tracker(..., fps=)``).
     rounded_tips : bool
         Render the fingertips rounded (:attr:`handtrack.HandModel.rounded_tips`); off:
         the paper's flat-ended cylinders, whose ends lie short of a real tip.
@@ -273,7 +273,7 @@ class TrackerConfig:
     start: StartSettings = StartSettings()
     refine: RefineSettings = RefineSettings(frames=0)
     recovery: RecoverySettings = RecoverySettings(coarse_search=False)
-    dynamics: DynamicsConfig = DynamicsConfig(mode="first", force_gain=100.0, damping_time=1.0)
+    dynamics: DynamicsConfig = DynamicsConfig(mode="first")
     rounded_tips: bool = True
 
     def __post_init__(self):
@@ -303,8 +303,7 @@ class TrackerConfig:
             return cls()
         return cls(strategy=strategy, cues=cues_named(CUE_TYPES), keypoints=KeypointCue(),
                    solve=SolveSettings(), refine=RefineSettings(),
-                   recovery=RecoverySettings(),
-                   dynamics=replace(cls().dynamics, mode="second"))
+                   recovery=RecoverySettings(), dynamics=DynamicsConfig())
 
     @property
     def reads_landmarks(self) -> bool:

@@ -86,8 +86,8 @@ class Tracker:
         self.model, self.camera, self.fps = model, camera, float(fps)
         self._initial_shape = default_shape() if shape is None else np.asarray(shape, float)
         self._shape_given = shape is not None
-        self.dynamics = HandDynamics(model, self._initial_shape,
-                                     replace(self.config.dynamics, dt=1.0 / self.fps))
+        self.dynamics = HandDynamics(model, self._initial_shape, self.config.dynamics,
+                                     dt=1.0 / self.fps)
         self.state: HandState | None = None
         #: Where the starting proportions came from, after :meth:`initialise`.
         self.init_shape_source = ""
