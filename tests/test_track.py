@@ -27,7 +27,6 @@ from handtrack.tracking import Tracker, TrackerConfig, cues_named
 
 #: Where each flat setting of these tests lives in TrackerConfig's sections.
 _SECTIONS = {"refine_frames": ("refine", "frames"), "refine_palm_length": ("refine", "palm_length"),
-             "palm_flex_rad": ("refine", "palm_flex_rad"),
              "hand_length_mm": ("refine", "hand_length_mm"),
              "dynamics": ("dynamics", "mode"), "motion_sigma": ("solve", "motion_sigma"),
              "init_shape": ("start", "shape"), "coarse_search": ("recovery", "coarse_search"),
@@ -208,22 +207,16 @@ def test_config_rejects_bad_values():
         StartSettings(snap_reach_px=-1.0)
     with pytest.raises(ValueError, match="shape"):
         StartSettings(shape="measured")
-    with pytest.raises(ValueError, match="click_sigma_px"):
-        StartSettings(click_sigma_px=0.0)
     with pytest.raises(ValueError, match="motion_sigma"):
         SolveSettings(motion_sigma=(1.0, -0.1, 0.1))
-    with pytest.raises(ValueError, match="iterations"):
-        SolveSettings(iterations=0)
-    with pytest.raises(ValueError, match="gate_px"):
-        RecoverySettings(gate_px=0.0)
-    with pytest.raises(ValueError, match="axes"):
-        RefineSettings(axes=("girth",))
-    with pytest.raises(ValueError, match="palm_flex_rad"):
-        RefineSettings(palm_flex_rad=-0.1)
+    with pytest.raises(ValueError, match="irls_iters"):
+        SolveSettings(irls_iters=-1)
+    with pytest.raises(ValueError, match="reacquire_miss"):
+        RecoverySettings(reacquire_miss=-0.1)
+    with pytest.raises(ValueError, match="frames"):
+        RefineSettings(frames=-1)
     with pytest.raises(ValueError, match="hand_length_mm"):
         RefineSettings(hand_length_mm=50.0)
-    with pytest.raises(ValueError, match="shape_bounds"):
-        RefineSettings(shape_bounds=(1.1, 1.4))
     for bad in (lambda: EdgeCue(window=0), lambda: FlowCue(window=10),
                 lambda: ShadingCue(weight=0.0), lambda: SilhouetteCue(min_iou=2.0),
                 lambda: KeypointCue(weight=-1.0)):
@@ -388,12 +381,14 @@ def test_a_hand_far_from_the_average_keeps_its_proportions(wrong_shape, length):
         assert np.linalg.norm(r.joints2d - f.joints2d, axis=1).mean() < 2.0  # the same image
 
 
-def test_the_palm_length_is_held_once_a_finger_bends(wrong_shape):
-    """palm_flex_rad=0: any bend after frame 1 holds the palm's length; the widths go on."""
+def test_the_palm_length_is_held_once_a_finger_bends(wrong_shape, monkeypatch):
+    """PALM_FLEX_RAD = 0: any bend after frame 1 holds the palm's length; the widths go on."""
+    import handtrack.tracking.shape as shape_module
+
+    monkeypatch.setattr(shape_module, "PALM_FLEX_RAD", 0.0)
     seq = wrong_shape
     cam, init = read_camera(seq / "camera.json"), read_init(seq / "init.json")
-    out = track_sequence(seq / "frames", cam, init, config(palm_flex_rad=0.0),
-                         max_frames=5)
+    out = track_sequence(seq / "frames", cam, init, config(), max_frames=5)
     shapes = np.stack([r.shape for r in out.results])
     assert abs(shapes[1, 0, 1] - shapes[0, 0, 1]) > 1e-4  # refined at frame 1
     np.testing.assert_allclose(shapes[2:, 0, 1], shapes[1, 0, 1], atol=1e-6)  # then held

@@ -58,18 +58,17 @@ def cues_named(names) -> tuple:
 
 @dataclass(frozen=True)
 class SolveSettings:
-    """The per-frame iterations and their robust solve (Sec. 3.3, 5).
+    """The per-frame iterations' robust solve (Sec. 3.3, 5).
+
+    The iteration budget and its convergence test are constants
+    (:data:`handtrack.tracking.solve.ITERATIONS`,
+    :data:`handtrack.tracking.stages.CONVERGE_PX`), as is the image cues' Huber threshold
+    (:data:`handtrack.tracking.steps.HUBER_K`).
 
     Attributes
     ----------
-    iterations : int
-        Budget of render / cues / dynamics iterations a frame.
-    converge_px : float, px
-        Stop iterating when no keypoint moved more than this.
     irls_iters : int
         Huber reweightings of each solve (0: plain weighted least squares).
-    huber_k : float
-        Huber threshold of the image cues' rows, in units of each row's sigma.
     motion_sigma : tuple of 3 floats
         Spread of one frame's motion about the prediction (mm, rad for the palm's turn,
         rad for a joint): a Tikhonov term on the step, in the units of the cue rows. A
@@ -77,18 +76,12 @@ class SolveSettings:
         finger the cues see through a handful of rows from swinging.
     """
 
-    iterations: int = 3
-    converge_px: float = 0.3
     irls_iters: int = 2
-    huber_k: float = 2.0
     motion_sigma: tuple = (0.0, 0.0, 0.05)
 
     def __post_init__(self):
-        if self.iterations < 1 or self.irls_iters < 0 or self.converge_px < 0:
-            raise ValueError("iterations >= 1, irls_iters >= 0 and converge_px >= 0 "
-                             "are required")
-        if self.huber_k <= 0:
-            raise ValueError(f"huber_k must be > 0, got {self.huber_k}")
+        if self.irls_iters < 0:
+            raise ValueError(f"irls_iters >= 0 is required, got {self.irls_iters}")
         if len(self.motion_sigma) != 3 or min(self.motion_sigma) < 0:
             raise ValueError(f"motion_sigma must be 3 values >= 0, got {self.motion_sigma}")
 
@@ -97,6 +90,9 @@ class SolveSettings:
 class StartSettings:
     """The fit to the user's clicks on the first frame (Sec. 3.1).
 
+    The clicks' error and the fit's prior are constants of :mod:`handtrack.tracking.start`
+    (``CLICK_SIGMA_PX``, ``PRIOR_WEIGHT``).
+
     Attributes
     ----------
     shape : {"auto", "open", "average"}
@@ -104,11 +100,6 @@ class StartSettings:
         open hand facing the camera (:func:`handtrack.fit.fit_open_hand`), else the
         average hand; "open": that measurement or an error; "average": the average
         hand, the paper's start (Sec. 2).
-    click_sigma_px : float, px
-        The user's click error: weighs the clicks against the fits' priors.
-    prior_weight : float
-        ``prior_weight`` of :func:`handtrack.fit.fit_keypoints` (the average hand's fit
-        and the re-fit to detections).
     snap_reach_px : float, px
         After the open-hand fit (colour frames, silhouette cue on), each clicked fingertip
         is moved along its finger to the end of the skin mask within this reach and the
@@ -117,16 +108,12 @@ class StartSettings:
     """
 
     shape: str = "auto"
-    click_sigma_px: float = 3.0
-    prior_weight: float = 6.0
     snap_reach_px: float = 10.0
 
     def __post_init__(self):
         if self.shape not in ("auto", "open", "average"):
             raise ValueError(f"the start's shape must be 'auto', 'open' or 'average', "
                              f"not {self.shape!r}")
-        if self.click_sigma_px <= 0 or self.prior_weight < 0:
-            raise ValueError("click_sigma_px > 0 and prior_weight >= 0 are required")
         if not 0.0 <= self.snap_reach_px <= 50.0:
             raise ValueError(f"snap_reach_px must be in [0, 50], got {self.snap_reach_px}")
 
@@ -135,30 +122,19 @@ class StartSettings:
 class RefineSettings:
     """The shape refinement of Sec. 6 and the hand's size.
 
+    Which factors are refined, their prior and bounds, the pose correction's spread and
+    the bend that holds the palm's length are constants of
+    :mod:`handtrack.tracking.shape` (``REFINED_AXES``, ``SHAPE_SIGMA``, ``SHAPE_BOUNDS``,
+    ``POSE_SIGMA``, ``PALM_FLEX_RAD``).
+
     Attributes
     ----------
     frames : int
         Frames of refinement after the first (Sec. 6: "10-20 frames"); 0 for none.
-    axes : tuple of str
-        Which of each part's ``"width"``, ``"length"``, ``"thickness"`` is refined.
-        Widths, as in the paper: thickness is barely seen from the front, and a finger's
-        length trades against its bend and the hand's depth.
     palm_length : bool
         Also refine the palm's length, the largest lever on the hand's depth (beyond the
-        paper). It is held once a finger bends (``palm_flex_rad``), and the thumb's rows
+        paper). It is held once a finger bends (``PALM_FLEX_RAD``), and the thumb's rows
         and the palm's edge where the fingers start do not inform it.
-    palm_flex_rad : float, rad
-        The palm's length is held once a finger's flexion has changed by more than this
-        since the first refined frame: a finger bending toward the camera shortens in
-        the image as a shorter palm would.
-    shape_sigma : float
-        Prior spread of each scale factor about the average hand: the gauge that fixes
-        the overall size, which one camera cannot see.
-    shape_bounds : tuple of 2 floats
-        The scale factors are kept in this range.
-    pose_sigma : tuple of 3 floats
-        Spread of the small pose correction solved with the shape (mm, rad for the
-        palm's turn, rad for a joint).
     hand_length_mm : float or None, mm
         The hand's length measured by the user (wrist crease to the tip of the middle
         finger, the hand flat: :func:`handtrack.kinematics.hand_length`). Given, the
@@ -167,27 +143,12 @@ class RefineSettings:
     """
 
     frames: int = 15
-    axes: tuple = ("width",)
     palm_length: bool = True
-    palm_flex_rad: float = 0.1
-    shape_sigma: float = 0.1
-    shape_bounds: tuple = (0.7, 1.4)
-    pose_sigma: tuple = (20.0, 0.2, 0.3)
     hand_length_mm: float | None = None
 
     def __post_init__(self):
         if self.frames < 0:
             raise ValueError(f"refinement frames must be >= 0, got {self.frames}")
-        if not self.axes or set(self.axes) - {"width", "length", "thickness"}:
-            raise ValueError(f"refine axes must name 'width', 'length' or 'thickness', "
-                             f"got {self.axes}")
-        if self.palm_flex_rad < 0 or self.shape_sigma <= 0:
-            raise ValueError("palm_flex_rad >= 0 and shape_sigma > 0 are required")
-        lo, hi = self.shape_bounds
-        if not 0 < lo < 1 < hi:
-            raise ValueError(f"shape_bounds must hold 1 inside (0, inf), got {self.shape_bounds}")
-        if len(self.pose_sigma) != 3 or min(self.pose_sigma) <= 0:
-            raise ValueError(f"pose_sigma must be 3 values > 0, got {self.pose_sigma}")
         if self.hand_length_mm is not None and not 100.0 <= self.hand_length_mm <= 300.0:
             raise ValueError(f"hand_length_mm must be in [100, 300] mm, got {self.hand_length_mm}")
 
@@ -201,10 +162,8 @@ class RecoverySettings:
     coarse_search : bool
         Look for the hand in each new frame by template matching before the local cues
         (:func:`handtrack.tracking.recovery.hand_jump`): a fast jump at a low frame rate
-        is beyond the reach of the edge search and the flow pyramid.
-    gate_px : float, px
-        A jump (the template search's or the detections') that misses the prediction by
-        more than this moves the prediction before the local cues run.
+        is beyond the reach of the edge search and the flow pyramid. A jump that misses
+        the prediction by more than :data:`handtrack.tracking.recovery.GATE_PX` moves it.
     reacquire_miss : float
         With detections of all 21 keypoints: a frame in which a finger's tracked
         keypoints miss its detections by more than this fraction of the detections'
@@ -213,12 +172,11 @@ class RecoverySettings:
     """
 
     coarse_search: bool = True
-    gate_px: float = 12.0
     reacquire_miss: float = 0.25
 
     def __post_init__(self):
-        if self.gate_px <= 0 or self.reacquire_miss < 0:
-            raise ValueError("gate_px > 0 and reacquire_miss >= 0 are required")
+        if self.reacquire_miss < 0:
+            raise ValueError(f"reacquire_miss >= 0 is required, got {self.reacquire_miss}")
 
 
 @dataclass(frozen=True)

@@ -23,11 +23,12 @@ from ..dynamics import DynState, HandDynamics
 from ..fit import FitError, fit_keypoints
 from ..kinematics import points_world
 from ..model import N_GLOBAL
-from .config import SolveSettings, StartSettings
+from .config import SolveSettings
 from .hand import Hand
-from .solve import Block, dynamics_step
+from .solve import ITERATIONS, Block, dynamics_step
+from .start import CLICK_SIGMA_PX, PRIOR_WEIGHT
 
-__all__ = ["Jump", "hand_jump", "keypoint_jump", "moved_by", "plausible", "reacquire"]
+__all__ = ["GATE_PX", "Jump", "hand_jump", "keypoint_jump", "moved_by", "plausible", "reacquire"]
 
 log = logging.getLogger("handtrack.tracker")
 
@@ -40,6 +41,9 @@ JUMP_STIFFNESS = 100.0
 JUMP_HUBER_PX = 3.0
 #: The template search's least normalised correlation.
 MIN_MATCH = 0.5
+#: px. A jump (the template search's or the detections') that misses the prediction by
+#: more than this moves the prediction before the local cues run.
+GATE_PX = 12.0
 #: The guard: the wrist's depth range (mm), its largest change in one frame (a fraction
 #: of itself), and the keypoints' largest mean motion (in hand sizes in the image).
 DEPTH_RANGE_MM, MAX_DEPTH_STEP, MAX_IMAGE_STEP = (50.0, 5000.0), 0.3, 1.0
@@ -73,14 +77,14 @@ def _points_uv(hand: Hand, camera: Camera, frames, which) -> np.ndarray:
 
 
 def hand_jump(prev_gray, gray, render_k, hand: Hand, camera: Camera, q_pred, q_k, *,
-              gate_px: float, index: int = -1) -> Jump | None:
+              index: int = -1) -> Jump | None:
     """A jump of the hand too large for the local cues, found by template matching.
 
     The model's silhouette in frame ``k`` is a masked template of the hand;
     ``cv2.matchTemplate`` (normalised correlation) finds it in frame ``k + 1`` within two
     hand sizes at a coarse scale (the template some 24 px across), then, if that is not
     where the prediction put it, to the pixel. Returns the jump when it differs from the
-    prediction's by more than ``gate_px`` and the match scores at least ``MIN_MATCH``.
+    prediction's by more than ``GATE_PX`` and the match scores at least ``MIN_MATCH``.
     """
     part = np.asarray(render_k.part)
     h, w = part.shape
@@ -114,7 +118,7 @@ def hand_jump(prev_gray, gray, render_k, hand: Hand, camera: Camera, q_pred, q_k
     res = np.nan_to_num(res, nan=-1.0, posinf=-1.0, neginf=-1.0)
     _, _, _, (mx, my) = cv2.minMaxLoc(res)
     coarse = np.array([rx0 + mx * (rx1 - rx0) / sw - x0, ry0 + my * (ry1 - ry0) / sh - y0])
-    if np.linalg.norm(coarse - predicted) <= gate_px:
+    if np.linalg.norm(coarse - predicted) <= GATE_PX:
         return None  # where the prediction put it (to the coarse step, k px)
     # to the pixel: the full-resolution template within +-(k + 1) px of the coarse shift
     r = k + 1
@@ -128,7 +132,7 @@ def hand_jump(prev_gray, gray, render_k, hand: Hand, camera: Camera, q_pred, q_k
     _, score, _, (mx, my) = cv2.minMaxLoc(res)
     shift = c + np.array([mx - r, my - r], float)
     missed = shift - predicted
-    if np.linalg.norm(missed) <= gate_px or score < MIN_MATCH:
+    if np.linalg.norm(missed) <= GATE_PX or score < MIN_MATCH:
         return None
     log.info("frame %d: the hand jumped %s px (match %.2f)", index, np.round(shift, 1), score)
     return Jump(shift, missed)
@@ -145,13 +149,13 @@ def moved_by(q: np.ndarray, duv: np.ndarray, hand: Hand, camera: Camera) -> np.n
 
 def keypoint_jump(dyn: HandDynamics, state: DynState, pred: DynState, det: Detections,
                   hand: Hand, camera: Camera, cue: KeypointCue, solve: SolveSettings, *,
-                  gate_px: float, index: int = -1):
+                  index: int = -1):
     """Move the prediction onto detected keypoints that it misses.
 
     The keypoint analogue of :func:`hand_jump`: when the predicted keypoints miss the
-    detections by more than ``gate_px`` (median), the edge and flow searches would start
+    detections by more than ``GATE_PX`` (median), the edge and flow searches would start
     too far from the hand, so the prediction is first solved to the detections alone, a
-    robust alignment, up to ``solve.iterations`` steps of the frame's dynamics step
+    robust alignment, up to ``ITERATIONS`` steps of the frame's dynamics step
     (:func:`handtrack.tracking.solve.dynamics_step`). A step of a linearisation far from
     the solution can overshoot: the best pose so far is kept.
 
@@ -173,11 +177,11 @@ def keypoint_jump(dyn: HandDynamics, state: DynState, pred: DynState, det: Detec
     frames = hand.frames(pred.q)
     uv_p = _keypoints_uv(hand, camera, pred.q, which)
     miss = np.median(np.linalg.norm(det.uv - uv_p, axis=1))
-    if miss <= gate_px:
+    if miss <= GATE_PX:
         return None
     k = JUMP_HUBER_PX * np.sqrt(cue.weight * JUMP_STIFFNESS)
     new, best = pred, (pred, frames)
-    for _ in range(solve.iterations):
+    for _ in range(ITERATIONS):
         A, b, w = force_rows(model, frames, camera, keypoint_forces(model, frames, camera, det),
                              cue.weight)
         blocks = {cue.name: Block(A, b, JUMP_STIFFNESS * w, k)}
@@ -198,8 +202,8 @@ def keypoint_jump(dyn: HandDynamics, state: DynState, pred: DynState, det: Detec
     return new, Jump((uv_j - uv_k).mean(axis=0), (uv_j - uv_p).mean(axis=0))
 
 
-def reacquire(q: np.ndarray, det: Detections, hand: Hand, camera: Camera,
-              start: StartSettings, *, miss_fraction: float, index: int = -1):
+def reacquire(q: np.ndarray, det: Detections, hand: Hand, camera: Camera, *,
+              miss_fraction: float, index: int = -1):
     """A pose fitted afresh to the detections when the tracked one has lost them.
 
     Tracking by detection's recovery: when the tracked keypoints of a finger miss its
@@ -223,8 +227,7 @@ def reacquire(q: np.ndarray, det: Detections, hand: Hand, camera: Camera,
     for starts in ([relaxed], None):
         try:
             fit = fit_keypoints(model, camera, det.raw, shape, starts=starts,
-                                click_sigma_px=start.click_sigma_px,
-                                prior_weight=start.prior_weight)
+                                click_sigma_px=CLICK_SIGMA_PX, prior_weight=PRIOR_WEIGHT)
         except FitError:
             continue
         if fit.residual_px[1:].reshape(5, 4).mean(axis=1).max() <= miss_fraction * extent:

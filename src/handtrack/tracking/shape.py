@@ -24,11 +24,28 @@ from ..model import N_DOF, N_GLOBAL, N_PARTS, HandModel
 from .config import RefineSettings
 from .solve import Block, robust_solve
 
-__all__ = ["ShapeState", "initial_shape", "refine_step", "refined_factors", "scaled_to_length",
+__all__ = ["PALM_FLEX_RAD", "POSE_SIGMA", "REFINED_AXES", "SHAPE_BOUNDS", "SHAPE_SIGMA",
+           "ShapeState", "initial_shape", "refine_step", "refined_factors", "scaled_to_length",
            "shape_blocks"]
 
 #: Precision that holds a factor fixed.
 _HELD = 1e12
+#: Which of each part's width, length, thickness the refinement estimates: the widths, as
+#: in the paper (thickness is barely seen from the front; a finger's length trades
+#: against its bend and the hand's depth).
+REFINED_AXES = ("width",)
+#: Prior spread of each scale factor about the average hand: the gauge that fixes the
+#: overall size, which one camera cannot see.
+SHAPE_SIGMA = 0.1
+#: The range the scale factors are kept in.
+SHAPE_BOUNDS = (0.7, 1.4)
+#: Spread of the small pose correction solved with the shape (mm, rad for the palm's
+#: turn, rad for a joint).
+POSE_SIGMA = (20.0, 0.2, 0.3)
+#: rad. The palm's length is held once a finger's flexion has changed by more than this
+#: since the first refined frame: a finger bending toward the camera shortens in the
+#: image as a shorter palm would.
+PALM_FLEX_RAD = 0.1
 
 
 @dataclass(frozen=True)
@@ -58,27 +75,27 @@ class ShapeState:
 def refined_factors(settings: RefineSettings) -> np.ndarray:
     """Which of the 48 factors (part-major: width, length, thickness) are refined, (48,)."""
     axes = ("width", "length", "thickness")
-    free = np.tile([a in settings.axes for a in axes], N_PARTS)
+    free = np.tile([a in REFINED_AXES for a in axes], N_PARTS)
     free[1] |= settings.palm_length  # the palm's length
     return free
 
 
 def _average_info(settings: RefineSettings) -> np.ndarray:
-    """The prior of the average hand: ``shape_sigma`` on every refined factor."""
-    return np.diag(np.where(refined_factors(settings), 1.0 / settings.shape_sigma**2, _HELD))
+    """The prior of the average hand: ``SHAPE_SIGMA`` on every refined factor."""
+    return np.diag(np.where(refined_factors(settings), 1.0 / SHAPE_SIGMA**2, _HELD))
 
 
 def initial_shape(shape: np.ndarray, settings: RefineSettings, sigma=None) -> ShapeState:
     """The estimate at the start: centred on ``shape``.
 
     With ``sigma`` (16, 3), the spread a fit measured the proportions with, the prior is
-    as firm as that where it is firmer than ``shape_sigma``; without it, the average
+    as firm as that where it is firmer than ``SHAPE_SIGMA``; without it, the average
     hand's prior is taken at the first refinement step.
     """
     shape = np.asarray(shape, float).copy()
     info = None
     if sigma is not None:
-        s = np.minimum(np.asarray(sigma, float).ravel(), settings.shape_sigma)
+        s = np.minimum(np.asarray(sigma, float).ravel(), SHAPE_SIGMA)
         info = np.diag(np.where(refined_factors(settings), 1.0 / s**2, _HELD))
     return ShapeState(shape=shape, info=info, mean=shape.ravel().copy())
 
@@ -148,7 +165,7 @@ def refine_step(state: ShapeState, q: np.ndarray, blocks: list[Block], model: Ha
 
     The residuals become a constraint on the shape (Sec. 6, step 3), solved with a small
     pose correction so that what the pose explains is not blamed on the shape. The
-    palm's length is held once a finger bends (``palm_flex_rad``).
+    palm's length is held once a finger bends (``PALM_FLEX_RAD``).
 
     Returns
     -------
@@ -164,10 +181,10 @@ def refine_step(state: ShapeState, q: np.ndarray, blocks: list[Block], model: Ha
     q_start = q.copy() if state.q_start is None else state.q_start
     if settings.palm_length and info[1, 1] < _HELD:
         bend = (q - q_start)[N_GLOBAL:].reshape(5, 4)[1:, 1:]  # the 4 fingers' flexions
-        if np.abs(bend).max() > settings.palm_flex_rad:  # a finger bends: hold the palm
+        if np.abs(bend).max() > PALM_FLEX_RAD:  # a finger bends: hold the palm
             info[1, :] = info[:, 1] = 0.0
             info[1, 1] = _HELD
-    sig = np.repeat(np.asarray(settings.pose_sigma, float), [3, 3, N_DOF - N_GLOBAL])
+    sig = np.repeat(np.asarray(POSE_SIGMA, float), [3, 3, N_DOF - N_GLOBAL])
     prior = np.zeros((N_DOF + n_s, N_DOF + n_s))
     prior[:N_DOF, :N_DOF] = np.diag(1.0 / sig**2)
     prior[N_DOF:, N_DOF:] = info
@@ -179,7 +196,7 @@ def refine_step(state: ShapeState, q: np.ndarray, blocks: list[Block], model: Ha
         return x, x
 
     x, H = robust_solve(blocks, step, irls_iters=irls_iters, prior=(prior, rhs))
-    lo, hi = settings.shape_bounds
+    lo, hi = SHAPE_BOUNDS
     if settings.hand_length_mm is not None:  # the bounds are on proportions
         lo, hi = np.array([lo, hi]) * settings.hand_length_mm / hand_length(model)
     new_s = np.clip(s + x[N_DOF:], lo, hi)

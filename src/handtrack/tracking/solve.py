@@ -20,9 +20,15 @@ from ..cues import huber_weights
 from ..dynamics import DynState, HandDynamics
 from ..model import N_DOF, N_GLOBAL
 
-__all__ = ["Block", "dynamics_step", "motion_precision", "robust_solve", "unobserved_fingers"]
+__all__ = ["ITERATIONS", "Block", "dynamics_step", "motion_precision", "robust_solve",
+           "unobserved_fingers"]
 
 log = logging.getLogger("handtrack.tracker")
+
+#: Budget of dynamics steps a frame: the render / cues / dynamics iterations
+#: (:func:`handtrack.tracking.stages.iterate`) and the keypoint jump's alignment
+#: (:func:`handtrack.tracking.recovery.keypoint_jump`).
+ITERATIONS = 3
 
 
 @dataclass(frozen=True)

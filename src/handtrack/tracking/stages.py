@@ -57,11 +57,11 @@ from .frame import Frame, FrameContext, ModelView, Stopwatch
 from .hand import Hand
 from .recovery import Jump
 from .shape import ShapeState, refine_step, shape_blocks
-from .solve import dynamics_step
+from .solve import ITERATIONS, dynamics_step
 from .state import FrameResult, HandState
 from .steps import cue_blocks, frame_confidence, hold_hidden, huber_k_of
 
-__all__ = ["CONTOUR_SPACING_PX", "Iterated", "Measurement", "Outcome", "Prediction",
+__all__ = ["CONTOUR_SPACING_PX", "CONVERGE_PX", "Iterated", "Measurement", "Outcome", "Prediction",
            "active_cues", "advance", "guard", "iterate", "measure", "predict", "refine",
            "result", "step"]
 
@@ -71,6 +71,8 @@ log = logging.getLogger("handtrack.tracker")
 _ORDER = (EdgeCue, SilhouetteCue, FlowCue, KeypointCue, WorldLandmarkCue, ShadingCue)
 #: Sampling of the model's occluding contours, px.
 CONTOUR_SPACING_PX = 3.0
+#: px. A frame's iterations stop when the last step moved no keypoint by more than this.
+CONVERGE_PX = 0.3
 
 
 @dataclass(frozen=True, eq=False)
@@ -126,7 +128,7 @@ class Iterated:
     render : RenderResult or None
         The model's rendering the last iteration was linearised at.
     converged : bool
-        The last step moved no keypoint by ``converge_px``.
+        The last step moved no keypoint by :data:`CONVERGE_PX`.
     """
 
     dyn: DynState
@@ -215,15 +217,13 @@ def predict(dynamics: HandDynamics, config: TrackerConfig, camera: Camera, state
     if config.recovery.coarse_search:
         with clock("cues"):
             jump = recovery.hand_jump(state.frame.gray, frame.gray, state.render, hand, camera,
-                                      pred.q, state.q, gate_px=config.recovery.gate_px,
-                                      index=index)
+                                      pred.q, state.q, index=index)
         if jump is not None:
             pred = replace(pred, q=recovery.moved_by(pred.q, jump.missed, hand, camera))
     if detections is not None:
         with clock("solve"):
             moved = recovery.keypoint_jump(dynamics, state.dyn, pred, detections, hand, camera,
-                                           config.keypoints, config.solve,
-                                           gate_px=config.recovery.gate_px, index=index)
+                                           config.keypoints, config.solve, index=index)
         if moved is not None:
             pred, jump = moved
     return Prediction(pred, jump)
@@ -278,8 +278,9 @@ def iterate(dynamics: HandDynamics, config: TrackerConfig, camera: Camera, state
     reads contours), takes every cue's rows there (:func:`~handtrack.tracking.steps.cue_blocks`,
     ``f_q = (J_p J)^T f_2d``, Sec. 3.3) and one implicit step of the dynamics from frame
     ``k``'s state with them as springs, under the joint limits of Sec. 5
-    (:func:`~handtrack.tracking.solve.dynamics_step`). At most ``solve.iterations``; done
-    when no keypoint moved by ``solve.converge_px``.
+    (:func:`~handtrack.tracking.solve.dynamics_step`). At most
+    :data:`~handtrack.tracking.solve.ITERATIONS`; done when no keypoint moved by
+    :data:`CONVERGE_PX`.
     """
     clock = clock or Stopwatch()
     hand, ctx, pred = state.hand, measurement.ctx, prediction.dyn
@@ -291,7 +292,7 @@ def iterate(dynamics: HandDynamics, config: TrackerConfig, camera: Camera, state
     frames_i = hand.frames(q)
     rr, converged = None, False
     kl, kp = model.keypoint_link, model.keypoint_local
-    for it in range(1, cfg.iterations + 1):
+    for it in range(1, ITERATIONS + 1):
         view = ModelView(q, frames_i)
         if contours_needed:
             if it == 1 and measurement.still:
@@ -303,8 +304,7 @@ def iterate(dynamics: HandDynamics, config: TrackerConfig, camera: Camera, state
                     view = ModelView(q, frames_i, rr, occluding_contours(
                         model, frames_i, camera, rr, spacing_px=CONTOUR_SPACING_PX))
         with clock("cues"):
-            blocks = cue_blocks(measurement.cues, ctx, view, measurement.measured,
-                                huber_k=cfg.huber_k)
+            blocks = cue_blocks(measurement.cues, ctx, view, measurement.measured)
         with clock("solve"):
             new_state, ok = dynamics_step(dynamics, state.dyn, q, pred, blocks,
                                           irls_iters=cfg.irls_iters,
@@ -313,7 +313,7 @@ def iterate(dynamics: HandDynamics, config: TrackerConfig, camera: Camera, state
         moved = np.abs(camera.project(points_world(frames_new, kl, kp))
                        - camera.project(points_world(frames_i, kl, kp))).max()
         q, frames_i = new_state.q, frames_new
-        if moved < cfg.converge_px:
+        if moved < CONVERGE_PX:
             converged = True
             break
     return Iterated(new_state, ok, it, blocks, rr, converged)
@@ -341,7 +341,7 @@ def guard(config: TrackerConfig, camera: Camera, state: HandState, frame: Frame,
         new = DynState.at_rest(q_k)
     refit = None
     if detections is not None and config.recovery.reacquire_miss > 0:
-        refit = recovery.reacquire(new.q, detections, hand, camera, config.start,
+        refit = recovery.reacquire(new.q, detections, hand, camera,
                                    miss_fraction=config.recovery.reacquire_miss, index=index)
     if refit is not None:  # the detections' fresh fit: the dynamics restart there
         new = DynState.at_rest(refit)
@@ -369,7 +369,7 @@ def refine(config: TrackerConfig, camera: Camera, state: HandState, measurement:
                                                            spacing_px=CONTOUR_SPACING_PX))
         forces = [(cue, cue.shape_forces(ctx, view, measurement.measured[cue.name],
                                          palm_length=settings.palm_length),
-                   huber_k_of(cue, config.solve.huber_k))
+                   huber_k_of(cue))
                   for cue in measurement.cues if isinstance(cue, ShapeCue)]
         blocks = shape_blocks(hand.model, camera, frames, forces, settings)
         estimate, q = refine_step(outcome.shape_estimate, q, blocks, hand.model, camera,
@@ -385,7 +385,7 @@ def advance(config: TrackerConfig, camera: Camera, state: HandState, frame: Fram
     """The hand's state at frame ``k + 1``: the outcome, the frame and its rendering.
 
     The rendering the last step was linearised at stands for the final pose when that
-    step moved no keypoint by ``converge_px`` and nothing moved the pose after it;
+    step moved no keypoint by :data:`CONVERGE_PX` and nothing moved the pose after it;
     otherwise the model is rendered there (and not at all when no cue reads it).
     """
     render = None

@@ -31,12 +31,19 @@ from ..kinematics import hand_length
 from .config import TrackerConfig
 from .frame import Appearance, Frame
 from .hand import Hand
-from .shape import initial_shape, scaled_to_length
+from .shape import SHAPE_BOUNDS, SHAPE_SIGMA, initial_shape, scaled_to_length
 from .state import HandState
 
-__all__ = ["Start", "learn_appearance", "start"]
+__all__ = ["CLICK_SIGMA_PX", "PRIOR_WEIGHT", "Start", "learn_appearance", "start"]
 
 log = logging.getLogger("handtrack.tracker")
+
+#: px. The user's click error: weighs the clicks against the fits' priors (and a
+#: detector's landmarks in the re-fit to them, :func:`handtrack.tracking.recovery.reacquire`).
+CLICK_SIGMA_PX = 3.0
+#: ``prior_weight`` of :func:`handtrack.fit.fit_keypoints` (the average hand's fit and the
+#: re-fit to detections), px per radian of the fingers' bend.
+PRIOR_WEIGHT = 6.0
 
 
 @dataclass(frozen=True)
@@ -90,15 +97,14 @@ def _snapped_fit(color, fit: FitResult, clicks, model, camera, config: TrackerCo
         return fit
     log.info("fingertips moved to the hand's outline by %s px", np.round(moved, 1))
     try:
-        return _open_hand(model, camera, snapped, config)
+        return _open_hand(model, camera, snapped)
     except FitError:
         return fit
 
 
-def _open_hand(model, camera, clicks, config: TrackerConfig) -> FitResult:
-    return fit_open_hand(model, camera, clicks, click_sigma_px=config.start.click_sigma_px,
-                         shape_sigma=config.refine.shape_sigma,
-                         bounds=config.refine.shape_bounds)
+def _open_hand(model, camera, clicks) -> FitResult:
+    return fit_open_hand(model, camera, clicks, click_sigma_px=CLICK_SIGMA_PX,
+                         shape_sigma=SHAPE_SIGMA, bounds=SHAPE_BOUNDS)
 
 
 def learn_appearance(hand: Hand, camera: Camera, frame: Frame, q: np.ndarray,
@@ -160,7 +166,7 @@ def start(hand: Hand, camera: Camera, frame: Frame, clicks, config: TrackerConfi
         source = "the proportions given to the tracker"
     elif config.start.shape != "average":
         try:
-            fit = _open_hand(model, camera, clicks, config)
+            fit = _open_hand(model, camera, clicks)
         except FitError as err:
             if config.start.shape == "open":
                 raise
@@ -176,8 +182,7 @@ def start(hand: Hand, camera: Camera, frame: Frame, clicks, config: TrackerConfi
         also = []
         if world3d is not None and np.isfinite(world3d).all():
             also.append(pose_from_world_landmarks(model, camera, clicks, world3d, shape))
-        fit = fit_keypoints(model, camera, clicks, shape, prior_weight=config.start.prior_weight,
-                            also=also)
+        fit = fit_keypoints(model, camera, clicks, shape, prior_weight=PRIOR_WEIGHT, also=also)
         state = initial_shape(shape, settings)
     if settings.hand_length_mm is not None:
         c = settings.hand_length_mm / hand_length(model, state.shape)

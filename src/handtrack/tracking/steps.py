@@ -21,8 +21,8 @@ from .frame import FrameContext, ModelView
 from .hand import Hand
 from .solve import Block, unobserved_fingers
 
-__all__ = ["HIDDEN_PX", "LOST_MISS", "cue_blocks", "detections_at", "finger_pixels", "huber_k_of",
-           "frame_confidence", "hold_hidden"]
+__all__ = ["HIDDEN_PX", "HUBER_K", "LOST_MISS", "cue_blocks", "detections_at", "finger_pixels",
+           "frame_confidence", "hold_hidden", "huber_k_of"]
 
 #: A pose whose keypoints miss the detector's landmarks by more than this fraction of the
 #: hand's size in the image (their median) is lost.
@@ -30,6 +30,9 @@ LOST_MISS = 0.25
 #: A finger with fewer visible pixels than this in the model's rendering, and no row of
 #: any cue, is hidden: it keeps its angles and loses its speed (Sec. 3.1).
 HIDDEN_PX = 30
+#: Huber threshold of the image cues' rows, in units of each row's sigma (a cue with its
+#: own, :class:`handtrack.cues.RobustCue`, uses that).
+HUBER_K = 2.0
 
 
 
@@ -41,13 +44,12 @@ def finger_pixels(render) -> np.ndarray:
     return counts.reshape(5, 3).sum(axis=1)
 
 
-def huber_k_of(cue: Cue, huber_k: float) -> float:
+def huber_k_of(cue: Cue) -> float:
     """A cue's Huber threshold in its rows' sigmas: its own, else the image cues' one."""
-    return cue.huber_k(huber_k) if isinstance(cue, RobustCue) else huber_k
+    return cue.huber_k(HUBER_K) if isinstance(cue, RobustCue) else HUBER_K
 
 
-def cue_blocks(cues: Iterable[Cue], ctx: FrameContext, view: ModelView, measured: dict, *,
-               huber_k: float) -> dict:
+def cue_blocks(cues: Iterable[Cue], ctx: FrameContext, view: ModelView, measured: dict) -> dict:
     """Each cue's rows at pose ``view``, by cue name, in the order of ``cues``.
 
     A :class:`~handtrack.cues.RowCue` gives rows linear in the pose; a
@@ -64,7 +66,7 @@ def cue_blocks(cues: Iterable[Cue], ctx: FrameContext, view: ModelView, measured
             rows = None if fs is None or not len(fs) else \
                 force_rows(ctx.model, view.frames, ctx.camera, fs, cue.weight)
         if rows is not None:
-            blocks[cue.name] = Block(*rows, huber_k_of(cue, huber_k))
+            blocks[cue.name] = Block(*rows, huber_k_of(cue))
     return blocks
 
 

@@ -13,7 +13,7 @@ frames (:class:`~handtrack.tracking.state.HandState`). Its :meth:`~Tracker.step`
    cue's forces there (the edges of Eq. 1 along the visible occluding contours), and
    take one implicit step of the dynamics with them as springs, under the joint limits
    of Sec. 5 (:func:`handtrack.tracking.solve.dynamics_step`); stop when the keypoints
-   move less than ``converge_px``.
+   move less than :data:`~handtrack.tracking.stages.CONVERGE_PX`.
 4. *Guards*: a finger no cue sees keeps its angles (Sec. 3.1); a motion no hand can
    make is rejected; a hand the detections show elsewhere is fitted to them again.
 5. *Shape refinement* (Sec. 6) over the first frames (:mod:`handtrack.tracking.shape`).
