@@ -83,20 +83,12 @@ class HandDynamics:
 
     _CACHE = 8  # shapes kept built
 
-    def __init__(
-        self,
-        model: HandModel,
-        shape: np.ndarray | None = None,
-        config: DynamicsConfig | None = None,
-        *,
-        dt: float,
-    ):
+    def __init__(self, model: HandModel, shape: np.ndarray | None = None,
+                 config: DynamicsConfig | None = None, *, dt: float):
         if not dt > 0:
             raise ValueError(f"dt must be > 0, got {dt}")
-        self.model = model
+        self.model, self.dt = model, float(dt)
         self.config = config or DynamicsConfig()
-        #: One frame, s.
-        self.dt = float(dt)
         self.pairs: ContactPairs = contact_pairs(model)
         self._lo = model.dof_limits[:, 0].copy()
         self._hi = model.dof_limits[:, 1].copy()

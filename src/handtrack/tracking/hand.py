@@ -30,6 +30,16 @@ class Hand:
     model : HandModel
     shape : ndarray, shape (16, 3)
         Part scale factors (width, length, thickness of each part; docs/conventions.md).
+
+    Examples
+    --------
+    >>> from handtrack.camera import Camera
+    >>> from handtrack.model import HandModel, default_shape
+    >>> hand = Hand(HandModel.default("right"), default_shape())
+    >>> q = hand.model.rest_pose(translation=(0.0, 0.0, 400.0))
+    >>> xc, uv = hand.keypoints(q, Camera.from_fov(320, 240, 60))
+    >>> xc.shape, uv.shape
+    ((21, 3), (21, 2))
     """
 
     model: HandModel

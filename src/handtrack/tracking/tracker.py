@@ -71,9 +71,33 @@ class Tracker:
 
     Examples
     --------
-    >>> tracker = Tracker(HandModel.default("right"), camera)    # doctest: +SKIP
-    >>> fit = tracker.initialise(first_image, clicks)             # doctest: +SKIP
-    >>> results = [tracker.step(image) for image in rest]         # doctest: +SKIP
+    A synthetic sequence the package makes (:mod:`handtrack.synth`), tracked from its
+    clicks with the paper's image cues:
+
+    >>> import numpy as np
+    >>> from handtrack import HandModel
+    >>> from handtrack.synth import SynthConfig, synthesize
+    >>> seq = synthesize(SynthConfig("rotate-flex", width=320, height=240))
+    >>> tracker = Tracker(HandModel.default(seq.init.handedness), seq.camera,
+    ...                   TrackerConfig.for_strategy("image"))
+    >>> fit = tracker.initialise(seq.frame(0), seq.init.keypoints2d)
+    >>> results = [tracker.step(seq.frame(i)) for i in (1, 2)]
+    >>> [r.index for r in results]
+    [1, 2]
+    >>> err_px = np.linalg.norm(results[-1].joints2d - seq.groundtruth.joints2d[2], axis=1)
+    >>> bool(err_px.mean() < 3.0)  # a few pixels: the model is not the true hand
+    True
+
+    The same step with the state in the caller's hands
+    (:func:`handtrack.tracking.stages.step`): the frame prepared once, for every hand in
+    it, and the state in and out.
+
+    >>> from handtrack.tracking import stages
+    >>> frame = tracker.prepare(seq.frame(3))
+    >>> result, state = stages.step(tracker.dynamics, tracker.config, tracker.camera,
+    ...                             tracker.state, frame)
+    >>> result.index, state.index
+    (3, 3)
     """
 
     def __init__(self, model: HandModel, camera: Camera, config: TrackerConfig | None = None,
