@@ -36,18 +36,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..camera import Camera
-from ..cues import (
-    Cue,
-    Detections,
-    EdgeCue,
-    FlowCue,
-    KeypointCue,
-    ShadingCue,
-    ShapeCue,
-    SilhouetteCue,
-    WorldLandmarkCue,
-    detections_in,
-)
+from ..cues import Cue, Detections, EdgeCue, FlowCue, ShapeCue, SilhouetteCue, detections_in
 from ..dynamics import DynState, HandDynamics
 from ..kinematics import points_world
 from ..render import occluding_contours
@@ -59,16 +48,13 @@ from .recovery import Jump
 from .shape import ShapeState, refine_step, shape_blocks
 from .solve import ITERATIONS, dynamics_step
 from .state import FrameResult, HandState
-from .steps import cue_blocks, frame_confidence, hold_hidden, huber_k_of
+from .steps import active_cues, cue_blocks, frame_confidence, hold_hidden, huber_k_of
 
 __all__ = ["CONTOUR_SPACING_PX", "CONVERGE_PX", "Iterated", "Measurement", "Outcome", "Prediction",
-           "active_cues", "advance", "guard", "iterate", "measure", "predict", "refine",
-           "result", "step"]
+           "advance", "guard", "iterate", "measure", "predict", "refine", "result", "step"]
 
 log = logging.getLogger("handtrack.tracker")
 
-#: The order the cues' rows are stacked in.
-_ORDER = (EdgeCue, SilhouetteCue, FlowCue, KeypointCue, WorldLandmarkCue, ShadingCue)
 #: Sampling of the model's occluding contours, px.
 CONTOUR_SPACING_PX = 3.0
 #: px. A frame's iterations stop when the last step moved no keypoint by more than this.
@@ -166,16 +152,6 @@ class Outcome:
     refined: bool = False
 
 
-def active_cues(config: TrackerConfig, detections: Detections | None) -> tuple[Cue, ...]:
-    """The cues of a frame: the image cues, and the detector's where it gave detections."""
-    cues = list(config.cues)
-    if detections is not None:
-        cues.append(config.keypoints)
-        if detections.world is not None and config.landmarks3d is not None:
-            cues.append(config.landmarks3d)
-    return tuple(sorted(cues, key=lambda c: _ORDER.index(type(c))))
-
-
 def _predicted(dynamics: HandDynamics, config: TrackerConfig, state: DynState,
                index: int) -> DynState:
     """The dynamics' prediction of this frame (Sec. 1); at rest if it failed."""
@@ -208,6 +184,10 @@ def predict(dynamics: HandDynamics, config: TrackerConfig, camera: Camera, state
         Of ``state.hand.model``; set here to the state's shape.
     detections : Detections, optional
         A detector's keypoints in frame ``k + 1``.
+
+    Returns
+    -------
+    Prediction
     """
     clock = clock or Stopwatch()
     hand, index = state.hand, frame.index
@@ -237,6 +217,12 @@ def measure(config: TrackerConfig, camera: Camera, state: HandState, frame: Fram
     The intensity monitor (Sec. 1) chooses Eq. (9) or Eq. (7) for the shading rows at the
     prediction (it keeps the patch means it read: the one part of ``state`` this changes);
     a jump turns shading off, Eq. (9) linearising a small motion.
+
+    Returns
+    -------
+    Measurement
+        With the frame's :class:`~handtrack.tracking.frame.FrameContext`, what every
+        active cue read in it.
     """
     clock = clock or Stopwatch()
     hand, q_k, pred, jump = state.hand, state.q, prediction.dyn, prediction.jump
@@ -281,6 +267,10 @@ def iterate(dynamics: HandDynamics, config: TrackerConfig, camera: Camera, state
     (:func:`~handtrack.tracking.solve.dynamics_step`). At most
     :data:`~handtrack.tracking.solve.ITERATIONS`; done when no keypoint moved by
     :data:`CONVERGE_PX`.
+
+    Returns
+    -------
+    Iterated
     """
     clock = clock or Stopwatch()
     hand, ctx, pred = state.hand, measurement.ctx, prediction.dyn
@@ -330,6 +320,11 @@ def guard(config: TrackerConfig, camera: Camera, state: HandState, frame: Frame,
     (:func:`~handtrack.tracking.recovery.plausible`; a jump a search found is judged from
     where it put the hand). A pose that has lost the detections is fitted to them afresh
     and the dynamics restart there (:func:`~handtrack.tracking.recovery.reacquire`).
+
+    Returns
+    -------
+    Outcome
+        At ``state``'s hand and shape estimate.
     """
     hand, q_k, index = state.hand, state.q, frame.index
     diverged = not iterated.ok
@@ -356,6 +351,11 @@ def refine(config: TrackerConfig, camera: Camera, state: HandState, measurement:
     ``shape_forces``) become rows on the shape and a small pose correction (step 3,
     :func:`~handtrack.tracking.shape.shape_blocks`,
     :func:`~handtrack.tracking.shape.refine_step`). Outside those frames: ``outcome``.
+
+    Returns
+    -------
+    Outcome
+        The pose corrected, the hand at the new shape and the estimate updated.
     """
     ctx, settings = measurement.ctx, config.refine
     if not (settings.frames and ctx.index - state.start <= settings.frames):
@@ -387,6 +387,10 @@ def advance(config: TrackerConfig, camera: Camera, state: HandState, frame: Fram
     The rendering the last step was linearised at stands for the final pose when that
     step moved no keypoint by :data:`CONVERGE_PX` and nothing moved the pose after it;
     otherwise the model is rendered there (and not at all when no cue reads it).
+
+    Returns
+    -------
+    HandState
     """
     render = None
     if config.reads_render:

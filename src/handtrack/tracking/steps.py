@@ -1,8 +1,9 @@
 """The pieces of one tracker step, as free functions of what they read.
 
-:func:`cue_blocks` gathers the cues' rows at a pose, :func:`hold_hidden` keeps a finger no
-cue sees where it was (Sec. 3.1), :func:`detections_at` reads a frame's detections and
-:func:`frame_confidence` says how far the frame's pose can be trusted.
+:func:`active_cues` says which cues a frame has, :func:`cue_blocks` gathers their rows at
+a pose, :func:`hold_hidden` keeps a finger no cue sees where it was (Sec. 3.1),
+:func:`detections_at` reads a frame's detections and :func:`frame_confidence` says how
+far the frame's pose can be trusted.
 """
 
 from __future__ import annotations
@@ -13,16 +14,29 @@ from dataclasses import replace
 import numpy as np
 
 from ..camera import Camera
-from ..cues import Cue, RobustCue, RowCue, force_rows
+from ..cues import (
+    Cue,
+    Detections,
+    EdgeCue,
+    FlowCue,
+    KeypointCue,
+    RobustCue,
+    RowCue,
+    ShadingCue,
+    SilhouetteCue,
+    WorldLandmarkCue,
+    force_rows,
+)
 from ..dynamics import DynState
 from ..model import N_GLOBAL
 from ..render import foreground_box
+from .config import TrackerConfig
 from .frame import FrameContext, ModelView
 from .hand import Hand
 from .solve import Block, unobserved_fingers
 
-__all__ = ["HIDDEN_PX", "HUBER_K", "LOST_MISS", "cue_blocks", "detections_at", "finger_pixels",
-           "frame_confidence", "hold_hidden", "huber_k_of"]
+__all__ = ["HIDDEN_PX", "HUBER_K", "LOST_MISS", "active_cues", "cue_blocks", "detections_at",
+           "finger_pixels", "frame_confidence", "hold_hidden", "huber_k_of"]
 
 #: A pose whose keypoints miss the detector's landmarks by more than this fraction of the
 #: hand's size in the image (their median) is lost.
@@ -33,6 +47,22 @@ HIDDEN_PX = 30
 #: Huber threshold of the image cues' rows, in units of each row's sigma (a cue with its
 #: own, :class:`handtrack.cues.RobustCue`, uses that).
 HUBER_K = 2.0
+#: The order the cues' rows are stacked in.
+_ORDER = (EdgeCue, SilhouetteCue, FlowCue, KeypointCue, WorldLandmarkCue, ShadingCue)
+
+
+def active_cues(config: TrackerConfig, detections: Detections | None) -> tuple[Cue, ...]:
+    """The cues of a frame: the image cues, and the detector's where it gave detections.
+
+    In the order their rows are stacked (edges, silhouette, flow, keypoints, 3D
+    landmarks, shading).
+    """
+    cues = list(config.cues)
+    if detections is not None:
+        cues.append(config.keypoints)
+        if detections.world is not None and config.landmarks3d is not None:
+            cues.append(config.landmarks3d)
+    return tuple(sorted(cues, key=lambda c: _ORDER.index(type(c))))
 
 
 
