@@ -159,6 +159,34 @@ def test_a_hidden_finger_loses_its_speed():
     assert np.abs(r.q[6:18] - q[6:18]).max() > 0.02  # the fingers in view went on
 
 
+def test_a_second_hand_is_a_second_state_over_the_same_frames(seq):
+    """The stages run by the caller over held states (:func:`handtrack.tracking.stages.step`)
+    are the tracker's step: two hands started on frame 0 and stepped over the same
+    prepared frames each give, to the bit, what a Tracker of its own gives."""
+    from handtrack.tracking import stages
+
+    cam, init = read_camera(seq / "camera.json"), read_init(seq / "init.json")
+    images = _first_frames(seq, 4)
+    cfg = config(refine_frames=2)
+    own = Tracker(HandModel.default(init.handedness), cam, cfg)
+    own.initialise(images[0], init.keypoints2d)
+    expected = [own.step(image) for image in images[1:]]
+    holder = Tracker(HandModel.default(init.handedness), cam, cfg)
+    states = []
+    for _ in range(2):  # the same hand twice: two states, one pipeline
+        holder.initialise(images[0], init.keypoints2d)
+        states.append(holder.state)
+    for i, image in enumerate(images[1:], start=1):
+        frame = holder.prepare(image, i)  # undistorted once, for both hands
+        for h, state in enumerate(states):
+            got, states[h] = stages.step(holder.dynamics, cfg, cam, state, frame)
+            want = expected[i - 1]
+            assert got.index == want.index == states[h].index == i
+            np.testing.assert_array_equal(got.q, want.q)
+            np.testing.assert_array_equal(got.shape, want.shape)
+    assert states[0] is not states[1] and states[0].hand.shape is not states[1].hand.shape
+
+
 def test_the_motion_prior_holds_a_joint_the_rows_barely_see(seq):
     """A few weak rows on one joint (a finger seen through a sliver) would swing it far in
     one step; the joints' motion prior (motion_sigma, 0.05 rad) keeps the step small and
