@@ -27,7 +27,6 @@ from handtrack.tracking import Tracker, TrackerConfig, cues_named
 
 #: Where each flat setting of these tests lives in TrackerConfig's sections.
 _SECTIONS = {"refine_frames": ("refine", "frames"), "refine_palm_length": ("refine", "palm_length"),
-             "palm_flex_rad": ("refine", "palm_flex_rad"),
              "hand_length_mm": ("refine", "hand_length_mm"),
              "dynamics": ("dynamics", "mode"), "motion_sigma": ("solve", "motion_sigma"),
              "init_shape": ("start", "shape"), "coarse_search": ("recovery", "coarse_search"),
@@ -51,6 +50,20 @@ def config(**kw) -> TrackerConfig:
     return out
 
 FRAMES = 12  # tracked: the first 12 of a 60-frame rotate-flex (its normal speed)
+
+
+def _state_at(tracker, q, gray, qd=None):
+    """A hand state at pose ``q`` (velocity ``qd``) on frame 0 ``gray``, as if started there."""
+    from handtrack.dynamics import DynState
+    from handtrack.tracking import Appearance, Frame, Hand, HandState
+    from handtrack.tracking.shape import initial_shape
+
+    hand = Hand(tracker.model, tracker.shape)
+    dyn = DynState.at_rest(q) if qd is None else replace(DynState.at_rest(q), qd=qd)
+    return HandState(dyn=dyn, hand=hand, shape_estimate=initial_shape(hand.shape,
+                                                                      tracker.config.refine),
+                     appearance=Appearance(), frame=Frame(0, gray),
+                     render=hand.render(q, tracker.camera), start=0)
 
 
 @pytest.fixture(scope="module")
@@ -108,7 +121,6 @@ def test_shape_refinement_changes_the_shape_then_freezes_it(seq):
 def test_an_unseen_finger_follows_the_palm():
     """A finger with no observation keeps its joint angles (Sec. 3.1)."""
     from handtrack.camera import Camera
-    from handtrack.dynamics import DynState
 
     model = HandModel.default()
     cam = Camera.from_fov(320, 240, 60)
@@ -116,12 +128,8 @@ def test_an_unseen_finger_follows_the_palm():
                                                 dynamics="first"))
     q = model.rest_pose(translation=(0, 30, 400), rotvec=(np.pi, 0, 0))
     q[6:] = np.clip(0.3, *model.dof_limits.T)
-    tracker.state = DynState.at_rest(q)
-    from handtrack.render import render_model
-
-    tracker._render = render_model(model, q, tracker.shape, cam)
     blank = np.zeros((240, 320), np.uint8)  # nothing in the image: no edge anywhere
-    tracker._gray = blank
+    tracker.state = _state_at(tracker, q, blank)
     r = tracker.step(blank)
     np.testing.assert_allclose(r.q[6:], q[6:], atol=1e-6)
 
@@ -130,8 +138,7 @@ def test_a_hidden_finger_loses_its_speed():
     """With inertia (2nd order) too, a finger hidden behind the palm keeps its angles
     (Sec. 3.1); a finger in view whose cues found nothing keeps its momentum."""
     from handtrack.camera import Camera
-    from handtrack.dynamics import DynState
-    from handtrack.render import render_model
+    from handtrack.tracking.steps import finger_pixels
 
     model = HandModel.default()
     cam = Camera.from_fov(320, 240, 60)
@@ -139,21 +146,45 @@ def test_a_hidden_finger_loses_its_speed():
     q = model.rest_pose(translation=(0, 30, 400), rotvec=(0, 0, np.pi))  # back to camera
     q[18:26] = np.deg2rad([0, 85, 90, 45] * 2)  # ring and little flexed behind the palm
     q = model.clip(q)
-    tracker._render = render_model(model, q, tracker.shape, cam)
-    from handtrack.tracking.steps import finger_pixels
-
-    assert list(finger_pixels(tracker._render) < 30) == [False] * 3 + [True] * 2
     qd = np.zeros(26)
     qd[6:] = 0.5  # every joint moving at 0.5 rad/s when the image goes blank
-    tracker.state = replace(DynState.at_rest(q), qd=qd)
     blank = np.zeros((240, 320), np.uint8)
-    tracker._gray = blank
+    tracker.state = _state_at(tracker, q, blank, qd)
+    assert list(finger_pixels(tracker.state.render) < 30) == [False] * 3 + [True] * 2
     for _ in range(3):
         r = tracker.step(blank)
     hidden = slice(18, 26)
     np.testing.assert_allclose(r.q[hidden], q[hidden], atol=1e-9)
-    np.testing.assert_array_equal(tracker.state.qd[hidden], 0.0)
+    np.testing.assert_array_equal(tracker.state.dyn.qd[hidden], 0.0)
     assert np.abs(r.q[6:18] - q[6:18]).max() > 0.02  # the fingers in view went on
+
+
+def test_a_second_hand_is_a_second_state_over_the_same_frames(seq):
+    """The stages run by the caller over held states (:func:`handtrack.tracking.stages.step`)
+    are the tracker's step: two hands started on frame 0 and stepped over the same
+    prepared frames each give, to the bit, what a Tracker of its own gives."""
+    from handtrack.tracking import stages
+
+    cam, init = read_camera(seq / "camera.json"), read_init(seq / "init.json")
+    images = _first_frames(seq, 4)
+    cfg = config(refine_frames=2)
+    own = Tracker(HandModel.default(init.handedness), cam, cfg)
+    own.initialise(images[0], init.keypoints2d)
+    expected = [own.step(image) for image in images[1:]]
+    holder = Tracker(HandModel.default(init.handedness), cam, cfg)
+    states = []
+    for _ in range(2):  # the same hand twice: two states, one pipeline
+        holder.initialise(images[0], init.keypoints2d)
+        states.append(holder.state)
+    for i, image in enumerate(images[1:], start=1):
+        frame = holder.prepare(image, i)  # undistorted once, for both hands
+        for h, state in enumerate(states):
+            got, states[h] = stages.step(holder.dynamics, cfg, cam, state, frame)
+            want = expected[i - 1]
+            assert got.index == want.index == states[h].index == i
+            np.testing.assert_array_equal(got.q, want.q)
+            np.testing.assert_array_equal(got.shape, want.shape)
+    assert states[0] is not states[1] and states[0].hand.shape is not states[1].hand.shape
 
 
 def test_the_motion_prior_holds_a_joint_the_rows_barely_see(seq):
@@ -173,8 +204,8 @@ def test_the_motion_prior_holds_a_joint_the_rows_barely_see(seq):
     for sigma in ((0.0, 0.0, 0.0), (0.0, 0.0, 0.05)):
         tracker = Tracker(HandModel.default(init.handedness), cam, config(motion_sigma=sigma))
         tracker.initialise(image, init.keypoints2d)
-        q0 = tracker.state.q.copy()
-        new, ok = dynamics_step(tracker.dyn, tracker.state, q0, tracker._predict(1), blocks,
+        q0, s0 = tracker.state.q.copy(), tracker.state.dyn
+        new, ok = dynamics_step(tracker.dynamics, s0, q0, tracker.dynamics.predict(s0), blocks,
                                 irls_iters=2, motion_sigma=sigma)
         assert ok
         steps[sigma] = new.q - q0
@@ -204,22 +235,16 @@ def test_config_rejects_bad_values():
         StartSettings(snap_reach_px=-1.0)
     with pytest.raises(ValueError, match="shape"):
         StartSettings(shape="measured")
-    with pytest.raises(ValueError, match="click_sigma_px"):
-        StartSettings(click_sigma_px=0.0)
     with pytest.raises(ValueError, match="motion_sigma"):
         SolveSettings(motion_sigma=(1.0, -0.1, 0.1))
-    with pytest.raises(ValueError, match="iterations"):
-        SolveSettings(iterations=0)
-    with pytest.raises(ValueError, match="gate_px"):
-        RecoverySettings(gate_px=0.0)
-    with pytest.raises(ValueError, match="axes"):
-        RefineSettings(axes=("girth",))
-    with pytest.raises(ValueError, match="palm_flex_rad"):
-        RefineSettings(palm_flex_rad=-0.1)
+    with pytest.raises(ValueError, match="irls_iters"):
+        SolveSettings(irls_iters=-1)
+    with pytest.raises(ValueError, match="reacquire_miss"):
+        RecoverySettings(reacquire_miss=-0.1)
+    with pytest.raises(ValueError, match="frames"):
+        RefineSettings(frames=-1)
     with pytest.raises(ValueError, match="hand_length_mm"):
         RefineSettings(hand_length_mm=50.0)
-    with pytest.raises(ValueError, match="shape_bounds"):
-        RefineSettings(shape_bounds=(1.1, 1.4))
     for bad in (lambda: EdgeCue(window=0), lambda: FlowCue(window=10),
                 lambda: ShadingCue(weight=0.0), lambda: SilhouetteCue(min_iou=2.0),
                 lambda: KeypointCue(weight=-1.0)):
@@ -356,14 +381,14 @@ def test_the_hand_length_scales_about_a_posed_camera():
     cfg = config(hand_length_mm=170.0)
     tracker = Tracker(model, cam, cfg)
     q = model.rest_pose(translation=cam.T_c + cam.R.T @ [0.0, 0.0, 400.0], rotvec=(3.0, 0.2, 0.0))
-    before = tracker.result(0, q)
-    tracker.shape_state, q2 = scaled_to_length(initial_shape(tracker.shape, cfg.refine), q,
-                                               170.0, model, cam, cfg.refine)
-    after = tracker.result(0, q2)
-    assert hand_length(model, tracker.shape) == pytest.approx(170.0)
-    np.testing.assert_allclose(after.joints2d, before.joints2d, atol=1e-9)
+    before = tracker.keypoints(q)
+    scaled, q2 = scaled_to_length(initial_shape(tracker.shape, cfg.refine), q, 170.0, model,
+                                  cam, cfg.refine)
+    after = tracker.keypoints(q2, scaled.shape)
+    assert hand_length(model, scaled.shape) == pytest.approx(170.0)
+    np.testing.assert_allclose(after[1], before[1], atol=1e-9)
     c = 170.0 / hand_length(model)
-    np.testing.assert_allclose(after.joints3d, before.joints3d * c, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(after[0], before[0] * c, rtol=1e-9, atol=1e-9)
 
 
 @pytest.mark.parametrize("length", [120.0, 280.0])
@@ -384,12 +409,14 @@ def test_a_hand_far_from_the_average_keeps_its_proportions(wrong_shape, length):
         assert np.linalg.norm(r.joints2d - f.joints2d, axis=1).mean() < 2.0  # the same image
 
 
-def test_the_palm_length_is_held_once_a_finger_bends(wrong_shape):
-    """palm_flex_rad=0: any bend after frame 1 holds the palm's length; the widths go on."""
+def test_the_palm_length_is_held_once_a_finger_bends(wrong_shape, monkeypatch):
+    """PALM_FLEX_RAD = 0: any bend after frame 1 holds the palm's length; the widths go on."""
+    import handtrack.tracking.shape as shape_module
+
+    monkeypatch.setattr(shape_module, "PALM_FLEX_RAD", 0.0)
     seq = wrong_shape
     cam, init = read_camera(seq / "camera.json"), read_init(seq / "init.json")
-    out = track_frames(seq / "frames", cam, init, config(palm_flex_rad=0.0),
-                         max_frames=5)
+    out = track_frames(seq / "frames", cam, init, config(), max_frames=5)
     shapes = np.stack([r.shape for r in out.results])
     assert abs(shapes[1, 0, 1] - shapes[0, 0, 1]) > 1e-4  # refined at frame 1
     np.testing.assert_allclose(shapes[2:, 0, 1], shapes[1, 0, 1], atol=1e-6)  # then held
@@ -672,12 +699,12 @@ def test_the_silhouette_cue_is_on_for_colour_frames_and_off_for_grey(seq):
     frames = _first_frames(seq, 4)
     colour = Tracker(HandModel.default(), cam, config(refine_frames=0))
     res = list(colour.track(enumerate(frames), init.keypoints2d))
-    assert colour.appearance.skin is not None
+    assert colour.state.appearance.skin is not None
     assert all(r.n_rows.get("silhouette", 0) > 50 for r in res[1:])
     grey = Tracker(HandModel.default(), cam, config(refine_frames=0))
     g = [cv2.cvtColor(img, cv2.COLOR_BGR2GRAY) for img in frames]
     res = list(grey.track(enumerate(g), init.keypoints2d))
-    assert grey.appearance.skin is None
+    assert grey.state.appearance.skin is None
     assert all("silhouette" not in r.n_rows and r.n_rows.get("edges", 0) > 20 for r in res[1:])
 
 
@@ -690,19 +717,18 @@ def test_an_implausible_jump_is_rejected_and_flagged(seq, monkeypatch):
     q0 = tracker.state.q.copy()
     far = q0.copy()
     far[2] += 2000.0  # 2 m deeper in one frame
-    from handtrack.tracking import recovery
-    from handtrack.tracking import tracker as tracker_module
+    from handtrack.tracking import Hand, recovery, stages
 
-    model, shape = tracker.model, tracker.shape
-    assert not recovery.plausible(far, q0, model, cam, shape)
-    assert recovery.plausible(q0 + 1e-3, q0, model, cam, shape)
-    solve = tracker_module.dynamics_step
+    hand = Hand(tracker.model, tracker.shape)
+    assert not recovery.plausible(far, q0, hand, cam)
+    assert recovery.plausible(q0 + 1e-3, q0, hand, cam)
+    solve = stages.dynamics_step
 
     def thrown(*args, **kw):
         new, ok = solve(*args, **kw)
         return replace(new, q=far.copy()), ok
 
-    monkeypatch.setattr(tracker_module, "dynamics_step", thrown)
+    monkeypatch.setattr(stages, "dynamics_step", thrown)
     r = tracker.step(second)
     assert r.diverged
     np.testing.assert_allclose(r.q, q0)
@@ -778,11 +804,11 @@ def test_a_lost_hand_is_fitted_to_the_detections_again(seq):
         tracker.initialise(first, init.keypoints2d)
         q = tracker.state.q.copy()
         q[3:6] = (Rotation.from_rotvec([0, 0, np.pi]) * Rotation.from_rotvec(q[3:6])).as_rotvec()
-        tracker.state = replace(tracker.state, q=q)
+        tracker.state = replace(tracker.state, dyn=replace(tracker.state.dyn, q=q))
         r = tracker.step(second, 1, det.keypoints2d[1])
         errs[miss] = np.linalg.norm(r.joints2d - gt.joints2d[1], axis=1).mean()
         if miss:
-            assert not np.any(tracker.state.qd)  # restarted at rest
+            assert not np.any(tracker.state.dyn.qd)  # restarted at rest
     assert errs[0.0] > 20.0
     assert errs[0.25] < 4.0  # measured 1.4 px (107 px without)
 
@@ -848,7 +874,7 @@ def test_the_detector_settings_track_on_the_landmarks_alone(seq, tmp_path, cli):
                                  detections=gap))
     assert [r.lost for r in results] == [False, False, True, False]
     assert results[2].confidence == 0.0
-    assert all("render" not in r.timings for r in results[1:]) and tracker._render is None
+    assert all("render" not in r.timings for r in results[1:]) and tracker.state.render is None
     ev = evaluate(np.array([r.joints3d for r in results]), gt.joints3d[:4],
                   np.array([r.joints2d for r in results]), gt.joints2d[:4])
     assert ev.err2d_px < 6.0, ev  # the 2 px detections hold the model on the hand
