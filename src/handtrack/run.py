@@ -61,7 +61,6 @@ __all__ = ["DEFAULT_FOV", "DEFAULT_SMOOTH", "DETECTORS", "MAX_SMOOTH", "TUNING",
            "Tuning", "open_source", "plan", "resolve_config"]
 
 
-
 @dataclass(frozen=True)
 class Tuning:
     """Changes to the strategy's tracker settings; None keeps the strategy's value.
