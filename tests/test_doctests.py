@@ -10,9 +10,9 @@ import handtrack
 
 #: The modules whose docstrings hold examples.
 MODULES = ("handtrack", "handtrack.api", "handtrack.detect", "handtrack.io._atomic",
-           "handtrack.run")
+           "handtrack.run", "handtrack.tracking.hand", "handtrack.tracking.tracker")
 #: Modules whose examples are all skipped (``# doctest: +SKIP``): to be made to run.
-SKIPPED = ("handtrack.tracking.tracker",)
+SKIPPED = ()
 
 
 @pytest.mark.parametrize("name", MODULES)

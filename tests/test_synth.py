@@ -420,5 +420,5 @@ def test_a_fixed_focal_length_keeps_the_hands_pixel_size():
     a = small.groundtruth.joints2d - centre[0]
     b = large.groundtruth.joints2d - centre[1]
     np.testing.assert_allclose(a, b, atol=1e-6)  # the same pixels about the image centre
-    with pytest.raises(InputError, match="--focal"):
+    with pytest.raises(InputError, match="focal"):
         SynthConfig(focal=0.0).validate()
