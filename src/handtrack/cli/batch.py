@@ -82,10 +82,10 @@ def run(args: argparse.Namespace) -> int:
                              "beside each video (docs/batch.md)")
     dask = have_dask()
     if args.cluster is not None and not dask:
-        raise InputError("--cluster", "needs Dask: pip install 'handtrack[cluster]'")
+        raise InputError("--cluster", "needs Dask: pip install distributed (the cluster extra)")
     workers = args.workers if args.workers is not None else default_workers()
     if not dask and workers > 0:
-        sys.stderr.write("handtrack batch: Dask (handtrack[cluster]) is not installed: "
+        sys.stderr.write("handtrack batch: Dask (the cluster extra) is not installed: "
                          "running the inputs one after another in this process\n")
         workers = 0
     inputs = expand_inputs(args.input)

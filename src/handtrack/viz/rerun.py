@@ -3,7 +3,7 @@
 :class:`RerunRecorder` takes the frames and their :class:`~handtrack.tracking.FrameResult`
 one at a time (``write(image, result)``, ``close(ok)``, the protocol of the per-frame
 outputs of a run) and records them with rerun-sdk, the ``rerun`` extra
-(``pip install 'handtrack[rerun]'``), into an ``.rrd`` file that ``rerun FILE.rrd``
+(``pip install rerun-sdk``, the ``rerun`` extra), into an ``.rrd`` file that ``rerun FILE.rrd``
 opens, or streams them to a viewer. :func:`record_track` records a finished run.
 
 Units and frames (docs/conventions.md): the 3D space of the recording is the camera frame
@@ -38,7 +38,7 @@ log = logging.getLogger("handtrack.viz.rerun")
 __all__ = ["INSTALL_HINT", "RerunRecorder", "record_track", "require_rerun"]
 
 #: What the error says to install.
-INSTALL_HINT = "pip install 'handtrack[rerun]'"
+INSTALL_HINT = "pip install rerun-sdk (the rerun extra)"
 #: The application id the viewer groups recordings by.
 APPLICATION_ID = "handtrack"
 
