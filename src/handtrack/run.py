@@ -58,7 +58,7 @@ if TYPE_CHECKING:  # the tracker is imported where a run is planned, not with th
 log = logging.getLogger("handtrack.run")
 
 __all__ = ["DEFAULT_FOV", "DEFAULT_SMOOTH", "DETECTORS", "MAX_SMOOTH", "TUNING", "RunSpec",
-           "Tuning", "open_source", "plan", "resolve_config"]
+           "Tuning", "check_smooth", "open_source", "plan", "resolve_config"]
 
 
 
@@ -327,8 +327,28 @@ def _check_ranges(*, fps, max_frames, smooth) -> None:
         raise OptionError("fps", f"must be a frame rate in [1, 1000], got {fps}")
     if max_frames is not None and max_frames < 1:
         raise OptionError("max_frames", f"must be at least 1, got {max_frames}")
-    if smooth is not None and not (math.isfinite(smooth) and 0.0 <= smooth <= MAX_SMOOTH):
-        raise OptionError("smooth", f"must be 0 to {MAX_SMOOTH:g} frames, got {smooth}")
+    if smooth is not None:
+        check_smooth(smooth)
+
+
+def check_smooth(value: float) -> None:
+    """Refuse a smoothing window outside 0 to :data:`MAX_SMOOTH` frames.
+
+    :func:`plan` calls it for every run; a caller that must refuse the value before a long
+    batch of runs (``handtrack bench --smooth``) calls it first.
+
+    Parameters
+    ----------
+    value : float, frames
+        The smoothing window's standard deviation.
+
+    Raises
+    ------
+    OptionError
+        Naming ``smooth``; not finite, negative or above :data:`MAX_SMOOTH`.
+    """
+    if not (math.isfinite(value) and 0.0 <= value <= MAX_SMOOTH):
+        raise OptionError("smooth", f"must be 0 to {MAX_SMOOTH:g} frames, got {value}")
 
 
 def _name(value, default: str) -> str:

@@ -22,7 +22,6 @@ core (:mod:`handtrack.bench.speed`) and writes ``DIR/speed.md``, ``DIR/speed.jso
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import platform
 import time
@@ -221,13 +220,12 @@ def _run(args: argparse.Namespace, threads: dict) -> int:
     from ..bench.scaling import length_scaling, resolution_scaling
     from ..bench.suite import SequenceCache, describe_error, run_suite, summarise
     from ..datasets import find_ti1k, ti1k_clips
-    from ..defaults import MAX_SMOOTH
+    from ..run import check_smooth
 
     t_start = time.perf_counter()
     plan = QUICK if args.quick else FULL
     specs = _specs(args, plan)
-    if not (math.isfinite(args.smooth) and 0.0 <= args.smooth <= MAX_SMOOTH):
-        raise InputError("--smooth", f"must be 0 to {MAX_SMOOTH:g} frames, got {args.smooth}")
+    check_smooth(args.smooth)  # here, not per run: the suite records a failed run and goes on
     out = Path(args.out or ("out/bench-quick" if args.quick else "out/bench"))
     if out.exists() and not out.is_dir():
         raise InputError(out, "exists and is not a folder")
