@@ -29,7 +29,7 @@ from handtrack.detect._runtime import Network
 from handtrack.detect.palm import PalmDetection, decode_palms
 from handtrack.detect.rect import crop, crop_affine, crop_to_image, transform_rect
 from handtrack.errors import InputError
-from handtrack.io import KeypointDetections, read_keypoints, write_keypoints
+from handtrack.io import KeypointDetections, read_json, read_keypoints, write_keypoints
 
 ROOT = find_ti1k()
 needs_ti1k = pytest.mark.skipif(ROOT is None, reason="../shared/data/ti1k is not present")
@@ -258,14 +258,25 @@ def test_detect_command_writes_a_keypoints_file(tmp_path, cli, clip_frames, caps
     folder.mkdir()
     for i, image in enumerate(clip_frames[:3]):
         cv2.imwrite(str(folder / f"{i:03d}.png"), image)
-    out = tmp_path / "keypoints.json"
-    assert cli(["detect", folder, "--out", out]) == 0
+    out, record = tmp_path / "keypoints.json", tmp_path / "run.json"
+    assert cli(["detect", folder, "--out", out, "--record", record]) == 0
     assert "left hand in 3 of 3 frames" in capsys.readouterr().out
     det = read_keypoints(out)
     assert det.image_size == (640, 480) and det.handedness == "left"
     assert np.isfinite(det.keypoints2d).all() and det.world3d.shape == (3, 21, 3)
     assert det.depth_rel.shape == (3, 21) and (det.score > 0.9).all()
+    rec = read_json(record, "detect-run")
+    assert rec["format"] == "handtrack/detect-run/1" and rec["model"] == "full"
+    assert (rec["frames"], rec["found"], rec["handedness"]) == (3, 3, "left")
+    assert 1 <= rec["palm_runs"] <= 3 and rec["seconds"] > 0
+    assert rec["ms_per_frame"] == pytest.approx(1e3 * rec["seconds"] / 3)
     cli.one_line_error(["detect", folder, "--out", out], out, "--force")
+    cli.one_line_error(["detect", folder, "--out", tmp_path / "k2.json", "--record", record],
+                       record, "--force")
+    # the timings are in the record alone: the same input gives the same keypoints file
+    first = out.read_bytes()
+    assert cli(["detect", folder, "--out", out, "--force", "--quiet"]) == 0
+    assert out.read_bytes() == first
     assert cli(["detect", folder, "--out", out, "--force", "--quiet", "--model", "lite"]) == 0
 
 
@@ -278,6 +289,8 @@ def test_detect_command_bad_input(tmp_path, cli):
     cli.one_line_error(["detect", bad, "--out", out, "--min-detection-confidence", "1.5"],
                        "--min-detection-confidence", "between 0 and 1")
     cli.one_line_error(["detect", bad, "--out", out, "--model", "huge"], "--model")
+    cli.one_line_error(["detect", bad, "--out", out, "--record", out], "--record", "--out")
+    cli.one_line_error(["detect", bad, "--out", out, "--record", tmp_path], tmp_path, "folder")
     assert not out.exists()
 
 

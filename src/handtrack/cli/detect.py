@@ -3,7 +3,9 @@
 MediaPipe Hands' two networks (:mod:`handtrack.detect`), tracked from frame to frame as
 MediaPipe does; the output is a ``keypoints.json`` (``docs/formats.md``) that
 ``handtrack track --keypoints`` reads. The file is written once, at the end, atomically:
-an error or a video without a hand leaves nothing behind.
+an error or a video without a hand leaves nothing behind. ``--record RUN.json`` writes the
+run's record beside it (:func:`detect_record`): what a program reads of the run, the
+keypoints file itself staying the same bytes for the same input.
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ from ..errors import InputError
 if TYPE_CHECKING:
     from ..io import KeypointDetections
 
-__all__ = ["configure", "run"]
+__all__ = ["configure", "detect_record", "run"]
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -54,17 +56,23 @@ def configure(parser: argparse.ArgumentParser) -> None:
         help="the images are mirrored (a selfie view): keep MediaPipe's handedness label "
         "instead of swapping it to the hand's own side",
     )
-    parser.add_argument("--force", action="store_true", help="overwrite OUT")
+    parser.add_argument(
+        "--record",
+        metavar="RUN.json",
+        default=None,
+        help="also write the run's record: frames, hands found, seconds and ms a frame "
+        "(docs/formats.md)",
+    )
+    parser.add_argument("--force", action="store_true", help="overwrite OUT and RUN.json")
     parser.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
 
 
 def run(args: argparse.Namespace) -> int:
     """Check the options and the input, detect the hand in every frame, write the file."""
-    out = Path(args.out)
-    if out.is_dir():
-        raise InputError(out, "is a folder, expected a file name for keypoints.json")
-    if out.exists() and not args.force:
-        raise InputError(out, "exists (use --force to overwrite)")
+    out = _output(args.out, args.force)
+    record = None if args.record is None else _output(args.record, args.force)
+    if record is not None and record.resolve() == out.resolve():
+        raise InputError("--record", f"{record} is the keypoints file --out writes")
     for option, value in (
         ("--min-detection-confidence", args.min_detection_confidence),
         ("--min-tracking-confidence", args.min_tracking_confidence),
@@ -75,8 +83,7 @@ def run(args: argparse.Namespace) -> int:
 
     source = open_frames(args.input)
 
-    from ..detect import Detector, TrackState, step
-    from ._progress import stderr_progress
+    from ..detect import Detector
 
     detector = Detector.load(
         model=args.model,
@@ -84,21 +91,8 @@ def run(args: argparse.Namespace) -> int:
         min_tracking_confidence=args.min_tracking_confidence,
         mirrored=args.mirrored,
     )
-    update, close = (None, lambda: None) if args.quiet else stderr_progress(len(source))
-    hands, state, palm_runs = [], TrackState(), 0
-    t0 = time.perf_counter()
-    try:
-        for i, image in source:
-            palm_runs += state.rect is None
-            hand, state = step(detector, state, image)
-            hands.append(hand)
-            if update is not None:
-                update(i + 1, (i + 1) / max(time.perf_counter() - t0, 1e-9))
-    finally:
-        close()
-    seconds = time.perf_counter() - t0
-    found = [h for h in hands if h is not None]
-    if not found:
+    hands, palm_runs, seconds = _detect_frames(detector, source, quiet=args.quiet)
+    if all(h is None for h in hands):
         raise InputError(
             args.input, f"no hand found in any of its {len(hands)} frames; nothing written"
         )
@@ -111,13 +105,88 @@ def run(args: argparse.Namespace) -> int:
         f"{'mirrored' if args.mirrored else 'unmirrored'} images"
     )
     write_json(out, data)
+    rec = detect_record(hands, palm_runs, seconds, detections.handedness, model=args.model)
+    if record is not None:
+        write_json(record, rec)
     if not args.quiet:
         print(
-            f"wrote {out}: a {detections.handedness} hand in {len(found)} of {len(hands)} "
-            f"frames (palm detector run on {palm_runs}), "
-            f"{1e3 * seconds / len(hands):.1f} ms a frame"
+            f"wrote {out}{f' and {record}' if record is not None else ''}: a "
+            f"{rec['handedness']} hand in {rec['found']} of {rec['frames']} frames (palm "
+            f"detector run on {rec['palm_runs']}), {rec['ms_per_frame']:.1f} ms a frame"
         )
     return 0
+
+
+def _output(path: str, force: bool) -> Path:
+    """An output file's path, refused where it is a folder or exists without ``--force``."""
+    path = Path(path)
+    if path.is_dir():
+        raise InputError(path, "is a folder, expected a file name")
+    if path.exists() and not force:
+        raise InputError(path, "exists (use --force to overwrite)")
+    return path
+
+
+def _detect_frames(detector, source, *, quiet: bool) -> tuple[list, int, float]:
+    """Every frame's hand (None where there is none), tracked as MediaPipe does.
+
+    Returns
+    -------
+    hands : list of HandFrame or None
+    palm_runs : int
+        Frames on which the palm detector ran (no hand tracked from the frame before).
+    seconds : float
+        Wall time of the loop: decoding and both networks, the networks' loading excluded.
+    """
+    from ..detect import TrackState, step
+    from ._progress import stderr_progress
+
+    update, close = (None, lambda: None) if quiet else stderr_progress(len(source))
+    hands, state, palm_runs = [], TrackState(), 0
+    t0 = time.perf_counter()
+    try:
+        for i, image in source:
+            palm_runs += state.rect is None
+            hand, state = step(detector, state, image)
+            hands.append(hand)
+            if update is not None:
+                update(i + 1, (i + 1) / max(time.perf_counter() - t0, 1e-9))
+    finally:
+        close()
+    return hands, palm_runs, time.perf_counter() - t0
+
+
+def detect_record(hands: list, palm_runs: int, seconds: float, handedness: str | None, *,
+                  model: str) -> dict:
+    """The record of a ``handtrack detect`` run (``--record``; ``docs/formats.md``).
+
+    Parameters
+    ----------
+    hands : list of HandFrame or None
+        Every frame's hand, None where there is none.
+    palm_runs : int
+        Frames on which the palm detector ran.
+    seconds : float
+        Wall time over the frames (decoding included, the networks' loading excluded).
+    handedness : {"right", "left"} or None
+        The keypoints file's handedness.
+    model : {"full", "lite"}
+
+    Returns
+    -------
+    dict
+        ``format`` ``"handtrack/detect-run/1"``, ``model``, ``handedness``, ``frames``,
+        ``found``, ``palm_runs``, ``seconds``, ``ms_per_frame`` (``seconds`` over
+        ``frames``, ms; None without frames).
+    """
+    from ..io import format_tag
+
+    n = len(hands)
+    return {
+        "format": format_tag("detect-run"), "model": model, "handedness": handedness,
+        "frames": n, "found": sum(h is not None for h in hands), "palm_runs": int(palm_runs),
+        "seconds": float(seconds), "ms_per_frame": 1e3 * seconds / n if n else None,
+    }
 
 
 def _detections(hands: list, size: tuple[int, int]) -> KeypointDetections:
