@@ -346,11 +346,10 @@ def _run(args: argparse.Namespace, threads: dict) -> int:
 def _run_speed(args: argparse.Namespace) -> int:
     """``handtrack bench --speed``: time the commands as processes, write the report."""
     from ..bench.machine import code_version, machine_info
-    from ..bench.report import json_ready
-    from ..bench.speed import PARTS, SpeedPlan, plot_speed, run_speed, speed_markdown
+    from ..bench.speed import PARTS, SpeedPlan, run_speed
+    from ..bench.speed_report import plot_speed, speed_markdown, write_speed_report
     from ..bench.suite import SequenceCache
     from ..datasets import find_ti1k, ti1k_clips
-    from ..io import write_json
     from ..synth import SCENARIOS
 
     t_start = time.perf_counter()
@@ -405,18 +404,12 @@ def _run_speed(args: argparse.Namespace) -> int:
             "started": datetime.now(UTC).isoformat(timespec="seconds"),
             "code": code_version(), "machine": machine_info(), "node": platform.node(),
             "wall_seconds": time.perf_counter() - t_start}
-    table = speed_markdown(result)
-    lines = ["# handtrack bench --speed", "", f"`{meta['command']}` at "
-             f"{meta['code'].get('commit')}, {meta['machine']['cpu']}, "
-             f"{meta['machine']['cores']} cores", "", table]
-    lines += [f"![{f.stem}]({f.relative_to(out)})" for f in figures]
-    (out / "speed.md").write_text("\n".join(lines) + "\n")
-    write_json(out / "speed.json", json_ready({"meta": meta, **result}))
+    json_path, md_path = write_speed_report(out, meta, result, figures)
     print()
-    print(table)
-    log(f"report: {out / 'speed.md'} and {out / 'speed.json'} ({meta['wall_seconds']:.0f} s wall)")
+    print(speed_markdown(result))
+    log(f"report: {md_path} and {json_path} ({meta['wall_seconds']:.0f} s wall)")
     rows = result["clicks"] + result["sizes"] + result["lengths"] + result["detector_clips"]
-    failed = [r for r in rows if r["returncode"] != 0]
+    failed = [r for r in rows if r["error"] is not None]
     for r in failed:
         log(f"failed: {r['mode']} {r['input']}: {r['error']}")
     return 1 if failed else 0
