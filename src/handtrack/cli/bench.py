@@ -28,8 +28,12 @@ import time
 from dataclasses import asdict, replace
 from datetime import UTC, datetime
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ..errors import InputError
+
+if TYPE_CHECKING:
+    from ..bench.speed import SpeedPlan
 
 __all__ = ["FULL", "QUICK", "configure", "run"]
 
@@ -71,11 +75,13 @@ def _sizes(text: str) -> tuple[tuple[int, int], ...]:
 
 def configure(parser: argparse.ArgumentParser) -> None:
     """Add the options of ``handtrack bench``."""
-    from ..bench.specs import LIGHTS
-    from ..bench.speed import SpeedPlan
-    from ..defaults import DEFAULT_SMOOTH
-    from ..synth import SCENARIOS
+    _add_common_options(parser)
+    _add_suite_options(parser)
+    _add_speed_options(parser)
 
+
+def _add_common_options(parser: argparse.ArgumentParser) -> None:
+    """The options of both the suite and ``--speed``."""
     parser.add_argument(
         "--quick",
         action="store_true",
@@ -96,6 +102,14 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-real", action="store_true", help="skip the TI1K real videos")
     parser.add_argument("--no-scaling", action="store_true", help="skip the scaling runs")
     parser.add_argument("--no-plots", action="store_true", help="write no PNG figures")
+
+
+def _add_suite_options(parser: argparse.ArgumentParser) -> None:
+    """The suite's options (``--scenarios``, ``--frames`` and ``--size`` serve ``--speed`` too)."""
+    from ..bench.specs import LIGHTS
+    from ..defaults import DEFAULT_SMOOTH
+    from ..synth import SCENARIOS
+
     parser.add_argument(
         "--scenarios",
         default=None,
@@ -128,6 +142,16 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="smooth the tracked poses over time, as handtrack track "
                              f"--smooth does (default {DEFAULT_SMOOTH:g}; 0: the tracker's "
                              "frame-by-frame poses)")
+    parser.add_argument("--matrix", choices=("full", "short"), default="full",
+                        help="the suite's settings: all 16 (cue sets x refinement x "
+                             "dynamics order), or short: each cue set, and the default "
+                             "without refinement and with first-order dynamics (6)")
+
+
+def _add_speed_options(parser: argparse.ArgumentParser) -> None:
+    """``--speed`` and the options of its runs (:class:`~handtrack.bench.speed.SpeedPlan`)."""
+    from ..bench.speed import SpeedPlan
+
     speed = SpeedPlan()
     parser.add_argument("--speed", action="store_true",
                         help="instead of the suite: time the whole handtrack track command as "
@@ -150,10 +174,6 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              f"(default {','.join(speed.parts)})")
     parser.add_argument("--speed-core", type=int, default=0, metavar="N",
                         help="--speed: the core of the one-core runs (default 0)")
-    parser.add_argument("--matrix", choices=("full", "short"), default="full",
-                        help="the suite's settings: all 16 (cue sets x refinement x "
-                             "dynamics order), or short: each cue set, and the default "
-                             "without refinement and with first-order dynamics (6)")
 
 
 def _command(args: argparse.Namespace) -> str:
@@ -211,31 +231,45 @@ def run(args: argparse.Namespace) -> int:
         return _run(args, threads)
 
 
-def _run(args: argparse.Namespace, threads: dict) -> int:
-    from ..bench.machine import code_version, machine_info
-    from ..bench.plots import write_figures
-    from ..bench.real import LOST_PX, real_overall_rows, run_real
-    from ..bench.real_detector import detector_overall, run_real_detector
-    from ..bench.report import accuracy_table, bench_sections, write_report
-    from ..bench.scaling import length_scaling, resolution_scaling
-    from ..bench.suite import SequenceCache, describe_error, run_suite, summarise
-    from ..datasets import find_ti1k, ti1k_clips
-    from ..run import check_smooth
+def _log(msg: str) -> None:
+    print(msg, flush=True)
 
-    t_start = time.perf_counter()
-    plan = QUICK if args.quick else FULL
-    specs = _specs(args, plan)
-    check_smooth(args.smooth)  # here, not per run: the suite records a failed run and goes on
-    out = Path(args.out or ("out/bench-quick" if args.quick else "out/bench"))
+
+def _timed(wall: dict, key: str, fn, *args, **kwargs):
+    """``fn(*args, **kwargs)``, its wall time, s, recorded as ``wall[key]``."""
+    t = time.perf_counter()
+    try:
+        return fn(*args, **kwargs)
+    finally:
+        wall[key] = time.perf_counter() - t
+
+
+def _out_folder(path: str | None, default: str) -> Path:
+    """The report's folder, made where it is not; refused where a file stands there."""
+    out = Path(path or default)
     if out.exists() and not out.is_dir():
         raise InputError(out, "exists and is not a folder")
     out.mkdir(parents=True, exist_ok=True)
+    return out
 
-    def log(msg: str) -> None:
-        print(msg, flush=True)
 
-    cache = SequenceCache(args.cache or out / "sequences", log)
-    meta = {
+def _ti1k(no_real: bool) -> tuple[list, str | None]:
+    """Every TI1K clip, or none and why (``--no-real``, the data set absent)."""
+    from ..datasets import find_ti1k, ti1k_clips
+
+    if no_real:
+        return [], "--no-real"
+    clips = ti1k_clips() if find_ti1k() is not None else []
+    if not clips:
+        return [], "the TI1K videos are absent (looked for ../shared/data/ti1k and $HANDTRACK_TI1K)"
+    return clips, None
+
+
+def _meta(args: argparse.Namespace, plan: dict, threads: dict) -> dict:
+    """The ``meta`` block of ``bench.json``: the command, the machine, the code, the threads."""
+    from ..bench.machine import code_version, machine_info
+
+    return {
         "command": _command(args),
         "started": datetime.now(UTC).isoformat(timespec="seconds"),
         "quick": bool(args.quick),
@@ -247,66 +281,90 @@ def _run(args: argparse.Namespace, threads: dict) -> int:
         "node": platform.node(),
         "wall_seconds": {},
     }
+
+
+def _scaling(plan: dict, cache, wall: dict) -> tuple[list, dict]:
+    """The cost per frame against image size and against sequence length."""
+    from ..bench.scaling import length_scaling, resolution_scaling
+    from ..bench.suite import describe_error
+
+    _log("scaling with image size:")
+    r = plan["resolution"]
+    resolution = _timed(wall, "resolution", resolution_scaling, cache, r["sizes"], r["frames"],
+                        log=_log)
+    _log("scaling with sequence length:")
+    ln = plan["length"]
+    try:
+        length = _timed(wall, "length", length_scaling, cache, ln["lengths"], ln["block"],
+                        ln["size"], log=_log)
+    except Exception as err:  # noqa: BLE001 - report it with the rest
+        length = {"error": describe_error(err)}
+        _log(f"  FAILED: {length['error']}")
+    return resolution, length
+
+
+def _real(clips: list, plan: dict, smooth: float, wall: dict) -> tuple[list, list, list]:
+    """The TI1K clips from the clicks, with MediaPipe's landmarks, with the built-in detector."""
+    from ..bench.real import run_real
+    from ..bench.real_detector import run_real_detector
+
+    want, max_frames = plan["real"]["clips"], plan["real"]["max_frames"]
+    clips = [c for c in clips if want is None or c.name in want]
+    _log(f"real video: {len(clips)} TI1K clips")
+    real = _timed(wall, "real", run_real, clips, max_frames=max_frames, log=_log, smooth=smooth)
+    _log("real video with MediaPipe's landmarks of every frame as a cue (--keypoints)")
+    real_kp = _timed(wall, "real_keypoints", run_real, clips, max_frames=max_frames, log=_log,
+                     keypoints=True, smooth=smooth)
+    _log("real video with the built-in detector (handtrack track VIDEO)")
+    real_det = _timed(wall, "real_detector", run_real_detector, clips, max_frames=max_frames,
+                      log=_log, smooth=smooth)
+    return real, real_kp, real_det
+
+
+def _real_block(results: list | None, overall=None) -> dict | None:
+    """One real-video block of ``bench.json``: the clips and their overall rows."""
+    from ..bench.real import LOST_PX, real_overall_rows
+
+    if results is None:
+        return None
+    rows = real_overall_rows(results) if overall is None else real_overall_rows(results, overall)
+    return {"lost_px": LOST_PX, "clips": [r.to_dict() for r in results], "overall": rows}
+
+
+def _failures(results: list, reals: tuple, resolution: list | None, length: dict | None) -> int:
+    """How many of the bench's runs failed: suite, real clips, scaling."""
+    failed = sum(r.evaluation is None for r in results)
+    failed += sum(r.error is not None for runs in reals for r in runs or ())
+    failed += int(bool(length and "error" in length))
+    return failed + sum(r.get("error") is not None for r in resolution or ())
+
+
+def _run(args: argparse.Namespace, threads: dict) -> int:
+    from ..bench.plots import write_figures
+    from ..bench.real_detector import detector_overall
+    from ..bench.report import accuracy_table, bench_sections, write_report
+    from ..bench.suite import SequenceCache, run_suite, summarise
+    from ..run import check_smooth
+
+    t_start = time.perf_counter()
+    plan = QUICK if args.quick else FULL
+    specs = _specs(args, plan)
+    check_smooth(args.smooth)  # here, not per run: the suite records a failed run and goes on
+    out = _out_folder(args.out, "out/bench-quick" if args.quick else "out/bench")
+    cache = SequenceCache(args.cache or out / "sequences", _log)
+    meta = _meta(args, plan, threads)
     wall = meta["wall_seconds"]
-    log(f"handtrack bench: {len(specs)} suite runs -> {out}")
-
-    t = time.perf_counter()
-    results = run_suite(specs, cache, log=log, smooth=args.smooth)
-    wall["suite"] = time.perf_counter() - t
-
-    resolution, length = None, None
-    if not args.no_scaling:
-        log("scaling with image size:")
-        t = time.perf_counter()
-        r = plan["resolution"]
-        resolution = resolution_scaling(cache, r["sizes"], r["frames"], log=log)
-        wall["resolution"] = time.perf_counter() - t
-        log("scaling with sequence length:")
-        t = time.perf_counter()
-        ln = plan["length"]
-        try:
-            length = length_scaling(cache, ln["lengths"], ln["block"], ln["size"], log=log)
-        except Exception as err:  # noqa: BLE001 - report it with the rest
-            length = {"error": describe_error(err)}
-            log(f"  FAILED: {length['error']}")
-        wall["length"] = time.perf_counter() - t
-
-    real, real_kp, real_det, real_skip = None, None, None, None
-    if args.no_real:
-        real_skip = "--no-real"
-    else:
-        clips = ti1k_clips() if find_ti1k() is not None else []
-        if not clips:
-            real_skip = ("the TI1K videos are absent (looked for ../shared/data/ti1k and "
-                         "$HANDTRACK_TI1K)")
-        else:
-            want = plan["real"]["clips"]
-            clips = [c for c in clips if want is None or c.name in want]
-            log(f"real video: {len(clips)} TI1K clips")
-            t = time.perf_counter()
-            real = run_real(clips, max_frames=plan["real"]["max_frames"], log=log,
-                            smooth=args.smooth)
-            wall["real"] = time.perf_counter() - t
-            log("real video with MediaPipe's landmarks of every frame as a cue (--keypoints)")
-            t = time.perf_counter()
-            real_kp = run_real(clips, max_frames=plan["real"]["max_frames"], log=log,
-                               keypoints=True, smooth=args.smooth)
-            wall["real_keypoints"] = time.perf_counter() - t
-            log("real video with the built-in detector (handtrack track VIDEO)")
-            t = time.perf_counter()
-            real_det = run_real_detector(clips, max_frames=plan["real"]["max_frames"], log=log,
-                                         smooth=args.smooth)
-            wall["real_detector"] = time.perf_counter() - t
+    _log(f"handtrack bench: {len(specs)} suite runs -> {out}")
+    results = _timed(wall, "suite", run_suite, specs, cache, log=_log, smooth=args.smooth)
+    resolution, length = (None, None) if args.no_scaling else _scaling(plan, cache, wall)
+    clips, real_skip = _ti1k(args.no_real)
+    real, real_kp, real_det = _real(clips, plan, args.smooth, wall) if clips else (None,) * 3
     if real_skip:
-        log(f"real video skipped: {real_skip}")
-
+        _log(f"real video skipped: {real_skip}")
     wall["synthesis"] = cache.synth_seconds
-    figures = []
-    if not args.no_plots:
-        t = time.perf_counter()
-        figures = write_figures(out / "plots", results, resolution, length, real, log,
-                                real_det)
-        wall["plots"] = time.perf_counter() - t
+    figures = [] if args.no_plots else _timed(
+        wall, "plots", write_figures, out / "plots", results, resolution, length, real, _log,
+        real_det)
     wall["total"] = time.perf_counter() - t_start
 
     sections = bench_sections(meta, results, resolution, length, real, real_skip, figures, out,
@@ -316,15 +374,8 @@ def _run(args: argparse.Namespace, threads: dict) -> int:
         "suite": {"runs": [r.to_dict() for r in results],
                   "by_setting": summarise(results, lambda s: s.setting)},
         "scaling": {"resolution": resolution, "length": length},
-        "real": None if real is None else {
-            "lost_px": LOST_PX, "clips": [r.to_dict() for r in real],
-            "overall": real_overall_rows(real)},
-        "real_keypoints": None if real_kp is None else {
-            "lost_px": LOST_PX, "clips": [r.to_dict() for r in real_kp],
-            "overall": real_overall_rows(real_kp)},
-        "real_detector": None if real_det is None else {
-            "lost_px": LOST_PX, "clips": [r.to_dict() for r in real_det],
-            "overall": real_overall_rows(real_det, detector_overall)},
+        "real": _real_block(real), "real_keypoints": _real_block(real_kp),
+        "real_detector": _real_block(real_det, detector_overall),
         "real_skipped": real_skip,
         "plots": [str(f.relative_to(out)) for f in figures],
     }
@@ -332,27 +383,18 @@ def _run(args: argparse.Namespace, threads: dict) -> int:
     print()
     print(accuracy_table(summarise(results, lambda s: s.setting)))
     print()
-    log(f"report: {md_path} and {json_path} ({wall['total']:.0f} s wall)")
-    failed = sum(r.evaluation is None for r in results) + sum(
-        r.error is not None for r in (real or []) + (real_kp or []) + (real_det or [])
-    )
-    failed += int(bool(length and "error" in length))
-    failed += sum(r.get("error") is not None for r in resolution or ())
+    _log(f"report: {md_path} and {json_path} ({wall['total']:.0f} s wall)")
+    failed = _failures(results, (real, real_kp, real_det), resolution, length)
     if failed:
-        log(f"{failed} run(s) failed: see the report")
+        _log(f"{failed} run(s) failed: see the report")
     return 1 if failed else 0
 
 
-def _run_speed(args: argparse.Namespace) -> int:
-    """``handtrack bench --speed``: time the commands as processes, write the report."""
-    from ..bench.machine import code_version, machine_info
-    from ..bench.speed import PARTS, SpeedPlan, run_speed
-    from ..bench.speed_report import plot_speed, speed_markdown, write_speed_report
-    from ..bench.suite import SequenceCache
-    from ..datasets import find_ti1k, ti1k_clips
+def _speed_plan(args: argparse.Namespace) -> SpeedPlan:
+    """The :class:`~handtrack.bench.speed.SpeedPlan` of the options, each checked."""
+    from ..bench.speed import PARTS, SpeedPlan
     from ..synth import SCENARIOS
 
-    t_start = time.perf_counter()
     default = SpeedPlan()
     names = tuple(args.scenarios.split(",")) if args.scenarios else default.scenarios
     for n in names:
@@ -367,37 +409,40 @@ def _run_speed(args: argparse.Namespace) -> int:
     for p in parts:
         if p not in PARTS:
             raise InputError("--speed-parts", f"{p!r} is not one of {', '.join(PARTS)}")
-    plan = replace(default, scenarios=names, parts=parts, frames=frames,
+    return replace(default, scenarios=names, parts=parts, frames=frames,
                    size=args.size or default.size, sizes=args.speed_sizes,
                    lengths=args.speed_frames,
                    clips=tuple(args.speed_clips.split(",")) if args.speed_clips else None)
-    out = Path(args.out or "out/bench-speed")
-    if out.exists() and not out.is_dir():
-        raise InputError(out, "exists and is not a folder")
-    out.mkdir(parents=True, exist_ok=True)
-    clips, skipped = [], None
-    if args.no_real:
-        skipped = "--no-real"
-    elif find_ti1k() is None:
-        skipped = "the TI1K videos are absent (looked for ../shared/data/ti1k and $HANDTRACK_TI1K)"
-    else:
-        clips = ti1k_clips()
-        known = {c.name for c in clips}
-        for name in plan.clips or ():
-            if name not in known:
-                raise InputError("--speed-clips", f"{name!r} is not a TI1K clip")
-        clips = [c for c in clips if plan.clips is None or c.name in plan.clips]
 
-    def log(msg: str) -> None:
-        print(msg, flush=True)
 
-    log(f"handtrack bench --speed -> {out}")
+def _speed_clips(clips: list, names: tuple | None) -> list:
+    """The TI1K clips named by ``--speed-clips`` (None: all), each checked."""
+    known = {c.name for c in clips}
+    for name in names or ():
+        if name not in known:
+            raise InputError("--speed-clips", f"{name!r} is not a TI1K clip")
+    return [c for c in clips if names is None or c.name in names]
+
+
+def _run_speed(args: argparse.Namespace) -> int:
+    """``handtrack bench --speed``: time the commands as processes, write the report."""
+    from ..bench.machine import code_version, machine_info
+    from ..bench.speed import run_speed
+    from ..bench.speed_report import plot_speed, speed_markdown, write_speed_report
+    from ..bench.suite import SequenceCache
+
+    t_start = time.perf_counter()
+    plan = _speed_plan(args)
+    out = _out_folder(args.out, "out/bench-speed")
+    clips, skipped = _ti1k(args.no_real)
+    clips = _speed_clips(clips, plan.clips) if clips else []
+    _log(f"handtrack bench --speed -> {out}")
     if skipped:
-        log(f"detector runs skipped: {skipped}")
-    cache = SequenceCache(args.cache or out / "sequences", log)
+        _log(f"detector runs skipped: {skipped}")
+    cache = SequenceCache(args.cache or out / "sequences", _log)
     if args.speed_core not in os.sched_getaffinity(0):
         raise InputError("--speed-core", f"core {args.speed_core} is not one this process may use")
-    result = run_speed(plan, out, cache, clips=clips, core=args.speed_core, log=log)
+    result = run_speed(plan, out, cache, clips=clips, core=args.speed_core, log=_log)
     result["detector_skipped"] = skipped
     figures = [] if args.no_plots else [plot_speed(result, out / "plots" / "speed.png")]
     meta = {"command": _command(args) + _speed_options(args), "plan": asdict(plan),
@@ -407,11 +452,11 @@ def _run_speed(args: argparse.Namespace) -> int:
     json_path, md_path = write_speed_report(out, meta, result, figures)
     print()
     print(speed_markdown(result))
-    log(f"report: {md_path} and {json_path} ({meta['wall_seconds']:.0f} s wall)")
+    _log(f"report: {md_path} and {json_path} ({meta['wall_seconds']:.0f} s wall)")
     rows = result["clicks"] + result["sizes"] + result["lengths"] + result["detector_clips"]
     failed = [r for r in rows if r["error"] is not None]
     for r in failed:
-        log(f"failed: {r['mode']} {r['input']}: {r['error']}")
+        _log(f"failed: {r['mode']} {r['input']}: {r['error']}")
     return 1 if failed else 0
 
 
