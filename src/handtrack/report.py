@@ -240,21 +240,36 @@ def report_html(poses: PoseSequence, overlay: str | Path | None = None, *,
     html : str
         A complete HTML document that loads nothing from elsewhere.
     """
-    from matplotlib.figure import Figure  # imported here: matplotlib costs start-up time
     fps_note = "" if fps or poses.fps else " (poses.json gives no frame rate: 30 assumed)"
     fps = float(fps or poses.fps or DEFAULT_FPS)
     model = HandModel.default(poses.handedness)
-    time = poses.index / fps
-    plots = {
-        "plot-confidence": _plot_confidence(Figure, poses, time, fps),
-        "plot-motion": _plot_motion(Figure, poses, time, fps),
-        "plot-angles": _plot_angles(Figure, poses, time),
-        "plot-shape": _plot_shape(Figure, poses, model),
-    }
     stills, note = (_stills(poses, Path(overlay)) if overlay is not None
                     else ([], "no overlay video given"))
     rows = "\n".join(f"<tr><th>{html.escape(k)}</th><td>{html.escape(v)}</td></tr>"
                      for k, v in _summary_rows(poses, model, fps, fps_note))
+    return _PAGE.format(title=html.escape(title), rows=rows, note=html.escape(note),
+                        stills=_stills_html(stills, note), **_plot_imgs(poses, model, fps))
+
+
+def _plot_imgs(poses: PoseSequence, model: HandModel, fps: float) -> dict[str, str]:
+    """The page's four plots as ``<img>`` tags, keyed by the name of their place in it."""
+    from matplotlib.figure import Figure  # imported here: matplotlib costs start-up time
+
+    time = poses.index / fps
+    return {
+        "confidence": _img(_plot_confidence(Figure, poses, time, fps), "plot-confidence",
+                           "confidence over time"),
+        "motion": _img(_plot_motion(Figure, poses, time, fps), "plot-motion",
+                       "keypoint motion over time"),
+        "angles": _img(_plot_angles(Figure, poses, time), "plot-angles",
+                       "the 20 joint angles over time"),
+        "shape": _img(_plot_shape(Figure, poses, model), "plot-shape",
+                      "scale factors of the 16 parts"),
+    }
+
+
+def _stills_html(stills: list[_Still], note: str) -> str:
+    """The stills as captioned figures; ``note`` in place of an image that could not be read."""
     figures = []
     for still, id_ in zip(stills, STILL_IDS, strict=False):
         body = (_img("data:image/png;base64," + base64.b64encode(still.png).decode("ascii"),
@@ -262,15 +277,17 @@ def report_html(poses: PoseSequence, overlay: str | Path | None = None, *,
                 else f'<p class="note">{html.escape(note)}</p>')
         figures.append(f"<figure>{body}<figcaption>{html.escape(still.label)}</figcaption>"
                        "</figure>")
-    stills_html = "\n".join(figures) or f'<p class="note">{html.escape(note)}</p>'
-    t = html.escape(title)
-    return f"""<!DOCTYPE html>
+    return "\n".join(figures) or f'<p class="note">{html.escape(note)}</p>'
+
+
+#: The page, its places filled by :func:`report_html` (``str.format``; CSS braces doubled).
+_PAGE = """<!DOCTYPE html>
 <html lang="en">
 <head>
 <meta charset="utf-8">
 <meta name="viewport" content="width=device-width, initial-scale=1">
 <link rel="icon" href="data:,">
-<title>{t}</title>
+<title>{title}</title>
 <style>
 body {{ font-family: system-ui, sans-serif; max-width: 60rem; margin: 2rem auto;
        padding: 0 1rem; color: #222; }}
@@ -283,27 +300,27 @@ figure {{ margin: 0; }} figcaption, .note {{ color: #555; font-size: 0.9rem; }}
 </style>
 </head>
 <body>
-<h1>{t}</h1>
+<h1>{title}</h1>
 <h2>Summary</h2>
 <table id="summary">
 {rows}
 </table>
 <h2>Confidence</h2>
-{_img(plots["plot-confidence"], "plot-confidence", "confidence over time")}
+{confidence}
 <h2>Residual</h2>
 <p class="note">poses.json keeps no per-frame residual (the tracker's per-cue residuals
 are not written to it). Shown instead: how far the keypoints moved in the image from the
 frame before, where a jump marks a frame the tracker lost or found the hand again.</p>
-{_img(plots["plot-motion"], "plot-motion", "keypoint motion over time")}
+{motion}
 <h2>Joint angles</h2>
-{_img(plots["plot-angles"], "plot-angles", "the 20 joint angles over time")}
+{angles}
 <h2>Best and worst frames</h2>
-<p class="note">{html.escape(note)}</p>
+<p class="note">{note}</p>
 <div class="stills">
-{stills_html}
+{stills}
 </div>
 <h2>Shape</h2>
-{_img(plots["plot-shape"], "plot-shape", "scale factors of the 16 parts")}
+{shape}
 </body>
 </html>
 """
