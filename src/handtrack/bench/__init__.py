@@ -5,7 +5,9 @@
 * :mod:`~handtrack.bench.suite`: running them against ground truth, per-stage timing.
 * :mod:`~handtrack.bench.scaling`: cost per frame against image size and sequence length.
 * :mod:`~handtrack.bench.speed`: the whole ``handtrack track`` command timed as a process
-  on one core, beside the detector alone (``handtrack bench --speed``).
+  on one core, beside the detector alone (``handtrack bench --speed``);
+  :mod:`~handtrack.bench.speed_report` its tables and plot; :mod:`~handtrack.bench.mediapipe_run`
+  MediaPipe Hands timed by its own interpreter on the same frames.
 * :mod:`~handtrack.bench.real`: the TI1K real videos, fingertips against their labels
   (from clicks, with MediaPipe's landmarks, with the built-in detector).
 * :mod:`~handtrack.bench.plots`, :mod:`~handtrack.bench.report`: figures, Markdown, JSON.

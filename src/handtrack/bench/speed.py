@@ -45,6 +45,7 @@ import numpy as np
 from ..errors import InputError
 from ..io import read_json
 from ..synth import SCENARIOS, SynthConfig
+from ..threads import ONE_THREAD_ENV
 from .suite import SequenceCache
 
 __all__ = [
@@ -60,7 +61,6 @@ __all__ = [
 #: Focal length, px, of 640x480 at a 60 degree horizontal field of view: the image sizes
 #: of the size curve keep it, so the hand keeps its size in pixels.
 REFERENCE_FOCAL = 0.5 * 640 / math.tan(math.radians(30.0))
-_ONE_THREAD = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "NUMBA_NUM_THREADS", "MKL_NUM_THREADS")
 _NAN = float("nan")
 
 
@@ -186,7 +186,7 @@ def run_command(argv: list, *, record: Path | None = None, pinned: bool = True,
     """
     env = dict(os.environ)
     if pinned:
-        env.update({var: "1" for var in _ONE_THREAD})
+        env.update(ONE_THREAD_ENV)
     if record is not None:
         Path(record).unlink(missing_ok=True)
     load = os.getloadavg()
