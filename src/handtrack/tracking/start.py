@@ -161,7 +161,7 @@ def start(hand: Hand, camera: Camera, frame: Frame, clicks, config: TrackerConfi
     model, shape, color = hand.model, hand.shape, frame.color
     settings = config.refine
     fit = None
-    source = "the average hand's proportions (--init-shape average)"
+    source = "the average hand's proportions (start shape 'average')"
     if shape_given:
         source = "the proportions given to the tracker"
     elif config.start.shape != "average":
