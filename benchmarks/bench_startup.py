@@ -1,0 +1,139 @@
+"""Start-up of ``handtrack track``: from the command to its first tracked frame, written.
+
+    python benchmarks/bench_startup.py [VIDEO] [--runs 7] [--cold 1] [--core N] [--imports]
+
+Runs ``handtrack track VIDEO --max-frames 1 --no-overlay --quiet`` (the default landmark
+strategy with the built-in detector; VIDEO defaults to TI1K's ``rotation/1.mp4``, 640x480)
+in a fresh process each time, pinned to one core, one thread per pool: first ``--cold``
+times each with an empty numba cache (a new ``NUMBA_CACHE_DIR``: the kernels the start
+calls compile), then ``--runs`` times warm (that cache filled). A run ends when its
+``poses.json`` and ``run.json`` are written. Beside it, for scale, the interpreter alone
+and the libraries the start cannot do without imported alone (the fit's
+``scipy.optimize``, the kernels' numba, the detector's LiteRT, the dynamics' pinocchio,
+OpenCV). Prints wall and CPU (user + system) seconds, median, min and max, and the load
+average before and after each row: on a shared machine compare the CPU seconds, and
+the wall seconds only at a low load.
+
+``--imports`` adds one warm run's import time by package (``python -X importtime``, the
+modules' own times summed; the tracker's modules by subpackage).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import resource
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from handtrack.datasets import find_ti1k
+from handtrack.threads import ONE_THREAD_ENV
+
+#: What the start imports and cannot do without, alone: the floor under any start.
+LIBRARIES = ("import numpy, cv2, scipy.optimize, numba, pinocchio, "
+             "ai_edge_litert.interpreter")
+
+
+def track_command(video: Path, out: Path) -> list[str]:
+    """``handtrack track VIDEO`` to its first tracked frame, its outputs written to ``out``."""
+    return [sys.executable, "-m", "handtrack.cli", "track", str(video), "--max-frames", "1",
+            "--no-overlay", "--quiet", "--out", str(out), "--force"]
+
+
+def timed_run(argv: list[str], env: dict, core: int, check: Path | None = None):
+    """Wall and CPU seconds of one fresh process of ``argv`` pinned to ``core``."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    proc = subprocess.run(argv, env=env, capture_output=True, text=True,
+                          preexec_fn=lambda: os.sched_setaffinity(0, {core}))
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if proc.returncode != 0 or (check is not None and not check.is_file()):
+        sys.exit(f"{' '.join(argv)} failed ({proc.returncode}):\n{proc.stderr}")
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return wall, cpu, proc.stderr
+
+
+def row(name: str, samples: list[tuple[float, float]], load: tuple) -> str:
+    """A table row: the wall and CPU seconds' median, min and max, the load average."""
+    cols = [name, str(len(samples))]
+    for k in (0, 1):
+        v = [s[k] for s in samples]
+        cols += [f"{statistics.median(v):.2f}", f"{min(v):.2f}", f"{max(v):.2f}"]
+    cols.append(f"{load[0]:.2f} -> {os.getloadavg()[0]:.2f}")
+    return "| " + " | ".join(cols) + " |"
+
+
+def import_times(stderr: str, top: int = 15) -> list[tuple[str, float]]:
+    """``-X importtime``'s own times summed by package, ms, the largest ``top``."""
+    by: dict[str, float] = {}
+    for line in stderr.splitlines():
+        m = re.match(r"import time:\s+(\d+) \|\s+\d+ \| ( *)(\S+)", line)
+        if m is None:
+            continue
+        parts = m.group(3).split(".")
+        key = ".".join(parts[:2]) if parts[0] == "handtrack" else parts[0]
+        by[key] = by.get(key, 0.0) + int(m.group(1)) / 1e3
+    return sorted(by.items(), key=lambda kv: -kv[1])[:top]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("video", nargs="?", type=Path, default=None,
+                        help="the clip (default: TI1K's rotation/1.mp4)")
+    parser.add_argument("--runs", type=int, default=7, help="warm runs (default 7)")
+    parser.add_argument("--cold", type=int, default=1,
+                        help="runs, each with an empty numba cache (default 1)")
+    parser.add_argument("--core", type=int, default=max(os.sched_getaffinity(0)),
+                        help="the core every run is pinned to (default: the last one)")
+    parser.add_argument("--imports", action="store_true",
+                        help="also one warm run's import time by package")
+    args = parser.parse_args()
+    video = args.video
+    if video is None:
+        root = find_ti1k()
+        if root is None:
+            sys.exit("no TI1K (set HANDTRACK_TI1K) and no VIDEO given")
+        video = root / "rotation" / "1.mp4"
+    env = {**os.environ, **ONE_THREAD_ENV}
+    with tempfile.TemporaryDirectory(prefix="bench_startup_") as tmp:
+        out = Path(tmp) / "out"
+        cmd = track_command(video, out)
+        print(f"`{' '.join(['handtrack', *cmd[3:]])}`, pinned to core {args.core}; "
+              f"load average (1, 5, 15 min) {os.getloadavg()}\n")
+        print("| start | runs | wall median s | min | max | CPU median s | min | max | "
+              "load avg (1 min) |")
+        print("|---|---|---|---|---|---|---|---|---|")
+        rows = (("interpreter alone (`python -c pass`)", [sys.executable, "-c", "pass"]),
+                ("the start's libraries alone", [sys.executable, "-c", LIBRARIES]))
+        for name, argv in rows:
+            load = os.getloadavg()
+            samples = [timed_run(argv, env, args.core)[:2] for _ in range(args.runs)]
+            print(row(name, samples, load), flush=True)
+        load, samples = os.getloadavg(), []
+        for k in range(args.cold):
+            cache = Path(tmp) / f"numba-cache-{k}"
+            cold_env = {**env, "NUMBA_CACHE_DIR": str(cache)}
+            samples.append(timed_run(cmd, cold_env, args.core, out / "run.json")[:2])
+        print(row("first run: empty numba cache (kernels compile)", samples, load), flush=True)
+        load = os.getloadavg()
+        samples = [timed_run(cmd, cold_env, args.core, out / "run.json")[:2]
+                   for _ in range(args.runs)]
+        print(row("warm: numba cache filled", samples, load), flush=True)
+        if args.imports:
+            argv = [sys.executable, "-X", "importtime", *cmd[1:]]
+            stderr = timed_run(argv, cold_env, args.core, out / "run.json")[2]
+            print("\nImport time of one warm run by package, ms (modules' own times; "
+                  "-X importtime adds its own overhead):\n")
+            print("| package | ms |\n|---|---|")
+            for name, ms in import_times(stderr):
+                print(f"| {name} | {ms:.0f} |")
+
+
+if __name__ == "__main__":
+    main()
