@@ -362,7 +362,8 @@ def limit_procedure(
         S = np.empty((m, m))  # C_L Ainv C_L^T
         rhs = np.empty(m)
         for c in range(m):
-            K[:, c] = Ainv[:, _NG + jl[c]]
+            for a in range(nv):
+                K[a, c] = Ainv[a, _NG + jl[c]]
         for c in range(m):
             rhs[c] = (lim[jl[c]] - qj[jl[c]]) / h - v_free[_NG + jl[c]]  # lands on the limit
             for d in range(m):
@@ -386,7 +387,8 @@ def limit_procedure(
                     acc -= Z[c, k] * lam_c[k]
                 lam_j[jl[c]] = acc
         else:
-            v[:] = v0
+            for a in range(nv):
+                v[a] = v0[a]
             for c in range(m):
                 lam_j[jl[c]] = lam0[c]
 
