@@ -20,9 +20,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pinocchio as pin
 
 from ..model import N_DOF, N_GLOBAL, N_JOINTS, N_LINKS, N_PARTS, HandModel, default_shape
 
@@ -44,6 +44,9 @@ __all__ = [
     "velocity_map",
     "velocity_to_pin",
 ]
+
+if TYPE_CHECKING:
+    import pinocchio as pin
 
 #: g/cm^3 -> kg/mm^3
 _G_PER_CM3 = 1e-6
@@ -148,6 +151,8 @@ def build_pin_hand(
     gravity : array_like, shape (3,), mm/s^2, world frame
         Zero by default: the paper's hand moves under image forces only.
     """
+    import pinocchio as pin  # ~0.1 s: where the first tree is built, not at import
+
     shape = default_shape() if shape is None else np.asarray(shape, float).reshape(N_PARTS, 3)
     dims = link_dims(model, shape)
     pm = pin.Model()
