@@ -1,18 +1,20 @@
 """Start-up of ``handtrack track``: from the command to its first tracked frame, written.
 
-    python benchmarks/bench_startup.py [VIDEO] [--runs 7] [--cold 1] [--core N] [--imports]
+    python benchmarks/bench_startup.py [VIDEO] [--runs 7] [--cold 1] [--core N]
+                                       [--max-frames 1] [--imports]
 
 Runs ``handtrack track VIDEO --max-frames 1 --no-overlay --quiet`` (the default landmark
 strategy with the built-in detector; VIDEO defaults to TI1K's ``rotation/1.mp4``, 640x480)
 in a fresh process each time, pinned to one core, one thread per pool: first ``--cold``
 times each with an empty numba cache (a new ``NUMBA_CACHE_DIR``: the kernels the start
 calls compile), then ``--runs`` times warm (that cache filled). A run ends when its
-``poses.json`` and ``run.json`` are written. Beside it, for scale, the interpreter alone
-and the libraries the start cannot do without imported alone (the fit's
-``scipy.optimize``, the kernels' numba, the detector's LiteRT, the dynamics' pinocchio,
-OpenCV). Prints wall and CPU (user + system) seconds, median, min and max, and the load
-average before and after each row: on a shared machine compare the CPU seconds, and
-the wall seconds only at a low load.
+``poses.json`` and ``run.json`` are written. ``--max-frames 3`` goes on to the second
+frame's dynamics, whose kernels the first run then compiles too. Beside it, for scale,
+the interpreter alone and the libraries the start cannot do without imported alone (the
+fit's ``scipy.optimize``, the kernels' numba, the detector's LiteRT, the dynamics'
+pinocchio, OpenCV). Prints wall and CPU (user + system) seconds, median, min and max,
+and the load average before and after each row: on a shared machine compare the CPU
+seconds, and the wall seconds only at a low load.
 
 ``--imports`` adds one warm run's import time by package (``python -X importtime``, the
 modules' own times summed; the tracker's modules by subpackage).
@@ -39,10 +41,10 @@ LIBRARIES = ("import numpy, cv2, scipy.optimize, numba, pinocchio, "
              "ai_edge_litert.interpreter")
 
 
-def track_command(video: Path, out: Path) -> list[str]:
-    """``handtrack track VIDEO`` to its first tracked frame, its outputs written to ``out``."""
-    return [sys.executable, "-m", "handtrack.cli", "track", str(video), "--max-frames", "1",
-            "--no-overlay", "--quiet", "--out", str(out), "--force"]
+def track_command(video: Path, out: Path, frames: int = 1) -> list[str]:
+    """``handtrack track VIDEO`` to its ``frames``-th tracked frame, its outputs in ``out``."""
+    return [sys.executable, "-m", "handtrack.cli", "track", str(video), "--max-frames",
+            str(frames), "--no-overlay", "--quiet", "--out", str(out), "--force"]
 
 
 def timed_run(argv: list[str], env: dict, core: int, check: Path | None = None):
@@ -91,6 +93,8 @@ def main() -> None:
                         help="runs, each with an empty numba cache (default 1)")
     parser.add_argument("--core", type=int, default=max(os.sched_getaffinity(0)),
                         help="the core every run is pinned to (default: the last one)")
+    parser.add_argument("--max-frames", type=int, default=1,
+                        help="frames each run tracks (default 1: to the first tracked frame)")
     parser.add_argument("--imports", action="store_true",
                         help="also one warm run's import time by package")
     args = parser.parse_args()
@@ -103,7 +107,7 @@ def main() -> None:
     env = {**os.environ, **ONE_THREAD_ENV}
     with tempfile.TemporaryDirectory(prefix="bench_startup_") as tmp:
         out = Path(tmp) / "out"
-        cmd = track_command(video, out)
+        cmd = track_command(video, out, args.max_frames)
         print(f"`{' '.join(['handtrack', *cmd[3:]])}`, pinned to core {args.core}; "
               f"load average (1, 5, 15 min) {os.getloadavg()}\n")
         print("| start | runs | wall median s | min | max | CPU median s | min | max | "
