@@ -16,6 +16,11 @@ pinocchio, OpenCV). Prints wall and CPU (user + system) seconds, median, min and
 and the load average before and after each row: on a shared machine compare the CPU
 seconds, and the wall seconds only at a low load.
 
+Without bytecode for handtrack's modules (a source tree run with
+``PYTHONDONTWRITEBYTECODE=1``, which never writes it) every run compiles them from source,
+~0.1 s of CPU that an installed package (bytecode compiled at install) does not spend: the
+header says which; ``python -m compileall src`` makes it.
+
 ``--imports`` adds one warm run's import time by package (``python -X importtime``, the
 modules' own times summed; the tracker's modules by subpackage).
 """
@@ -23,6 +28,7 @@ modules' own times summed; the tracker's modules by subpackage).
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import os
 import re
 import resource
@@ -84,6 +90,12 @@ def import_times(stderr: str, top: int = 15) -> list[tuple[str, float]]:
     return sorted(by.items(), key=lambda kv: -kv[1])[:top]
 
 
+def has_bytecode(module: str = "handtrack.pipeline") -> bool:
+    """Whether ``module``'s bytecode is beside its source (else every run compiles it)."""
+    origin = importlib.util.find_spec(module).origin
+    return Path(importlib.util.cache_from_source(origin)).is_file()
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("video", nargs="?", type=Path, default=None,
@@ -109,7 +121,9 @@ def main() -> None:
         out = Path(tmp) / "out"
         cmd = track_command(video, out, args.max_frames)
         print(f"`{' '.join(['handtrack', *cmd[3:]])}`, pinned to core {args.core}; "
-              f"load average (1, 5, 15 min) {os.getloadavg()}\n")
+              f"load average (1, 5, 15 min) {os.getloadavg()}; handtrack's bytecode "
+              f"{'present' if has_bytecode() else 'ABSENT: its modules compile in every run'}"
+              "\n")
         print("| start | runs | wall median s | min | max | CPU median s | min | max | "
               "load avg (1 min) |")
         print("|---|---|---|---|---|---|---|---|---|")
