@@ -6,7 +6,7 @@ handtrack::
 
     /opt/mpvenv/bin/python mediapipe_run.py VIDEO_OR_FOLDER --hands 1 [--max-frames N]
                                             [--record PATH]
-    /opt/mpvenv/bin/python mediapipe_run.py --check
+    /opt/mpvenv/bin/python mediapipe_run.py --check [--record PATH]
 
 It decodes every frame with OpenCV and runs the legacy solutions API in tracking mode
 (``static_image_mode=False``, ``model_complexity=1``, both confidences 0.5: the settings of
@@ -22,10 +22,10 @@ object (also written to ``--record``):
 * ``frames``, ``with_hand`` (frames with at least one hand), ``hands`` (``max_num_hands``),
   ``mediapipe``, ``python``: what ran.
 
-``--check`` imports what a run needs and prints the versions, or one line on stderr and exit
-status 3 where something is missing. A source that cannot be read is exit status 2. This
-file uses only the standard library, NumPy, OpenCV and MediaPipe, so that it runs under that
-interpreter.
+``--check`` imports what a run needs and prints the versions (also written to ``--record``),
+or one line on stderr and exit status 3 where something is missing. A source that cannot be
+read is exit status 2. This file uses only the standard library, NumPy, OpenCV and
+MediaPipe, so that it runs under that interpreter.
 """
 
 import argparse
@@ -66,7 +66,7 @@ def _cpu() -> float:
     return use.ru_utime + use.ru_stime
 
 
-def check() -> int:
+def check(record=None) -> int:
     """Print the versions of what a run imports, or say on one line what is missing."""
     try:
         import cv2
@@ -79,9 +79,18 @@ def check() -> int:
         print(f"mediapipe {mp.__version__} has no legacy solutions API (mp.solutions.hands)",
               file=sys.stderr)
         return 3
-    print(json.dumps({"mediapipe": mp.__version__, "numpy": np.__version__,
-                      "opencv": cv2.__version__, "python": sys.version.split()[0]}))
+    _say({"format": "handtrack/mediapipe-check/1", "mediapipe": mp.__version__,
+          "numpy": np.__version__, "opencv": cv2.__version__,
+          "python": sys.version.split()[0]}, record)
     return 0
+
+
+def _say(record: dict, path) -> None:
+    """Print ``record`` as one line of JSON, and write it to ``path`` where one is given."""
+    text = json.dumps(record)
+    if path is not None:
+        path.write_text(text + "\n")
+    print(text)
 
 
 def run(source: Path, hands_max: int, max_frames) -> dict:
@@ -122,7 +131,7 @@ def main(argv=None) -> int:
     ap.add_argument("--check", action="store_true", help="print the versions and exit")
     args = ap.parse_args(argv)
     if args.check:
-        return check()
+        return check(args.record)
     if args.source is None or not args.source.exists():
         print(f"{args.source}: no such file or folder", file=sys.stderr)
         return 2
@@ -134,10 +143,7 @@ def main(argv=None) -> int:
     if record["frames"] == 0:
         print(f"{args.source}: no frames read", file=sys.stderr)
         return 2
-    text = json.dumps(record)
-    if args.record is not None:
-        args.record.write_text(text + "\n")
-    print(text)
+    _say(record, args.record)
     return 0
 
 

@@ -1,43 +1,37 @@
 """``handtrack bench --speed``: the whole ``handtrack track`` command timed as a process.
 
-Every figure here is of a command a user runs, started as a child process:
+Every figure is of a command a user runs, a child process: **pinned** to one core
+(``os.sched_setaffinity`` before it starts, :data:`~handtrack.threads.ONE_THREAD_ENV`; the
+overlay's thread shares the core) or, the **two-core** runs, neither pinned nor limited. Its
+wall time runs from its start to its exit, its CPU time (every thread) and peak memory are
+its own (``os.wait4``); its other figures are its record's (``run.json``, ``handtrack
+detect --record``, ``mediapipe_run.py --record``), never its printed text; the load
+average before and after it is kept (a shared machine).
 
-* **pinned** runs are on one core (``os.sched_setaffinity`` in the child before it starts,
-  and ``OMP_NUM_THREADS`` / ``OPENBLAS_NUM_THREADS`` / ``NUMBA_NUM_THREADS`` /
-  ``MKL_NUM_THREADS`` = 1), the overlay's background thread on that core too;
-  **two-core** runs are neither pinned nor limited;
-* the process's wall time is measured from its start to its exit, and its CPU time and peak
-  resident memory come from ``os.wait4`` (this child's own ``ru_utime + ru_stime`` and
-  ``ru_maxrss``);
-* **start-up** is the same command with ``--max-frames 1``: Python, the imports, the
-  networks' loading, the first frame's decode and the initial fit, the outputs written
-  (measured once for the from-clicks runs with and once without the overlay, on the first
-  scenario; once per image size, per length series and per clip). The
-  *whole command's* cost per frame is ``(wall - start-up wall) / (frames - 1)``, so the
-  frames after the first carry every cost that grows with the video;
-* each run's own record gives its figures from inside the process: ``run.json`` beside
-  ``poses.json`` (``handtrack track``: frames tracked, fps after the initial fit, ms per
-  frame of each stage on the tracking thread, the overlay thread's CPU per frame) and
-  ``handtrack detect --record`` (frames, ms a frame); no printed text is read;
-* **the detector alone** is ``handtrack detect`` on the same frames and cores (MediaPipe
-  Hands' two networks in MediaPipe's own tracking pipeline, decode included, start-up
-  excluded), measured in the same bench run, so the ratio of the whole command's fps to it
-  is the tracker's cost beside the detector. No MediaPipe Hands run is in this bench: no
-  figure here is MediaPipe's own.
-
-The machine is shared, so :func:`run_speed` records ``os.getloadavg()`` before and after
-every process; the tables print it beside the figures.
+* **Start-up** is the same command with ``--max-frames 1`` (Python, the imports, the
+  networks, the first frame and the initial fit, the outputs written; once per from-clicks
+  overlay setting, image size, length series and clip). The *whole command's* cost a frame
+  is ``(wall - start-up wall) / (frames - 1)``: every cost that grows with the video.
+* **The detector alone** is ``handtrack detect`` on the same frames and cores.
+* **MediaPipe Hands itself** (:class:`MediaPipeSide`) is :data:`MEDIAPIPE_SCRIPT` run by an
+  interpreter of its own on the same input and cores right after each from-clicks and
+  detector run (handtrack, MediaPipe, handtrack, ...: a drift of the load reaches both); its
+  fps counts the frames after the first, as the whole command's does, and a row's
+  ``ratio`` there is the whole command's fps over it.
 """
 
 from __future__ import annotations
 
 import math
 import os
+import shutil
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -46,21 +40,17 @@ from ..errors import InputError
 from ..io import read_json
 from ..synth import SCENARIOS, SynthConfig
 from ..threads import ONE_THREAD_ENV
+from .speed_report import progress_line
 from .suite import SequenceCache
 
-__all__ = [
-    "PARTS",
-    "REFERENCE_FOCAL",
-    "SpeedPlan",
-    "SpeedRun",
-    "pingpong_folder",
-    "run_command",
-    "run_speed",
-]
+__all__ = ["MEDIAPIPE_SCRIPT", "PARTS", "REFERENCE_FOCAL", "MediaPipeSide", "SpeedPlan",
+           "SpeedRun", "pingpong_folder", "run_command", "run_speed"]
 
 #: Focal length, px, of 640x480 at a 60 degree horizontal field of view: the image sizes
 #: of the size curve keep it, so the hand keeps its size in pixels.
 REFERENCE_FOCAL = 0.5 * 640 / math.tan(math.radians(30.0))
+#: The script MediaPipe's interpreter runs, by its path: handtrack never imports it.
+MEDIAPIPE_SCRIPT = Path(__file__).with_name("mediapipe_run.py")
 _NAN = float("nan")
 
 
@@ -71,19 +61,17 @@ class SpeedPlan:
     Attributes
     ----------
     scenarios : tuple of str
-        The from-clicks sequences (``handtrack synth``), side light.
+        The from-clicks sequences (``handtrack synth``, side light), ``frames`` long.
     frames : int
-        Frames of each sequence.
     size : (int, int)
         Image size of the from-clicks runs, px.
     sizes : tuple of (int, int)
-        The size curve's image sizes, px (``size_scenario``, overlay on); from 640x480 up
-        the camera keeps :data:`REFERENCE_FOCAL`, below it the hand would not fit and the
-        camera is the 60 degree one.
+        The size curve's image sizes, px (``size_scenario``, overlay on; the focal length
+        :data:`REFERENCE_FOCAL` from 640x480 up, below it the 60 degree camera).
     size_scenario : str
     lengths : tuple of int
-        Lengths of the length runs, frames: ``size_scenario``'s sequence at ``size``
-        played forwards and backwards (:func:`pingpong_folder`).
+        Lengths of the length runs, frames: ``size_scenario`` at ``size`` played forwards
+        and backwards (:func:`pingpong_folder`).
     clips : tuple of str or None
         TI1K clips of the detector runs (None: all twelve).
     parts : tuple of str
@@ -113,21 +101,17 @@ class SpeedRun:
     argv : list of str
     cores : str
         ``"1 (core N)"`` or ``"all"``.
-    wall_s, cpu_s : float
-        Process wall and CPU (user + system, every thread) time, s.
-    peak_rss_mb : float
-        The child's peak resident memory, MB.
+    wall_s, cpu_s, peak_rss_mb : float
+        Process wall and CPU (user + system, every thread) time, s; peak resident memory.
     returncode : int
     record : dict or None
-        The run's own record: ``run.json`` of ``handtrack track``, the ``--record`` file of
-        ``handtrack detect`` (``docs/formats.md``); None where the run wrote none.
+        The run's own record (``run.json``, ``detect --record``: ``docs/formats.md``;
+        :data:`MEDIAPIPE_SCRIPT`'s ``--record``); None where the run wrote none.
     error : str or None
         Why the run gave no figures: the last line it printed, or what is wrong with its
         record; None for a run that exited 0 with its record.
-    load : tuple of float
-        ``os.getloadavg()`` (1, 5, 15 min) before the process started.
-    load_after : tuple of float
-        ``os.getloadavg()`` after it exited.
+    load, load_after : tuple of float
+        ``os.getloadavg()`` (1, 5, 15 min) before the process started and after it exited.
     output_tail : str
         The last 600 characters of what it printed (stdout and stderr).
     """
@@ -145,27 +129,50 @@ class SpeedRun:
     output_tail: str = ""
 
 
+@dataclass(frozen=True)
+class MediaPipeSide:
+    """MediaPipe Hands run by an interpreter of its own: the other side of every ratio.
+
+    Attributes
+    ----------
+    python : str
+        The interpreter, its full path.
+    versions : dict
+        ``mediapipe``, ``numpy``, ``opencv``, ``python``: what ``--check`` found there.
+    hands : tuple of int
+        MediaPipe's ``max_num_hands`` of the runs beside each handtrack run, in order.
+    """
+
+    python: str
+    versions: dict
+    hands: tuple = (1,)
+
+    @classmethod
+    def from_python(cls, python: str | Path, hands: tuple = (1,)) -> MediaPipeSide:
+        """Ask ``python`` to run :data:`MEDIAPIPE_SCRIPT` ``--check``, once, before any run.
+
+        Raises :class:`~handtrack.errors.InputError` naming ``python`` where it is not there
+        or cannot run MediaPipe Hands (why: the last line it printed).
+        """
+        path = shutil.which(str(python))
+        if path is None:
+            raise InputError(python, "not executable" if Path(python).exists() else "no such file")
+        with tempfile.TemporaryDirectory() as tmp:
+            record = Path(tmp) / "check.json"
+            try:
+                run = run_command([path, MEDIAPIPE_SCRIPT, "--check", "--record", record],
+                                  record=record, pinned=False)
+            except OSError as err:
+                raise InputError(python, f"cannot run ({err.strerror})") from None
+        if run.record is None:
+            why = run.error if run.returncode else f"no answer to {MEDIAPIPE_SCRIPT.name} --check"
+            raise InputError(python, f"cannot run MediaPipe Hands: {why}")
+        return cls(str(Path(path).absolute()), run.record, tuple(hands))
+
+
 def _number(value) -> float:
     """A record's number, NaN for its ``null``."""
     return _NAN if value is None else float(value)
-
-
-def _pin(cores: tuple[int, ...]) -> Callable[[], None]:
-    def preexec() -> None:
-        os.sched_setaffinity(0, cores)
-    return preexec
-
-
-def _read_record(path: Path | None, returncode: int, output: str) -> tuple[dict | None, str | None]:
-    """A finished run's record and, where it gives no figures, why."""
-    if returncode != 0:
-        return None, (output.strip().splitlines() or [f"exit status {returncode}"])[-1]
-    if path is None:
-        return None, None
-    try:
-        return read_json(path, ("run", "detect-run")), None
-    except InputError as err:
-        return None, str(err)
 
 
 def run_command(argv: list, *, record: Path | None = None, pinned: bool = True,
@@ -176,32 +183,35 @@ def run_command(argv: list, *, record: Path | None = None, pinned: bool = True,
     ----------
     argv : list of str
     record : Path, optional
-        Where the command writes its record (``run.json``, ``detect --record``): removed
-        before the start, so that a failed run leaves no earlier run's figures, and read
-        after a successful exit.
+        Where the command writes its record: removed before the start (a failed run leaves
+        no earlier run's figures), read after a successful exit.
     pinned : bool
         One core and one thread per pool (module docstring); False: the machine's defaults.
     core : int
         The core of a pinned run.
     """
-    env = dict(os.environ)
-    if pinned:
-        env.update(ONE_THREAD_ENV)
+    env = {**os.environ, **(ONE_THREAD_ENV if pinned else {})}
+    pin = partial(os.sched_setaffinity, 0, (core,)) if pinned else None
     if record is not None:
         Path(record).unlink(missing_ok=True)
     load = os.getloadavg()
-    out_path = Path(os.environ.get("TMPDIR", "/tmp")) / f"handtrack-speed-{os.getpid()}.txt"
-    with open(out_path, "w+") as out:
+    with tempfile.TemporaryFile("w+") as out:
         t0 = time.perf_counter()
         proc = subprocess.Popen([str(a) for a in argv], stdout=out, stderr=subprocess.STDOUT,
-                                env=env, preexec_fn=_pin((core,)) if pinned else None)
+                                env=env, preexec_fn=pin)
         _, status, usage = os.wait4(proc.pid, 0)
         wall = time.perf_counter() - t0
         proc.returncode = os.waitstatus_to_exitcode(status)
         out.seek(0)
         text = out.read()
-    out_path.unlink(missing_ok=True)
-    rec, error = _read_record(record, proc.returncode, text)
+    rec, error = None, None  # the record, and where it gives no figures, why
+    if proc.returncode != 0:
+        error = (text.strip().splitlines() or [f"exit status {proc.returncode}"])[-1]
+    elif record is not None:
+        try:
+            rec = read_json(record, ("run", "detect-run", "mediapipe-run", "mediapipe-check"))
+        except InputError as err:
+            error = str(err)
     return SpeedRun([str(a) for a in argv], f"1 (core {core})" if pinned else "all", wall,
                     usage.ru_utime + usage.ru_stime, usage.ru_maxrss / 1024.0, proc.returncode,
                     rec, error, tuple(round(v, 2) for v in load),
@@ -211,8 +221,7 @@ def run_command(argv: list, *, record: Path | None = None, pinned: bool = True,
 def pingpong_folder(frames: Path, total: int, out: Path) -> Path:
     """A folder of ``total`` symbolic links playing ``frames`` forwards and backwards.
 
-    The tracker reads and decodes every link as a frame, so a long input costs no disk and
-    no drawing; the motion stays smooth at the turns.
+    Every link is read and decoded as a frame: no disk, no drawing, smooth at the turns.
     """
     from .scaling import pingpong_index
 
@@ -225,24 +234,18 @@ def pingpong_folder(frames: Path, total: int, out: Path) -> Path:
     return out
 
 
-def _handtrack() -> list[str]:
-    """The command as a user runs it: the ``handtrack`` script beside this Python."""
-    script = Path(sys.executable).with_name("handtrack")
-    return [str(script)] if script.exists() else [sys.executable, "-m", "handtrack.cli"]
-
-
 def _per_frame(ms: float) -> float:
     """A rate from a time a frame: 1000 / ``ms`` fps (NaN where ``ms`` is not positive)."""
     return 1e3 / ms if ms > 0 else _NAN
 
 
 def _row(kind: str, name: str, expected: int, run: SpeedRun, start: SpeedRun | None,
-         detect: SpeedRun | None, **extra) -> dict:
-    """One table row: the run, its start-up, and the detector alone on the same frames.
+         detect: SpeedRun | None, *, beside: dict | None = None, **extra) -> dict:
+    """One table row: the run, its start-up, the detector alone and MediaPipe on its frames.
 
     The figures from inside a process are its record's (``run.json``: ``frames``, ``fps``,
     ``stage_ms``, ``sink_ms``; ``detect --record``: ``ms_per_frame``); ``expected``, the
-    input's length, stands for the frames of a run without a record.
+    input's length, stands for the frames of a run without one. ``beside``: MediaPipe's runs.
     """
     rec = run.record or {}
     frames = rec.get("frames") or expected
@@ -263,19 +266,43 @@ def _row(kind: str, name: str, expected: int, run: SpeedRun, start: SpeedRun | N
         "ratio": _per_frame(whole_ms) * det_ms / 1e3 if det_ms > 0 else _NAN,
         "peak_rss_mb": run.peak_rss_mb, "returncode": run.returncode,
         "load": run.load, "load_after": run.load_after, "error": run.error,
-        "runs": {"track": asdict(run), "startup": None if start is None else asdict(start),
-                 "detect": None if detect is None else asdict(detect)},
+        "mediapipe": [_mediapipe_cell(h, r, _per_frame(whole_ms), frames)
+                      for h, r in (beside or {}).items()],
+        "runs": {**{k: v and asdict(v) for k, v in (("track", run), ("startup", start),
+                                                      ("detect", detect))},
+                 "mediapipe": [asdict(r) for r in (beside or {}).values()]},
     }
 
 
-def _hand_px(seq) -> float:
-    """Median over frames of the hand's bounding-box diagonal, px (ground-truth joints)."""
-    j = seq.groundtruth.joints2d
-    return float(np.median(np.linalg.norm(j.max(axis=1) - j.min(axis=1), axis=1)))
+def _beside(hands: int, parts: list[dict], whole_fps: float, load: tuple, load_after: tuple,
+            error: str | None) -> dict:
+    """MediaPipe's figures over ``parts`` (its records, or cells to pool), and the ratio.
+
+    Frames and seconds add: ``fps`` is the frames after each part's first over their
+    ``wall_s``, ``cpu_ms`` their ``cpu_s`` a frame, ``ratio`` ``whole_fps / fps``; none of
+    these with an ``error``.
+    """
+    total = {k: sum(p[k] for p in parts) for k in ("frames", "with_hand", "wall_s", "cpu_s")}
+    after = total["frames"] - len(parts)
+    wall, cpu = (_NAN, _NAN) if error or not parts else (total["wall_s"], total["cpu_s"])
+    fps = after / wall if wall > 0 else _NAN
+    return {"hands": hands, "frames": total["frames"], "with_hand": total["with_hand"],
+            "startup_s": float(np.mean([p["startup_s"] for p in parts])) if parts else _NAN,
+            "wall_s": wall, "cpu_s": cpu, "cpu_ms": 1e3 * cpu / max(after, 1), "fps": fps,
+            "ratio": whole_fps / fps if fps > 0 else _NAN, "load": load,
+            "load_after": load_after, "error": error}
+
+
+def _mediapipe_cell(hands: int, run: SpeedRun, whole_fps: float, frames: int) -> dict:
+    """MediaPipe's run beside a row of ``frames`` frames (other frames: no figures)."""
+    rec, error = run.record or {}, run.error
+    if error is None and rec.get("frames") != frames:
+        error = f"MediaPipe read {rec.get('frames')} frames, handtrack {frames}"
+    return _beside(hands, [] if error else [rec], whole_fps, run.load, run.load_after, error)
 
 
 def _sum_rows(kind: str, rows: list[dict]) -> dict:
-    """Clips summed: frames and times add, figures per frame are frame-weighted."""
+    """Clips summed: frames and times add, figures a frame are frame-weighted (MediaPipe's too)."""
     ok = [r for r in rows if r["error"] is None]
     n = sum(r["frames"] - 1 for r in ok) or 1
 
@@ -284,11 +311,9 @@ def _sum_rows(kind: str, rows: list[dict]) -> dict:
         return float(np.sum(vals) / n) if vals else _NAN
 
     stages = list(dict.fromkeys(k for r in ok for k in r["stage_ms"]))
-    whole_ms = mean("whole_ms")
-    det_ms = mean("detector_ms")
-    first = rows[0]
+    whole_ms, det_ms = mean("whole_ms"), mean("detector_ms")
     return {
-        **{k: first[k] for k in ("mode", "cores", "overlay")},
+        **{k: rows[0][k] for k in ("mode", "cores", "overlay")},
         "input": f"TI1K, {len(ok)} of {len(rows)} clips", "frames": sum(r["frames"] for r in ok),
         "startup_s": float(np.mean([r["startup_s"] for r in ok])) if ok else _NAN,
         "wall_s": sum(r["wall_s"] for r in ok), "whole_ms": whole_ms,
@@ -299,26 +324,30 @@ def _sum_rows(kind: str, rows: list[dict]) -> dict:
         "detector_fps": _per_frame(det_ms), "ratio": det_ms / whole_ms,
         "peak_rss_mb": max((r["peak_rss_mb"] for r in ok), default=_NAN),
         "returncode": max(r["returncode"] for r in rows),
-        "load": first["load"], "load_after": rows[-1]["load_after"],
+        "load": rows[0]["load"], "load_after": rows[-1]["load_after"],
         "error": next((r["error"] for r in rows if r["error"]), None),
+        "mediapipe": [_beside(c[0]["hands"], [x for x in c if x["error"] is None],
+                              _per_frame(whole_ms), c[0]["load"], c[-1]["load_after"],
+                              next((x["error"] for x in c if x["error"]), None))
+                      for c in zip(*(r["mediapipe"] for r in ok), strict=True)],
     }
 
 
 @dataclass(frozen=True)
 class _Where:
-    """Where a part's processes run: the command, the runs' folder, the pinned core."""
+    """Where a part's processes run: the command, the runs' folder, the core, MediaPipe's."""
 
     command: tuple
     runs: Path
     core: int
+    mediapipe: MediaPipeSide | None = None
 
 
 def _track(where: _Where, frames: Path, dest: str, extra: list, *, pinned: bool = True,
            max_frames: int | None = None) -> SpeedRun:
     """``handtrack track frames --out runs/dest`` timed, its ``run.json`` read."""
-    argv = [*where.command, "track", frames, "--out", where.runs / dest, "--force", *extra]
-    if max_frames is not None:
-        argv += ["--max-frames", str(max_frames)]
+    argv = [*where.command, "track", frames, "--out", where.runs / dest, "--force", *extra,
+            *([] if max_frames is None else ["--max-frames", max_frames])]
     return run_command(argv, record=where.runs / dest / "run.json", pinned=pinned,
                        core=where.core)
 
@@ -331,8 +360,17 @@ def _detect(where: _Where, frames: Path, dest: str, *, pinned: bool = True) -> S
     return run_command(argv, record=record, pinned=pinned, core=where.core)
 
 
-def _sequence(cache: SequenceCache, scenario: str, size: tuple, frames: int,
-              focal: float | None = None):
+def _mediapipe(where: _Where, source: Path, dest: str, *, pinned: bool = True) -> dict:
+    """MediaPipe Hands on ``source``, each ``max_num_hands``, timed: ``{hands: SpeedRun}``."""
+    side, runs = where.mediapipe, {}
+    for hands in side.hands if side else ():
+        record = where.runs / f"{dest}.mediapipe-{hands}.json"
+        argv = [side.python, MEDIAPIPE_SCRIPT, source, "--hands", hands, "--record", record]
+        runs[hands] = run_command(argv, record=record, pinned=pinned, core=where.core)
+    return runs
+
+
+def _sequence(cache: SequenceCache, scenario: str, size: tuple, frames: int, focal=None):
     """The side-lit synthetic sequence and its folder (drawn once, :class:`SequenceCache`)."""
     return cache.get(SynthConfig(scenario=scenario, light="side", frames=frames,
                                  width=size[0], height=size[1], focal=focal))
@@ -342,14 +380,6 @@ def _clicks_args(folder: Path, overlay: bool) -> list:
     """``handtrack track``'s options of a from-clicks run on a synthetic sequence folder."""
     return ["--strategy", "image", "--init", folder / "init.json", "--camera",
             folder / "camera.json", *([] if overlay else ["--no-overlay"])]
-
-
-def _say(row: dict) -> str:
-    """A row as one progress line."""
-    return (f"  {row['mode']:<9} {row['input']:<28} {row['cores']:<10} "
-            f"overlay {'on ' if row['overlay'] else 'off'} {row['whole_ms']:7.1f} ms/frame "
-            f"({row['whole_fps']:5.1f} fps, thread {row['thread_fps']:5.1f}), detector alone "
-            f"{row['detector_fps']:5.1f} fps, load {row['load'][0]:.1f}")
 
 
 def _clicks_rows(plan: SpeedPlan, where: _Where, cache: SequenceCache, log) -> list[dict]:
@@ -364,9 +394,10 @@ def _clicks_rows(plan: SpeedPlan, where: _Where, cache: SequenceCache, log) -> l
                 starts[overlay] = _track(where, folder / "frames", f"start-{overlay}", extra,
                                          max_frames=1)
             run = _track(where, folder / "frames", f"clicks-{scenario}-{overlay}", extra)
+            beside = _mediapipe(where, folder / "frames", f"clicks-{scenario}-{overlay}")
             rows.append(_row("clicks", scenario, len(s), run, starts[overlay], det,
-                             size=list(plan.size)))
-            log(_say(rows[-1]))
+                             beside=beside, size=list(plan.size)))
+            log(progress_line(rows[-1]))
     return rows
 
 
@@ -380,9 +411,11 @@ def _size_rows(plan: SpeedPlan, where: _Where, cache: SequenceCache, log) -> lis
         extra = _clicks_args(folder, True)
         start = _track(where, folder / "frames", f"start-{w}x{h}", extra, max_frames=1)
         run = _track(where, folder / "frames", f"size-{w}x{h}", extra)
+        diagonal = np.linalg.norm(np.ptp(s.groundtruth.joints2d, axis=1), axis=1)
         rows.append(_row("size", f"{plan.size_scenario} {w}x{h}", len(s), run, start, None,
-                         size=[w, h], focal_px=float(s.camera.fx), hand_px=_hand_px(s)))
-        log(_say(rows[-1]))
+                         size=[w, h], focal_px=float(s.camera.fx),
+                         hand_px=float(np.median(diagonal))))  # the hand's box, over frames
+        log(progress_line(rows[-1]))
     ref = next((r for r in rows if r["size"] == [640, 480]), None)
     for r in rows:
         r["vs_640x480"] = r["whole_ms"] / ref["whole_ms"] if ref else _NAN
@@ -401,16 +434,12 @@ def _length_rows(plan: SpeedPlan, where: _Where, cache: SequenceCache, long: Pat
         run = _track(where, frames, f"length-{n}", extra)
         rows.append(_row("length", f"{plan.size_scenario} looped", n, run, start, None,
                          size=list(plan.size)))
-        log(_say(rows[-1]))
+        log(progress_line(rows[-1]))
     return rows
 
 
 def _detector_rows(clips: list, where: _Where, log) -> tuple[list[dict], list[dict]]:
-    """The built-in detector on the real clips, one core and two, beside the detector alone.
-
-    Returns the rows of every clip and, a row a setting (one core with and without the
-    overlay, two cores with it), the clips summed.
-    """
+    """The built-in detector on the clips (not empty): every clip's rows, each setting's sum."""
     per_clip, summed = [], []
     for pinned, overlay in ((True, True), (True, False), (False, True)):
         rows = []
@@ -420,16 +449,17 @@ def _detector_rows(clips: list, where: _Where, log) -> tuple[list[dict], list[di
             start = _track(where, clip.video, f"start-{tag}", extra, pinned=pinned, max_frames=1)
             det = _detect(where, clip.video, f"detect-{tag}", pinned=pinned)
             run = _track(where, clip.video, f"detector-{tag}", extra, pinned=pinned)
-            rows.append(_row("detector", clip.name, len(clip.labels_px), run, start, det))
-        if rows:
-            per_clip += rows
-            summed.append(_sum_rows("detector", rows))
-            log(_say(summed[-1]))
+            rows.append(_row("detector", clip.name, len(clip.labels_px), run, start, det,
+                             beside=_mediapipe(where, clip.video, tag, pinned=pinned)))
+        per_clip += rows
+        summed.append(_sum_rows("detector", rows))
+        log(progress_line(summed[-1]))
     return per_clip, summed
 
 
 def run_speed(plan: SpeedPlan, out: Path, cache: SequenceCache, *, clips: list | None = None,
-              core: int = 0, log: Callable[[str], None] | None = None) -> dict:
+              core: int = 0, mediapipe: MediaPipeSide | None = None,
+              log: Callable[[str], None] | None = None) -> dict:
     """Run every part of ``handtrack bench --speed`` and return its rows.
 
     Parameters
@@ -438,11 +468,13 @@ def run_speed(plan: SpeedPlan, out: Path, cache: SequenceCache, *, clips: list |
     out : Path
         Folder for the runs' outputs (``out/runs``) and the long inputs (``out/long``).
     cache : SequenceCache
-        Where the synthetic sequences are drawn once.
     clips : list of Ti1kClip or None
         The TI1K clips of the detector part; None or empty: the part is skipped.
     core : int
         The core of the pinned runs.
+    mediapipe : MediaPipeSide, optional
+        Run after each from-clicks and detector run, on its input and cores (the rows'
+        ``mediapipe``); None: no MediaPipe runs.
     log : callable, optional
         Given a line per row as it is measured.
 
@@ -450,17 +482,18 @@ def run_speed(plan: SpeedPlan, out: Path, cache: SequenceCache, *, clips: list |
     -------
     dict
         ``clicks``, ``detector`` (summed rows), ``detector_clips``, ``sizes``, ``lengths``:
-        lists of rows (:func:`_row`); ``load_start``, ``load_end``.
+        lists of rows (:func:`_row`); ``load_start``, ``load_end``; ``mediapipe`` or None.
     """
     log = log or (lambda msg: None)
-    where = _Where(tuple(_handtrack()), out / "runs", core)
-    parts = plan.parts
-    result = {"load_start": os.getloadavg()}
-    result["clicks"] = _clicks_rows(plan, where, cache, log) if "clicks" in parts else []
-    result["sizes"] = _size_rows(plan, where, cache, log) if "sizes" in parts else []
+    script = Path(sys.executable).with_name("handtrack")  # the command as a user runs it
+    command = (str(script),) if script.exists() else (sys.executable, "-m", "handtrack.cli")
+    where = _Where(command, out / "runs", core, mediapipe)
+    result = {"load_start": os.getloadavg(), "mediapipe": mediapipe and asdict(mediapipe)}
+    result["clicks"] = _clicks_rows(plan, where, cache, log) if "clicks" in plan.parts else []
+    result["sizes"] = _size_rows(plan, where, cache, log) if "sizes" in plan.parts else []
     result["lengths"] = (_length_rows(plan, where, cache, out / "long", log)
-                         if "lengths" in parts and plan.lengths else [])
+                         if "lengths" in plan.parts and plan.lengths else [])
     result["detector_clips"], result["detector"] = (
-        _detector_rows(clips, where, log) if "detector" in parts and clips else ([], []))
+        _detector_rows(clips, where, log) if "detector" in plan.parts and clips else ([], []))
     result["load_end"] = os.getloadavg()
     return result

@@ -16,7 +16,8 @@ subset that finishes in about a minute on a 2-core machine (``make bench-quick``
 
 ``--speed`` runs instead the whole ``handtrack track`` command as child processes on one
 core (:mod:`handtrack.bench.speed`) and writes ``DIR/speed.md``, ``DIR/speed.json`` and
-``DIR/plots/speed.png`` (default ``DIR`` out/bench-speed).
+``DIR/plots/speed.png`` (default ``DIR`` out/bench-speed); ``--against-mediapipe PYTHON``
+runs MediaPipe Hands from that interpreter beside each from-clicks and detector run.
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ from typing import TYPE_CHECKING
 from ..errors import InputError
 
 if TYPE_CHECKING:
-    from ..bench.speed import SpeedPlan
+    from ..bench.speed import MediaPipeSide, SpeedPlan
 
 __all__ = ["FULL", "QUICK", "configure", "run"]
 
@@ -174,6 +175,16 @@ def _add_speed_options(parser: argparse.ArgumentParser) -> None:
                              f"(default {','.join(speed.parts)})")
     parser.add_argument("--speed-core", type=int, default=0, metavar="N",
                         help="--speed: the core of the one-core runs (default 0)")
+    parser.add_argument("--against-mediapipe", default=None, metavar="PYTHON",
+                        help="--speed: run MediaPipe Hands (0.10.21, legacy solutions API) "
+                             "from this interpreter, a virtual environment of its own "
+                             "(it needs numpy<2), on the same frames and cores right after "
+                             "each from-clicks and detector run, and give each row's fps "
+                             "ratio (handtrack.bench.mediapipe_run); checked before any run")
+    parser.add_argument("--mediapipe-hands", type=_ints, default=None, metavar="N,N",
+                        help="--against-mediapipe: MediaPipe's max_num_hands, a run each "
+                             "beside every row (default 1; 1,2 adds the runs that look for a "
+                             "second hand; handtrack tracks one)")
 
 
 def _command(args: argparse.Namespace) -> str:
@@ -433,6 +444,7 @@ def _run_speed(args: argparse.Namespace) -> int:
 
     t_start = time.perf_counter()
     plan = _speed_plan(args)
+    mediapipe = _mediapipe_side(args, plan)
     out = _out_folder(args.out, "out/bench-speed")
     clips, skipped = _ti1k(args.no_real)
     clips = _speed_clips(clips, plan.clips) if clips else []
@@ -442,7 +454,8 @@ def _run_speed(args: argparse.Namespace) -> int:
     cache = SequenceCache(args.cache or out / "sequences", _log)
     if args.speed_core not in os.sched_getaffinity(0):
         raise InputError("--speed-core", f"core {args.speed_core} is not one this process may use")
-    result = run_speed(plan, out, cache, clips=clips, core=args.speed_core, log=_log)
+    result = run_speed(plan, out, cache, clips=clips, core=args.speed_core,
+                       mediapipe=mediapipe, log=_log)
     result["detector_skipped"] = skipped
     figures = [] if args.no_plots else [plot_speed(result, out / "plots" / "speed.png")]
     meta = {"command": _command(args) + _speed_options(args), "plan": asdict(plan),
@@ -454,10 +467,32 @@ def _run_speed(args: argparse.Namespace) -> int:
     print(speed_markdown(result))
     _log(f"report: {md_path} and {json_path} ({meta['wall_seconds']:.0f} s wall)")
     rows = result["clicks"] + result["sizes"] + result["lengths"] + result["detector_clips"]
-    failed = [r for r in rows if r["error"] is not None]
-    for r in failed:
-        _log(f"failed: {r['mode']} {r['input']}: {r['error']}")
+    failed = [(r, r["error"]) for r in rows if r["error"] is not None]
+    failed += [(r, f"MediaPipe (max_num_hands {c['hands']}): {c['error']}")
+               for r in rows for c in r.get("mediapipe", []) if c["error"] is not None]
+    for r, error in failed:
+        _log(f"failed: {r['mode']} {r['input']} ({r['cores']}): {error}")
     return 1 if failed else 0
+
+
+def _mediapipe_side(args: argparse.Namespace, plan: SpeedPlan) -> MediaPipeSide | None:
+    """``--against-mediapipe``'s interpreter, asked once before any run (None without it)."""
+    from ..bench.speed import MediaPipeSide
+
+    hands = args.mediapipe_hands
+    if args.against_mediapipe is None:
+        if hands is not None:
+            raise InputError("--mediapipe-hands", "needs --against-mediapipe PYTHON")
+        return None
+    if hands is not None and min(hands) < 1:
+        raise InputError("--mediapipe-hands", f"must be at least 1, got {min(hands)}")
+    if not {"clicks", "detector"} & set(plan.parts):
+        raise InputError("--against-mediapipe", "runs beside the clicks and detector parts; "
+                         f"--speed-parts has neither ({','.join(plan.parts)})")
+    try:
+        return MediaPipeSide.from_python(args.against_mediapipe, tuple(hands or (1,)))
+    except InputError as err:
+        raise InputError("--against-mediapipe", str(err)) from None
 
 
 def _speed_options(args: argparse.Namespace) -> str:
@@ -475,4 +510,8 @@ def _speed_options(args: argparse.Namespace) -> str:
         parts += f" --speed-core {args.speed_core}"
     if args.speed_clips:
         parts += f" --speed-clips {args.speed_clips}"
+    if args.against_mediapipe:
+        parts += f" --against-mediapipe {args.against_mediapipe}"
+    if args.mediapipe_hands:
+        parts += " --mediapipe-hands " + ",".join(map(str, args.mediapipe_hands))
     return parts
