@@ -490,7 +490,8 @@ def _mediapipe_side(args: argparse.Namespace, plan: SpeedPlan) -> MediaPipeSide 
         raise InputError("--against-mediapipe", "runs beside the clicks and detector parts; "
                          f"--speed-parts has neither ({','.join(plan.parts)})")
     try:
-        return MediaPipeSide.from_python(args.against_mediapipe, tuple(hands or (1,)))
+        return MediaPipeSide.from_python(args.against_mediapipe,
+                                         tuple(dict.fromkeys(hands or (1,))))
     except InputError as err:
         raise InputError("--against-mediapipe", str(err)) from None
 
