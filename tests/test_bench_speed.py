@@ -92,8 +92,13 @@ def test_speed_bench_tables_the_stages_of_the_whole_command(tmp_path, capsys):
         one, two = r["mediapipe"]
         assert one["error"] is None and one["frames"] == 5 and one["with_hand"] == 4
         assert math.isclose(one["fps"], 20.0) and math.isclose(two["fps"], 10.0)
-        # (no ratio where the load made the start-up run outlast the 5 frames: NaN fps)
-        assert one["ratio"] == pytest.approx(r["whole_fps"] / 20.0, nan_ok=True)
+        # no ratio where the load made the start-up run outlast the 5 frames (no fps: null
+        # or NaN in the JSON), else handtrack's fps over MediaPipe's
+        fps = r["whole_fps"]
+        if fps is None or not math.isfinite(fps):
+            assert one["ratio"] is None or not math.isfinite(one["ratio"])
+        else:
+            assert one["ratio"] == pytest.approx(fps / 20.0)
         assert r["runs"]["mediapipe"][0]["argv"][1] == str(MEDIAPIPE_SCRIPT)
         assert r["runs"]["mediapipe"][0]["cores"] == r["cores"]  # the same core
     md = (out / "speed.md").read_text()
