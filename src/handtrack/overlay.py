@@ -15,7 +15,6 @@ docs/conventions.md). Lines of parts behind the camera are left out.
 from __future__ import annotations
 
 import functools
-import math
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -37,6 +36,7 @@ __all__ = [
     "Polyline",
     "Wireframe",
     "draw_clicks",
+    "draw_on",
     "draw_wireframe",
     "wireframe",
     "write_overlay_video",
@@ -137,70 +137,105 @@ def _ring(n: int) -> np.ndarray:
     return ring
 
 
-def _cross(a, b) -> np.ndarray:
-    """The cross product of two 3-vectors (np.cross's checks cost more than it)."""
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
-                     a[0] * b[1] - a[1] * b[0]])
+def _phalanx_lines(frames: LinkFrames, links: np.ndarray, eye: np.ndarray, n: int,
+                   rounded: np.ndarray) -> list:
+    """Every phalanx's end ellipses, silhouette lines and rounded tip, unit-local.
 
+    For the phalanges of ``links`` (P,) at once: the end ellipses (the far one where a
+    rounded end starts, ``rounded`` (P,) bool: a fingertip of
+    :attr:`HandModel.rounded_tips`, see :func:`handtrack.render.model_primitives`), the
+    two silhouette lines and a rounded tip's outline (:func:`_tip_outline`), seen from
+    ``eye`` (3,), the camera centre, world mm.
 
-def _cylinder_lines(frames: LinkFrames, link: int, camera: Camera, n: int, rounded: bool = False):
-    """End ellipses and the two silhouette lines of a phalanx, in unit-local coordinates.
-
-    ``rounded``: a fingertip of :attr:`HandModel.rounded_tips` (see
-    :func:`handtrack.render.model_primitives`): the body ends where its rounded end
-    starts, and the end's outline replaces the far ellipse.
+    Returns
+    -------
+    list of list of (ndarray (k, 3), bool)
+        Per phalanx, its lines in its link's unit-local coordinates, each with whether it
+        is closed.
     """
-    w, length, t = frames.dims[link]
-    rounded = rounded and length > 0.75 * w
-    y_end = 1.0 - w / (2 * length) if rounded else 1.0
+    dims = frames.dims[links]
+    w, length, t = dims[:, 0], dims[:, 1], dims[:, 2]
+    rounded = rounded & (length > 0.75 * w)
+    y_end = np.where(rounded, 1.0 - w / (2 * length), 1.0)
     ring = _ring(n)
-    lines = [(ring, True), (ring + [0.0, y_end, 0.0], True)]
+    far = ring[None] + (y_end[:, None] * [0.0, 1.0, 0.0])[:, None]  # (P, n, 3)
     # Silhouette generators: (o_x/a) cos th + (o_z/b) sin th = 1, with o the camera
     # centre in the link frame and (a, b) the semi-axes (render.contour_points uses the
     # same tangency condition).
-    a, b = w / 2, t / 2
-    o = frames.R[link].T @ (camera.T_c - frames.p[link])
-    A, B = o[0] / a, o[2] / b
+    o = np.einsum("pji,pj->pi", frames.R[links], eye - frames.p[links])
+    A, B = o[:, 0] / (w / 2), o[:, 2] / (t / 2)
     rho = np.hypot(A, B)
-    if rho > 1.0:
-        phi = np.arctan2(B, A)
-        for tt in (phi + np.arccos(1 / rho), phi - np.arccos(1 / rho)):
-            c, s = 0.5 * np.cos(tt), 0.5 * np.sin(tt)
-            lines.append((np.array([[c, 0.0, s], [c, y_end, s]]), False))
-    if rounded:
-        lines.extend(_tip_outline(o, w, length, t, n))
-    return lines
+    seen = rho > 1.0
+    phi = np.arctan2(B, A)
+    half = np.arccos(1.0 / np.where(seen, rho, 1.0))
+    tt = np.stack([phi + half, phi - half], 1)  # (P, 2): the two generators' angles
+    side = np.zeros((len(links), 2, 2, 3))
+    side[:, :, :, 0] = 0.5 * np.cos(tt)[:, :, None]
+    side[:, :, :, 2] = 0.5 * np.sin(tt)[:, :, None]
+    side[:, :, 1, 1] = y_end[:, None]
+    tip = np.flatnonzero(rounded)
+    arcs = dict(zip(tip, _tip_outlines(o[tip], w[tip], length[tip], t[tip], n), strict=True))
+    out = []
+    for i in range(len(links)):
+        lines = [(ring, True), (far[i], True)]
+        if seen[i]:
+            lines += [(side[i, 0], False), (side[i, 1], False)]
+        out.append(lines + arcs.get(i, []))
+    return out
 
 
-def _tip_outline(o: np.ndarray, w: float, length: float, t: float, n: int):
-    """The outline of a rounded fingertip (half a spheroid) seen from ``o`` (link frame, mm).
+def _tip_outlines(o: np.ndarray, w: np.ndarray, length: np.ndarray, t: np.ndarray,
+                  n: int) -> list:
+    """The outlines of rounded fingertips (half spheroids) seen from ``o`` (T, 3), link mm.
 
-    With z scaled by ``w / t`` the end is a sphere of radius ``r = w / 2``; its outline
-    from an eye at distance ``d`` is the circle of radius ``r sqrt(1 - r^2 / d^2)``
+    With z scaled by ``w / t`` a tip's end is a sphere of radius ``r = w / 2``; its
+    outline from an eye at distance ``d`` is the circle of radius ``r sqrt(1 - r^2 / d^2)``
     centred ``r^2 / d`` toward the eye (the scaling keeps tangency). The arc beyond the
     sphere's centre plane is the tip's.
+
+    Parameters
+    ----------
+    o : ndarray, shape (T, 3), mm
+        The eye in each tip's link frame.
+    w, length, t : ndarray, shape (T,), mm
+        Each tip phalanx's width, length and thickness.
+    n : int
+        The outline has ``2 n`` samples around the circle.
+
+    Returns
+    -------
+    list of list of (ndarray (k, 3), bool)
+        Per tip, its arc (none, or one) in unit-local coordinates, and whether it closes.
     """
     r = w / 2
-    c = np.array([0.0, length - r, 0.0])
-    eye = o * [1.0, 1.0, w / t] - c
-    d = np.linalg.norm(eye)
-    if d <= r * 1.001:
-        return []
-    u = eye / d
-    e1 = _cross(u, (0.0, 0.0, 1.0) if abs(u[2]) < 0.9 else (1.0, 0.0, 0.0))
-    e1 /= math.sqrt(e1 @ e1)
-    e2 = _cross(u, e1)
-    cos, sin = _circle(2 * n)
-    pts = c + (r * r / d) * u + r * math.sqrt(1 - (r / d) ** 2) * (cos * e1 + sin * e2)
-    keep = pts[:, 1] >= c[1]
-    if not keep.any():
-        return []
-    if not keep.all():  # one arc: start it just after a dropped sample
-        start = (np.flatnonzero(~keep)[-1] + 1) % len(pts)
-        pts, keep = np.roll(pts, -start, 0), np.roll(keep, -start)
-        pts = pts[keep]
-    unit = pts * [1.0, 1.0, t / w] / [w, length, t]
-    return [(unit, bool(keep.all()))]
+    c = np.zeros((len(w), 3))
+    c[:, 1] = length - r
+    eye = o * np.stack([np.ones_like(w), np.ones_like(w), w / t], 1) - c
+    d = np.linalg.norm(eye, axis=1)
+    out: list = [[] for _ in range(len(w))]
+    far = d > r * 1.001
+    if not far.any():
+        return out
+    u = eye / np.where(far, d, 1.0)[:, None]
+    helper = np.where((np.abs(u[:, 2]) < 0.9)[:, None], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0])
+    e1 = np.cross(u, helper)
+    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
+    e2 = np.cross(u, e1)
+    cos, sin = _circle(2 * n)  # (2n, 1) each
+    rad = r * np.sqrt(np.clip(1 - (r / np.where(far, d, 1.0)) ** 2, 0.0, None))
+    centre = c + ((r * r / np.where(far, d, 1.0))[:, None] * u)
+    pts = centre[:, None] + rad[:, None, None] * (cos[None] * e1[:, None] + sin[None] * e2[:, None])
+    keep = pts[:, :, 1] >= c[:, 1, None]  # (T, 2n)
+    scale = np.stack([1.0 / w, 1.0 / length, 1.0 / w], 1)  # z: (t / w) / t
+    for i in np.flatnonzero(far & keep.any(axis=1)):
+        p, k = pts[i], keep[i]
+        whole = bool(k.all())
+        if not whole:  # one arc: start it just after a dropped sample
+            start = (np.flatnonzero(~k)[-1] + 1) % len(p)
+            order = (start + np.arange(len(p))) % len(p)
+            p = p[order][k[order]]
+        out[i] = [(p * scale[i], whole)]
+    return out
 
 
 def wireframe(
@@ -226,23 +261,25 @@ def wireframe(
     frames = forward_kinematics(model, q, shape)
     # every line's points in its link's unit-local coordinates, projected in one call
     lines = [(_BOX_CORNERS[[i, j]], 0, False, 0) for i, j in _BOX_EDGES]
-    for part in range(1, len(model.part_link)):
-        link = int(model.part_link[part])
-        tip = model.rounded_tips and part % 3 == 0
-        lines += [(u, link, closed, part)
-                  for u, closed in _cylinder_lines(frames, link, camera, n_ellipse, rounded=tip)]
-    links = np.concatenate([np.full(len(u), link) for u, link, _, _ in lines])
+    parts = np.arange(1, len(model.part_link))
+    plinks = np.asarray(model.part_link[1:], int)
+    tips = np.full(len(parts), bool(model.rounded_tips)) & (parts % 3 == 0)
+    for part, link, own in zip(parts, plinks,
+                               _phalanx_lines(frames, plinks, camera.T_c, n_ellipse, tips),
+                               strict=True):
+        lines += [(u, int(link), closed, int(part)) for u, closed in own]
+    links = np.repeat([link for _, link, _, _ in lines], [len(u) for u, *_ in lines])
     xc = camera.world_to_camera(points_world(frames, links, np.concatenate([u for u, *_ in lines])))
     front = xc[:, 2] > _NEAR_MM
     uv_all = np.zeros((len(xc), 2))
     uv_all[front] = camera.project_camera(xc[front], distort=True)
     ends = np.cumsum([len(u) for u, *_ in lines])
-    outlines = []
-    palm_ok = front[: ends[len(_BOX_EDGES) - 1]].all()  # the box is drawn whole or not at all
-    for n, ((_, _, closed, part), stop) in enumerate(zip(lines, ends, strict=True)):
-        start = stop - len(lines[n][0])
-        if front[start:stop].all() and (part != 0 or palm_ok):
-            outlines.append(Polyline(uv_all[start:stop], closed, part, _finger_of_part(part)))
+    starts = ends - [len(u) for u, *_ in lines]
+    shown = np.logical_and.reduceat(front, starts)  # a line is drawn whole or not at all
+    shown[: len(_BOX_EDGES)] = shown[: len(_BOX_EDGES)].all()  # and so is the palm's box
+    outlines = [Polyline(uv_all[a:b], closed, part, _finger_of_part(part))
+                for (_, _, closed, part), a, b, ok in zip(lines, starts, ends, shown, strict=True)
+                if ok]
     kp3 = points_world(frames, model.keypoint_link, model.keypoint_local)
     kpc = camera.world_to_camera(kp3)
     vis = kpc[:, 2] > _NEAR_MM
@@ -290,16 +327,34 @@ def draw_wireframe(
     out : ndarray, shape (H, W, 3), uint8
     """
     out = cv2.cvtColor(image, cv2.COLOR_GRAY2BGR) if image.ndim == 2 else image.copy()
-    wf = wireframe(model, q, camera, shape)
+    return draw_on(out, wireframe(model, q, camera, shape), thickness, keypoints, text)
+
+
+def draw_on(out: np.ndarray, wf: Wireframe, thickness: int = 1, keypoints: bool = True,
+            text: str | None = None) -> np.ndarray:
+    """Draw a wire frame into ``out`` (H, W, 3) uint8 BGR, in place; as :func:`draw_wireframe`.
+
+    The lines of one colour go to OpenCV in one call (a polyline a part's line, the
+    skeleton's bones in one), the keypoints as filled circles with a black rim.
+
+    Returns
+    -------
+    out : ndarray
+        ``out`` itself.
+    """
+    groups: dict = {}
     for line in wf.outlines:
-        cv2.polylines(
-            out, [_pts(line.uv)], line.closed, COLORS[line.finger], thickness, cv2.LINE_AA, _SHIFT
-        )
+        groups.setdefault((line.finger, line.closed), []).append(_pts(line.uv))
+    for (finger, closed), pts in groups.items():
+        cv2.polylines(out, pts, closed, COLORS[finger], thickness, cv2.LINE_AA, _SHIFT)
     if keypoints:
-        for line in wf.bones:
-            cv2.polylines(out, [_pts(line.uv)], False, (255, 255, 255), 1, cv2.LINE_AA, _SHIFT)
-        for k in np.flatnonzero(wf.keypoint_visible):
-            centre = tuple(int(c) for c in _pts(wf.keypoints2d[k]).ravel())
+        if wf.bones:
+            cv2.polylines(out, [_pts(line.uv) for line in wf.bones], False, (255, 255, 255), 1,
+                          cv2.LINE_AA, _SHIFT)
+        shown = np.flatnonzero(wf.keypoint_visible)  # the others are NaN
+        centres = np.rint(wf.keypoints2d[shown] * (1 << _SHIFT)).astype(np.int64)
+        for k, (u, v) in zip(shown, centres, strict=True):
+            centre = (int(u), int(v))
             color = COLORS[_finger_of_keypoint(int(k))]
             cv2.circle(out, centre, 3 << _SHIFT, color, -1, cv2.LINE_AA, _SHIFT)
             cv2.circle(out, centre, 3 << _SHIFT, (0, 0, 0), 1, cv2.LINE_AA, _SHIFT)

@@ -32,11 +32,12 @@ from pathlib import Path
 from types import SimpleNamespace
 from typing import IO, Protocol
 
+import cv2
 import numpy as np
 
 from .camera import Camera
 from .model import DOF_NAMES, N_GLOBAL, HandModel
-from .overlay import OverlayWriter, draw_wireframe
+from .overlay import OverlayWriter, draw_on, wireframe
 
 __all__ = ["FrameSink", "JsonLinesSink", "OverlaySink", "SinkFactory", "ThreadedSink",
            "threaded"]
@@ -184,9 +185,12 @@ class _Overlay:
         self._writer = OverlayWriter(path, fps, png_dir)
 
     def write(self, image: np.ndarray, result) -> None:
-        out = draw_wireframe(image, self.model, result.q, self.camera, result.shape,
-                             text=f"frame {int(result.index)}")
-        self._writer.write(out, int(result.index))
+        # the image is this sink's own copy (ThreadedSink's): drawn on in place
+        if image.ndim == 2:
+            image = cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)
+        draw_on(image, wireframe(self.model, result.q, self.camera, result.shape),
+                text=f"frame {int(result.index)}")
+        self._writer.write(image, int(result.index))
 
     def close(self, ok: bool) -> None:
         self._writer.close(ok=ok)
@@ -196,7 +200,7 @@ class OverlaySink(ThreadedSink):
     """The wire frame of each written pose over its frame, an mp4 written in a thread.
 
     A :class:`ThreadedSink`: the tracking thread only hands the frame and the pose over;
-    the background thread draws (:func:`handtrack.overlay.draw_wireframe`, caption
+    the background thread draws (:func:`handtrack.overlay.draw_on`, caption
     ``frame N``) and encodes (:class:`handtrack.overlay.OverlayWriter`: a temporary file
     renamed on a good close, so no half-written video is ever at ``path``). OpenCV
     releases the GIL while it draws and encodes, so with a second core the overlay costs
